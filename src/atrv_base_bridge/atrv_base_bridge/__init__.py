@@ -1,0 +1,1 @@
+"""iRobot ATRV base bridge over the rFLEX serial protocol: command mux, watchdog, odometry."""
