@@ -22,9 +22,10 @@ import subprocess
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 INSTALL = REPO_ROOT / 'ros2_ws' / 'install'
@@ -242,7 +243,7 @@ class RosProbe:
         return future.result()
 
     # -- topics --------------------------------------------------------------------------------
-    def subscribe(self, topic: str, msg_type: Any, qos: Any = 10, keep: int = 10000) -> 'Inbox':
+    def subscribe(self, topic: str, msg_type: Any, qos: Any = 10, keep: int = 10000) -> Inbox:
         inbox = Inbox(keep)
         self.node.create_subscription(msg_type, topic, inbox.put, qos)
         return inbox

@@ -19,6 +19,8 @@ setup(
     entry_points={
         'console_scripts': [
             'sim_world = atrv_sim.node:main',
+            'rflex_emulator = atrv_sim.rflex_emulator_main:main',
+            'arm_emulator = atrv_sim.arm_emulator_main:main',
         ],
     },
 )

@@ -19,6 +19,8 @@ setup(
     entry_points={
         'console_scripts': [
             'door_trials = door_opening_behavior.cli:main',
+            'door_opener = door_opening_behavior.door_opener_node:main',
+            'trial_recorder = door_opening_behavior.recorder_node:main',
         ],
     },
 )

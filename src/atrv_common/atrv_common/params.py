@@ -9,8 +9,9 @@ that says which line to fix.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 _TYPES = {
     'bool': bool,

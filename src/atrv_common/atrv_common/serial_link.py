@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import serial
 
@@ -83,7 +83,7 @@ class SerialLink:
             thread.join(timeout=2.0)
         self._drop_port('closed')
 
-    def __enter__(self) -> 'SerialLink':
+    def __enter__(self) -> SerialLink:
         self.open()
         return self
 

@@ -1,4 +1,4 @@
-"""arm_driver node (skeleton until its issue lands): joins the graph and reports on /diagnostics."""
+"""arm_driver node (skeleton until its issue lands): joins the graph, reports on /diagnostics."""
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -15,7 +15,8 @@ class SkeletonNode(Node):
         self.create_timer(0.5, self._report)
 
     def _report(self) -> None:
-        st = diagnostics.status('arm_driver', 'clutch_arm_driver', diagnostics.WARN, 'skeleton: not implemented')
+        st = diagnostics.status('arm_driver', 'clutch_arm_driver',
+                                diagnostics.WARN, "skeleton: not implemented")
         self._pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [st]))
 
 
