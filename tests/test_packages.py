@@ -57,7 +57,8 @@ def test_exec_depends_cover_ros_imports(name):
     """Every ROS package a module imports is an exec_depend, so rosdep on the robot finds it."""
     root = REPO_ROOT / 'src' / name
     declared = {d.name for d in parse_package(root / 'package.xml').exec_depends}
-    ros_packages = {p.name for p in (Path(os.environ.get('VIRTUAL_ENV', REPO_ROOT / '.venv')) / 'share').glob('*_msgs')}
+    venv = Path(os.environ.get('VIRTUAL_ENV', REPO_ROOT / '.venv'))
+    ros_packages = {p.name for p in (venv / 'share').glob('*_msgs')}
     ros_packages |= {'std_srvs', 'rclpy', 'rcl_interfaces', 'lifecycle_msgs'}
     ros_packages |= set(PACKAGES)
     imported = set()

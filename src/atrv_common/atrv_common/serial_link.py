@@ -96,7 +96,7 @@ class SerialLink:
 
     # -- I/O -----------------------------------------------------------------------------------
     def write(self, data: bytes) -> bool:
-        """Write `data`, keeping at least `write_gap_s` between writes; False if the port is down."""
+        """Write `data` at least `write_gap_s` after the last write; False if the port is down."""
         with self._write_lock:
             port = self._port
             if port is None:

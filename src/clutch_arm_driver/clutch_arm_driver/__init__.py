@@ -1,1 +1,3 @@
-"""SCHUNK PowerCube (CAN) arm driver with solenoid clutches and magnet through a StandardFirmata I/O bridge."""
+"""SCHUNK PowerCube (CAN) arm driver with solenoid clutches and magnet through a StandardFirmata
+I/O bridge.
+"""

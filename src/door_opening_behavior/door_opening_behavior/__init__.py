@@ -1,1 +1,3 @@
-"""Door kinematics and planner, the door_opener sequencer, the MCAP trial recorder and the door_trials CLI."""
+"""Door kinematics and planner, the door_opener sequencer, the MCAP trial recorder and the
+door_trials CLI.
+"""
