@@ -2,6 +2,7 @@
 SHELL := /bin/bash
 PYTHON ?= python3.11
 VENV ?= $(CURDIR)/.venv
+export VENV
 STAMP := $(VENV)/.requirements-installed
 BUILT := ros2_ws/install/.built
 PKG_FILES := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg src/*/resource/*)
