@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from rosharness import ProcessGroup, RosProbe, allocate_domain
+from rosharness import INSTALL, REPO_ROOT, ProcessGroup, RosProbe, allocate_domain
 
 
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)
@@ -26,7 +26,7 @@ def ros_domain():
 @pytest.fixture
 def procs(request, ros_domain, tmp_path):
     """Processes started by the test; all ended by PID at teardown, logs shown on failure."""
-    group = ProcessGroup(ros_domain, tmp_path)
+    group = ProcessGroup(ros_domain, tmp_path, install=INSTALL, cwd=REPO_ROOT)
     try:
         yield group
     finally:
