@@ -1,0 +1,225 @@
+"""door_trials demo | sweep | analyze: run trials on the simulated stack and read their bags.
+
+Exit status: 0 only when every trial succeeded (analyze: when every bag was read); 1 when a
+trial ran but did not succeed; 2 when a part of the stack failed (the message names it).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from door_opening_behavior import analysis
+from door_opening_behavior.recording import TERMINAL_PHASES
+from door_opening_behavior.trial_stack import SimStack, StackError, find_repo_root
+
+EXIT_OK, EXIT_TRIAL_FAILED, EXIT_STACK_FAILED = 0, 1, 2
+SWEEP_ANGLES_DEG = (0.0, 30.0, 60.0, 90.0)
+# door_opener parameters the sweep sets per trial (its trial settings, DESIGN §4)
+OBJECT_PARAM, THETA3_PARAM, GAMMA_PARAM = 'object', 'theta3_0_rad', 'gamma_rad'
+COURSE_PARAM = 'course_correction'
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser('analyze', help='per-trial metrics table (markdown + CSV) and '
+                                              'angle plots from trial bags')
+    p.add_argument('bags', nargs='+', type=Path, metavar='BAG')
+    p.add_argument('--out', type=Path, default=Path('trial_report'),
+                   help='directory for trials.md, trials.csv and the PNGs')
+    p.add_argument('--threshold-deg', type=float, default=None,
+                   help='door angle counted as success, if the bag does not say')
+    p.add_argument('--no-plots', action='store_true')
+    p.set_defaults(func=cmd_analyze)
+
+    for name, func, text in (
+            ('demo', cmd_demo, 'the whole simulated stack opening the human door, one trial'),
+            ('sweep', cmd_sweep, "the paper's 16 trials (theta3(0) x gamma) for one object")):
+        p = subparsers.add_parser(name, help=text)
+        p.add_argument('--door', default='human_door' if name == 'demo' else None,
+                       required=name == 'sweep', help='object name from config/doors.yaml')
+        p.add_argument('--out', type=Path, default=None,
+                       help='directory for bags, logs, plots (default trials/<name>-<time>)')
+        p.add_argument('--trial-timeout-s', type=float, default=120.0)
+        p.add_argument('--startup-timeout-s', type=float, default=30.0)
+        p.add_argument('--install', type=Path, default=None,
+                       help='colcon install space to run from (default: this one)')
+        p.add_argument('--params-file', type=Path, default=None,
+                       help='ROS params for every part (default config/sim.yaml)')
+        p.add_argument('-p', '--param', action='append', default=[], metavar='PART:NAME:=VALUE',
+                       help='override one parameter of one part, e.g. door_opener:gamma_rad:=0.5')
+        if name == 'sweep':
+            p.add_argument('--course-corrected', action='store_true',
+                           help='run the grid a second time with course correction on')
+            p.add_argument('--table', type=Path, default=None,
+                           help='also write the markdown table here (e.g. docs/sweep-human.md)')
+        p.set_defaults(func=func)
+
+
+# ---- analyze --------------------------------------------------------------------------------
+def cmd_analyze(args) -> int:
+    missing = [b for b in args.bags if not b.is_file()]
+    if missing:
+        print('no such bag: ' + ', '.join(map(str, missing)), file=sys.stderr)
+        return EXIT_STACK_FAILED
+    threshold = math.radians(args.threshold_deg) if args.threshold_deg is not None else None
+    report = analysis.analyze(args.bags, args.out, threshold_rad=threshold,
+                              plots=not args.no_plots)
+    print(report.markdown)
+    print(f'table: {report.markdown_path}\ncsv:   {report.csv_path}')
+    for png in report.plots:
+        print(f'plot:  {png}')
+    return EXIT_OK
+
+
+# ---- running trials -------------------------------------------------------------------------
+@dataclass
+class TrialRun:
+    outcome: str
+    bag: Path
+    message: str
+
+
+def parse_overrides(items: list[str]) -> dict[str, dict[str, str]]:
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        part, sep, rest = item.partition(':')
+        name, sep2, value = rest.partition(':=')
+        if not (sep and sep2 and part and name):
+            raise SystemExit(f'--param {item!r}: expected PART:NAME:=VALUE')
+        out.setdefault(part, {})[name] = value
+    return out
+
+
+def _stamp() -> str:
+    return time.strftime('%Y%m%d-%H%M%S')
+
+
+def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str, object]],
+                             label: str) -> TrialRun:
+    """Bring the stack up in its own domain, run one trial, bring it down. Raises StackError."""
+    from door_opening_behavior.trial_runner import TrialRunner
+
+    repo = find_repo_root()
+    parts_overrides = {k: dict(v) for k, v in overrides.items()}
+    parts_overrides.setdefault('trial_recorder', {})['output_dir'] = str(out_dir)
+    stack = SimStack(log_dir=out_dir / 'logs' / label,
+                     params_file=args.params_file or repo / 'config' / 'sim.yaml',
+                     overrides=parts_overrides, install=args.install, cwd=repo,
+                     startup_timeout_s=args.startup_timeout_s)
+    runner = None
+    try:
+        domain = stack.allocate()
+        print(f'[{label}] ROS_DOMAIN_ID {domain}, logs in {stack.log_dir}', flush=True)
+        runner = TrialRunner(domain)
+        stack.start(runner.is_up, runner.activate,
+                    progress=lambda text: print(f'[{label}] {text}', flush=True))
+        return _follow_trial(stack, runner, args.trial_timeout_s, label)
+    finally:
+        if runner is not None:
+            runner.close()
+        stack.stop()
+
+
+def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str) -> TrialRun:
+    t0 = time.monotonic()
+    seen_phases = len(runner.phase_history)
+    seen_recordings = len(runner.recording_history)
+    ok, message = runner.start_trial()
+    if not ok:
+        raise StackError('door_opener', f'refused to start the trial: {message}')
+    print(f'[{label}] trial started: {message}', flush=True)
+    last_line, last_print = '', 0.0
+    while True:
+        stack.check_alive()
+        phase, angle = runner.snapshot()
+        since = runner.phase_history[seen_phases:]
+        elapsed = time.monotonic() - t0
+        angle_text = '   n/a' if angle is None else f'{math.degrees(angle):6.1f}'
+        line = f'phase {phase or "?":<13} door {angle_text} deg'
+        if line != last_line or elapsed - last_print > 2.0:
+            print(f'[{label}] {elapsed:6.1f} s  {line}', flush=True)
+            last_line, last_print = line, elapsed
+        if any(p not in TERMINAL_PHASES and p != 'idle' for p in since) and \
+                phase in TERMINAL_PHASES:
+            break
+        if elapsed > timeout_s:
+            raise StackError('door_opener', f'trial did not finish within {timeout_s:.0f} s '
+                                            f'(last phase {phase!r})')
+        time.sleep(0.1)
+    # the result is latched by the behavior; the recorder closes its file after a short tail
+    deadline = time.monotonic() + 15.0
+    bag = None
+    while time.monotonic() < deadline:
+        stack.check_alive()
+        recordings = runner.recording_history[seen_recordings:]
+        paths = [r for r in recordings if r]
+        if paths and recordings[-1] == '' and runner.result_stamp > t0:
+            bag = Path(paths[0])
+            break
+        time.sleep(0.1)
+    if bag is None:
+        raise StackError('trial_recorder', 'did not close a trial file within 15 s of the end')
+    result = runner.result
+    values = {kv.key: kv.value for kv in result.values} if result is not None else {}
+    return TrialRun(values.get('outcome', phase or 'unknown'), bag, result.message
+                    if result is not None else '')
+
+
+def _stack_failed(exc: StackError) -> int:
+    print(f'\nFAILED: {exc.part}: {exc.reason}', file=sys.stderr)
+    if exc.log_tail:
+        print(f'--- last lines of {exc.part} ---\n{exc.log_tail}', file=sys.stderr)
+    return EXIT_STACK_FAILED
+
+
+def cmd_demo(args) -> int:
+    out = args.out or find_repo_root() / 'trials' / f'demo-{_stamp()}'
+    overrides: dict[str, dict[str, object]] = parse_overrides(args.param)
+    if args.door:
+        overrides.setdefault('door_opener', {}).setdefault(OBJECT_PARAM, args.door)
+    try:
+        run = run_trial_on_fresh_stack(args, out, overrides, 'demo')
+    except StackError as exc:
+        return _stack_failed(exc)
+    report = analysis.analyze([run.bag], out)
+    print('\n' + report.markdown)
+    print(f'outcome: {run.outcome}  {run.message}')
+    print(f'bag:     {run.bag}')
+    for png in report.plots:
+        print(f'plot:    {png}')
+    print(f'table:   {report.markdown_path}')
+    return EXIT_OK if run.outcome == 'success' else EXIT_TRIAL_FAILED
+
+
+def cmd_sweep(args) -> int:
+    out = args.out or find_repo_root() / 'trials' / f'sweep-{args.door}-{_stamp()}'
+    base = parse_overrides(args.param)
+    bags: list[Path] = []
+    for course in ((False, True) if args.course_corrected else (False,)):
+        for theta3_deg in SWEEP_ANGLES_DEG:
+            for gamma_deg in SWEEP_ANGLES_DEG:
+                label = (f'{"cc" if course else "straight"}-t{theta3_deg:.0f}-'
+                         f'g{gamma_deg:.0f}')
+                overrides = {k: dict(v) for k, v in base.items()}
+                overrides.setdefault('door_opener', {}).update({
+                    OBJECT_PARAM: args.door, THETA3_PARAM: math.radians(theta3_deg),
+                    GAMMA_PARAM: math.radians(gamma_deg), COURSE_PARAM: course})
+                try:
+                    run = run_trial_on_fresh_stack(args, out, overrides, label)
+                except StackError as exc:
+                    return _stack_failed(exc)
+                print(f'[{label}] outcome {run.outcome}: {run.bag}', flush=True)
+                bags.append(run.bag)
+    trials = [analysis.load_trial(b) for b in bags]
+    table = analysis.sweep_markdown(args.door, trials)
+    (out / f'sweep-{args.door}.md').write_text(table)
+    (out / f'sweep-{args.door}.csv').write_text(analysis.csv_text(analysis.sweep_rows(trials)))
+    if args.table:
+        args.table.parent.mkdir(parents=True, exist_ok=True)
+        args.table.write_text(table)
+    print('\n' + table)
+    print(f'tables in {out}')
+    return EXIT_OK

@@ -1,0 +1,100 @@
+"""When a trial file opens and closes, decided from the behavior's phase stream (ROS-free).
+
+The recorder node feeds phases, service calls and the time in; `TrialControl` answers with
+actions ('start', 'stop'). A trial starts when the phase leaves `idle` and ends `tail_s` after
+`done`/`aborted` (the tail keeps the spring-return and the final result in the bag). A manual
+recording (service) ignores phases until it is stopped by the service.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+IDLE = 'idle'
+TERMINAL_PHASES = frozenset({'done', 'aborted'})
+START, STOP = 'start', 'stop'
+
+
+@dataclass
+class TrialControl:
+    tail_s: float = 1.0
+    follow_phases: bool = True
+    recording: bool = False
+    manual: bool = False
+    stop_due_s: float | None = None
+    last_phase: str | None = None
+
+    def on_phase(self, phase: str, now_s: float) -> list[str]:
+        self.last_phase = phase
+        if not self.follow_phases or self.manual:
+            return []
+        actions: list[str] = []
+        if phase in TERMINAL_PHASES:
+            if self.recording and self.stop_due_s is None:
+                self.stop_due_s = now_s + self.tail_s
+        elif phase == IDLE:
+            # back to idle without done/aborted (e.g. the behavior restarted): end the trial
+            if self.recording and self.stop_due_s is None:
+                self.stop_due_s = now_s + self.tail_s
+        elif not self.recording:
+            actions.append(self._start())
+        elif self.stop_due_s is not None:
+            # a new trial began during the previous one's tail: close that file, open a new one
+            actions += [self._stop(), self._start()]
+        return actions
+
+    def on_manual_start(self) -> list[str]:
+        actions = [self._stop()] if self.recording else []
+        actions.append(self._start())
+        self.manual = True
+        return actions
+
+    def on_manual_stop(self) -> list[str]:
+        return [self._stop()] if self.recording else []
+
+    def poll(self, now_s: float) -> list[str]:
+        if self.recording and self.stop_due_s is not None and now_s >= self.stop_due_s:
+            return [self._stop()]
+        return []
+
+    def _start(self) -> str:
+        self.recording = True
+        self.manual = False
+        self.stop_due_s = None
+        return START
+
+    def _stop(self) -> str:
+        self.recording = False
+        self.manual = False
+        self.stop_due_s = None
+        return STOP
+
+
+def trial_file_name(prefix: str, wall_time_s: float, index: int) -> str:
+    """e.g. trial_20250101-120000_003.mcap (local time, sortable; index breaks ties)."""
+    stamp = time.strftime('%Y%m%d-%H%M%S', time.localtime(wall_time_s))
+    return f'{prefix}_{stamp}_{index:03d}.mcap'
+
+
+def parse_key_values(items: Iterable[str]) -> dict[str, str]:
+    """['door=human', 'gamma_rad=0.5'] -> dict; an item without '=' is an error naming it."""
+    out: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not key.strip():
+            raise ValueError(f'{item!r} is not key=value')
+        out[key.strip()] = value.strip()
+    return out
+
+
+def outcome_metadata(level: int, name: str, message: str,
+                     values: Iterable[tuple[str, str]]) -> dict[str, str]:
+    """The /door_opening/result status as flat string metadata (its key-values first)."""
+    out = {str(k): str(v) for k, v in values}
+    out.setdefault('outcome', 'unknown')
+    out['status_level'] = str(int(level))
+    out['status_name'] = name
+    out['status_message'] = message
+    return out

@@ -1,0 +1,143 @@
+"""The demo's and sweep's own rclpy node: is a part up, activate lifecycle parts, start a trial,
+follow its phase and door angle, wait for the result and the recorder's file."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from door_opening_behavior.trial_stack import Part
+
+_LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+class TrialRunner:
+    def __init__(self, domain_id: int, name: str = 'door_trials') -> None:
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self.phase: str | None = None
+        self.phase_history: list[str] = []
+        self.door_angle_rad: float | None = None
+        self.result: DiagnosticStatus | None = None
+        self.result_stamp = 0.0
+        self.recording: str | None = None
+        self.recording_history: list[str] = []
+        n = self.node
+        n.create_subscription(String, '/door_opening/phase', self._on_phase, _LATCHED)
+        n.create_subscription(Float64, '/door_opening/door_angle', self._on_angle, 10)
+        n.create_subscription(DiagnosticStatus, '/door_opening/result', self._on_result,
+                              _LATCHED)
+        n.create_subscription(String, '/trial_recorder/recording', self._on_recording, _LATCHED)
+        self._running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - shutdown races end the loop
+                if not self._running:
+                    return
+                raise
+
+    def close(self) -> None:
+        self._running = False
+        self.thread.join(timeout=2.0)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    # -- callbacks -----------------------------------------------------------------------------
+    def _on_phase(self, msg: String) -> None:
+        with self.lock:
+            self.phase = msg.data
+            self.phase_history.append(msg.data)
+
+    def _on_angle(self, msg: Float64) -> None:
+        with self.lock:
+            self.door_angle_rad = msg.data
+
+    def _on_result(self, msg: DiagnosticStatus) -> None:
+        with self.lock:
+            self.result = msg
+            self.result_stamp = time.monotonic()
+
+    def _on_recording(self, msg: String) -> None:
+        with self.lock:
+            self.recording = msg.data
+            self.recording_history.append(msg.data)
+
+    # -- graph and services --------------------------------------------------------------------
+    def is_up(self, part: Part) -> bool:
+        names = {(ns.rstrip('/') + '/' + n) for n, ns in
+                 self.node.get_node_names_and_namespaces()}
+        return part.node in names
+
+    def _call(self, srv_type, name: str, request, timeout_s: float):
+        client = self.node.create_client(srv_type, name)
+        try:
+            deadline = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                if time.monotonic() > deadline:
+                    return None
+                time.sleep(0.05)
+            future = client.call_async(request)
+            while not future.done():
+                if time.monotonic() > deadline:
+                    return None
+                time.sleep(0.02)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def activate(self, part: Part, timeout_s: float = 15.0) -> str | None:
+        """Configure and activate a lifecycle node unless it already is active; None = ok."""
+        state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
+        if state is None:
+            return None  # not a lifecycle node (or it manages itself): nothing to do
+        for _ in range(3):
+            label = state.current_state.label
+            if label == 'active':
+                return None
+            if label == 'unconfigured':
+                transition = Transition.TRANSITION_CONFIGURE
+            elif label == 'inactive':
+                transition = Transition.TRANSITION_ACTIVATE
+            else:
+                return f'in lifecycle state {label!r}'
+            reply = self._call(ChangeState, f'{part.node}/change_state',
+                               ChangeState.Request(transition=Transition(id=transition)),
+                               timeout_s)
+            if reply is None or not reply.success:
+                return f'transition {transition} from {label!r} refused or timed out'
+            state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
+            if state is None:
+                return 'get_state stopped answering'
+        return 'did not reach active'
+
+    def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
+        reply = self._call(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
+        if reply is None:
+            return False, '/door_opening/start did not answer'
+        return bool(reply.success), reply.message
+
+    def snapshot(self) -> tuple[str | None, float | None]:
+        with self.lock:
+            return self.phase, self.door_angle_rad

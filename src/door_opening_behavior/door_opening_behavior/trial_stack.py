@@ -1,0 +1,168 @@
+"""Bring the simulated stack up part by part, and say which part failed (ROS-free).
+
+Each part is started from the colcon install space with config/sim.yaml in one domain of its
+own (`atrv_common.launch`), then waited for until its node is on the graph; the check is handed
+in (`is_up`), so this module never imports rclpy. Parts come up in order, so the first one that
+dies or never appears is the one named in the `StackError`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from atrv_common.launch import (
+    DomainLease,
+    ManagedProcess,
+    ProcessGroup,
+    allocate_domain,
+    find_install_dir,
+)
+
+
+@dataclass(frozen=True)
+class Part:
+    label: str
+    package: str
+    executable: str
+    node: str                       # fully qualified node name that shows it is up
+    lifecycle: bool = False         # configure + activate it after it appears
+
+
+PARTS: tuple[Part, ...] = (
+    Part('sim_world', 'atrv_sim', 'sim_world', '/sim_world'),
+    Part('arm_driver', 'clutch_arm_driver', 'arm_driver', '/arm_driver', lifecycle=True),
+    Part('base_bridge', 'atrv_base_bridge', 'base_bridge', '/base_bridge', lifecycle=True),
+    Part('door_opener', 'door_opening_behavior', 'door_opener', '/door_opener'),
+    Part('trial_recorder', 'door_opening_behavior', 'trial_recorder', '/trial_recorder'),
+)
+
+
+class StackError(RuntimeError):
+    """A part of the stack failed; `part` names it, `log_tail` is the end of its output."""
+
+    def __init__(self, part: str, reason: str, log_tail: str = '') -> None:
+        super().__init__(f'{part}: {reason}')
+        self.part = part
+        self.reason = reason
+        self.log_tail = log_tail
+
+
+def log_tail(proc: ManagedProcess, lines: int = 15) -> str:
+    return '\n'.join(proc.log().rstrip().splitlines()[-lines:])
+
+
+def find_repo_root(start: Path | None = None) -> Path:
+    """The checkout holding config/sim.yaml (cwd first, then above the install space)."""
+    candidates = [Path.cwd(), *Path.cwd().parents]
+    try:
+        install = find_install_dir(start)
+        candidates += [install.parent.parent, *install.parents]
+    except FileNotFoundError:
+        pass
+    for path in candidates:
+        if (path / 'config' / 'sim.yaml').is_file():
+            return path
+    raise FileNotFoundError('config/sim.yaml not found: run from the repository checkout')
+
+
+@dataclass
+class SimStack:
+    """The processes of one simulated run; `stop()` ends them all by PID."""
+
+    log_dir: Path
+    params_file: Path
+    overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    parts: Sequence[Part] = PARTS
+    install: Path | None = None
+    cwd: Path | None = None
+    startup_timeout_s: float = 30.0
+    lease: DomainLease | None = None
+    group: ProcessGroup | None = None
+    procs: dict[str, ManagedProcess] = field(default_factory=dict)
+
+    @property
+    def domain_id(self) -> int:
+        assert self.lease is not None, 'allocate() first'
+        return self.lease.domain_id
+
+    def allocate(self) -> int:
+        if self.lease is None:
+            self.lease = allocate_domain()
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            self.group = ProcessGroup(self.lease.domain_id, self.log_dir,
+                                      install=self.install or find_install_dir(), cwd=self.cwd)
+        return self.lease.domain_id
+
+    def start(self, is_up: Callable[[Part], bool],
+              activate: Callable[[Part], str | None] = lambda part: None,
+              progress: Callable[[str], None] = lambda text: None) -> None:
+        """Start every part in order; raise StackError naming the first that fails."""
+        self.allocate()
+        for part in self.parts:
+            progress(f'starting {part.label}')
+            self.start_part(part)
+            self.wait_up(part, is_up)
+            if part.lifecycle:
+                error = activate(part)
+                if error:
+                    raise StackError(part.label, f'lifecycle activation failed: {error}',
+                                     log_tail(self.procs[part.label]))
+            progress(f'{part.label} is up')
+
+    def start_part(self, part: Part) -> ManagedProcess:
+        assert self.group is not None
+        ros_args: list[str] = []
+        for key, value in self.overrides.get(part.label, {}).items():
+            ros_args += ['-p', f'{key}:={_ros_value(value)}']
+        try:
+            proc = self.group.start(part.package, part.executable, params_file=self.params_file,
+                                    ros_args=ros_args, node_name=part.node.rsplit('/', 1)[-1])
+        except (FileNotFoundError, PermissionError, OSError) as exc:
+            raise StackError(part.label, f'cannot start {part.package}/{part.executable}: '
+                                         f'{exc}') from exc
+        self.procs[part.label] = proc
+        return proc
+
+    def wait_up(self, part: Part, is_up: Callable[[Part], bool]) -> None:
+        proc = self.procs[part.label]
+        deadline = time.monotonic() + self.startup_timeout_s
+        while True:
+            self.check_alive()
+            if is_up(part):
+                return
+            if time.monotonic() >= deadline:
+                raise StackError(part.label, f'never came up: node {part.node} not on the graph '
+                                             f'after {self.startup_timeout_s:.0f} s',
+                                 log_tail(proc))
+            time.sleep(0.1)
+
+    def check_alive(self) -> None:
+        """Raise StackError for the first started part whose process has ended."""
+        for label, proc in self.procs.items():
+            if not proc.alive():
+                raise StackError(label, f'process exited with status {proc.popen.returncode} '
+                                        f'(log: {proc.log_path})', log_tail(proc))
+
+    def stop(self) -> None:
+        if self.group is not None:
+            self.group.stop_all()
+        if self.lease is not None:
+            self.lease.release()
+            self.lease = None
+
+    def __enter__(self) -> SimStack:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _ros_value(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+    return str(value) if str(value) != '' else "''"  # rcl needs a YAML empty string
