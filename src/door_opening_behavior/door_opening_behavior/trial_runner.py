@@ -86,9 +86,21 @@ class TrialRunner:
 
     # -- graph and services --------------------------------------------------------------------
     def is_up(self, part: Part) -> bool:
+        """On the graph, and for the parts a trial depends on, ready: a node is on the graph
+        before its constructor has made its publishers and subscriptions."""
         names = {(ns.rstrip('/') + '/' + n) for n, ns in
                  self.node.get_node_names_and_namespaces()}
-        return part.node in names
+        if part.node not in names:
+            return False
+        with self.lock:
+            phase_seen, recording_seen = self.phase is not None, self.recording is not None
+        if part.label == 'door_opener':
+            return phase_seen  # its latched phase reached us
+        if part.label == 'trial_recorder':
+            subscribers = self.node.get_subscriptions_info_by_topic('/door_opening/phase')
+            name = part.node.rsplit('/', 1)[-1]
+            return recording_seen and any(i.node_name == name for i in subscribers)
+        return True
 
     def _call(self, srv_type, name: str, request, timeout_s: float):
         client = self.node.create_client(srv_type, name)
