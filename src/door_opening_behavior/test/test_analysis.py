@@ -1,0 +1,173 @@
+"""analysis + TrialControl, ROS-free: synthetic trial bags written with TrialWriter (CDR from
+rosbags' typestore), then metrics, tables, plots and the sweep table."""
+
+from __future__ import annotations
+
+import ast
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from door_opening_behavior import analysis, recording
+from door_opening_behavior.cli import main as door_trials
+from door_opening_behavior.mcap_writer import TrialWriter
+from door_opening_behavior.recording import START, STOP, TrialControl
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+T = TS.types
+
+
+def _cdr(msg, type_name: str) -> bytes:
+    return bytes(TS.serialize_cdr(msg, type_name))
+
+
+def write_bag(path: Path, *, max_rad: float, outcome: dict | None, events=(), close=True,
+              theta3_rad=0.0, gamma_rad=0.0, predicted_rad=None) -> Path:
+    w = TrialWriter(path, chunk_size_bytes=2048, flush_interval_s=0.0)
+    for topic, t in (('/sim/ground_truth', 'sensor_msgs/msg/JointState'),
+                     ('/door_opening/door_angle', 'std_msgs/msg/Float64'),
+                     ('/door_opening/phase', 'std_msgs/msg/String'),
+                     ('/sim/events', 'std_msgs/msg/String')):
+        w.add_topic(topic, t)
+    t0 = 10**18
+    w.add_metadata('trial', {'start_time_ns': t0})
+    phases = {0: 'approach', 10: 'drive_away', 90: 'release', 99: 'done'}
+    for i in range(100):
+        t = t0 + i * 50_000_000  # 20 Hz, 5 s
+        if i in phases:
+            w.write('/door_opening/phase', _cdr(T['std_msgs/msg/String'](data=phases[i]),
+                                                'std_msgs/msg/String'), t)
+        angle = max_rad * min(1.0, max(0.0, (i - 10) / 60))
+        js = T['sensor_msgs/msg/JointState'](
+            header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=0,
+                                                                                  nanosec=0),
+                                            frame_id=''),
+            name=['door_hinge', 'base_yaw_joint', 'wrist_yaw_joint'],
+            position=np.array([angle, -angle / 2, angle / 3]), velocity=np.zeros(0),
+            effort=np.zeros(0))
+        w.write('/sim/ground_truth', _cdr(js, 'sensor_msgs/msg/JointState'), t)
+        w.write('/door_opening/door_angle', _cdr(T['std_msgs/msg/Float64'](data=angle * 0.9),
+                                                 'std_msgs/msg/Float64'), t)
+    for k, text in enumerate(events):
+        w.write('/sim/events', _cdr(T['std_msgs/msg/String'](data=text), 'std_msgs/msg/String'),
+                t0 + k)
+    if outcome is not None:
+        w.add_metadata('outcome', {'theta3_0_rad': theta3_rad, 'gamma_rad': gamma_rad,
+                                   **({'predicted_max_opening_rad': predicted_rad}
+                                      if predicted_rad is not None else {}), **outcome})
+    if close:
+        w.close()
+    else:
+        w.flush()  # as a recorder killed after its last flush leaves it
+    return path
+
+
+def test_metrics_from_ground_truth_and_result(tmp_path):
+    bag = write_bag(tmp_path / 'a.mcap', max_rad=math.radians(80),
+                    outcome={'outcome': 'success', 'time_to_success_s': '2.25'},
+                    events=['collision: door base', 'breakaway: 41.2 N', 'fault: x'],
+                    theta3_rad=math.radians(30))
+    row = analysis.metrics(analysis.load_trial(bag))
+    assert row['outcome'] == 'success'
+    assert float(row['max_opening_deg']) == pytest.approx(80.0, abs=0.01)
+    assert float(row['max_opening_est_deg']) == pytest.approx(72.0, abs=0.01)
+    assert row['time_to_success_s'] == '2.25'
+    assert float(row['duration_s']) == pytest.approx(4.95, abs=0.01)
+    assert row['theta3_0_deg'] == '30.0' and row['collisions'] == 1 and row['breakaways'] == 1
+    assert row['last_phase'] == 'done' and row['complete'] == 'yes'
+
+
+def test_time_to_success_from_threshold_when_result_lacks_it(tmp_path):
+    bag = write_bag(tmp_path / 'b.mcap', max_rad=math.radians(60),
+                    outcome={'outcome': 'success', 'success_target_rad': math.radians(30)})
+    trial = analysis.load_trial(bag)
+    # door reaches 30 of 60 deg half way through the 60-tick ramp: 30 ticks after drive_away
+    assert analysis.time_to_success_s(trial, None) == pytest.approx(1.5, abs=0.051)
+    assert analysis.time_to_success_s(trial, math.radians(90)) is None
+
+
+def test_crashed_bag_is_analysed_from_what_survived(tmp_path):
+    bag = write_bag(tmp_path / 'c.mcap', max_rad=1.0, outcome=None, close=False)
+    row = analysis.metrics(analysis.load_trial(bag))
+    assert row['complete'] == 'recovered' and row['outcome'] == 'incomplete'
+    assert float(row['max_opening_deg']) == pytest.approx(math.degrees(1.0), abs=0.01)
+
+
+def test_analyze_cli_writes_table_csv_and_one_png_per_figure(tmp_path, capsys):
+    bags = [write_bag(tmp_path / f'{n}.mcap', max_rad=r, outcome={'outcome': o})
+            for n, r, o in (('t1', 1.2, 'success'), ('t2', 0.3, 'failure'))]
+    out = tmp_path / 'report'
+    assert door_trials(['analyze', *map(str, bags), '--out', str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert '| t1.mcap |' in printed and '| failure |' in printed
+    lines = (out / 'trials.csv').read_text().splitlines()
+    assert len(lines) == 3 and lines[0].startswith('bag,')
+    pngs = sorted(p.name for p in out.glob('*.png'))
+    assert pngs == ['door_angle_all.png', 't1_angles.png', 't2_angles.png']
+    assert all((out / p).read_bytes()[:4] == b'\x89PNG' for p in pngs)
+
+
+def test_sweep_table_has_deviation_events_and_success_counts(tmp_path):
+    trials = []
+    for k, (sim_deg, pred_deg, outcome, events) in enumerate([
+            (80.0, 78.0, 'success', []), (40.0, 45.0, 'failure', ['collision: door base']),
+            (60.0, 60.0, 'success', ['breakaway: 50 N'])]):
+        bag = write_bag(tmp_path / f's{k}.mcap', max_rad=math.radians(sim_deg),
+                        outcome={'outcome': outcome}, events=events,
+                        gamma_rad=math.radians(30 * k), predicted_rad=math.radians(pred_deg))
+        trials.append(analysis.load_trial(bag))
+    rows = analysis.sweep_rows(trials)
+    assert [r['deviation_deg'] for r in rows] == ['2.00', '-5.00', '0.00']
+    assert [r['events'] for r in rows] == ['', 'C', 'B']
+    text = analysis.sweep_markdown('human_door', trials)
+    assert 'door_trials sweep --door human_door' in text
+    assert 'max |deviation|: 5.00 deg' in text
+    std = math.sqrt(sum((d - (-1.0)) ** 2 for d in (2.0, -5.0, 0.0)) / 3)
+    assert f'std deviation: {std:.2f} deg' in text
+    assert 'straight: 2 of 3 trials succeeded' in text
+
+
+def test_trial_control_follows_phases_with_a_tail():
+    c = TrialControl(tail_s=1.0)
+    assert c.on_phase('idle', 0.0) == []
+    assert c.on_phase('approach', 1.0) == [START]
+    assert c.on_phase('grasp', 2.0) == []
+    assert c.on_phase('done', 3.0) == []
+    assert c.poll(3.5) == [] and c.poll(4.0) == [STOP]
+    assert c.on_phase('approach', 5.0) == [START]
+    assert c.on_phase('aborted', 6.0) == []
+    assert c.on_phase('approach', 6.5) == [STOP, START]  # new trial within the tail
+    assert c.on_phase('idle', 7.0) == [] and c.poll(8.0) == [STOP]  # idle without done
+
+
+def test_trial_control_manual_recordings_ignore_phases():
+    c = TrialControl(tail_s=0.0)
+    assert c.on_manual_stop() == []
+    assert c.on_manual_start() == [START]
+    assert c.on_phase('done', 1.0) == [] and c.poll(100.0) == []
+    assert c.on_manual_start() == [STOP, START]
+    assert c.on_manual_stop() == [STOP]
+    off = TrialControl(follow_phases=False)
+    assert off.on_phase('approach', 0.0) == []
+
+
+def test_helpers_reject_bad_input():
+    assert recording.parse_key_values(['a=1', ' b = x=y ']) == {'a': '1', 'b': 'x=y'}
+    with pytest.raises(ValueError, match='nokey'):
+        recording.parse_key_values(['nokey'])
+    md = recording.outcome_metadata(2, 'door_opener', 'stuck', [('reason', 'timeout')])
+    assert md == {'reason': 'timeout', 'outcome': 'unknown', 'status_level': '2',
+                  'status_name': 'door_opener', 'status_message': 'stuck'}
+    assert recording.trial_file_name('trial', 0.0, 7).endswith('_007.mcap')
+
+
+@pytest.mark.parametrize('module', ['analysis', 'recording', 'mcap_writer', 'trial_stack'])
+def test_core_modules_never_import_rclpy(module):
+    path = Path(analysis.__file__).with_name(f'{module}.py')
+    tree = ast.parse(path.read_text())
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not {n for n in names if n.split('.')[0] == 'rclpy'}
