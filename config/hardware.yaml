@@ -8,3 +8,12 @@ base_bridge:
 # ---- arm_driver (clutch_arm_driver) ----
 arm_driver:
   ros__parameters: {}
+
+# ---- trial_recorder (door_opening_behavior) ----
+trial_recorder:
+  ros__parameters:
+    output_dir: trials
+    compression: zstd
+    chunk_size_bytes: 262144
+    flush_interval_s: 1.0
+    tail_s: 1.0

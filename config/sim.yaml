@@ -20,3 +20,12 @@ arm_emulator:
 # ---- sim_world (atrv_sim) ----
 sim_world:
   ros__parameters: {}
+
+# ---- trial_recorder (door_opening_behavior) ----
+trial_recorder:
+  ros__parameters:
+    output_dir: trials
+    compression: zstd
+    chunk_size_bytes: 262144
+    flush_interval_s: 1.0
+    tail_s: 1.0
