@@ -3,7 +3,38 @@
 
 # ---- base_bridge (atrv_base_bridge) ----
 base_bridge:
-  ros__parameters: {}
+  ros__parameters:
+    port: /dev/ttyUSB0
+    baudrate: 115200
+    # false: bring it up with `ros2 lifecycle set /base_bridge configure` then `activate`
+    autostart: false
+    hardware_id: atrv-rflex
+    # full-size ATRV (KTH driver); calibrate on the robot
+    distance_units_per_m: 143214.0
+    angle_units_per_rad: 37781.0
+    max_speed_mps: 0.5
+    max_turn_radps: 1.0
+    max_accel_mps2: 0.7
+    max_turn_accel_radps2: 2.6
+    trans_torque: 30000
+    rot_torque: 35000
+    cmd_timeout_s: 0.25
+    teleop_timeout_s: 0.25
+    teleop_hold_s: 2.0
+    resend_period_s: 0.05
+    report_period_s: 0.1
+    dio_report_period_s: 0.1
+    status_period_s: 1.0
+    tx_stuffing: true
+    zero_speed_workaround: false
+    write_gap_s: 0.001
+    reconnect_max_s: 1.0
+    odom_frame: odom
+    base_frame: base_link
+    odom_max_jump_m: 0.5
+    odom_max_jump_rad: 0.5
+    odom_stale_s: 0.5
+    diagnostics_period_s: 1.0
 
 # ---- arm_driver (clutch_arm_driver) ----
 arm_driver:
