@@ -426,23 +426,20 @@ def parse_from_host(packet: Packet) -> Message | None:
     return None
 
 
-_NUDGES = (0, 1, -1, 2, -2, 256, -256, 65536, -65536, 1 << 24, -(1 << 24))
-
-
 def _without_esc(value: int) -> int:
-    for nudge in _NUDGES:
-        candidate = value + nudge
-        if 0 <= candidate <= U32_MAX and ESC not in candidate.to_bytes(4, 'big'):
-            return candidate
-    raise RflexPayloadError(f'cannot avoid 0x1B in {value}')  # unreachable for u32 values
+    """`value` with each 0x1B byte (low to high) bumped to 0x1C; never carries."""
+    for shift in range(0, 32, 8):
+        if (value >> shift) & 0xFF == ESC:
+            value += 1 << shift
+    return value
 
 
 def avoid_escape_bytes(cmd: AxisCommand) -> AxisCommand:
     """The closest set point whose unstuffed packet holds no 0x1B (stuffing-off fallback).
 
-    Existing drivers never stuff and dodge the "hardware bug" by never sending 0x1B; we move each
-    field by the fewest raw units (1 unit is ~7 um/s) and then the torque until the checksum is
-    clean too.
+    Existing drivers never stuff and dodge the "hardware bug" by never sending 0x1B; we raise each
+    field just past any 0x1B byte (a low byte costs 1 raw unit, ~7 um/s) and then the torque
+    until the checksum is clean too.
     """
     fixed = AxisCommand(cmd.axis, _without_esc(cmd.speed_raw), _without_esc(cmd.accel_raw),
                         _without_esc(cmd.torque_raw), cmd.forward)
