@@ -60,7 +60,8 @@ def test_non_finite_set_point_is_refused():
         axis_command(0, float('nan'), 0.7, 1, RflexScale())
 
 
-@pytest.mark.parametrize('data', [b'\x1b', b'\x7c', b'\x1b\x7c\x1b\x00\x01\x02\x03', bytes(range(256))[:255]])
+@pytest.mark.parametrize('data', [b'\x1b', b'\x7c', b'\x1b\x7c\x1b\x00\x01\x02\x03',
+                                  bytes(range(255))])
 def test_stuffing_round_trip(data):
     packet = Packet(codec.MOT, 99, data, seq_id=0x1B)
     wire = codec.encode_packet(packet)

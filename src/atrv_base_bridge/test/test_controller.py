@@ -56,8 +56,11 @@ def make(config=CFG):
     return ctl, link, clock, odoms
 
 
-def velocity(cmd: AxisCommand, scale=RflexScale()) -> float:
-    return (1 if cmd.forward else -1) * cmd.speed_raw / scale.units_per_si(cmd.axis)
+SCALE = RflexScale()
+
+
+def velocity(cmd: AxisCommand) -> float:
+    return (1 if cmd.forward else -1) * cmd.speed_raw / SCALE.units_per_si(cmd.axis)
 
 
 def test_startup_sequence_follows_the_reference():
@@ -140,7 +143,8 @@ def test_deactivate_and_shutdown_leave_base_stopped_and_braked():
     ctl.shutdown()
     ops = link.opcodes()
     assert ops[:2] == [(codec.MOT, codec.MOT_AXIS_SET_DIR)] * 2
-    assert ops[2:] == [(codec.MOT, codec.MOT_SET_DEFAULTS), (codec.MOT, codec.MOT_SYSTEM_REPORT_REQ),
+    assert ops[2:] == [(codec.MOT, codec.MOT_SET_DEFAULTS),
+                       (codec.MOT, codec.MOT_SYSTEM_REPORT_REQ),
                        (codec.DIO, codec.DIO_REPORTS_REQ), (codec.SONAR, codec.SONAR_RUN),
                        (codec.MOT, codec.MOT_BRAKE_SET)]
     assert link.host_messages()[3] == codec.ReportRequest(0, 0)
@@ -159,7 +163,7 @@ def test_zero_speed_workaround_and_no_stuffing_options():
 
 def test_reports_become_odometry_and_status():
     ctl, link, clock, odoms = make()
-    scale = RflexScale()
+    scale = SCALE
     for i in range(3):
         ctl.on_packet(codec.motor_report(MotorReport(0, i, 0, scale.distance_raw(0.1 * i),
                                                      scale.distance_raw(0.3), 0, 0)))
