@@ -47,7 +47,8 @@ class ControllerConfig:
     mux: MuxConfig = field(default_factory=MuxConfig)
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     resend_period_s: float = 0.05
-    min_send_interval_s: float = 0.01
+    # commands from the winning source go out at once, at most this often (token bucket)
+    max_immediate_rate_hz: float = 100.0
     report_period_s: float = 0.1
     dio_report_period_s: float = 0.1
     status_period_s: float = 1.0
@@ -71,6 +72,9 @@ class BaseState:
     ignored_packets: int = 0
 
 
+_BURST = 5.0
+
+
 class BaseController:
     def __init__(self, config: ControllerConfig, clock: Callable[[], float] = time.monotonic,
                  on_odometry: Callable[[OdometryEstimate], None] | None = None) -> None:
@@ -88,6 +92,8 @@ class BaseController:
         self._lock = threading.Lock()  # state + odometry (reader thread vs node thread)
         self._last_send_s = -1e9
         self._last_status_poll_s = -1e9
+        self._tokens = _BURST
+        self._tokens_s = clock()
 
     def attach(self, link: PacketTransport) -> None:
         self._link = link
@@ -167,12 +173,25 @@ class BaseController:
 
     # -- inputs from the node ------------------------------------------------------------------
     def command(self, source: str, v_mps: float, w_radps: float) -> bool:
-        """A velocity command from `source`; False if rejected (non-finite)."""
+        """A velocity command from `source`; False if rejected (non-finite).
+
+        If `source` is the one driving, the new set point goes out at once (not at the next
+        tick), rate-limited so a runaway publisher cannot flood the controller.
+        """
         now = self.clock()
         accepted = self.mux.offer(source, v_mps, w_radps, now)
-        if accepted and self.active and now - self._last_send_s >= self.config.min_send_interval_s:
+        if accepted and self.active and self.mux.select(now)[0] == source and self._take(now):
             self._send_setpoint(self.mux.output(now), now)
         return accepted
+
+    def _take(self, now_s: float) -> bool:
+        rate = self.config.max_immediate_rate_hz
+        self._tokens = min(_BURST, self._tokens + (now_s - self._tokens_s) * rate)
+        self._tokens_s = now_s
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+            return True
+        return False
 
     def set_e_stop(self, active: bool) -> None:
         was = self.mux.e_stopped

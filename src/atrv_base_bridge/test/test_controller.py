@@ -193,3 +193,19 @@ def test_send_failures_counted_when_port_down():
     clock.t += 0.05
     ctl.tick()
     assert ctl.send_failures >= 2
+
+
+def test_immediate_sends_only_for_the_winning_source_and_rate_limited():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    ctl.command(TELEOP, 0.1, 0.0)
+    link.sent.clear()
+    ctl.command(AUTONOMY, 0.3, 0.0)  # locked out by teleop: waits for the tick
+    assert link.sent == []
+    for _ in range(50):  # a runaway publisher: 50 messages in the same instant
+        ctl.command(TELEOP, 0.1, 0.0)
+    assert len(link.axis_commands()) <= 2 * 5
+    clock.t += 0.1
+    link.sent.clear()
+    ctl.command(TELEOP, 0.2, 0.0)
+    assert len(link.axis_commands()) == 2
