@@ -270,6 +270,37 @@ def test_e_stop_stops_and_latches_until_released(rig):
     rig.wait_still()
 
 
+def test_non_finite_commands_rejected_counted_and_harmless(rig):
+    rig.wait_still()
+    t0 = time.monotonic()
+    for bad in (math.nan, math.inf, -math.inf):
+        rig.cmd.publish(twist(bad, 0.0))
+        rig.teleop.publish(twist(0.0, bad))
+    rig.diag.wait_for(
+        lambda m: bridge_status(m) is not None
+        and int(bridge_status(m)[2].get('commands_rejected_non_finite', 0)) >= 1,
+        5.0, 'rejections counted in /diagnostics', after=t0)
+    assert all(m.velocity[0] == 0.0 and m.velocity[1] == 0.0 for m in rig.setpoint.since(t0))
+    assert rig.alive()
+
+
+def test_dropped_replies_show_as_stale_odometry(rig):
+    assert rig.probe.call('/sim/fault/rflex_drop_replies', SetBool,
+                          SetBool.Request(data=True)).success
+    t0 = time.monotonic()
+    try:
+        rig.diag.wait_for(lambda m: bridge_status(m) is not None
+                          and bridge_status(m)[0] == 2 and 'odometry' in bridge_status(m)[1],
+                          5.0, 'stale odometry reported', after=t0)
+    finally:
+        assert rig.probe.call('/sim/fault/rflex_drop_replies', SetBool,
+                              SetBool.Request(data=False)).success
+    t1 = time.monotonic()
+    rig.odom.wait_for(lambda m: True, 3.0, 'odometry back', after=t1)
+    rig.diag.wait_for(lambda m: bridge_status(m) is not None and bridge_status(m)[0] < 2,
+                      5.0, 'healthy again', after=t1)
+
+
 def test_garbage_and_vanishing_port_no_crash_odometry_resumes(rig):
     def errors(msg):
         st = bridge_status(msg)

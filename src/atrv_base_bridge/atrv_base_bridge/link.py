@@ -32,6 +32,7 @@ class RflexLink(SerialLink):
         self._on_packet = on_packet
         self.packets_tx = 0
         self.encode_errors = 0
+        self.callback_errors = 0
 
     def open(self) -> None:
         try:
@@ -44,7 +45,11 @@ class RflexLink(SerialLink):
             packets = self.decoder.feed(data)
         if self._on_packet is not None:
             for packet in packets:
-                self._on_packet(packet)
+                try:
+                    self._on_packet(packet)
+                except Exception as exc:  # noqa: BLE001  the reader thread must survive
+                    self.callback_errors += 1
+                    self.stats.last_error = f'packet handler: {exc!r}'
 
     def send(self, packet: Packet) -> bool:
         """Write one packet; False if the port is down or the packet cannot be sent unstuffed."""
@@ -65,4 +70,5 @@ class RflexLink(SerialLink):
             values.update({k: str(v) for k, v in self.decoder.stats.as_dict().items()})
         values['packets_tx'] = str(self.packets_tx)
         values['encode_errors'] = str(self.encode_errors)
+        values['callback_errors'] = str(self.callback_errors)
         return values

@@ -109,3 +109,20 @@ def test_port_vanishes_and_returns(pty):
     finally:
         link.close()
         link.close()  # idempotent
+
+
+def test_a_failing_packet_handler_does_not_kill_the_reader(pty):
+    got = []
+
+    def handler(p):
+        got.append(p)
+        if len(got) == 1:
+            raise RuntimeError('boom')
+
+    with RflexLink(pty.link_path, on_packet=handler) as link:
+        wire = codec.encode_packet(codec.sys_status_reply(codec.SysStatus(1, 2, False)))
+        os.write(pty.master, wire)
+        wait_until(lambda: len(got) == 1, 2.0, 'first packet')
+        os.write(pty.master, wire)
+        wait_until(lambda: len(got) == 2, 2.0, 'second packet after the handler failed')
+        assert link.statistics()['callback_errors'] == '1'
