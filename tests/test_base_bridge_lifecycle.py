@@ -13,8 +13,9 @@ from geometry_msgs.msg import Twist
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
-from rosharness import CONFIG, wait_until
+from rosharness import CONFIG, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -70,6 +71,7 @@ def test_missing_device_then_configure_activate_deactivate(procs, probe, tmp_pat
                 ros_args=['-p', f'device_dir:={tmp_path}'])
     wait_until(port.is_symlink, 20.0, 'the emulated device')
     setpoint = probe.subscribe('/sim/rflex/setpoint', JointState)
+    source = probe.subscribe('/base/active_source', String, latched_qos())
     emu_diag = probe.subscribe('/diagnostics', DiagnosticArray)
     assert change(probe, Transition.TRANSITION_CONFIGURE)
     assert state(probe) == State.PRIMARY_STATE_INACTIVE
@@ -104,11 +106,13 @@ def test_missing_device_then_configure_activate_deactivate(procs, probe, tmp_pat
         t_active = time.monotonic()
         setpoint.wait_for(lambda m: m.velocity[0] > 0.05, 5.0, 'driving once active',
                           after=t_active)
+        source.wait_for(lambda m: m.data == 'autonomy', 2.0, 'active source autonomy')
 
         t_deact = time.monotonic()
         assert change(probe, Transition.TRANSITION_DEACTIVATE)
         setpoint.wait_for(lambda m: m.velocity[0] == 0.0, 2.0, 'zero on deactivate',
                           after=t_deact)
+        source.wait_for(lambda m: m.data == 'none', 2.0, 'active source none', after=t_deact)
         msg = emu_diag.wait_for(lambda m: (emulator_stats(m) or {}).get('brake_on') == 'True',
                                 5.0, 'brake set after deactivate', after=t_deact)
         assert float(emulator_stats(msg)['target_v_mps']) == 0.0, 'still stopped'

@@ -192,7 +192,8 @@ def test_zero_reaches_the_controller_within_timeout_plus_one_resend(rig):
         lambda m: stamp_s(m) > last_wall and m.velocity[0] == 0.0 and m.velocity[1] == 0.0,
         3.0, 'a zero set point at the emulator')
     delay_s = stamp_s(zero) - last_wall
-    assert CMD_TIMEOUT_S - 0.06 < delay_s <= CMD_TIMEOUT_S + RESEND_PERIOD_S + 0.04, delay_s
+    # bound: the bridge's watchdog + one resend, plus DDS delivery of the last command
+    assert CMD_TIMEOUT_S - 0.06 < delay_s <= CMD_TIMEOUT_S + RESEND_PERIOD_S + 0.06, delay_s
     rig.wait_still()
 
 

@@ -119,8 +119,8 @@ class BaseBridgeNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """SUCCESS: zero set point sent and brake set."""
         self.controller.deactivate()
+        self._publish_source('none')  # while the lifecycle publisher is still enabled
         self.lifecycle_state = 'inactive'
-        self._publish_source('none')
         self.get_logger().info('inactive: base stopped, brake on')
         return super().on_deactivate(state)
 
