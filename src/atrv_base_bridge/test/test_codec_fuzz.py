@@ -44,11 +44,9 @@ def test_valid_packet_after_garbage_always_parses(garbage, packet, chunk):
     assert out.count(packet) >= 1
 
 
-@given(st.lists(packets, max_size=8), st.booleans())
-def test_stream_of_packets_round_trips(batch, stuffing):
-    wire = b''
-    for p in batch:
-        wire += codec.encode_packet(p)
+@given(st.lists(packets, max_size=8))
+def test_stream_of_packets_round_trips(batch):
+    wire = b''.join(codec.encode_packet(p) for p in batch)
     assert StreamDecoder().feed(wire) == batch
 
 
