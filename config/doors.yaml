@@ -1,0 +1,103 @@
+# Door and drawer profiles: the paper's test objects (Section III), read by the kinematics and
+# planner (door_opening_behavior.kinematics.load_objects), the door_opener node and sim_world.
+# ROS params style under `/**:` so any node can take `--params-file config/doors.yaml`; nested
+# keys become dotted parameter names (e.g. `human.radius_m`). SI units, angles in radians.
+#
+# Kinematic frame of a door (see DESIGN.md §4): origin on the hinge axis, X along the closed door
+# toward the handle, Y toward the pull side (where the robot stands), Z up; theta1 > 0 opens the
+# door toward the robot. A drawer's frame: origin on the handle's slide line at the closed front,
+# Y = pull direction.
+#
+# Fields of a profile:
+#   kind                      door (revolute hinge) | drawer (prismatic slide)
+#   radius_m                  door: d, hinge axis to the handle root, along the closed door
+#   travel_m                  drawer: full slide travel
+#   knob_m                    k, handle standoff from the door/drawer face toward the pull side
+#   hinge_side                right | left: where the hinge is as seen from the pull side (the
+#                             robot's side). The kinematic frame above is a right-hinged door;
+#                             the sim mirrors the world (X -> -X, gamma -> -gamma) for `left`.
+#   opens_toward              pull: the door swings toward the robot (the only case modelled)
+#   stop_angle_rad            hinge stop: the door cannot open further (<= pi)
+#   mass_kg                   door leaf / drawer mass (sim)
+#   damping                   door: hinge damping N m s/rad; drawer: slide damping N s/m (sim)
+#   closer_stiffness          door: closer spring N m/rad toward shut (0 = none) (sim)
+#   leaf_width_m              door leaf, hinge to free edge (>= radius_m) (sim)
+#   leaf_height_m, leaf_thickness_m   door leaf box (sim)
+#   front_width_m, front_height_m     drawer front box (sim)
+#   handle_height_m           height of the handle plate the magnet grasps (the paper: 0.89 m)
+#   success_criterion         clearance (eq. 9) | angle | travel_fraction (drawers)
+#   success_clearance_m       eq. 9 projected opening (default 0.66 m)
+#   success_angle_rad         fixed success angle (cabinet: 90 deg, it is narrower than a robot)
+#   success_travel_fraction   drawer: fraction of travel_m (0.75 -> 43.4 cm of 57.8 cm)
+/**:
+  ros__parameters:
+    object_names: [cabinet, human, cage, drawer]
+    cabinet:
+      kind: door
+      radius_m: 0.39
+      knob_m: 0.03
+      hinge_side: right
+      opens_toward: pull
+      stop_angle_rad: 2.0944          # 120 deg
+      mass_kg: 3.0
+      damping: 0.2
+      closer_stiffness: 0.0
+      leaf_width_m: 0.43
+      leaf_height_m: 0.70
+      leaf_thickness_m: 0.018
+      handle_height_m: 0.89
+      success_criterion: angle
+      success_clearance_m: 0.66
+      success_angle_rad: 1.5708       # 90 deg
+      success_travel_fraction: 0.75
+    human:
+      kind: door
+      radius_m: 0.88
+      knob_m: 0.03
+      hinge_side: right
+      opens_toward: pull
+      stop_angle_rad: 2.0944          # 120 deg
+      mass_kg: 20.0
+      damping: 1.0
+      closer_stiffness: 0.0
+      leaf_width_m: 0.93
+      leaf_height_m: 2.00
+      leaf_thickness_m: 0.04
+      handle_height_m: 0.89
+      success_criterion: clearance    # eq. 9: 75.5 deg
+      success_clearance_m: 0.66
+      success_angle_rad: 1.5708
+      success_travel_fraction: 0.75
+    cage:
+      kind: door
+      radius_m: 1.79
+      knob_m: 0.03
+      hinge_side: right
+      opens_toward: pull
+      stop_angle_rad: 2.0944          # 120 deg
+      mass_kg: 30.0
+      damping: 2.0
+      closer_stiffness: 0.0
+      leaf_width_m: 1.84
+      leaf_height_m: 2.00
+      leaf_thickness_m: 0.03
+      handle_height_m: 0.89
+      success_criterion: clearance    # eq. 9: 50.9 deg
+      success_clearance_m: 0.66
+      success_angle_rad: 1.5708
+      success_travel_fraction: 0.75
+    drawer:
+      kind: drawer
+      travel_m: 0.578
+      knob_m: 0.03
+      hinge_side: right               # unused for a drawer; kept so every profile has it
+      opens_toward: pull
+      mass_kg: 5.0
+      damping: 5.0
+      front_width_m: 0.50
+      front_height_m: 0.25
+      handle_height_m: 0.89
+      success_criterion: travel_fraction
+      success_clearance_m: 0.66
+      success_angle_rad: 1.5708
+      success_travel_fraction: 0.75   # 43.4 cm
