@@ -169,6 +169,8 @@ def run(seq, robot: FakeRobot, *, dt_s: float = 0.02, max_s: float = 60.0, until
     result = None
     t_end = robot.now_s + max_s
     while robot.now_s < t_end:
+        if until is None and seq.last_result is not None and not seq.busy:
+            return outputs, seq.last_result     # finished synchronously (e.g. in abort())
         out = seq.tick(robot.observe())
         outputs.append((robot.now_s, out))
         if out.result is not None:

@@ -117,6 +117,7 @@ class TrialPlan:
     predicted_max_opening: float | None = None
     predicted_success: bool | None = None
     planned_by: str = 'parameters'
+    limit_reason: str = ''                # why the straight drive ends (for the result)
 
 
 @dataclass(frozen=True)
@@ -581,8 +582,9 @@ class Sequencer:
             brake_m = self._v * self._v / (2.0 * cfg.drive_accel_mps2)
             ahead = travel + brake_m + self._v * cfg.workspace_lookahead_s
             if not plan.travel_ok(ahead):
-                self._begin_braking(obs, f'workspace limit: the arm would leave its workspace '
-                                         f'within {ahead:.3f} m of travel')
+                why = f' ({plan.limit_reason})' if plan.limit_reason else ''
+                self._begin_braking(obs, f'kinematic limit{why}: braking {travel:.3f} m into '
+                                         'the drive to stay inside the arm workspace')
         target = 0.0 if self._braking_since is not None else cfg.drive_speed_mps
         self._v = max(0.0, _ramp(self._v, target, cfg.drive_accel_mps2 * dt))
         self._w = 0.0
@@ -660,10 +662,11 @@ class Sequencer:
             if res is None:
                 return
             ok, msg = res
+            self._stamp_s = obs.now_s
             if not ok:
                 self._last_failure = msg
-                self._stamp_s = obs.now_s
                 return
+            self._last_failure = ''        # accepted: now wait for the pin sensors
         if obs.clutch_engaged is True:
             self._clutch_opened = False
             self._finish(obs)
@@ -777,8 +780,9 @@ class Sequencer:
             if res is not None and not res[0]:
                 self._last_failure = res[1]
                 self._stamp_s = obs.now_s
-            if res is not None and res[0] and obs.clutch_engaged is not True:
+            if res is not None and res[0]:
                 self._stamp_s = obs.now_s        # accepted; wait for the pin sensors
+                self._last_failure = ''
             if obs.clutch_engaged is True and self._pending is None:
                 self._clutch_opened = False
                 self._abort_stage = 'finish'

@@ -1,0 +1,98 @@
+"""Pure helpers between ROS messages and the plain types of the core (no rclpy).
+
+Reading works on any object with the message's attributes (so tests can pass stand-ins);
+building imports the standard message classes, which are plain Python, not rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from door_opening_behavior.approach import Pose2D, wrap_angle
+from door_opening_behavior.sequencer import OdomSample, TrialResult
+
+# The paper's joint angles on the arm's URDF joints: theta4 is the PR 90 on the base, theta3
+# the PW 70 main axis; both vertical, positive CCW seen from above, zero with the links in line
+# (so the joint angles are the paper's angles; the door frame is a right-hinged door).
+THETA4_JOINT = 'base_yaw_joint'
+THETA3_JOINT = 'wrist_yaw_joint'
+PITCH_JOINT = 'wrist_pitch_joint'
+
+
+def paper_to_joints(theta3_rad: float, theta4_rad: float) -> dict[str, float]:
+    return {THETA4_JOINT: wrap_angle(theta4_rad), THETA3_JOINT: wrap_angle(theta3_rad)}
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Heading about +Z of a quaternion (REP-103: yaw of a planar pose)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quaternion_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
+    return 0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0)
+
+
+def odom_to_sample(msg: Any, received_s: float) -> OdomSample | None:
+    """nav_msgs/Odometry -> OdomSample; None if any used field is not finite."""
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    t = msg.twist.twist
+    values = (p.x, p.y, q.x, q.y, q.z, q.w, t.linear.x, t.angular.z)
+    if not all(math.isfinite(v) for v in values):
+        return None
+    if q.x == q.y == q.z == q.w == 0.0:
+        return None
+    return OdomSample(Pose2D(p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w)),
+                      t.linear.x, t.angular.z, received_s)
+
+
+def joint_state_to_dict(msg: Any) -> dict[str, float]:
+    """sensor_msgs/JointState -> {name: position}; missing positions are NaN."""
+    positions = list(msg.position)
+    out = {}
+    for i, name in enumerate(msg.name):
+        out[name] = float(positions[i]) if i < len(positions) else math.nan
+    return out
+
+
+def twist(speed_mps: float, turn_rate_radps: float):
+    from geometry_msgs.msg import Twist
+
+    msg = Twist()
+    msg.linear.x = float(speed_mps)
+    msg.angular.z = float(turn_rate_radps)
+    return msg
+
+
+def joint_trajectory(positions_rad: Mapping[str, float], duration_s: float):
+    """One-point trajectory: the arm driver ramps there within its own limits."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory()
+    msg.joint_names = list(positions_rad)
+    point = JointTrajectoryPoint()
+    point.positions = [float(positions_rad[n]) for n in msg.joint_names]
+    sec = int(duration_s)
+    point.time_from_start.sec = sec
+    point.time_from_start.nanosec = min(999_999_999, int(round((duration_s - sec) * 1e9)))
+    msg.points = [point]
+    return msg
+
+
+def result_status(result: TrialResult):
+    """TrialResult -> diagnostic_msgs/DiagnosticStatus (OK success, WARN failure, ERROR abort)."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    level = {'success': 0, 'failure': 1}.get(result.outcome, 2)
+    msg = DiagnosticStatus(level=bytes([level]), name='door_opener/result',
+                           hardware_id='door_opening',
+                           message=f'{result.outcome}: {result.reason}')
+    msg.values = [KeyValue(key=k, value=v) for k, v in result.key_values().items()]
+    return msg
+
+
+def status_values(msg: Any) -> dict[str, str]:
+    """DiagnosticStatus key-values as a dict (for tests and tools reading the result)."""
+    return {kv.key: kv.value for kv in msg.values}

@@ -1,0 +1,152 @@
+"""Door opening estimated from base odometry through the kinematics, and the trial plan.
+
+While the clutches are open the arm's encoders (on the motor side) see nothing, so the only
+measurement of the door is where the base is. With the grasp rigid (theta2 = 0) the chain
+hinge -> handle -> wrist -> platform is closed, and the platform pose fixes theta1 by the
+inverse kinematics (eqs. 5-8). We use odometry *relative to the grasp*: the base motion since
+the drive-away started is composed with the nominal grasp pose in the door frame, so the estimate
+starts at exactly 0 (door shut) whatever error the approach left in the odom frame.
+
+`plan_trial` turns parameters (object, door pose in odom, theta3_0, gamma or auto) into the
+sequencer's `TrialPlan`: the grasp pose, arm targets, the success target, the estimate callable
+and where the straight drive must stop to keep the arm in its workspace.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.conversions import paper_to_joints
+from door_opening_behavior.kinematics import (
+    DoorModel,
+    DrawerModel,
+    ObjectProfile,
+    RobotProfile,
+)
+from door_opening_behavior.sequencer import DoorEstimate, TrialPlan
+
+# A jump of the estimate larger than this between ticks means the IK switched branch or the
+# pose went through a singularity: the estimate is no longer trustworthy.
+_MAX_STEP_RAD = 0.35
+
+
+class DoorEstimator:
+    """Stateful (branch by continuity) estimator for one trial."""
+
+    def __init__(self, model: DoorModel | DrawerModel, robot: RobotProfile,
+                 theta3_0_rad: float, gamma_rad: float) -> None:
+        self.model = model
+        self.robot = robot
+        self.theta3_0_rad = theta3_0_rad
+        self.gamma_rad = gamma_rad
+        px, py, phi = model.start_pose(theta3_0_rad, gamma_rad)
+        self.grasp_platform = (px, py, phi)
+        self.grasp_base = Pose2D(*robot.base_pose(px, py, phi))   # base_link in the door frame
+        self._near = (0.0, theta3_0_rad)
+
+    def platform_in_door(self, motion: Pose2D) -> tuple[float, float, float]:
+        base = self.grasp_base.compose(motion)
+        return self.robot.platform_pose(base.x_m, base.y_m, base.yaw_rad)
+
+    def estimate(self, motion: Pose2D) -> DoorEstimate | None:
+        """Opening for base motion `motion` since the grasp (in the base frame at the grasp)."""
+        x, y, phi = self.platform_in_door(motion)
+        sol = self.model.inverse(x, y, phi, near=self._near)
+        if sol is None:
+            return None
+        opening, theta3, theta4 = sol
+        if self.model.kind == 'door' and abs(opening - self._near[0]) > _MAX_STEP_RAD:
+            return None
+        self._near = (opening, theta3)
+        return DoorEstimate(opening=opening, joints=paper_to_joints(theta3, theta4))
+
+
+@dataclass(frozen=True)
+class GammaChoice:
+    theta3_0_rad: float
+    gamma_rad: float
+    predicted_time_s: float
+    how: str
+
+
+def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
+                 accel_mps2: float, samples: int = 400) -> np.ndarray:
+    """Time to reach `target_m` on a trapezoid that accelerates at `accel_mps2` up to
+    `speed_mps` and can still stop by `end_m` (numerically; inf where unreachable)."""
+    target = np.atleast_1d(np.asarray(target_m, dtype=float))
+    end = np.atleast_1d(np.asarray(end_m, dtype=float))
+    out = np.full(np.broadcast(target, end).shape, np.inf)
+    target, end = np.broadcast_arrays(target, end)
+    ok = np.isfinite(target) & (target >= 0) & (target <= end + 1e-9)
+    frac = (np.arange(samples) + 0.5) / samples
+    for idx in np.flatnonzero(ok.ravel()):
+        s_t, s_e = target.ravel()[idx], end.ravel()[idx]
+        if s_t <= 0.0:
+            out.ravel()[idx] = 0.0
+            continue
+        s = frac * s_t
+        v = np.minimum.reduce([np.full_like(s, speed_mps), np.sqrt(2 * accel_mps2 * s),
+                               np.sqrt(2 * accel_mps2 * np.maximum(s_e - s, 0.0))])
+        out.ravel()[idx] = float(np.sum((s_t / samples) / np.maximum(v, 1e-6)))
+    return out
+
+
+def choose_start(model: DoorModel | DrawerModel, theta3_0_rad: float | None,
+                 gamma_rad: float | None, speed_mps: float, accel_mps2: float,
+                 step_rad: float = math.radians(1.0)) -> GammaChoice:
+    """Fill in whichever of theta3_0 / gamma is None: fastest predicted time to success over a
+    grid of the paper's range [0, 90] deg; without any success, the largest opening."""
+    grid = np.arange(0.0, math.pi / 2 + 1e-9, step_rad)
+    t3 = np.array([theta3_0_rad]) if theta3_0_rad is not None else grid
+    g = np.array([gamma_rad]) if gamma_rad is not None else grid
+    t3g, gg = np.meshgrid(t3, g, indexing='ij')
+    arr = model.straight_arrays(t3g, gg)
+    times = drive_time_s(np.where(arr.success, arr.success_travel_m, np.nan), arr.travel_m,
+                         speed_mps, accel_mps2).reshape(t3g.shape)
+    if np.any(np.isfinite(times)):
+        i = np.unravel_index(int(np.nanargmin(np.where(np.isfinite(times), times, np.nan))),
+                             t3g.shape)
+        return GammaChoice(float(t3g[i]), float(gg[i]), float(times[i]), 'fastest to success')
+    i = np.unravel_index(int(np.argmax(arr.max_opening)), t3g.shape)
+    return GammaChoice(float(t3g[i]), float(gg[i]), math.inf,
+                       'largest opening (no start pose succeeds)')
+
+
+def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D,
+               theta3_0_rad: float | None, gamma_rad: float | None, *,
+               speed_mps: float, accel_mps2: float, success_target: float | None = None,
+               wrist_pitch_rad: float = 0.0) -> TrialPlan:
+    """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
+    success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel)."""
+    if str(profile.extra.get('hinge_side', 'right')) != 'right':
+        raise ValueError(f'{profile.name}: only right-hinged objects are modelled '
+                         '(mirror the door frame for a left hinge)')
+    model = profile.model(robot.arm)
+    planned_by = 'parameters'
+    if theta3_0_rad is None or gamma_rad is None:
+        choice = choose_start(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2)
+        theta3_0_rad, gamma_rad = choice.theta3_0_rad, choice.gamma_rad
+        planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
+    target = model.success_rad if success_target is None else float(success_target)
+    pred = model.predict_straight(theta3_0_rad, gamma_rad)
+    estimator = DoorEstimator(model, robot, theta3_0_rad, gamma_rad)
+    grasp_pose = door_in_odom.compose(estimator.grasp_base)
+    end_m = pred.travel_m
+
+    def travel_ok(travel_m: float) -> bool:
+        return travel_m <= end_m
+
+    arm = paper_to_joints(theta3_0_rad, gamma_rad - theta3_0_rad)
+    arm['wrist_pitch_joint'] = wrist_pitch_rad
+    unit = 'm' if model.kind == 'drawer' else 'rad'
+    return TrialPlan(
+        object_name=profile.name, opening_unit=unit, theta3_0_rad=theta3_0_rad,
+        gamma_rad=gamma_rad, grasp_pose=grasp_pose, arm_targets=arm, success_target=target,
+        estimate=estimator.estimate, travel_ok=travel_ok,
+        predicted_max_opening=pred.max_opening,
+        predicted_success=bool(pred.max_opening >= target - 1e-12),
+        planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m')

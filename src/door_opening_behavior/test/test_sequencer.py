@@ -1,0 +1,342 @@
+"""The ROS-free sequencer on an in-process fake robot and a fake clock.
+
+The fake robot (tests/door_opener_fakes.py) stands in for the arm driver and base bridge
+processes; the estimate is a plain callable (opening proportional to travel), so these tests
+pin the state machine itself: order of phases, preconditions, timeouts, every abort path,
+teleop/e-stop yielding and the no-false-success rule.
+"""
+
+import ast
+import math
+from pathlib import Path
+
+import pytest
+from door_opener_fakes import FakeRobot, run
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.sequencer import (
+    DoorEstimate,
+    Observation,
+    Phase,
+    Sequencer,
+    SequencerConfig,
+    TrialPlan,
+)
+
+TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
+RAD_PER_M = 2.0          # fake door: opening = 2 rad per metre of travel
+
+
+def make_plan(*, end_m: float = 1.0, target: float = 1.2, grasp=Pose2D(0.5, 0.2, 0.3),
+              joint_expect=None) -> TrialPlan:
+    def estimate(motion: Pose2D):
+        if motion.x_m > end_m + 0.6:
+            return None
+        joints = joint_expect(motion) if joint_expect else {}
+        return DoorEstimate(opening=RAD_PER_M * motion.x_m, joints=joints)
+    return TrialPlan(object_name='fake', opening_unit='rad', theta3_0_rad=0.3, gamma_rad=0.7,
+                     grasp_pose=grasp, arm_targets=TARGETS, success_target=target,
+                     estimate=estimate, travel_ok=lambda s: s <= end_m,
+                     predicted_max_opening=RAD_PER_M * end_m, limit_reason='fake limit')
+
+
+def started(robot=None, plan=None, **cfg):
+    robot = robot or FakeRobot()
+    seq = Sequencer(SequencerConfig(**cfg))
+    seq.setup(robot)
+    ok, msg = seq.start(plan or make_plan(), robot.observe())
+    assert ok, msg
+    return seq, robot
+
+
+def phases_seen(outputs):
+    seen = []
+    for _, out in outputs:
+        if not seen or seen[-1] != out.phase:
+            seen.append(out.phase)
+    return seen
+
+
+def test_core_never_imports_rclpy():
+    pkg = Path(__file__).resolve().parents[1] / 'door_opening_behavior'
+    for name in ('sequencer.py', 'approach.py', 'door_estimator.py', 'conversions.py'):
+        tree = ast.parse((pkg / name).read_text())
+        for node in ast.walk(tree):
+            mods = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                    else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(m.split('.')[0] == 'rclpy' for m in mods), f'{name} imports rclpy'
+
+
+def test_happy_path_runs_every_phase_in_order_and_succeeds():
+    seq, robot = started()
+    outputs, result = run(seq, robot)
+    assert phases_seen(outputs) == [Phase.APPROACH, Phase.POSITION_ARM, Phase.GRASP,
+                                    Phase.DISENGAGE, Phase.DRIVE_AWAY, Phase.RELEASE,
+                                    Phase.REENGAGE, Phase.DONE]
+    assert result.outcome == 'success', result
+    assert result.max_opening >= 1.2
+    # Accelerating at 1 m/s^2 to 0.6 m takes ~1.1 s (plus a tick or two of latency).
+    assert 1.0 < result.time_to_success_s < 1.3
+    assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
+    assert robot.arm_cmd_log == [TARGETS]
+    assert [c for c in robot.calls if c[0] != 'halt'] == [
+        ('gripper', True), ('clutch', False), ('gripper', False), ('clutch', True)]
+    kv = result.key_values()
+    assert kv['outcome'] == 'success' and float(kv['time_to_success_s']) > 0
+
+
+def test_drive_respects_speed_and_acceleration_limits():
+    seq, robot = started(drive_speed_mps=0.5, drive_accel_mps2=0.5)
+    run(seq, robot)
+    drive = [c for c in robot.cmd_log]
+    speeds = [v for _, v, _ in drive]
+    assert max(speeds) <= 0.5 + 1e-9
+    for (t0, v0, _), (t1, v1, _) in zip(drive, drive[1:]):
+        if t1 > t0 and seq.last_result is not None:
+            assert abs(v1 - v0) <= 0.5 * (t1 - t0) + 0.3 * 0.02 + 1e-6 or v1 == 0.0
+
+
+@pytest.mark.parametrize('speed,accel', [(1.5, 1.0), (1.0, 0.0), (float('nan'), 1.0)])
+def test_config_rejects_unsafe_drive_limits(speed, accel):
+    with pytest.raises(ValueError):
+        SequencerConfig(drive_speed_mps=speed, drive_accel_mps2=accel)
+
+
+def test_workspace_limit_ends_in_failure_never_success():
+    seq, robot = started(plan=make_plan(end_m=0.4, target=1.2))
+    outputs, result = run(seq, robot)
+    assert result.outcome == 'failure'
+    assert 'kinematic limit' in result.reason and 'fake limit' in result.reason
+    assert result.max_opening < 1.2 and result.time_to_success_s is None
+    assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
+    # It braked so as to stop near the limit, not a metre beyond it.
+    assert robot.pose.relative_to(seq._origin).x_m < 0.4 + 0.1
+
+
+def _until_phase(phase):
+    return lambda out: out.phase is phase
+
+
+def _assert_safe_end(robot, result, reason_part):
+    assert result is not None and result.outcome == 'aborted'
+    assert reason_part in result.reason, result.reason
+    assert robot.cmd == (0.0, 0.0)
+    assert robot.cmd_log[-1][1:] == (0.0, 0.0)
+
+
+def test_teleop_during_drive_away_stops_commands_at_once_and_aborts():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.5)
+    assert seq.phase is Phase.DRIVE_AWAY and robot.cmd[0] > 0.2
+    robot.active_source = 'teleop'
+    t_switch = robot.now_s
+    outputs, result = run(seq, robot)
+    _assert_safe_end(robot, result, 'teleop')
+    assert robot.nonzero_commands_after(t_switch - 1e-9) == []
+    assert result.aborted_in == 'drive_away'
+    assert robot.clutch_engaged and not robot.magnet   # released, then re-engaged
+    assert 'aborted' == outputs[0][1].phase.value
+
+
+def test_e_stop_during_drive_away_aborts_within_one_tick():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.3)
+    robot.e_stop = True
+    t_stop = robot.now_s
+    out = seq.tick(robot.observe())
+    assert out.phase is Phase.ABORTED
+    assert robot.cmd == (0.0, 0.0)
+    outputs, result = run(seq, robot)
+    assert robot.nonzero_commands_after(t_stop - 1e-9) == []
+    assert 'e-stop' in result.reason and result.outcome == 'aborted'
+
+
+def test_e_stop_with_rigid_arm_holds_the_grasp_and_reports_it():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.GRASP))
+    run(seq, robot, until=lambda o: robot.magnet)
+    robot.e_stop = True
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and result.aborted_in == 'grasp'
+    assert robot.magnet, 'grasp held while the e-stop latches a rigid arm'
+    assert any('gripper still attached' in u for u in result.unresolved)
+
+
+def test_base_source_none_after_autonomy_aborts():
+    seq, robot = started()
+    run(seq, robot, max_s=0.3)
+    assert robot.active_source == 'autonomy'
+    robot.active_source = 'none'
+    _, result = run(seq, robot)
+    assert 'no longer autonomy' in result.reason
+
+
+def test_base_never_selecting_autonomy_aborts_after_the_grace():
+    robot = FakeRobot()
+    robot.drive = lambda v, w: robot.cmd_log.append((robot.now_s, v, w))  # bridge ignores us
+    seq, _ = started(robot=robot)
+    _, result = run(seq, robot)
+    assert 'did not select autonomy' in result.reason
+    assert result.trial_s < 3.0
+
+
+def test_odometry_loss_while_driving_aborts():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    robot.odom_alive = False
+    _, result = run(seq, robot)
+    assert 'odometry lost' in result.reason and robot.cmd == (0.0, 0.0)
+
+
+def test_stall_is_detected_from_progress_mismatch():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    real_step = robot.step
+
+    def stuck_step(dt):        # the wheels turn, the base does not move (jammed door)
+        pose = robot.pose
+        real_step(dt)
+        robot.pose = pose
+    robot.step = stuck_step
+    _, result = run(seq, robot)
+    assert 'progress mismatch' in result.reason
+    assert result.outcome == 'aborted'
+
+
+def test_breakaway_from_joint_disagreement():
+    expect = lambda motion: {'wrist_yaw_joint': 0.3 + motion.x_m}  # noqa: E731
+    seq, robot = started(plan=make_plan(joint_expect=expect))
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.3)
+    # The joint-side angle becomes visible and has sprung back to the lock angle.
+    robot.joint_override = {'wrist_yaw_joint': 0.3}
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and 'breakaway' in result.reason
+
+
+def test_breakaway_from_pins_relocking():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.2)
+    robot.clutch_engaged = True
+    _, result = run(seq, robot)
+    assert 'breakaway' in result.reason and 'pins' in result.reason
+
+
+def test_breakaway_after_the_target_is_never_reported_as_success():
+    seq, robot = started()
+    run(seq, robot, until=lambda o: seq._success_s is not None)
+    robot.clutch_engaged = True       # grasp lost while braking
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and not result.success
+    assert result.time_to_success_s is None
+    assert any('no success is claimed' in n for n in result.notes)
+
+
+def test_abort_service_during_position_arm_halts_the_arm():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.POSITION_ARM))
+    ok, _ = seq.request_abort('abort requested', robot.observe())
+    assert ok
+    _, result = run(seq, robot)
+    assert robot.halted == 1 and result.aborted_in == 'position_arm'
+    assert result.reason == 'abort requested'
+    assert not any(c == ('gripper', False) for c in robot.calls)  # never attached: no release
+
+
+def test_position_arm_timeout():
+    robot = FakeRobot(joint_rate_radps=0.01)
+    seq, _ = started(robot=robot, position_arm_timeout_s=1.0)
+    _, result = run(seq, robot)
+    assert 'position_arm timed out' in result.reason and 'base_yaw_joint' in result.reason
+    assert robot.halted == 1
+
+
+def test_grasp_failure_aborts_and_reports():
+    robot = FakeRobot(gripper_fails=True)
+    seq, _ = started(robot=robot)
+    _, result = run(seq, robot)
+    assert result.aborted_in == 'grasp' and 'grasp failed' in result.reason
+    assert any('gripper not released' in u for u in result.unresolved)
+
+
+def test_reengage_retries_after_refusals():
+    robot = FakeRobot(reengage_refusals=2)
+    seq, _ = started(robot=robot)
+    _, result = run(seq, robot)
+    assert result.outcome == 'success'
+    assert [c for c in robot.calls if c == ('clutch', True)] == [('clutch', True)] * 3
+    assert robot.clutch_engaged
+
+
+def test_reengage_that_never_succeeds_is_reported():
+    robot = FakeRobot(reengage_refusals=10_000)
+    seq, _ = started(robot=robot, reengage_timeout_s=1.0, abort_cleanup_timeout_s=1.0)
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and 'reengage timed out' in result.reason
+    assert any('clutches not re-engaged' in u and 'lock angle' in u for u in result.unresolved)
+    assert robot.cmd == (0.0, 0.0)
+
+
+def test_services_that_never_answer_time_out():
+    robot = FakeRobot()
+    seq, _ = started(robot=robot, grasp_timeout_s=0.5, abort_cleanup_timeout_s=0.5)
+    run(seq, robot, until=_until_phase(Phase.GRASP))
+    robot.answer_services = False
+    _, result = run(seq, robot)
+    assert 'grasp timed out' in result.reason
+    assert result.unresolved
+
+
+def test_start_refused_while_running_under_e_stop_or_teleop():
+    seq, robot = started()
+    ok, msg = seq.start(make_plan(), robot.observe())
+    assert not ok and 'running' in msg
+    seq2 = Sequencer()
+    seq2.setup(FakeRobot())
+    assert not seq2.start(make_plan(), Observation(0.0, e_stop=True))[0]
+    assert not seq2.start(make_plan(), Observation(0.0, active_source='teleop'))[0]
+
+
+def test_approach_precondition_needs_engaged_clutches():
+    robot = FakeRobot()
+    robot.clutch_engaged = False
+    seq, _ = started(robot=robot)
+    assert seq.phase is Phase.ABORTED
+    _, result = run(seq, robot)
+    assert 'precondition of approach' in result.reason
+    assert robot.clutch_engaged     # the abort path re-engaged them
+
+
+def test_drive_away_needs_confirmed_disengagement():
+    robot = FakeRobot(pin_delay_ticks=10_000)     # pins never report retracted
+    seq, _ = started(robot=robot, disengage_timeout_s=0.5)
+    _, result = run(seq, robot)
+    assert 'disengage timed out' in result.reason and 'pin sensors' in result.reason
+    assert not robot.nonzero_commands_after(0.0) or all(
+        t < result.trial_s for t, _, _ in robot.nonzero_commands_after(0.0))
+    assert seq.last_result.drive_away_s is None
+
+
+def test_trial_can_run_again_after_an_abort():
+    seq, robot = started()
+    run(seq, robot, max_s=0.2)
+    seq.request_abort('abort requested', robot.observe())
+    run(seq, robot)
+    ok, msg = seq.start(make_plan(grasp=Pose2D(robot.pose.x_m, robot.pose.y_m, 0.0)),
+                        robot.observe())
+    assert ok, msg
+    _, result = run(seq, robot)
+    assert result.outcome == 'success'
+
+
+def test_course_correction_steers_back_onto_the_line():
+    seq, robot = started(course_correction=True)
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.1)
+    robot.pose = Pose2D(robot.pose.x_m, robot.pose.y_m,
+                        robot.pose.yaw_rad + math.radians(5))   # a bump turns the base
+    run(seq, robot, max_s=0.3)
+    assert robot.cmd[1] < 0.0, 'turns back toward the planned heading'
