@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ class ApproachConfig:
                 raise ValueError(f'ApproachConfig.{name} must be finite and > 0, got {value}')
 
 
-class Stage(str, Enum):
+class Stage(StrEnum):
     TURN_TO_PATH = 'turn_to_path'
     DRIVE = 'drive'
     TURN_TO_GOAL = 'turn_to_goal'

@@ -97,16 +97,19 @@ def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
 
 def choose_start(model: DoorModel | DrawerModel, theta3_0_rad: float | None,
                  gamma_rad: float | None, speed_mps: float, accel_mps2: float,
-                 step_rad: float = math.radians(1.0)) -> GammaChoice:
+                 step_rad: float = math.radians(1.0), margin_m: float = 0.12) -> GammaChoice:
     """Fill in whichever of theta3_0 / gamma is None: fastest predicted time to success over a
-    grid of the paper's range [0, 90] deg; without any success, the largest opening."""
+    grid of the paper's range [0, 90] deg; without any success, the largest opening.
+
+    The success point must lie `margin_m` before the end of the straight drive, so that the
+    sequencer's braking look-ahead (and odometry error) still lets it reach the target."""
     grid = np.arange(0.0, math.pi / 2 + 1e-9, step_rad)
     t3 = np.array([theta3_0_rad]) if theta3_0_rad is not None else grid
     g = np.array([gamma_rad]) if gamma_rad is not None else grid
     t3g, gg = np.meshgrid(t3, g, indexing='ij')
     arr = model.straight_arrays(t3g, gg)
-    times = drive_time_s(np.where(arr.success, arr.success_travel_m, np.nan), arr.travel_m,
-                         speed_mps, accel_mps2).reshape(t3g.shape)
+    times = drive_time_s(np.where(arr.success, arr.success_travel_m, np.nan),
+                         arr.travel_m - margin_m, speed_mps, accel_mps2).reshape(t3g.shape)
     if np.any(np.isfinite(times)):
         i = np.unravel_index(int(np.nanargmin(np.where(np.isfinite(times), times, np.nan))),
                              t3g.shape)

@@ -26,13 +26,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Protocol
 
 from door_opening_behavior.approach import ApproachConfig, Pose2D, Stage, TurnDriveTurn
 
 
-class Phase(str, Enum):
+class Phase(StrEnum):
     IDLE = 'idle'
     APPROACH = 'approach'
     POSITION_ARM = 'position_arm'
@@ -381,7 +381,7 @@ class Sequencer:
                 return (f'base bridge did not select autonomy within {cfg.source_grace_s:.1f} s '
                         f'(active source {src!r})')
         if self.phase in MOVES_BASE and not self._odom_fresh(obs):
-            return 'odometry lost (no /odom within %.2f s)' % cfg.odom_timeout_s
+            return f'odometry lost (no /odom within {cfg.odom_timeout_s:.2f} s)'
         return None
 
     def _odom_fresh(self, obs: Observation) -> bool:
@@ -601,8 +601,8 @@ class Sequencer:
         at_rest = (self._v == 0.0 and abs(obs.odom.speed_mps) <= cfg.settled_speed_mps)
         if at_rest or obs.now_s - self._braking_since > cfg.brake_timeout_s:
             if not at_rest:
-                self._notes.append('base still moving %.3f m/s when braking timed out'
-                                   % obs.odom.speed_mps)
+                self._notes.append(f'base still moving {obs.odom.speed_mps:.3f} m/s when '
+                                   'braking timed out')
             self._drive_end_s = obs.now_s
             self._stop_base()
             self._enter(Phase.RELEASE, obs)

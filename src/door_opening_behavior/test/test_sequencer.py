@@ -27,13 +27,14 @@ TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0
 RAD_PER_M = 2.0          # fake door: opening = 2 rad per metre of travel
 
 
-def make_plan(*, end_m: float = 1.0, target: float = 1.2, grasp=Pose2D(0.5, 0.2, 0.3),
+def make_plan(*, end_m: float = 1.0, target: float = 1.2, grasp=None,
               joint_expect=None) -> TrialPlan:
     def estimate(motion: Pose2D):
         if motion.x_m > end_m + 0.6:
             return None
         joints = joint_expect(motion) if joint_expect else {}
         return DoorEstimate(opening=RAD_PER_M * motion.x_m, joints=joints)
+    grasp = grasp or Pose2D(0.5, 0.2, 0.3)
     return TrialPlan(object_name='fake', opening_unit='rad', theta3_0_rad=0.3, gamma_rad=0.7,
                      grasp_pose=grasp, arm_targets=TARGETS, success_target=target,
                      estimate=estimate, travel_ok=lambda s: s <= end_m,

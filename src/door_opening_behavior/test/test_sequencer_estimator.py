@@ -1,0 +1,89 @@
+"""door_estimator with the real kinematics (issue-5), and the sequencer driving a kinematic
+door end to end in process: the estimate from base motion alone matches the closed-form
+straight-drive prediction, and the planner's pick opens the human door in time."""
+
+import math
+
+import numpy as np
+import pytest
+from door_opener_fakes import FakeRobot, run
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.door_estimator import DoorEstimator, drive_time_s, plan_trial
+from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.sequencer import Sequencer, SequencerConfig
+
+OBJECTS = load_objects()
+ROBOT = load_robot()
+
+
+@pytest.mark.parametrize('name,theta3,gamma', [('human', 0.0, math.radians(60)),
+                                               ('cage', math.radians(30), math.radians(30)),
+                                               ('drawer', math.radians(30), math.radians(0))])
+def test_estimate_follows_the_straight_drive_prediction(name, theta3, gamma):
+    model = OBJECTS[name].model(ROBOT.arm)
+    est = DoorEstimator(model, ROBOT, theta3, gamma)
+    pred = model.predict_straight(theta3, gamma)
+    assert est.estimate(Pose2D(0, 0, 0)).opening == pytest.approx(0.0, abs=1e-9)
+    for s in np.linspace(0.0, pred.travel_m * 0.99, 25):
+        expected = model.opening_after(theta3, gamma, float(s))
+        got = est.estimate(Pose2D(float(s), 0.0, 0.0))
+        assert got is not None
+        assert got.opening == pytest.approx(expected[0], abs=1e-6)
+        assert got.joints['wrist_yaw_joint'] == pytest.approx(expected[1], abs=1e-6)
+
+
+def test_estimate_is_none_far_outside_the_workspace():
+    model = OBJECTS['human'].model(ROBOT.arm)
+    est = DoorEstimator(model, ROBOT, 0.0, math.radians(60))
+    assert est.estimate(Pose2D(5.0, 0.0, 0.0)) is None
+
+
+def test_grasp_pose_puts_the_platform_at_the_kinematic_start_pose():
+    door = Pose2D(2.0, -1.0, 0.5)
+    plan = plan_trial(OBJECTS['human'], ROBOT, door, 0.5, 0.9, speed_mps=1.0, accel_mps2=1.0)
+    base_in_door = plan.grasp_pose.relative_to(door)
+    px, py, phi = ROBOT.platform_pose(base_in_door.x_m, base_in_door.y_m, base_in_door.yaw_rad)
+    x0, y0, phi0 = OBJECTS['human'].model(ROBOT.arm).start_pose(0.5, 0.9)
+    assert (px, py) == pytest.approx((x0, y0), abs=1e-9)
+    assert math.isclose(math.remainder(phi - phi0, 2 * math.pi), 0.0, abs_tol=1e-9)
+    assert plan.arm_targets['base_yaw_joint'] == pytest.approx(0.4)
+    assert plan.arm_targets['wrist_yaw_joint'] == pytest.approx(0.5)
+
+
+def test_drive_time_profile():
+    # 0.5 m from rest at 1 m/s^2 with room to stop: sqrt(2 * 0.5 / 1) = 1 s.
+    assert drive_time_s(0.5, 10.0, 1.0, 1.0)[0] == pytest.approx(1.0, rel=0.02)
+    assert drive_time_s(2.0, 1.0, 1.0, 1.0)[0] == math.inf
+
+
+@pytest.mark.parametrize('name', ['cabinet', 'human', 'cage', 'drawer'])
+def test_planner_pick_succeeds_in_process(name):
+    plan = plan_trial(OBJECTS[name], ROBOT, Pose2D(0.0, 0.0, 0.0), None, None,
+                      speed_mps=1.0, accel_mps2=1.0)
+    assert plan.predicted_success, plan.planned_by
+    robot = FakeRobot(pose=plan.grasp_pose)
+    robot.joint.update({k: v for k, v in plan.arm_targets.items()})
+    seq = Sequencer(SequencerConfig())
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result.reason
+    assert result.max_opening >= plan.success_target
+    if name == 'human':
+        assert result.time_to_success_s <= 2.0
+
+
+def test_predicted_failure_is_reported_as_failure():
+    # gamma = 0 from theta3 = 90 deg: the door barely moves before the arm stretches out.
+    plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(0, 0, 0), math.radians(90), 0.0,
+                      speed_mps=1.0, accel_mps2=1.0)
+    assert not plan.predicted_success
+    robot = FakeRobot(pose=plan.grasp_pose)
+    robot.joint.update(plan.arm_targets)
+    seq = Sequencer()
+    seq.setup(robot)
+    seq.start(plan, robot.observe())
+    _, result = run(seq, robot)
+    assert result.outcome == 'failure' and not result.success
+    assert result.max_opening < plan.success_target
