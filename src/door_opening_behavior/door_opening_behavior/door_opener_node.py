@@ -1,0 +1,334 @@
+"""door_opener node: maps parameters, topics, services and a timer onto the Sequencer.
+
+All decisions are in `sequencer.py`; callbacks here only store the latest message under a lock
+(or forward a start/abort request), and a timer at `tick_hz` builds an Observation and ticks.
+Service calls to the arm driver are asynchronous: the sequencer polls the futures on later
+ticks, so nothing here ever blocks the executor.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64, String
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from atrv_common import diagnostics
+from atrv_common.params import ParameterError, ParamSpec
+from atrv_common.ros_params import declare_params
+from door_opening_behavior import conversions
+from door_opening_behavior.approach import ApproachConfig, Pose2D
+from door_opening_behavior.door_estimator import plan_trial
+from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
+
+D = 'double'
+PARAMS = [
+    ParamSpec('object_profile', 'string', 'human', 'door/drawer profile name in objects_file'),
+    ParamSpec('objects_file', 'string', 'config/doors.yaml', 'object profiles (issue-5 format)'),
+    ParamSpec('robot_file', 'string', 'config/robot.yaml', 'arm geometry and mount'),
+    ParamSpec('door_x_m', D, 1.0, 'door frame origin (hinge axis) in odom, x'),
+    ParamSpec('door_y_m', D, 0.0, 'door frame origin (hinge axis) in odom, y'),
+    ParamSpec('door_yaw_rad', D, 0.0, 'door frame +X (along the closed door) in odom',
+              min=-math.pi, max=math.pi),
+    ParamSpec('theta3_0', 'string', 'auto', "initial theta3 in rad, or 'auto' (planner)"),
+    ParamSpec('gamma', 'string', 'auto', "path angle gamma in rad, or 'auto' (planner)"),
+    ParamSpec('success_target', 'string', 'auto',
+              "opening that counts as success (rad; m for a drawer), or 'auto' (profile)"),
+    ParamSpec('drive_speed_mps', D, 1.0, 'drive-away speed', min=0.01, max=1.0),
+    ParamSpec('drive_accel_mps2', D, 1.0, 'drive-away acceleration', min=0.01, max=1.0),
+    ParamSpec('course_correction', 'bool', False,
+              'steer the drive-away back onto the planned line from odometry'),
+    ParamSpec('approach_speed_mps', D, 0.3, 'approach top speed', min=0.01, max=1.0),
+    ParamSpec('approach_accel_mps2', D, 0.5, 'approach acceleration', min=0.01, max=1.0),
+    ParamSpec('approach_turn_rate_radps', D, 0.6, 'approach turn rate', min=0.01, max=2.0),
+    ParamSpec('approach_position_tolerance_m', D, 0.02, '', min=0.002, max=0.2),
+    ParamSpec('approach_heading_tolerance_rad', D, 0.017, '', min=0.001, max=0.2),
+    ParamSpec('wrist_pitch_rad', D, 0.0, 'the fixed second PW 70 axis', min=-1.6, max=1.6),
+    ParamSpec('arm_move_duration_s', D, 2.0, 'position_arm ramp time', min=0.1, max=30.0),
+    ParamSpec('joint_tolerance_rad', D, 0.026, 'grasp angles reached within', min=0.001,
+              max=0.3),
+    ParamSpec('approach_timeout_s', D, 60.0, '', min=0.1, max=600.0),
+    ParamSpec('position_arm_timeout_s', D, 15.0, '', min=0.1, max=120.0),
+    ParamSpec('grasp_timeout_s', D, 3.0, '', min=0.1, max=60.0),
+    ParamSpec('disengage_timeout_s', D, 3.0, '', min=0.1, max=60.0),
+    ParamSpec('drive_away_timeout_s', D, 10.0, '', min=0.1, max=120.0),
+    ParamSpec('release_timeout_s', D, 3.0, '', min=0.1, max=60.0),
+    ParamSpec('reengage_timeout_s', D, 10.0, '', min=0.1, max=120.0),
+    ParamSpec('abort_cleanup_timeout_s', D, 10.0, '', min=0.1, max=120.0),
+    ParamSpec('release_settle_s', D, 0.5, 'springs return the joints', min=0.0, max=10.0),
+    ParamSpec('odom_timeout_s', D, 0.5, 'odometry older than this is lost', min=0.05,
+              max=5.0),
+    ParamSpec('source_grace_s', D, 1.0, 'time for the base bridge to select autonomy',
+              min=0.1, max=10.0),
+    ParamSpec('progress_tolerance_m', D, 0.15, 'stall/breakaway: travel mismatch allowed',
+              min=0.01, max=2.0),
+    ParamSpec('breakaway_joint_tolerance_rad', D, 0.17, '', min=0.01, max=1.5),
+    ParamSpec('tick_hz', D, 50.0, 'sequencer rate', min=5.0, max=500.0),
+]
+
+
+def _auto_or_float(name: str, text: str) -> float | None:
+    if text.strip().lower() == 'auto':
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ParameterError(name, f"expected a number (rad/m) or 'auto', got {text!r}") from None
+    if not math.isfinite(value):
+        raise ParameterError(name, f'must be finite, got {text!r}')
+    return value
+
+
+def _resolve(path: str) -> Path:
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    repo = Path(__file__).resolve().parents[3]
+    return repo / p if (repo / p).exists() else p
+
+
+def build_config(p: dict[str, Any]) -> SequencerConfig:
+    """Node parameters -> SequencerConfig (pure, so a params file can be checked in a test)."""
+    approach = ApproachConfig(
+        max_speed_mps=p['approach_speed_mps'], max_accel_mps2=p['approach_accel_mps2'],
+        max_turn_rate_radps=p['approach_turn_rate_radps'],
+        position_tolerance_m=p['approach_position_tolerance_m'],
+        heading_tolerance_rad=p['approach_heading_tolerance_rad'])
+    keys = ('drive_speed_mps', 'drive_accel_mps2', 'course_correction', 'arm_move_duration_s',
+            'joint_tolerance_rad', 'approach_timeout_s', 'position_arm_timeout_s',
+            'grasp_timeout_s', 'disengage_timeout_s', 'drive_away_timeout_s',
+            'release_timeout_s', 'reengage_timeout_s', 'abort_cleanup_timeout_s',
+            'release_settle_s', 'odom_timeout_s', 'source_grace_s', 'progress_tolerance_m',
+            'breakaway_joint_tolerance_rad')
+    return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
+
+
+class _Call:
+    """A service call in flight, as the sequencer's Request."""
+
+    def __init__(self, future=None, failure: str = '') -> None:
+        self._future = future
+        self._failure = failure
+
+    def done(self) -> bool:
+        return self._future is None or self._future.done()
+
+    def result(self) -> tuple[bool, str]:
+        if self._future is None:
+            return False, self._failure
+        exc = self._future.exception()
+        if exc is not None:
+            return False, f'service call failed: {exc}'
+        resp = self._future.result()
+        return bool(resp.success), str(resp.message)
+
+
+class DoorOpenerNode(Node):
+    def __init__(self) -> None:
+        super().__init__('door_opener')
+        self.params = declare_params(self, PARAMS)
+        p = self.params
+        self._theta3 = _auto_or_float('theta3_0', p['theta3_0'])
+        self._gamma = _auto_or_float('gamma', p['gamma'])
+        self._target = _auto_or_float('success_target', p['success_target'])
+        objects = load_objects(_resolve(p['objects_file']))
+        if p['object_profile'] not in objects:
+            raise ParameterError('object_profile', f"{p['object_profile']!r} is not one of "
+                                                   f"{', '.join(objects)}")
+        self._profile = objects[p['object_profile']]
+        self._robot_profile = load_robot(_resolve(p['robot_file']))
+        self._door = Pose2D(p['door_x_m'], p['door_y_m'], p['door_yaw_rad'])
+        self.config = build_config(p)
+        # Plan once now so a bad combination fails at start-up, not at the first trial.
+        self._make_plan()
+
+        self._lock = threading.Lock()
+        self._odom = None
+        self._joints: dict[str, float] | None = None
+        self._clutch: bool | None = None
+        self._source: str | None = None
+        self._e_stop: bool | None = None
+
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
+        self._arm_pub = self.create_publisher(JointTrajectory, '/arm/command', 10)
+        self._phase_pub = self.create_publisher(String, '/door_opening/phase', latched)
+        self._angle_pub = self.create_publisher(Float64, '/door_opening/door_angle', 10)
+        self._result_pub = self.create_publisher(DiagnosticStatus, '/door_opening/result',
+                                                 latched)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._clutch_cli = self.create_client(SetBool, '/arm/clutch/set_engaged')
+        self._gripper_cli = self.create_client(SetBool, '/arm/gripper/set_attached')
+        self._halt_cli = self.create_client(Trigger, '/arm/halt')
+        self.create_subscription(Odometry, '/odom', self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(JointState, '/joint_states', self._on_joints,
+                                 qos_profile_sensor_data)
+        self.create_subscription(Bool, '/arm/clutch/engaged', self._on_clutch, latched)
+        self.create_subscription(String, '/base/active_source', self._on_source, 10)
+        self.create_subscription(Bool, '/e_stop', self._on_e_stop, latched)
+        self.create_service(Trigger, '/door_opening/start', self._on_start)
+        self.create_service(Trigger, '/door_opening/abort', self._on_abort)
+
+        self.sequencer = Sequencer(self.config)
+        self.sequencer.setup(self)
+        self._last_phase = None
+        self._rejected_odom = 0
+        self._publish_phase()
+        self.create_timer(1.0 / p['tick_hz'], self._tick)
+        self.create_timer(1.0, self._report)
+        self.get_logger().info(f'door_opener ready: {self._profile.name}, door at '
+                               f'{self._door}, theta3_0={p["theta3_0"]}, gamma={p["gamma"]}')
+
+    def _make_plan(self) -> TrialPlan:
+        p = self.params
+        return plan_trial(self._profile, self._robot_profile, self._door, self._theta3,
+                          self._gamma, speed_mps=p['drive_speed_mps'],
+                          accel_mps2=p['drive_accel_mps2'], success_target=self._target,
+                          wrist_pitch_rad=p['wrist_pitch_rad'])
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # -- callbacks: store the latest, nothing else ---------------------------------------------
+    def _on_odom(self, msg: Odometry) -> None:
+        sample = conversions.odom_to_sample(msg, self._now_s())
+        with self._lock:
+            if sample is None:
+                self._rejected_odom += 1
+            else:
+                self._odom = sample
+
+    def _on_joints(self, msg: JointState) -> None:
+        joints = conversions.joint_state_to_dict(msg)
+        with self._lock:
+            self._joints = {**(self._joints or {}), **joints}
+
+    def _on_clutch(self, msg: Bool) -> None:
+        with self._lock:
+            self._clutch = bool(msg.data)
+
+    def _on_source(self, msg: String) -> None:
+        with self._lock:
+            self._source = msg.data
+
+    def _on_e_stop(self, msg: Bool) -> None:
+        with self._lock:
+            self._e_stop = bool(msg.data)
+
+    def _observe(self) -> Observation:
+        with self._lock:
+            return Observation(now_s=self._now_s(), odom=self._odom,
+                               joints=dict(self._joints) if self._joints else None,
+                               clutch_engaged=self._clutch, active_source=self._source,
+                               e_stop=self._e_stop)
+
+    def _on_start(self, request, response):
+        try:
+            plan = self._make_plan()
+        except (ValueError, ArithmeticError) as exc:
+            response.success, response.message = False, f'no plan: {exc}'
+            return response
+        response.success, response.message = self.sequencer.start(plan, self._observe())
+        self.get_logger().info(f'start: {response.message}')
+        self._publish_phase()
+        return response
+
+    def _on_abort(self, request, response):
+        response.success, response.message = self.sequencer.request_abort(
+            'abort requested (/door_opening/abort)', self._observe())
+        self._publish_phase()
+        return response
+
+    # -- RobotInterface for the sequencer -------------------------------------------------------
+    def drive(self, speed_mps: float, turn_rate_radps: float) -> None:
+        self._cmd_pub.publish(conversions.twist(speed_mps, turn_rate_radps))
+
+    def move_arm(self, positions_rad, duration_s: float) -> None:
+        self._arm_pub.publish(conversions.joint_trajectory(positions_rad, duration_s))
+
+    def _call(self, client, request) -> _Call:
+        if not client.service_is_ready():
+            return _Call(failure=f'service {client.srv_name} not available')
+        return _Call(client.call_async(request))
+
+    def set_clutch_engaged(self, engaged: bool) -> _Call:
+        return self._call(self._clutch_cli, SetBool.Request(data=engaged))
+
+    def set_gripper_attached(self, attached: bool) -> _Call:
+        return self._call(self._gripper_cli, SetBool.Request(data=attached))
+
+    def halt_arm(self) -> _Call:
+        return self._call(self._halt_cli, Trigger.Request())
+
+    # -- timers ----------------------------------------------------------------------------------
+    def _publish_phase(self) -> None:
+        phase = self.sequencer.phase
+        if phase != self._last_phase:
+            self._last_phase = phase
+            self._phase_pub.publish(String(data=phase.value))
+            self.get_logger().info(f'phase: {phase.value}')
+
+    def _tick(self) -> None:
+        out = self.sequencer.tick(self._observe())
+        self._publish_phase()
+        if out.opening is not None and self.sequencer.busy:
+            self._angle_pub.publish(Float64(data=float(out.opening)))
+        if out.result is not None:
+            self._result_pub.publish(conversions.result_status(out.result))
+            log = self.get_logger().info if out.result.success else self.get_logger().warn
+            log(f'result: {out.result.outcome}: {out.result.reason}'
+                + (f' (unresolved: {"; ".join(out.result.unresolved)})'
+                   if out.result.unresolved else ''))
+
+    def _report(self) -> None:
+        seq = self.sequencer
+        with self._lock:
+            rejected = self._rejected_odom
+        level = diagnostics.OK
+        if seq.last_result is not None and seq.last_result.outcome == 'aborted':
+            level = diagnostics.WARN
+        st = diagnostics.status('door_opener', 'door_opening', level, seq.phase.value, {
+            'phase': seq.phase.value, 'object': self._profile.name,
+            'last_outcome': seq.last_result.outcome if seq.last_result else '',
+            'rejected_odom': rejected})
+        self._diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [st]))
+
+    def shutdown(self) -> None:
+        """Leave the base commanded to zero whatever happens to the process."""
+        try:
+            self.drive(0.0, 0.0)
+        except Exception:  # shutting down: the context may already be gone
+            pass
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DoorOpenerNode()
+        rclpy.spin(node)
+    except (ParameterError, ValueError, OSError) as exc:
+        # A bad parameter, profile file or start pose: say which, and exit non-zero.
+        print(f'door_opener: configuration error: {exc}', flush=True)
+        raise SystemExit(2) from None
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,151 @@
+"""Stand-ins for the arm driver and the base bridge, speaking their real ROS interface.
+
+Until the drivers (issues 3 and 4) and sim_world (issue 6) are merged, the door_opener node is
+tested against these: real services (/arm/clutch/set_engaged, /arm/gripper/set_attached,
+/arm/halt) and real topics (/odom, /base/active_source, /arm/clutch/engaged latched,
+/joint_states with NaN for free joints) offered by the test process over DDS. The base is a
+kinematic unicycle integrating /cmd_vel (the mux: teleop or e-stop wins over autonomy); the arm
+ramps to /arm/command targets and refuses to move with a clutch open. They are boundary doubles:
+the behaviour under test only ever talks to the drivers through these names.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from rosharness import latched_qos
+
+JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
+
+
+class StandInDrivers:
+    def __init__(self, node, x_m: float = 0.0, y_m: float = 0.0, yaw_rad: float = 0.0,
+                 rate_hz: float = 100.0) -> None:
+        self.node = node
+        self.lock = threading.Lock()
+        self.x, self.y, self.yaw = x_m, y_m, yaw_rad
+        self.v = self.w = 0.0
+        self.cmd = (0.0, 0.0)
+        self.cmd_time = -math.inf
+        self.cmd_log: list[tuple[float, float, float]] = []     # (monotonic, v, w)
+        self.teleop = False
+        self.e_stop = False
+        self.joint = {j: 0.0 for j in JOINTS}
+        self.target = dict(self.joint)
+        self.clutch_engaged = True
+        self.magnet = False
+        self.calls: list[tuple[str, bool | None]] = []
+        self.refuse_reengage = False
+        self._dt = 1.0 / rate_hz
+        self._last = time.monotonic()
+        self.odom_pub = node.create_publisher(Odometry, '/odom', 10)
+        self.js_pub = node.create_publisher(JointState, '/joint_states', 10)
+        self.source_pub = node.create_publisher(String, '/base/active_source', 10)
+        self.clutch_pub = node.create_publisher(Bool, '/arm/clutch/engaged', latched_qos())
+        self.e_stop_pub = node.create_publisher(Bool, '/e_stop', latched_qos())
+        node.create_subscription(Twist, '/cmd_vel', self._on_cmd, 10)
+        node.create_subscription(JointTrajectory, '/arm/command', self._on_arm, 10)
+        node.create_service(SetBool, '/arm/clutch/set_engaged', self._on_clutch)
+        node.create_service(SetBool, '/arm/gripper/set_attached', self._on_gripper)
+        node.create_service(Trigger, '/arm/halt', self._on_halt)
+        self.clutch_pub.publish(Bool(data=True))
+        node.create_timer(self._dt, self._step)
+
+    # -- driver side ---------------------------------------------------------------------------
+    def _on_cmd(self, msg: Twist) -> None:
+        with self.lock:
+            self.cmd = (msg.linear.x, msg.angular.z)
+            self.cmd_time = time.monotonic()
+            self.cmd_log.append((self.cmd_time, msg.linear.x, msg.angular.z))
+
+    def _on_arm(self, msg: JointTrajectory) -> None:
+        with self.lock:
+            if not self.clutch_engaged:
+                return                                  # refused: a clutch is open
+            for name, pos in zip(msg.joint_names, msg.points[-1].positions):
+                self.target[name] = pos
+
+    def _on_clutch(self, req, resp):
+        with self.lock:
+            self.calls.append(('clutch', req.data))
+            if req.data and self.refuse_reengage:
+                resp.success, resp.message = False, 'wrist_yaw_joint not at its lock angle'
+                return resp
+            self.clutch_engaged = bool(req.data)
+        self.clutch_pub.publish(Bool(data=self.clutch_engaged))
+        resp.success, resp.message = True, 'ok'
+        return resp
+
+    def _on_gripper(self, req, resp):
+        with self.lock:
+            self.calls.append(('gripper', req.data))
+            self.magnet = bool(req.data)
+        resp.success, resp.message = True, 'ok'
+        return resp
+
+    def _on_halt(self, req, resp):
+        with self.lock:
+            self.calls.append(('halt', None))
+            self.target = dict(self.joint)
+        resp.success, resp.message = True, 'halted'
+        return resp
+
+    def source(self) -> str:
+        if self.e_stop:
+            return 'e_stop'
+        if self.teleop:
+            return 'teleop'
+        return 'autonomy' if time.monotonic() - self.cmd_time < 0.25 else 'none'
+
+    def set_e_stop(self, on: bool) -> None:
+        with self.lock:
+            self.e_stop = on
+        self.e_stop_pub.publish(Bool(data=on))
+
+    def _step(self) -> None:
+        now = time.monotonic()
+        dt = min(0.05, now - self._last)
+        self._last = now
+        with self.lock:
+            src = self.source()
+            self.v, self.w = self.cmd if src == 'autonomy' else (0.0, 0.0)
+            self.x += self.v * dt * math.cos(self.yaw)
+            self.y += self.v * dt * math.sin(self.yaw)
+            self.yaw += self.w * dt
+            if self.clutch_engaged and not self.e_stop:
+                for j, t in self.target.items():
+                    step = 2.0 * dt
+                    self.joint[j] += max(-step, min(step, t - self.joint[j]))
+            odom = Odometry()
+            odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
+            odom.header.stamp = self.node.get_clock().now().to_msg()
+            odom.pose.pose.position.x, odom.pose.pose.position.y = self.x, self.y
+            odom.pose.pose.orientation.z = math.sin(self.yaw / 2)
+            odom.pose.pose.orientation.w = math.cos(self.yaw / 2)
+            odom.twist.twist.linear.x, odom.twist.twist.angular.z = self.v, self.w
+            js = JointState()
+            js.header.stamp = odom.header.stamp
+            js.name = list(JOINTS)
+            js.position = [math.nan if (not self.clutch_engaged and j != 'wrist_pitch_joint')
+                           else self.joint[j] for j in JOINTS]
+        self.odom_pub.publish(odom)
+        self.js_pub.publish(js)
+        self.source_pub.publish(String(data=src))
+
+    # -- test helpers --------------------------------------------------------------------------
+    def nonzero_after(self, t_monotonic: float) -> list[tuple[float, float, float]]:
+        with self.lock:
+            return [c for c in self.cmd_log if c[0] > t_monotonic and (c[1] or c[2])]
+
+    def last_cmd(self) -> tuple[float, float]:
+        with self.lock:
+            return self.cmd_log[-1][1:] if self.cmd_log else (0.0, 0.0)

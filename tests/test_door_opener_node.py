@@ -1,0 +1,170 @@
+"""The door_opener node as a real process, against stand-ins for its drivers.
+
+The arm driver, base bridge and sim_world are being written on other branches; until they are
+merged, `door_opener_standins.StandInDrivers` offers their real ROS interface from this test
+process (real services and topics over DDS). Full-stack acceptance tests go through
+`tests/stack.py` once those branches land.
+"""
+
+import math
+import time
+
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticStatus
+from door_opener_standins import StandInDrivers
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.conversions import status_values
+from door_opening_behavior.door_estimator import plan_trial
+from door_opening_behavior.kinematics import load_objects, load_robot
+from rosharness import CONFIG, latched_qos
+
+pytestmark = pytest.mark.system
+
+DOOR = Pose2D(1.0, -1.5, 0.0)
+FAST = {'arm_move_duration_s': 0.5, 'release_settle_s': 0.2, 'approach_speed_mps': 0.5}
+
+
+def params_file(tmp_path, **overrides):
+    base = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
+    base.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
+                 'objects_file': str(CONFIG / 'doors.yaml'),
+                 'robot_file': str(CONFIG / 'robot.yaml'), **FAST, **overrides})
+    path = tmp_path / 'door_opener.yaml'
+    path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': base}}))
+    return path
+
+
+def near_grasp(theta3=None, gamma=None, profile='human', back_m=0.3):
+    """A start pose a little behind the grasp pose, so the approach has work to do quickly."""
+    plan = plan_trial(load_objects(CONFIG / 'doors.yaml')[profile],
+                      load_robot(CONFIG / 'robot.yaml'), DOOR, theta3, gamma,
+                      speed_mps=1.0, accel_mps2=1.0)
+    g = plan.grasp_pose
+    return g.compose(Pose2D(-back_m, 0.1, 0.2)), plan
+
+
+def bring_up(procs, probe, tmp_path, start_pose, **overrides):
+    drivers = StandInDrivers(probe.node, start_pose.x_m, start_pose.y_m, start_pose.yaw_rad)
+    procs.start('door_opening_behavior', 'door_opener', params_file=params_file(
+        tmp_path, **overrides))
+    phases = probe.subscribe('/door_opening/phase', String, latched_qos())
+    results = probe.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
+    angles = probe.subscribe('/door_opening/door_angle', Float64)
+    phases.wait_for(lambda m: m.data == 'idle', 20.0, 'phase idle')
+    return drivers, phases, results, angles
+
+
+def start(probe):
+    reply = probe.call('/door_opening/start', Trigger, timeout_s=10)
+    assert reply.success, reply.message
+    return reply
+
+
+def test_human_door_auto_succeeds_and_leaves_robot_safe(procs, probe, tmp_path):
+    pose, plan = near_grasp()
+    drivers, phases, results, angles = bring_up(procs, probe, tmp_path, pose)
+    t0 = time.monotonic()
+    start(probe)
+    msg = results.wait_for(lambda m: True, 40.0, 'result')
+    kv = status_values(msg)
+    assert kv['outcome'] == 'success', kv
+    assert 0.5 < float(kv['time_to_success_s']) <= 2.0
+    assert float(kv['max_opening_rad']) >= plan.success_target
+    assert kv['planned_by'].startswith('planner')
+    seen = [m.data for m in phases.since(t0)]
+    order = ['approach', 'position_arm', 'grasp', 'disengage', 'drive_away', 'release',
+             'reengage', 'done']
+    assert [p for p in seen if p in order] == order
+    ests = [m.data for m in angles.since(t0)]
+    assert ests and max(ests) >= plan.success_target and min(ests) >= -0.05
+    assert drivers.last_cmd() == (0.0, 0.0)
+    assert drivers.clutch_engaged and not drivers.magnet
+    assert ('gripper', True) in drivers.calls and drivers.calls[-1] == ('clutch', True)
+
+
+def test_teleop_and_e_stop_during_drive_away_abort_and_stop(procs, probe, tmp_path):
+    pose, _ = near_grasp()
+    drivers, phases, results, _ = bring_up(procs, probe, tmp_path, pose,
+                                           drive_speed_mps=0.2, drive_accel_mps2=0.2)
+    # -- teleop takes over mid drive-away
+    t0 = time.monotonic()
+    start(probe)
+    phases.wait_for(lambda m: m.data == 'drive_away', 30.0, 'drive_away', after=t0)
+    time.sleep(0.3)  # let the drive get going (a condition would be the same: speed > 0)
+    drivers.teleop = True
+    t_teleop = time.monotonic()
+    msg = results.wait_for(lambda m: True, 20.0, 'result after teleop', after=t_teleop)
+    kv = status_values(msg)
+    assert kv['outcome'] == 'aborted' and 'teleop' in kv['reason'], kv
+    assert kv['aborted_in'] == 'drive_away'
+    late = [c for c in drivers.nonzero_after(t_teleop + 0.1)]
+    assert late == [], 'no motion commanded after teleop took over'
+    assert drivers.clutch_engaged and not drivers.magnet
+    drivers.teleop = False
+
+    # -- e-stop mid drive-away: commands stop within 0.3 s
+    with drivers.lock:
+        drivers.x, drivers.y, drivers.yaw = pose.x_m, pose.y_m, pose.yaw_rad
+    t1 = time.monotonic()
+    start(probe)
+    phases.wait_for(lambda m: m.data == 'drive_away', 30.0, 'drive_away', after=t1)
+    time.sleep(0.3)
+    drivers.set_e_stop(True)
+    t_stop = time.monotonic()
+    phases.wait_for(lambda m: m.data == 'aborted', 2.0, 'aborted', after=t_stop)
+    msg = results.wait_for(lambda m: True, 20.0, 'result after e-stop', after=t_stop)
+    kv = status_values(msg)
+    assert kv['outcome'] == 'aborted' and 'e-stop' in kv['reason'], kv
+    assert drivers.nonzero_after(t_stop + 0.3) == []
+    assert drivers.last_cmd() == (0.0, 0.0)
+    # A new start is refused while the e-stop latches.
+    reply = probe.call('/door_opening/start', Trigger)
+    assert not reply.success and 'e-stop' in reply.message
+    drivers.set_e_stop(False)
+
+
+def test_predicted_failure_reports_failure_and_ends_engaged(procs, probe, tmp_path):
+    theta3, gamma = math.pi / 2, 0.0
+    pose, plan = near_grasp(theta3, gamma)
+    assert not plan.predicted_success
+    drivers, _, results, _ = bring_up(procs, probe, tmp_path, pose,
+                                      theta3_0=str(theta3), gamma=str(gamma))
+    start(probe)
+    kv = status_values(results.wait_for(lambda m: True, 40.0, 'result'))
+    assert kv['outcome'] == 'failure' and 'kinematic limit' in kv['reason'], kv
+    assert kv['predicted_success'] == 'false' and kv['time_to_success_s'] == ''
+    assert drivers.last_cmd() == (0.0, 0.0) and drivers.clutch_engaged
+
+
+def test_abort_service_and_failed_reengage_are_reported(procs, probe, tmp_path):
+    pose, _ = near_grasp()
+    drivers, phases, results, _ = bring_up(procs, probe, tmp_path, pose,
+                                           abort_cleanup_timeout_s=1.5)
+    t0 = time.monotonic()
+    start(probe)
+    phases.wait_for(lambda m: m.data == 'disengage', 30.0, 'disengage', after=t0)
+    drivers.refuse_reengage = True
+    reply = probe.call('/door_opening/abort', Trigger)
+    assert reply.success
+    kv = status_values(results.wait_for(lambda m: True, 20.0, 'result', after=t0))
+    assert kv['outcome'] == 'aborted' and 'abort requested' in kv['reason']
+    assert 'clutches not re-engaged' in kv['unresolved'] and 'lock angle' in kv['unresolved']
+    assert drivers.last_cmd() == (0.0, 0.0) and not drivers.magnet
+
+
+@pytest.mark.parametrize('override,name', [({'drive_speed_mps': 2.0}, 'drive_speed_mps'),
+                                           ({'gamma': 'sideways'}, 'gamma'),
+                                           ({'object_profile': 'window'}, 'object_profile'),
+                                           ({'no_such_param': 1}, 'no_such_param')])
+def test_bad_parameters_fail_with_the_parameter_named(procs, tmp_path, override, name):
+    proc = procs.start('door_opening_behavior', 'door_opener',
+                       params_file=params_file(tmp_path, **override))
+    deadline = time.monotonic() + 20
+    while proc.alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not proc.alive() and proc.popen.returncode != 0
+    assert name in proc.log()
