@@ -20,7 +20,7 @@ from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.kinematics import load_objects, load_robot
-from rosharness import CONFIG, latched_qos
+from rosharness import CONFIG, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -59,9 +59,15 @@ def bring_up(procs, probe, tmp_path, start_pose, **overrides):
 
 
 def start(probe):
-    reply = probe.call('/door_opening/start', Trigger, timeout_s=10)
-    assert reply.success, reply.message
-    return reply
+    """Start a trial; the node refuses until it has heard /odom and /arm/clutch/engaged."""
+    replies = []
+
+    def accepted():
+        replies.append(probe.call('/door_opening/start', Trigger, timeout_s=10))
+        return replies[-1].success or 'not ready' not in replies[-1].message
+    wait_until(accepted, 10.0, 'door_opener ready to start', poll_s=0.1)
+    assert replies[-1].success, replies[-1].message
+    return replies[-1]
 
 
 def test_human_door_auto_succeeds_and_leaves_robot_safe(procs, probe, tmp_path):

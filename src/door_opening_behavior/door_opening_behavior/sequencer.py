@@ -321,6 +321,9 @@ class Sequencer:
             return False, 'e-stop is active'
         if obs.active_source in ('teleop', 'e_stop'):
             return False, f'base is held by {obs.active_source}'
+        problem = self._precondition_approach(obs)
+        if problem:
+            return False, f'not ready: {problem}'
         self._reset_trial()
         self.last_result = None
         self._plan = plan

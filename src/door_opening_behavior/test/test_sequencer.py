@@ -301,14 +301,17 @@ def test_start_refused_while_running_under_e_stop_or_teleop():
     assert not seq2.start(make_plan(), Observation(0.0, active_source='teleop'))[0]
 
 
-def test_approach_precondition_needs_engaged_clutches():
+def test_start_refused_until_odometry_and_engaged_clutches_are_seen():
     robot = FakeRobot()
     robot.clutch_engaged = False
-    seq, _ = started(robot=robot)
-    assert seq.phase is Phase.ABORTED
-    _, result = run(seq, robot)
-    assert 'precondition of approach' in result.reason
-    assert robot.clutch_engaged     # the abort path re-engaged them
+    seq = Sequencer()
+    seq.setup(robot)
+    ok, msg = seq.start(make_plan(), robot.observe())
+    assert not ok and 'clutches not reported engaged' in msg and seq.phase is Phase.IDLE
+    robot.clutch_engaged, robot.odom_alive = True, False
+    ok, msg = seq.start(make_plan(), robot.observe())
+    assert not ok and 'odom' in msg
+    assert robot.cmd_log == [] and robot.calls == []
 
 
 def test_drive_away_needs_confirmed_disengagement():
