@@ -74,35 +74,39 @@ class GammaChoice:
 
 
 def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
-                 accel_mps2: float, samples: int = 400) -> np.ndarray:
-    """Time to reach `target_m` on a trapezoid that accelerates at `accel_mps2` up to
-    `speed_mps` and can still stop by `end_m` (numerically; inf where unreachable)."""
-    target = np.atleast_1d(np.asarray(target_m, dtype=float))
-    end = np.atleast_1d(np.asarray(end_m, dtype=float))
-    out = np.full(np.broadcast(target, end).shape, np.inf)
-    target, end = np.broadcast_arrays(target, end)
-    ok = np.isfinite(target) & (target >= 0) & (target <= end + 1e-9)
-    frac = (np.arange(samples) + 0.5) / samples
-    for idx in np.flatnonzero(ok.ravel()):
-        s_t, s_e = target.ravel()[idx], end.ravel()[idx]
-        if s_t <= 0.0:
-            out.ravel()[idx] = 0.0
-            continue
-        s = frac * s_t
-        v = np.minimum.reduce([np.full_like(s, speed_mps), np.sqrt(2 * accel_mps2 * s),
-                               np.sqrt(2 * accel_mps2 * np.maximum(s_e - s, 0.0))])
-        out.ravel()[idx] = float(np.sum((s_t / samples) / np.maximum(v, 1e-6)))
-    return out
+                 accel_mps2: float, reaction_s: float = 0.25, dt_s: float = 0.02,
+                 max_s: float = 20.0) -> np.ndarray:
+    """Time to reach `target_m` under the sequencer's drive rule, for arrays of candidates:
+    accelerate at `accel_mps2` up to `speed_mps`; brake at the same rate from the moment
+    s + v^2/2a + v*reaction > end (its look-ahead plus the base response). inf if never.
+    Simulated on the sequencer's tick, vectorised over the candidates."""
+    target, end = np.broadcast_arrays(np.atleast_1d(np.asarray(target_m, dtype=float)),
+                                      np.atleast_1d(np.asarray(end_m, dtype=float)))
+    s = np.zeros(target.shape)
+    v = np.zeros(target.shape)
+    braking = np.zeros(target.shape, dtype=bool)
+    hit = np.where(np.isfinite(target) & (target <= 0.0), 0.0, np.inf)
+    live = np.isfinite(target) & np.isfinite(end)
+    a = accel_mps2
+    for k in range(int(max_s / dt_s)):
+        braking |= s + v * v / (2.0 * a) + v * reaction_s > end
+        v = np.where(braking, np.maximum(v - a * dt_s, 0.0), np.minimum(v + a * dt_s,
+                                                                        speed_mps))
+        s = s + v * dt_s
+        hit = np.where(live & np.isinf(hit) & (s >= target), (k + 1) * dt_s, hit)
+        if not np.any(live & np.isinf(hit) & ~(braking & (v <= 0.0))):
+            break
+    return hit
 
 
 def choose_start(model: DoorModel | DrawerModel, theta3_0_rad: float | None,
                  gamma_rad: float | None, speed_mps: float, accel_mps2: float,
-                 step_rad: float = math.radians(1.0), margin_m: float = 0.12) -> GammaChoice:
+                 step_rad: float = math.radians(1.0), margin_m: float = 0.03) -> GammaChoice:
     """Fill in whichever of theta3_0 / gamma is None: fastest predicted time to success over a
     grid of the paper's range [0, 90] deg; without any success, the largest opening.
 
-    The success point must lie `margin_m` before the end of the straight drive, so that the
-    sequencer's braking look-ahead (and odometry error) still lets it reach the target."""
+    Times follow the sequencer's braking rule (`drive_time_s`), with the success point at
+    least `margin_m` before the end of the straight drive (odometry error)."""
     grid = np.arange(0.0, math.pi / 2 + 1e-9, step_rad)
     t3 = np.array([theta3_0_rad]) if theta3_0_rad is not None else grid
     g = np.array([gamma_rad]) if gamma_rad is not None else grid

@@ -583,7 +583,9 @@ class Sequencer:
             return
         if self._braking_since is None:
             brake_m = self._v * self._v / (2.0 * cfg.drive_accel_mps2)
-            ahead = travel + brake_m + self._v * cfg.workspace_lookahead_s
+            # The base answers a stop only after its response time: count that travel too.
+            ahead = travel + brake_m + self._v * (cfg.workspace_lookahead_s
+                                                  + cfg.base_response_time_s)
             if not plan.travel_ok(ahead):
                 why = f' ({plan.limit_reason})' if plan.limit_reason else ''
                 self._begin_braking(obs, f'kinematic limit{why}: braking {travel:.3f} m into '

@@ -53,7 +53,12 @@ def test_grasp_pose_puts_the_platform_at_the_kinematic_start_pose():
 
 def test_drive_time_profile():
     # 0.5 m from rest at 1 m/s^2 with room to stop: sqrt(2 * 0.5 / 1) = 1 s.
-    assert drive_time_s(0.5, 10.0, 1.0, 1.0)[0] == pytest.approx(1.0, rel=0.02)
+    assert drive_time_s(0.5, 10.0, 1.0, 1.0)[0] == pytest.approx(1.0, abs=0.03)
+    # Braking for an end at 0.6 m starts early (look-ahead + response): 0.3 m is reached,
+    # 0.55 m (inside the braking margin) and 0.62 m (past the end) never.
+    assert math.isfinite(drive_time_s(0.3, 0.6, 1.0, 1.0)[0])
+    assert drive_time_s(0.55, 0.6, 1.0, 1.0)[0] == math.inf
+    assert drive_time_s(0.62, 0.6, 1.0, 1.0)[0] == math.inf
     assert drive_time_s(2.0, 1.0, 1.0, 1.0)[0] == math.inf
 
 
