@@ -59,12 +59,14 @@ def bring_up(procs, probe, tmp_path, start_pose, **overrides):
 
 
 def start(probe):
-    """Start a trial; the node refuses until it has heard /odom and /arm/clutch/engaged."""
+    """Start a trial; the node refuses until it has heard /odom and /arm/clutch/engaged, and
+    while the base is held by teleop (the stand-in's source update may still be in flight)."""
     replies = []
 
     def accepted():
         replies.append(probe.call('/door_opening/start', Trigger, timeout_s=10))
-        return replies[-1].success or 'not ready' not in replies[-1].message
+        msg = replies[-1].message
+        return replies[-1].success or ('not ready' not in msg and 'held by' not in msg)
     wait_until(accepted, 10.0, 'door_opener ready to start', poll_s=0.1)
     assert replies[-1].success, replies[-1].message
     return replies[-1]
