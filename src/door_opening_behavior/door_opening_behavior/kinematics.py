@@ -202,7 +202,7 @@ class DoorModel:
                 if s is not None]
         if not sols:
             return None
-        ref1, ref3 = near if near is not None else (0.0, None)
+        ref1, ref3 = (near[0], near[1]) if near is not None else (0.0, None)
 
         def dist(sol: tuple[float, float, float]) -> float:
             d1 = abs(_wrap(sol[0] - ref1))
@@ -341,7 +341,8 @@ def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray) -> dict[str, 
             cand = (sign * acm - beta + g) % _TWO_PI
             cand = np.where(cand < 1e-9, cand + _TWO_PI, cand)
             peak = np.where(real & (cand < peak), cand, peak)
-    s_peak = -sg * (r1 * np.cos(peak + beta) - p0x) + cg * (r1 * np.sin(peak + beta) - p0y)
+    peak_f = np.where(np.isfinite(peak), peak, 0.0)
+    s_peak = -sg * (r1 * np.cos(peak_f + beta) - p0x) + cg * (r1 * np.sin(peak_f + beta) - p0y)
     # The tangency is reached only if it lies ahead (s >= 0) and on our branch; otherwise theta1
     # stays below it and rises monotonically until the arm leaves its workspace.
     s_peak = np.where(np.isfinite(peak), s_peak, np.inf)
@@ -436,7 +437,7 @@ class DrawerModel:
             theta3 = _wrap(theta3)
             opening = y_m - self.knob_m - self.arm.hand_m - a * math.cos(theta3)
             sols.append((opening, theta3, _wrap(phi_rad - theta3)))
-        ref0, ref3 = near if near is not None else (0.0, None)
+        ref0, ref3 = (near[0], near[1]) if near is not None else (0.0, None)
 
         def dist(sol: tuple[float, float, float]) -> float:
             return abs(sol[0] - ref0) + (0.0 if ref3 is None else abs(_wrap(sol[1] - ref3)))
