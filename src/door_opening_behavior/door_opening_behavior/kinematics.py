@@ -227,6 +227,14 @@ class DoorModel:
         return StraightArrays(t3, g, res['max'], res['travel'], res['limit'], res['success'],
                               res['success_travel'], self.success_rad)
 
+    def straight_from(self, theta1: Any, theta3: Any, heading: Any) -> StraightArrays:
+        """Straight-drive predictions from a mid-drive state (door at theta1, wrist theta3) with
+        the platform heading `heading`: what the course corrector re-plans with."""
+        t1, t3, g = _as_arrays(theta1, theta3, heading)
+        res = _door_straight(self, t3, g, t1)
+        return StraightArrays(t3, g, res['max'], res['travel'], res['limit'], res['success'],
+                              res['success_travel'], self.success_rad)
+
     def predict_straight(self, theta3_0: float, gamma: float) -> Prediction:
         """Largest opening while driving straight at gamma from the grasp at theta3_0."""
         arr = self.straight_arrays(theta3_0, gamma)
@@ -250,7 +258,7 @@ class DoorModel:
         res = _door_straight(self, t3, g)
         if s > res['valid'] + 1e-12:
             return None
-        theta1 = float(_door_theta1(self, t3, g, res['sigma'], s))
+        theta1 = float(_door_theta1(self, res['p0x'], res['p0y'], g, res['sigma'], s))
         if theta1 < -1e-9 or theta1 > self.stop_angle_rad + 1e-9:
             return None
         x, y, _ = self.start_pose(float(t3), float(g))
@@ -263,7 +271,8 @@ class DoorModel:
         """Drive distance to first reach opening_rad on a straight drive (nan if never)."""
         t3, g, target = _as_arrays(theta3_0, gamma, opening_rad)
         res = _door_straight(self, t3, g)
-        return float(_door_travel_to(self, t3, g, res['sigma'], target, res['end']))
+        return float(_door_travel_to(self, res['p0x'], res['p0y'], g, res['sigma'], target, 0.0,
+                                     res['end']))
 
 
 def door_success_angle(radius_m: float, clearance_m: float = DEFAULT_CLEARANCE_M) -> float:
@@ -273,48 +282,63 @@ def door_success_angle(radius_m: float, clearance_m: float = DEFAULT_CLEARANCE_M
     return math.acos((radius_m - clearance_m) / radius_m)
 
 
-def _door_theta1(door: DoorModel, t3: np.ndarray, g: np.ndarray, sigma: np.ndarray,
-                 s: np.ndarray) -> np.ndarray:
-    """theta1 on branch sigma after travel s (closed-form IK of the platform point)."""
+def _door_p0(door: DoorModel, t1: np.ndarray, t3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Platform point (eq. 4) for door angle t1 and wrist angle t3, vectorised."""
+    reach, a = door.knob_m + door.arm.hand_m, door.arm.arm_m
+    c1, s1 = np.cos(t1), np.sin(t1)
+    return (door.radius_m * c1 - reach * s1 - a * np.sin(t1 + t3),
+            door.radius_m * s1 + reach * c1 + a * np.cos(t1 + t3))
+
+
+def _door_theta1(door: DoorModel, p0x: np.ndarray, p0y: np.ndarray, g: np.ndarray,
+                 sigma: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """theta1 on branch sigma after travel s from p0 (closed-form IK of the platform point)."""
     a, r1 = door.arm.arm_m, door.r1_m
-    px = door.radius_m - a * np.sin(t3) - s * np.sin(g)
-    py = door.knob_m + door.arm.hand_m + a * np.cos(t3) + s * np.cos(g)
+    px = p0x - s * np.sin(g)
+    py = p0y + s * np.cos(g)
     r2 = np.maximum(np.hypot(px, py), _EPS)
     cos_alpha = np.clip((r1 * r1 + r2 * r2 - a * a) / (2.0 * r1 * r2), -1.0, 1.0)
     theta1 = np.arctan2(py, px) - door.beta_rad - sigma * np.arccos(cos_alpha)
     return (theta1 + math.pi / 2) % _TWO_PI - math.pi / 2
 
 
-def _door_travel_to(door: DoorModel, t3: np.ndarray, g: np.ndarray, sigma: np.ndarray,
-                    target: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """First travel in [0, end] where theta1 == target on branch sigma (circle-line cut)."""
+def _door_travel_to(door: DoorModel, p0x: np.ndarray, p0y: np.ndarray, g: np.ndarray,
+                    sigma: np.ndarray, target: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
+    """First travel in [lo, hi] where theta1 == target on branch sigma (circle-line cut), or nan.
+
+    The platform is at distance a from the wrist w(target): the line p0 + s u cuts that circle
+    at s = u.(w - p0) -+ sqrt(a^2 - (n.(w - p0))^2); the cut on our branch is the one.
+    """
     a, r1 = door.arm.arm_m, door.r1_m
     sg, cg = np.sin(g), np.cos(g)
-    p0x = door.radius_m - a * np.sin(t3)
-    p0y = door.knob_m + door.arm.hand_m + a * np.cos(t3)
     wx = r1 * np.cos(target + door.beta_rad)
     wy = r1 * np.sin(target + door.beta_rad)
     dx, dy = wx - p0x, wy - p0y
     along = -sg * dx + cg * dy            # u . (w - p0)
     across = cg * dx + sg * dy            # n . (w - p0)
-    half = np.sqrt(np.maximum(a * a - across * across, 0.0))
-    best = np.full(t3.shape, np.nan)
+    gap = a * a - across * across
+    half = np.sqrt(np.maximum(gap, 0.0))
+    best = np.full(np.shape(p0x), np.nan)
     for cand in (along + half, along - half):   # later first, so the earlier one wins
-        cand = np.where(np.abs(cand) < 1e-12, 0.0, cand)
-        th = _door_theta1(door, t3, g, sigma, np.maximum(cand, 0.0))
-        ok = ((cand >= -1e-9) & (cand <= end + 1e-9) & (a * a - across * across >= -1e-9)
+        cand = np.where(np.abs(cand - lo) < 1e-12, lo, cand)
+        th = _door_theta1(door, p0x, p0y, g, sigma, np.maximum(cand, lo))
+        ok = ((cand >= lo - 1e-9) & (cand <= hi + 1e-9) & (gap >= -1e-9)
               & (np.abs(_wrap(th - target)) < 1e-6))
-        best = np.where(ok & ~(best < cand), np.maximum(cand, 0.0), best)
+        best = np.where(ok & ~(best < cand), np.maximum(cand, lo), best)
     return best
 
 
-def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray) -> dict[str, np.ndarray]:
-    """The closed-form straight-drive analysis (see the module docstring)."""
+def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray,
+                   t1: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The closed-form straight-drive analysis (see the module docstring).
+
+    Starts from door angle t1 (default: shut) and wrist angle t3 with the platform heading g.
+    """
     a, r1, beta = door.arm.arm_m, door.r1_m, door.beta_rad
+    t1 = np.zeros(t3.shape) if t1 is None else t1
     sg, cg = np.sin(g), np.cos(g)
-    p0x = door.radius_m - a * np.sin(t3)
-    p0y = door.knob_m + door.arm.hand_m + a * np.cos(t3)
-    theta4_0 = g - t3
+    p0x, p0y = _door_p0(door, t1, t3)
+    theta4_0 = g - t1 - t3
     cos_branch = np.cos(t3 - beta)
     singular = np.abs(cos_branch) < _BRANCH_TOL
     # On the boundary both branches meet; the door cannot close, so it takes the opening one.
@@ -330,7 +354,7 @@ def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray) -> dict[str, 
     s_exit = np.minimum(s_out, s_in)
     exit_limit = np.where(s_in < s_out, LIMITS.index(LIMIT_ARM_FOLDED),
                           LIMITS.index(LIMIT_ARM_STRETCHED))
-    # Peak: first theta > 0 where the wrist is a from the drive line (tangency).
+    # Peak: first theta > t1 where the wrist is a from the drive line (tangency).
     c = cg * p0x + sg * p0y                       # n . p0
     peak = np.full(t3.shape, np.inf)
     for offset in (a, -a):
@@ -338,16 +362,15 @@ def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray) -> dict[str, 
         real = np.abs(m) <= 1.0
         acm = np.arccos(np.clip(m, -1.0, 1.0))
         for sign in (1.0, -1.0):
-            cand = (sign * acm - beta + g) % _TWO_PI
-            cand = np.where(cand < 1e-9, cand + _TWO_PI, cand)
-            peak = np.where(real & (cand < peak), cand, peak)
+            ahead = (sign * acm - beta + g - t1) % _TWO_PI
+            ahead = np.where(ahead < 1e-9, ahead + _TWO_PI, ahead)
+            peak = np.where(real & (t1 + ahead < peak), t1 + ahead, peak)
     peak_f = np.where(np.isfinite(peak), peak, 0.0)
     s_peak = -sg * (r1 * np.cos(peak_f + beta) - p0x) + cg * (r1 * np.sin(peak_f + beta) - p0y)
     # The tangency is reached only if it lies ahead (s >= 0) and on our branch; otherwise theta1
     # stays below it and rises monotonically until the arm leaves its workspace.
-    s_peak = np.where(np.isfinite(peak), s_peak, np.inf)
-    on_branch = np.abs(_wrap(_door_theta1(door, t3, g, sigma, np.clip(s_peak, 0.0, 1e3))
-                             - np.where(np.isfinite(peak), peak, 0.0))) < 1e-6
+    on_branch = np.abs(_wrap(_door_theta1(door, p0x, p0y, g, sigma, np.clip(s_peak, 0.0, 1e3))
+                             - peak_f)) < 1e-6
     s_peak = np.where(np.isfinite(peak) & (s_peak >= -1e-9) & on_branch,
                       np.maximum(s_peak, 0.0), np.inf)
     # The door closes from the start when d theta1/ds < 0 there.
@@ -355,38 +378,44 @@ def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray) -> dict[str, 
     exit_now = s_exit <= 1e-12
     # Largest opening: at the peak, or where the arm leaves its workspace, capped by the stop.
     peak_first = s_peak <= s_exit
-    theta_exit = _door_theta1(door, t3, g, sigma, np.where(np.isfinite(s_exit), s_exit, 0.0))
-    max_open = np.where(peak_first, peak, np.maximum(theta_exit, 0.0))
+    theta_exit = _door_theta1(door, p0x, p0y, g, sigma,
+                              np.where(np.isfinite(s_exit), s_exit, 0.0))
+    max_open = np.where(peak_first, peak, np.maximum(theta_exit, t1))
     travel = np.where(peak_first, s_peak, s_exit)
     limit = np.where(peak_first, LIMITS.index(LIMIT_CLOSING), exit_limit)
     stop = max_open >= door.stop_angle_rad
     if np.any(stop):
-        s_stop = _door_travel_to(door, t3, g, sigma, np.full(t3.shape, door.stop_angle_rad),
-                                 travel)
-        s_stop = np.where(np.isnan(s_stop), travel, s_stop)
+        s_stop = _door_travel_to(door, p0x, p0y, g, sigma,
+                                 np.full(t3.shape, door.stop_angle_rad), 0.0, travel)
+        s_stop = np.where(np.isnan(s_stop), np.where(t1 >= door.stop_angle_rad, 0.0, travel),
+                          s_stop)
         travel = np.where(stop, s_stop, travel)
         max_open = np.where(stop, door.stop_angle_rad, max_open)
         limit = np.where(stop, LIMITS.index(LIMIT_DOOR_STOP), limit)
-    nothing = closing | exit_now
-    max_open = np.where(nothing, 0.0, max_open)
+    nothing = (closing | exit_now) & ~(stop & (travel <= 0.0))
+    max_open = np.where(nothing, t1, max_open)
     travel = np.where(nothing, 0.0, travel)
-    limit = np.where(exit_now, exit_limit, np.where(closing, LIMITS.index(LIMIT_CLOSING), limit))
+    limit = np.where(nothing, np.where(exit_now, exit_limit, LIMITS.index(LIMIT_CLOSING)), limit)
     # Where the kinematic chain stays valid (opening_after): up to the exit, the stop, or the
-    # re-closing after the peak (the second cut of the line with the wrist circle at theta1=0).
-    reclose = np.full(t3.shape, np.inf)
-    w0x, w0y = r1 * math.cos(beta), r1 * math.sin(beta)
-    other = 2.0 * (-sg * (w0x - p0x) + cg * (w0y - p0y))
-    reclose = np.where(other > s_peak, other, reclose)
+    # re-closing after the peak (the door pulled back shut against its frame).
+    if np.any(np.isfinite(s_peak) & ~stop):
+        reclose = _door_travel_to(door, p0x, p0y, g, sigma, np.zeros(t3.shape),
+                                  np.where(np.isfinite(s_peak), s_peak, 0.0), s_exit)
+        reclose = np.where(np.isfinite(s_peak) & ~np.isnan(reclose), reclose, np.inf)
+    else:
+        reclose = np.full(t3.shape, np.inf)
     valid = np.where(stop, travel, np.minimum(s_exit, reclose))
     valid = np.where(nothing, 0.0, valid)
     success = max_open >= door.success_rad - 1e-12
     success_travel = np.full(t3.shape, np.nan)
     if np.any(success):
-        st = _door_travel_to(door, t3, g, sigma, np.full(t3.shape, door.success_rad), travel)
+        st = _door_travel_to(door, p0x, p0y, g, sigma, np.full(t3.shape, door.success_rad),
+                             0.0, travel)
+        st = np.where(t1 >= door.success_rad - 1e-12, 0.0, st)
         success_travel = np.where(success, st, np.nan)
     return {'max': max_open, 'travel': travel, 'limit': limit.astype(int), 'sigma': sigma,
             'success': success, 'success_travel': success_travel, 'end': travel,
-            'valid': valid}
+            'valid': valid, 'p0x': p0x, 'p0y': p0y}
 
 
 class DrawerModel:
@@ -456,6 +485,13 @@ class DrawerModel:
         return StraightArrays(t3, g, res['max'], res['travel'], res['limit'], res['success'],
                               res['success_travel'], self.success_m)
 
+    def straight_from(self, opening_m: Any, theta3: Any, heading: Any) -> StraightArrays:
+        """Straight-drive predictions from a mid-drive state (see DoorModel.straight_from)."""
+        o0, t3, g = _as_arrays(opening_m, theta3, heading)
+        res = _drawer_straight(self, t3, g, o0)
+        return StraightArrays(t3, g, res['max'], res['travel'], res['limit'], res['success'],
+                              res['success_travel'], self.success_m)
+
     def predict_straight(self, theta3_0: float, gamma: float) -> Prediction:
         arr = self.straight_arrays(theta3_0, gamma)
         travel = float(arr.travel_m)
@@ -482,60 +518,61 @@ class DrawerModel:
     def travel_to_opening(self, theta3_0: float, gamma: float, opening_m: float) -> float:
         t3, g, target = _as_arrays(theta3_0, gamma, opening_m)
         res = _drawer_straight(self, t3, g)
-        return float(_drawer_travel_to(self, t3, g, res['sigma'], target, res['end']))
+        return float(_drawer_travel_to(self, t3, g, res['sigma'], target, 0.0, res['end']))
 
 
 def _drawer_state(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray, sigma: np.ndarray,
-                  s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  s: np.ndarray, o0: Any = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(opening, theta3) on branch sigma after travel s from opening o0 at wrist angle t3."""
     a = drawer.arm.arm_m
     x = -a * np.sin(t3) - s * np.sin(g)
-    y = drawer.knob_m + drawer.arm.hand_m + a * np.cos(t3) + s * np.cos(g)
+    y = o0 + a * np.cos(t3) + s * np.cos(g)          # y minus (k + h)
     root = np.sqrt(np.maximum(a * a - x * x, 0.0))
-    cos3 = sigma * root / a
-    theta3 = np.arctan2(-x / a, cos3)
-    return y - drawer.knob_m - drawer.arm.hand_m - sigma * root, theta3
+    theta3 = np.arctan2(-x / a, sigma * root / a)
+    return y - sigma * root, theta3
 
 
 def _drawer_travel_to(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray, sigma: np.ndarray,
-                      target: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """First travel in [0, end] with opening == target: (A + s cg)^2 + (x0 - s sg)^2 = a^2."""
+                      target: np.ndarray, lo: Any, hi: Any, o0: Any = 0.0) -> np.ndarray:
+    """First travel in [lo, hi] with opening == target: (A + s cg)^2 + (x0 - s sg)^2 = a^2."""
     a = drawer.arm.arm_m
     sg, cg = np.sin(g), np.cos(g)
     x0 = -a * np.sin(t3)
-    big_a = a * np.cos(t3) - target
+    big_a = a * np.cos(t3) + o0 - target
     half_b = big_a * cg - x0 * sg
     const = big_a * big_a + x0 * x0 - a * a
     disc = half_b * half_b - const
     root = np.sqrt(np.maximum(disc, 0.0))
     best = np.full(t3.shape, np.nan)
     for cand in (-half_b + root, -half_b - root):
-        cand = np.where(np.abs(cand) < 1e-12, 0.0, cand)
-        opening, _ = _drawer_state(drawer, t3, g, sigma, np.maximum(cand, 0.0))
-        ok = ((disc >= -1e-12) & (cand >= -1e-9) & (cand <= end + 1e-9)
+        cand = np.where(np.abs(cand - lo) < 1e-12, lo, cand)
+        opening, _ = _drawer_state(drawer, t3, g, sigma, np.maximum(cand, lo), o0)
+        ok = ((disc >= -1e-12) & (cand >= lo - 1e-9) & (cand <= hi + 1e-9)
               & (np.abs(opening - target) < 1e-7))
-        best = np.where(ok & ~(best < cand), np.maximum(cand, 0.0), best)
+        best = np.where(ok & ~(best < cand), np.maximum(cand, lo), best)
     return best
 
 
-def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray) -> dict[str, np.ndarray]:
+def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray,
+                     o0: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Closed-form straight drive for the drawer: opening(s) = y(s) - k - h - sigma sqrt(a^2-x^2).
 
     For sigma = +1 the opening is convex in s (monotone once it starts opening); for sigma = -1
     it is concave and peaks where theta4 = +-90 deg, at x = -a cos(gamma) (gamma > 0).
     """
     a = drawer.arm.arm_m
+    o0 = np.zeros(t3.shape) if o0 is None else o0
     sg, cg = np.sin(g), np.cos(g)
     x0 = -a * np.sin(t3)
     cos3 = np.cos(t3)
     singular = np.abs(cos3) < _BRANCH_TOL
     sigma = np.where(singular, -1.0, np.sign(cos3))
     # |x(s)| = a with x(s) = x0 - s sg.
-    with np.errstate(divide='ignore', invalid='ignore'):
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         s_exit = np.where(sg > _EPS, (x0 + a) / sg, np.where(sg < -_EPS, (x0 - a) / sg, np.inf))
-    s_exit = np.maximum(s_exit, 0.0)
-    # Interior peak (sigma = -1 only): x* = -a cos(gamma) for gamma > 0, +a cos(gamma) for < 0.
-    x_peak = np.where(sg >= 0.0, -a * cg, a * cg)
-    with np.errstate(divide='ignore', invalid='ignore'):
+        s_exit = np.maximum(s_exit, 0.0)
+        # Interior peak (sigma = -1 only): x* = -a cos(gamma) for gamma > 0, +a cos(gamma) < 0.
+        x_peak = np.where(sg >= 0.0, -a * cg, a * cg)
         s_peak = np.where(np.abs(sg) > _EPS, (x0 - x_peak) / sg, np.inf)
     s_peak = np.where((sigma < 0.0) & (s_peak > 1e-12), s_peak, np.inf)
     closing = ~singular & (sigma * np.cos(g - t3) < -1e-12)
@@ -543,32 +580,36 @@ def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray) -> dict
     peak_first = s_peak <= s_exit
     travel = np.minimum(s_peak, s_exit)
     travel_f = np.where(np.isfinite(travel), travel, 0.0)
-    max_open, _ = _drawer_state(drawer, t3, g, sigma, travel_f)
+    max_open, _ = _drawer_state(drawer, t3, g, sigma, travel_f, o0)
     limit = np.where(peak_first, LIMITS.index(LIMIT_CLOSING), LIMITS.index(LIMIT_ARM_STRETCHED))
-    end = max_open >= drawer.travel_m
-    if np.any(end) or np.any(~np.isfinite(travel)):
-        end = end | ~np.isfinite(travel)
+    end = (max_open >= drawer.travel_m) | ~np.isfinite(travel)
+    if np.any(end):
         s_end = _drawer_travel_to(drawer, t3, g, sigma, np.full(t3.shape, drawer.travel_m),
-                                  np.where(np.isfinite(travel), travel, np.inf))
+                                  0.0, np.where(np.isfinite(travel), travel, np.inf), o0)
+        s_end = np.where(np.isnan(s_end), 0.0, s_end)
         travel = np.where(end, s_end, travel)
         max_open = np.where(end, drawer.travel_m, max_open)
         limit = np.where(end, LIMITS.index(LIMIT_DRAWER_END), limit)
-    nothing = closing | exit_now
-    max_open = np.where(nothing, 0.0, np.maximum(max_open, 0.0))
+    nothing = (closing | exit_now) & ~(end & (travel <= 0.0))
+    max_open = np.where(nothing, o0, np.maximum(max_open, o0))
     travel = np.where(nothing, 0.0, travel)
-    limit = np.where(exit_now, LIMITS.index(LIMIT_ARM_STRETCHED),
-                     np.where(closing, LIMITS.index(LIMIT_CLOSING), limit))
-    # Valid until the exit, the travel end, or (past a peak) the drawer pushed shut again: the
-    # second root of the opening == 0 quadratic, s = -2 (a cos t3 cg - x0 sg).
-    other = -2.0 * (a * cos3 * cg - x0 * sg)
-    reclose = np.where(other > np.where(np.isfinite(s_peak), s_peak, np.inf), other, np.inf)
+    limit = np.where(nothing, np.where(exit_now, LIMITS.index(LIMIT_ARM_STRETCHED),
+                                       LIMITS.index(LIMIT_CLOSING)), limit)
+    # Valid until the exit, the travel end, or (past a peak) the drawer pushed shut again.
+    if np.any(np.isfinite(s_peak) & ~end):
+        reclose = _drawer_travel_to(drawer, t3, g, sigma, np.zeros(t3.shape),
+                                    np.where(np.isfinite(s_peak), s_peak, 0.0), s_exit, o0)
+        reclose = np.where(np.isfinite(s_peak) & ~np.isnan(reclose), reclose, np.inf)
+    else:
+        reclose = np.full(t3.shape, np.inf)
     valid = np.where(end, travel, np.minimum(s_exit, reclose))
     valid = np.where(nothing, 0.0, valid)
     success = max_open >= drawer.success_m - 1e-12
     success_travel = np.full(t3.shape, np.nan)
     if np.any(success):
         st = _drawer_travel_to(drawer, t3, g, sigma, np.full(t3.shape, drawer.success_m),
-                               travel)
+                               0.0, travel, o0)
+        st = np.where(o0 >= drawer.success_m - 1e-12, 0.0, st)
         success_travel = np.where(success, st, np.nan)
     return {'max': max_open, 'travel': travel, 'limit': limit.astype(int), 'sigma': sigma,
             'success': success, 'success_travel': success_travel, 'end': travel,
