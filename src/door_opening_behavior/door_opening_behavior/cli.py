@@ -12,6 +12,7 @@ import sys
 
 # Modules that contribute subcommands; each has register(subparsers).
 SUBCOMMAND_MODULES = [
+    'cli_kinematics',
 ]
 
 

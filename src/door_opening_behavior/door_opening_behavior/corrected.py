@@ -1,0 +1,190 @@
+"""Course-corrected drive-away: a curved platform path re-planned from the door-angle estimate.
+
+The paper drives straight and notes that real-time course adjustment would keep the required
+pose inside the arm's workspace (its Section IV.A and future work). Here the path is re-planned
+every `replan_step_m` of travel (at 0.5 m/s and 2 cm that is 25 Hz) from the current estimate of
+the door angle and wrist angle: every heading reachable within the curvature limit is scored by
+the closed-form straight-drive prediction from the current state, and the base turns to the best
+one. "Best": among headings that are predicted to reach the target opening, the one that gets
+there soonest; if none does, the one predicted to open furthest. Holding the current heading is
+always a candidate, so the predicted result never gets worse than driving straight on.
+
+The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
+direction); the same re-planning runs live in the door_opener through `CourseCorrector`. ROS-free.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from door_opening_behavior.kinematics import (
+    LIMITS,
+    DoorModel,
+    DrawerModel,
+    Prediction,
+)
+from door_opening_behavior.planner import PAPER_ANGLES_RAD
+
+LIMIT_TARGET = 'target_reached'   # the corrected drive reached its target opening
+
+
+@dataclass(frozen=True)
+class Heading:
+    """One re-planning decision."""
+
+    heading_rad: float
+    predicted_max: float        # predicted opening if driven straight from here at heading
+    travel_to_target_m: float   # nan if that heading is predicted not to reach the target
+    travel_m: float             # where that straight prediction ends
+    limit: str
+
+
+class CourseCorrector:
+    """Chooses the next platform heading from the current (opening, theta3, heading) estimate."""
+
+    def __init__(self, model: DoorModel | DrawerModel, target: float | None = None,
+                 replan_step_m: float = 0.02, max_curvature_per_m: float = 2.0,
+                 headings: int = 41) -> None:
+        if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1):
+            raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1')
+        self.model = model
+        self.target = model.success_rad if target is None else float(target)
+        self.replan_step_m = float(replan_step_m)
+        self.max_turn_rad = max_curvature_per_m * replan_step_m
+        count = headings | 1          # odd, so that 0 (hold the heading) is a candidate
+        self._offsets = np.linspace(-self.max_turn_rad, self.max_turn_rad, count)
+
+    def choose(self, opening: float, theta3: float, heading: float) -> Heading:
+        """The heading to drive next (curvature-limited), with its straight prediction."""
+        headings = heading + self._offsets
+        pred = self.model.straight_from(np.full(headings.shape, opening),
+                                        np.full(headings.shape, theta3), headings)
+        to_target = self._travel_to_target(pred, opening, theta3, headings)
+        reach = np.isfinite(to_target)
+        if reach.any():
+            k = int(np.argmin(np.where(reach, to_target, np.inf)))
+        else:
+            # Largest predicted opening; ties (e.g. all at a stop) by the longest remaining run.
+            best = pred.max_opening.max()
+            ties = np.where(pred.max_opening >= best - 1e-12, -pred.travel_m, np.inf)
+            k = int(np.argmin(ties))
+        return Heading(float(headings[k]), float(pred.max_opening[k]), float(to_target[k]),
+                       float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])])
+
+    def _travel_to_target(self, pred, opening, theta3, headings) -> np.ndarray:
+        if opening >= self.target:
+            return np.zeros(headings.shape)
+        if abs(self.target - self.model.success_rad) < 1e-12:
+            return np.where(pred.success, pred.success_travel_m, np.nan)
+        out = np.full(headings.shape, np.nan)
+        for k in np.flatnonzero(pred.max_opening >= self.target):
+            out[k] = _travel_from_state(self.model, opening, theta3, headings[k], self.target,
+                                        float(pred.travel_m[k]))
+        return out
+
+
+def _travel_from_state(model, opening: float, theta3: float, heading: float, target: float,
+                       end_m: float) -> float:
+    """Bisection for the travel to `target` on a straight from a mid-drive state (monotone)."""
+    x0, y0, _ = model.forward(opening, theta3, heading - opening - theta3
+                              if model.kind == 'door' else heading - theta3)
+    lo, hi = 0.0, end_m
+    near = (opening, theta3)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        sol = model.inverse(x0 - mid * math.sin(heading), y0 + mid * math.cos(heading),
+                            heading, near=near)
+        if sol is not None and sol[0] < target:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+@dataclass(frozen=True)
+class CorrectedResult:
+    """Predicted outcome of the course-corrected drive.
+
+    path rows: travel_m, x_m, y_m, phi_rad (platform heading), opening, theta3_rad.
+    """
+
+    theta3_0_rad: float
+    gamma_rad: float
+    success: bool
+    max_opening: float
+    travel_m: float
+    limit: str
+    target: float
+    path: np.ndarray
+
+
+def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: float,
+                    target: float | None = None, replan_step_m: float = 0.02,
+                    max_curvature_per_m: float = 2.0, headings: int = 41,
+                    max_travel_m: float = 8.0) -> CorrectedResult:
+    """Simulate the re-planned drive from the grasp at (theta3_0, gamma) to the target opening."""
+    corrector = CourseCorrector(model, target, replan_step_m, max_curvature_per_m, headings)
+    target = corrector.target
+    opening, theta3, heading = 0.0, float(theta3_0), float(gamma)
+    x, y, _ = model.start_pose(theta3_0, gamma)
+    travel = 0.0
+    rows = [(0.0, x, y, heading, opening, theta3)]
+    limit = LIMITS[0]
+    best_seen = 0.0
+    while travel < max_travel_m:
+        if opening >= target - 1e-12:
+            limit = LIMIT_TARGET
+            break
+        choice = corrector.choose(opening, theta3, heading)
+        if choice.predicted_max <= opening + 1e-9:
+            limit = choice.limit
+            break
+        if np.isfinite(choice.travel_to_target_m) and \
+                choice.travel_to_target_m <= replan_step_m:
+            step, final = choice.travel_to_target_m, True
+        elif choice.travel_m <= replan_step_m:
+            # The straight prediction ends within this step: stop at its end, with its reason.
+            step, final = choice.travel_m, True
+        else:
+            step, final = replan_step_m, False
+        heading = choice.heading_rad
+        nx, ny = x - step * math.sin(heading), y + step * math.cos(heading)
+        sol = model.inverse(nx, ny, heading, near=(opening, theta3))
+        if sol is None:       # numerically on the boundary: keep the last valid state
+            limit = choice.limit
+            break
+        x, y, travel = nx, ny, travel + step
+        opening, theta3 = sol[0], sol[1]
+        best_seen = max(best_seen, opening)
+        rows.append((travel, x, y, heading, opening, theta3))
+        if final:
+            limit = LIMIT_TARGET if opening >= target - 1e-9 else choice.limit
+            if limit == LIMIT_TARGET:
+                opening = max(opening, target)
+            break
+    best_seen = max(best_seen, opening)
+    success = best_seen >= target - 1e-9
+    return CorrectedResult(float(theta3_0), float(gamma), bool(success), float(best_seen),
+                           float(travel), limit if not success else LIMIT_TARGET, target,
+                           np.array(rows))
+
+
+@dataclass(frozen=True)
+class Comparison:
+    theta3_0_rad: float
+    gamma_rad: float
+    straight: Prediction
+    corrected: CorrectedResult
+
+
+def compare_paper_poses(model: DoorModel | DrawerModel, **kwargs) -> list[Comparison]:
+    """Straight vs corrected from the paper's 16 start poses (theta3, gamma in 0/30/60/90 deg)."""
+    rows = []
+    for t3 in PAPER_ANGLES_RAD:
+        for g in PAPER_ANGLES_RAD:
+            rows.append(Comparison(t3, g, model.predict_straight(t3, g),
+                                   corrected_drive(model, t3, g, **kwargs)))
+    return rows
