@@ -123,6 +123,27 @@ def choose_start(model: DoorModel | DrawerModel, theta3_0_rad: float | None,
                        'largest opening (no start pose succeeds)')
 
 
+def _issue5_planner(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2):
+    """planner.plan(objective='time'), kept only if its pick is reachable under the
+    sequencer's braking rule (its shortest drive to success may sit right at the workspace
+    edge, where braking in time would stop short); else None."""
+    from door_opening_behavior import planner
+
+    full = (0.0, math.pi / 2)
+    t3r = (theta3_0_rad, theta3_0_rad) if theta3_0_rad is not None else full
+    gr = (gamma_rad, gamma_rad) if gamma_rad is not None else full
+    pick = planner.plan(model, 'time', theta3_range=t3r, gamma_range=gr)
+    if pick is None or not pick.prediction.success:
+        return None
+    pred = pick.prediction
+    t = float(drive_time_s(pred.success_travel_m, pred.travel_m - 0.03, speed_mps,
+                           accel_mps2)[0])
+    if not math.isfinite(t):
+        return None
+    return (pick.theta3_0_rad, pick.gamma_rad,
+            f'planner.plan(time) (predicted {t:.2f} s to success)')
+
+
 def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D,
                theta3_0_rad: float | None, gamma_rad: float | None, *,
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
@@ -135,9 +156,12 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     model = profile.model(robot.arm)
     planned_by = 'parameters'
     if theta3_0_rad is None or gamma_rad is None:
-        choice = choose_start(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2)
-        theta3_0_rad, gamma_rad = choice.theta3_0_rad, choice.gamma_rad
-        planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
+        picked = _issue5_planner(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2)
+        if picked is None:
+            choice = choose_start(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2)
+            picked = (choice.theta3_0_rad, choice.gamma_rad,
+                      f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)')
+        theta3_0_rad, gamma_rad, planned_by = picked
     target = model.success_rad if success_target is None else float(success_target)
     pred = model.predict_straight(theta3_0_rad, gamma_rad)
     estimator = DoorEstimator(model, robot, theta3_0_rad, gamma_rad)
