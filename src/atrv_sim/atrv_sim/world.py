@@ -1,0 +1,579 @@
+"""The door-opening scene as a MuJoCo model generated in code, and the world that steps it.
+
+The model is built from two small descriptions, the robot (`RobotGeometry`) and the object to
+open (`ObjectProfile`: a hinged door or a drawer), so every door of config/doors.yaml and every
+start pose of the paper is one constructor call away. The world frame IS the paper's door frame:
+origin on the hinge axis at floor height, X along the closed door toward the handle, Y toward the
+pull side (where the robot stands), Z up; theta1 > 0 opens toward the robot. A door hinged on the
+other side is built mirrored in X so that the same convention (and the same kinematics) holds.
+
+Parts (short local names, one function each): floor, wall with the doorway, the door on a damped
+hinge with an optional closer spring and a stop angle (or the drawer on a slide with its travel),
+the ATRV base in the plane (slide x, slide y, hinge yaw; velocity actuators in the body frame for
+forward speed and yaw rate, a stiff lateral damper standing in for tyres that do not slip
+sideways), and the arm: base_yaw_joint (PR 90, theta4) and wrist_yaw_joint (PW 70 axis 1,
+theta3) about vertical axes, wrist_pitch_joint (PW 70 axis 2) held by its motor. The arm joints
+turn about -Z so that their positions are the paper's theta4 and theta3 directly.
+
+Clutch, spring and magnet are not MJCF actuators but equality constraints switched per step by
+`atrv_sim.physics_plants` (the motor side is a set point; the pin couples joint to it), so the
+constraint solver, not a stiff PD loop, holds the arm under load.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import threading
+import time
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
+CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
+BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')
+
+# Collision bits: robot geoms touch the environment, never each other; the environment never
+# touches itself (door stops are joint limits, not contacts).
+_ROBOT_BIT = 1
+_ENV_BIT = 2
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """ATRV + compliant arm. Defaults: the paper's robot (a, h, footprint, grasp height)."""
+
+    arm_m: float = 0.43
+    hand_m: float = 0.127
+    base_length_m: float = 1.16
+    base_width_m: float = 0.81
+    base_height_m: float = 0.71
+    # PR 90 axis (the paper's platform point) relative to base_link; the arm is on the rear.
+    arm_mount_x_m: float = -0.50
+    arm_mount_y_m: float = 0.0
+    grasp_height_m: float = 0.89
+    base_mass_kg: float = 118.0
+    arm_link_mass_kg: float = 2.5
+    wrist_mass_kg: float = 1.8
+    hand_mass_kg: float = 0.5
+
+
+@dataclass(frozen=True)
+class ObjectProfile:
+    """A hinged door (`kind='door'`) or a drawer (`kind='drawer'`) with its handle plate."""
+
+    name: str = 'human'
+    kind: str = 'door'
+    radius_m: float = 0.88            # hinge axis to handle (doors)
+    travel_m: float = 0.578           # slide travel (drawers)
+    knob_m: float = 0.03              # door surface to handle plate
+    hinge_side: str = 'right'         # seen from the pull side; 'right' = +X toward the handle
+    pull_direction: str = 'pull'      # only pulling is modelled (the robot drives away)
+    mass_kg: float = 25.0
+    damping: float = 1.0              # N m s/rad (hinge) or N s/m (slide)
+    closer_stiffness: float = 0.0     # N m/rad (hinge) or N/m (slide) toward closed
+    stop_angle_rad: float = math.radians(170.0)
+    height_m: float = 2.0
+    bottom_m: float = 0.01
+    thickness_m: float = 0.04
+    edge_margin_m: float = 0.06       # handle to the free edge of the panel
+    width_m: float = 0.5              # drawer front width
+
+
+DEFAULT_OBJECTS: dict[str, ObjectProfile] = {
+    'cabinet': ObjectProfile(name='cabinet', radius_m=0.39, mass_kg=4.0, damping=0.1,
+                             height_m=0.7, bottom_m=0.55, thickness_m=0.02),
+    'human': ObjectProfile(name='human', radius_m=0.88, mass_kg=25.0, damping=1.0),
+    'cage': ObjectProfile(name='cage', radius_m=1.79, mass_kg=40.0, damping=2.0,
+                          thickness_m=0.03),
+    'drawer': ObjectProfile(name='drawer', kind='drawer', travel_m=0.578, mass_kg=8.0,
+                            damping=5.0, height_m=0.25, bottom_m=0.77, thickness_m=0.02),
+}
+
+
+@dataclass(frozen=True)
+class JointDynamics:
+    """Clutched-joint side of one arm joint: return spring and bearing damping."""
+
+    spring_nm_per_rad: float
+    damping_nms: float
+    armature_kgm2: float = 0.01
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    timestep_s: float = 0.001
+    # Base drive: velocity servo gains, force limits (motor and tyre friction).
+    drive_gain_ns_per_m: float = 1.0e4
+    drive_force_limit_n: float = 900.0
+    yaw_gain_nms: float = 1.0e5
+    yaw_torque_limit_nm: float = 900.0
+    lateral_gain_ns_per_m: float = 1.0e5
+    lateral_force_limit_n: float = 800.0
+    joints: dict[str, JointDynamics] = field(default_factory=lambda: {
+        'base_yaw_joint': JointDynamics(spring_nm_per_rad=2.0, damping_nms=1.2),
+        'wrist_yaw_joint': JointDynamics(spring_nm_per_rad=0.5, damping_nms=0.08,
+                                         armature_kgm2=0.002),
+        'wrist_pitch_joint': JointDynamics(spring_nm_per_rad=0.0, damping_nms=0.1,
+                                           armature_kgm2=0.002),
+    })
+    clutch_solref: tuple[float, float] = (0.005, 1.0)   # pin in: stiff, critically damped
+    push_solref: tuple[float, float] = (0.05, 1.0)      # test's "door pulls the arm": gentle
+    pin_travel_s: float = 0.08
+    lock_tolerance_rad: float = math.radians(1.0)
+    magnet_touch_m: float = 0.01          # magnet within this of the plate = touching
+    breakaway_force_n: float = 150.0
+    breakaway_torque_nm: float = 50.0
+    weak_magnet_factor: float = 0.1
+    breakaway_filter_s: float = 0.01      # low-pass so a one-step solver spike does not count
+
+
+# ---------------------------------------------------------------------------------------------
+# Model builder
+
+
+def _fmt(*values: float) -> str:
+    return ' '.join(f'{v:.6g}' for v in values)
+
+
+def _sub(parent: ET.Element, tag: str, **attrs) -> ET.Element:
+    return ET.SubElement(parent, tag, {k: v for k, v in attrs.items() if v is not None})
+
+
+def _env_geom(parent: ET.Element, **attrs) -> ET.Element:
+    return _sub(parent, 'geom', contype=str(_ENV_BIT), conaffinity=str(_ROBOT_BIT), **attrs)
+
+
+def _robot_geom(parent: ET.Element, **attrs) -> ET.Element:
+    return _sub(parent, 'geom', contype=str(_ROBOT_BIT), conaffinity=str(_ENV_BIT), **attrs)
+
+
+def _visual_geom(parent: ET.Element, **attrs) -> ET.Element:
+    return _sub(parent, 'geom', contype='0', conaffinity='0', **attrs)
+
+
+def _add_floor_and_wall(world: ET.Element, gap_x: tuple[float, float], height_m: float) -> None:
+    """Floor (visual: the base is planar) and a wall at y <= 0 with a doorway over gap_x."""
+    _visual_geom(world, name='floor', type='plane', size='6 6 0.1', rgba='0.8 0.8 0.75 1')
+    thick, reach = 0.15, 3.0
+    lo, hi = gap_x
+    for name, x0, x1 in (('wall_left', lo - reach, lo), ('wall_right', hi, hi + reach)):
+        _env_geom(world, name=name, type='box', pos=_fmt((x0 + x1) / 2, -thick / 2, height_m / 2),
+                  size=_fmt((x1 - x0) / 2, thick / 2, height_m / 2), rgba='0.7 0.7 0.8 1')
+    top = height_m - 0.1
+    _env_geom(world, name='frame_top', type='box', pos=_fmt((lo + hi) / 2, -thick / 2, top + 0.05),
+              size=_fmt((hi - lo) / 2, thick / 2, 0.05), rgba='0.55 0.45 0.35 1')
+
+
+def _add_handle(body: ET.Element, x_m: float, knob_m: float, z_m: float) -> None:
+    """Knob from the door surface out to a steel plate the magnet sticks to (site `plate`)."""
+    _visual_geom(body, name='knob', type='capsule', size='0.01',
+                 fromto=_fmt(x_m, 0.0, z_m, x_m, knob_m - 0.004, z_m), rgba='0.6 0.6 0.6 1')
+    _visual_geom(body, name='plate', type='box', pos=_fmt(x_m, knob_m - 0.002, z_m),
+                 size='0.03 0.002 0.03', rgba='0.3 0.3 0.3 1')
+    _sub(body, 'site', name='plate', pos=_fmt(x_m, knob_m, z_m), size='0.005')
+
+
+def _add_door(world: ET.Element, obj: ObjectProfile, grasp_z: float, mirror: float) -> None:
+    width = obj.radius_m + obj.edge_margin_m
+    door = _sub(world, 'body', name='door', pos='0 0 0')
+    _sub(door, 'joint', name='door_hinge', type='hinge', axis=_fmt(0, 0, mirror),
+         limited='true', range=_fmt(0.0, obj.stop_angle_rad), damping=_fmt(obj.damping),
+         stiffness=_fmt(obj.closer_stiffness), armature='0.01')
+    _env_geom(door, name='door_panel', type='box',
+              pos=_fmt(mirror * width / 2, -obj.thickness_m / 2, obj.bottom_m + obj.height_m / 2),
+              size=_fmt(width / 2, obj.thickness_m / 2, obj.height_m / 2),
+              mass=_fmt(obj.mass_kg), rgba='0.65 0.5 0.3 1')
+    _add_handle(door, mirror * obj.radius_m, obj.knob_m, grasp_z)
+
+
+def _add_drawer(world: ET.Element, obj: ObjectProfile, grasp_z: float) -> None:
+    half_w = obj.width_m / 2
+    drawer = _sub(world, 'body', name='drawer', pos='0 0 0')
+    _sub(drawer, 'joint', name='drawer_slide', type='slide', axis='0 1 0', limited='true',
+         range=_fmt(0.0, obj.travel_m), damping=_fmt(obj.damping),
+         stiffness=_fmt(obj.closer_stiffness), armature='0.1')
+    zc = obj.bottom_m + obj.height_m / 2
+    _env_geom(drawer, name='drawer_front', type='box', pos=_fmt(0, -obj.thickness_m / 2, zc),
+              size=_fmt(half_w + 0.02, obj.thickness_m / 2, obj.height_m / 2 + 0.02),
+              mass=_fmt(obj.mass_kg), rgba='0.65 0.5 0.3 1')
+    depth = obj.travel_m + 0.05
+    for side in (-1, 1):
+        _visual_geom(drawer, type='box', pos=_fmt(side * half_w, -depth / 2, zc),
+                     size=_fmt(0.01, depth / 2, obj.height_m / 2 - 0.01), rgba='0.6 0.5 0.35 1')
+    _add_handle(drawer, 0.0, obj.knob_m, grasp_z)
+
+
+def _add_robot(world: ET.Element, robot: RobotGeometry, physics: PhysicsConfig) -> None:
+    base = _sub(world, 'body', name='base', pos='0 0 0')
+    for name, kind, axis in (('base_x', 'slide', '1 0 0'), ('base_y', 'slide', '0 1 0'),
+                             ('base_yaw', 'hinge', '0 0 1')):
+        _sub(base, 'joint', name=name, type=kind, axis=axis, damping='0', armature='0')
+    half = (robot.base_length_m / 2, robot.base_width_m / 2, robot.base_height_m / 2)
+    _robot_geom(base, name='base_body', type='box', pos=_fmt(0, 0, half[2]),
+                size=_fmt(half[0] - 0.02, half[1] - 0.12, half[2] - 0.05),
+                mass=_fmt(robot.base_mass_kg * 0.8), rgba='0.75 0.15 0.1 1')
+    wheel_r = 0.2
+    for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+        x = sx * (half[0] - wheel_r)
+        y = sy * (half[1] - 0.06)
+        _robot_geom(base, name=f'tyre{i}', type='cylinder', size=_fmt(wheel_r, 0.06),
+                    pos=_fmt(x, y, wheel_r), zaxis='0 1 0',
+                    mass=_fmt(robot.base_mass_kg * 0.05), rgba='0.1 0.1 0.1 1')
+    _sub(base, 'site', name='base_drive', pos='0 0 0.2', size='0.01')
+    mount = (robot.arm_mount_x_m, robot.arm_mount_y_m)
+    z = robot.grasp_height_m
+    _visual_geom(base, name='pr90', type='cylinder', size='0.05 0.08',
+                 pos=_fmt(mount[0], mount[1], z - 0.09), rgba='0.2 0.2 0.25 1', mass='0')
+    _visual_geom(base, name='mast', type='cylinder', size='0.03',
+                 fromto=_fmt(mount[0], mount[1], half[2] * 2, mount[0], mount[1], z - 0.17),
+                 rgba='0.4 0.4 0.4 1', mass='0')
+
+    def arm_joint(body: ET.Element, name: str, axis: str) -> None:
+        dyn = physics.joints[name]
+        _sub(body, 'joint', name=name, type='hinge', axis=axis, damping=_fmt(dyn.damping_nms),
+             stiffness=_fmt(dyn.spring_nm_per_rad), armature=_fmt(dyn.armature_kgm2))
+
+    arm = _sub(base, 'body', name='arm', pos=_fmt(mount[0], mount[1], z))
+    arm_joint(arm, 'base_yaw_joint', '0 0 -1')
+    _robot_geom(arm, name='arm_link', type='capsule', size='0.025',
+                fromto=_fmt(-0.06, 0, 0, -robot.arm_m + 0.06, 0, 0),
+                mass=_fmt(robot.arm_link_mass_kg), rgba='0.3 0.3 0.35 1')
+    wrist = _sub(arm, 'body', name='wrist', pos=_fmt(-robot.arm_m, 0, 0))
+    arm_joint(wrist, 'wrist_yaw_joint', '0 0 -1')
+    _robot_geom(wrist, name='pw70', type='cylinder', size='0.045 0.05',
+                mass=_fmt(robot.wrist_mass_kg), rgba='0.2 0.2 0.25 1')
+    hand = _sub(wrist, 'body', name='hand', pos='0 0 0')
+    arm_joint(hand, 'wrist_pitch_joint', '0 1 0')
+    _robot_geom(hand, name='hand_link', type='capsule', size='0.018',
+                fromto=_fmt(-0.05, 0, 0, -(robot.hand_m - 0.035), 0, 0),
+                mass=_fmt(robot.hand_mass_kg), rgba='0.35 0.35 0.4 1')
+    _visual_geom(hand, name='magnet', type='cylinder', size='0.025 0.006', zaxis='1 0 0',
+                 pos=_fmt(-(robot.hand_m - 0.006), 0, 0), rgba='0.1 0.1 0.6 1', mass='0.05')
+    _sub(hand, 'site', name='magnet', pos=_fmt(-robot.hand_m, 0, 0), size='0.005')
+
+
+def build_mjcf(robot: RobotGeometry, obj: ObjectProfile,
+               physics: PhysicsConfig | None = None) -> str:
+    """MJCF text of the whole scene (see the module docstring for frames and parts)."""
+    physics = physics or PhysicsConfig()
+    if obj.kind not in ('door', 'drawer'):
+        raise ValueError(f"object '{obj.name}': kind must be door or drawer, not {obj.kind!r}")
+    if obj.pull_direction != 'pull':
+        raise ValueError(f"object '{obj.name}': only pull doors are modelled")
+    if obj.hinge_side not in ('left', 'right'):
+        raise ValueError(f"object '{obj.name}': hinge_side must be left or right")
+    mirror = 1.0 if obj.hinge_side == 'right' else -1.0
+    root = ET.Element('mujoco', model=f'atrv_{obj.name}')
+    _sub(root, 'compiler', angle='radian', autolimits='true')
+    _sub(root, 'option', timestep=_fmt(physics.timestep_s), integrator='implicitfast',
+         gravity='0 0 -9.81')
+    visual = _sub(root, 'visual')
+    _sub(visual, 'global', offwidth='640', offheight='480')
+    world = _sub(root, 'worldbody')
+    _sub(world, 'light', pos='0 0 4', dir='0 0 -1', directional='true')
+    if obj.kind == 'door':
+        width = obj.radius_m + obj.edge_margin_m
+        gap = sorted((-0.01 * mirror, mirror * (width + 0.01)))
+        _add_floor_and_wall(world, (gap[0], gap[1]), max(2.3, obj.bottom_m + obj.height_m + 0.2))
+        _add_door(world, obj, robot.grasp_height_m, mirror)
+        target = 'door'
+    else:
+        half = obj.width_m / 2 + 0.03
+        _add_floor_and_wall(world, (-half, half), 2.3)
+        _add_drawer(world, obj, robot.grasp_height_m)
+        target = 'drawer'
+    _add_robot(world, robot, physics)
+
+    equality = _sub(root, 'equality')
+    for joint in ARM_JOINTS:
+        _sub(equality, 'joint', name=f'clutch_{joint}', joint1=joint, polycoef='0 0 0 0 0',
+             solref=_fmt(*physics.clutch_solref), active='true')
+        _sub(equality, 'joint', name=f'push_{joint}', joint1=joint, polycoef='0 0 0 0 0',
+             solref=_fmt(*physics.push_solref), active='false')
+    _sub(equality, 'weld', name='grasp', body1='hand', body2=target, active='false',
+         solref='0.005 1')
+
+    actuator = _sub(root, 'actuator')
+    for name, gear, kv, limit in (
+            ('drive', '1 0 0 0 0 0', physics.drive_gain_ns_per_m, physics.drive_force_limit_n),
+            ('lateral', '0 1 0 0 0 0', physics.lateral_gain_ns_per_m,
+             physics.lateral_force_limit_n),
+            ('turn', '0 0 0 0 0 1', physics.yaw_gain_nms, physics.yaw_torque_limit_nm)):
+        _sub(actuator, 'velocity', name=name, site='base_drive', gear=gear, kv=_fmt(kv),
+             forcelimited='true', forcerange=_fmt(-limit, limit))
+    ET.indent(root)
+    return ET.tostring(root, encoding='unicode')
+
+
+# ---------------------------------------------------------------------------------------------
+# Start poses (the paper's Fig. 1 chain, door closed)
+
+
+@dataclass(frozen=True)
+class StartPose:
+    """Where to put the robot: base_link pose in the door frame and the arm joint angles."""
+
+    base_x_m: float
+    base_y_m: float
+    base_yaw_rad: float
+    base_yaw_joint_rad: float = 0.0
+    wrist_yaw_joint_rad: float = 0.0
+
+
+def grasp_start_pose(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float,
+                     gamma_rad: float) -> StartPose:
+    """The paper's start pose: object shut, magnet on the plate, arm at theta3, theta4 = gamma -
+    theta3, platform heading gamma from +Y (positive toward the hinge)."""
+    mirror = 1.0 if (obj.kind == 'drawer' or obj.hinge_side == 'right') else -1.0
+    handle_x = obj.radius_m if obj.kind == 'door' else 0.0
+    reach = obj.knob_m + robot.hand_m
+    # Platform point (PR 90 axis) in the unmirrored frame: eq. 4 with theta1 = theta2 = 0.
+    px = handle_x - robot.arm_m * math.sin(theta3_rad)
+    py = reach + robot.arm_m * math.cos(theta3_rad)
+    yaw = gamma_rad + math.pi / 2
+    if mirror < 0:
+        px, yaw = -px, math.pi - yaw
+    c, s = math.cos(yaw), math.sin(yaw)
+    bx = px - (c * robot.arm_mount_x_m - s * robot.arm_mount_y_m)
+    by = py - (s * robot.arm_mount_x_m + c * robot.arm_mount_y_m)
+    theta4 = gamma_rad - theta3_rad
+    return StartPose(bx, by, yaw, mirror * theta4, mirror * theta3_rad)
+
+
+# ---------------------------------------------------------------------------------------------
+# The world
+
+
+@dataclass(frozen=True)
+class SimEvent:
+    time_s: float
+    kind: str
+    detail: str
+
+    def text(self) -> str:
+        return f'{self.kind}: {self.detail}'
+
+
+class StepHook:
+    """A part that acts every physics step (dm_control's before_step / after_step shape)."""
+
+    def before_step(self, world: World) -> None:  # pragma: no cover - interface
+        pass
+
+    def after_step(self, world: World) -> None:  # pragma: no cover - interface
+        pass
+
+    def reset(self, world: World) -> None:  # pragma: no cover - interface
+        pass
+
+
+def _part_of(body_name: str) -> str:
+    if body_name in ('arm', 'wrist', 'hand'):
+        return 'arm'
+    return body_name
+
+
+class World:
+    """One MuJoCo model + data, stepped by exactly one thread; everything else talks to it
+    through the plants (thread-safe set points and snapshots) or `snapshot()`.
+
+    Collision events are edge-triggered per (environment part, robot part) pair; `collisions`
+    keeps every pair seen since the last reset (the validation reports them).
+    """
+
+    def __init__(self, robot: RobotGeometry | None = None, obj: ObjectProfile | None = None,
+                 physics: PhysicsConfig | None = None, start: StartPose | None = None,
+                 door_opening: float = 0.0, snapshot_every: int = 10) -> None:
+        from atrv_sim.physics_plants import MujocoArmPlant, MujocoBasePlant
+
+        self.robot = robot or RobotGeometry()
+        self.obj = obj or DEFAULT_OBJECTS['human']
+        self.physics = physics or PhysicsConfig()
+        self.xml = build_mjcf(self.robot, self.obj, self.physics)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self.dt_s = self.model.opt.timestep
+        self.object_joint = 'door_hinge' if self.obj.kind == 'door' else 'drawer_slide'
+        self._qadr = {n: int(self.model.joint(n).qposadr[0])
+                      for n in (*BASE_JOINTS, *ARM_JOINTS, self.object_joint)}
+        self._vadr = {n: int(self.model.joint(n).dofadr[0]) for n in self._qadr}
+        self._geom_part = []
+        for g in range(self.model.ngeom):
+            body = self.model.body(int(self.model.geom_bodyid[g])).name
+            self._geom_part.append(_part_of(body) if body else 'world')
+        for g in range(self.model.ngeom):
+            name = self.model.geom(g).name
+            if self._geom_part[g] == 'world' and name.startswith(('wall', 'frame')):
+                self._geom_part[g] = name.split('_')[0]
+        self._robot_parts = {'base', 'arm'}
+        self._contacts_now: set[tuple[str, str]] = set()
+        self.collisions: set[tuple[str, str]] = set()
+        self.events: collections.deque[SimEvent] = collections.deque(maxlen=1000)
+        self._listeners: list[Callable[[SimEvent], None]] = []
+        self._snapshot_lock = threading.Lock()
+        self._snapshot: dict[str, tuple[float, float]] = {}
+        self._snapshot_every = max(1, snapshot_every)
+        self.steps = 0
+        self.base = MujocoBasePlant(self)
+        self.arm = MujocoArmPlant(self)
+        self.hooks: list[StepHook] = [self.base, self.arm]
+        self._start = start
+        self._door_opening0 = door_opening
+        self.reset(start, door_opening)
+
+    # -- set-up -------------------------------------------------------------------------------
+    def qadr(self, joint: str) -> int:
+        return self._qadr[joint]
+
+    def vadr(self, joint: str) -> int:
+        return self._vadr[joint]
+
+    def reset(self, start: StartPose | None = None, door_opening: float | None = None) -> None:
+        """Back to the start: object at `door_opening`, robot at `start` (or the last one)."""
+        if start is not None:
+            self._start = start
+        if door_opening is not None:
+            self._door_opening0 = door_opening
+        mujoco.mj_resetData(self.model, self.data)
+        pose = self._start or StartPose(0.0, 2.0, math.pi / 2)
+        q = self.data.qpos
+        q[self._qadr['base_x']] = pose.base_x_m
+        q[self._qadr['base_y']] = pose.base_y_m
+        q[self._qadr['base_yaw']] = pose.base_yaw_rad
+        q[self._qadr['base_yaw_joint']] = pose.base_yaw_joint_rad
+        q[self._qadr['wrist_yaw_joint']] = pose.wrist_yaw_joint_rad
+        q[self._qadr[self.object_joint]] = self._door_opening0
+        self.steps = 0
+        self._contacts_now.clear()
+        self.collisions.clear()
+        self.events.clear()
+        for hook in self.hooks:
+            hook.reset(self)
+        mujoco.mj_forward(self.model, self.data)
+        self._check_contacts()
+        self._take_snapshot()
+
+    def add_listener(self, callback: Callable[[SimEvent], None]) -> None:
+        """`callback(event)` runs on the physics thread: keep it short (e.g. queue a publish)."""
+        self._listeners.append(callback)
+
+    def emit(self, kind: str, detail: str) -> None:
+        event = SimEvent(self.time_s, kind, detail)
+        self.events.append(event)
+        for callback in list(self._listeners):
+            callback(event)
+
+    # -- stepping (physics thread only) -----------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def step(self, n: int = 1) -> None:
+        m, d = self.model, self.data
+        for _ in range(n):
+            for hook in self.hooks:
+                hook.before_step(self)
+            mujoco.mj_step(m, d)
+            self.steps += 1
+            for hook in self.hooks:
+                hook.after_step(self)
+            if d.ncon:
+                self._check_contacts()
+            elif self._contacts_now:
+                self._contacts_now.clear()
+            if self.steps % self._snapshot_every == 0:
+                self._take_snapshot()
+
+    def _check_contacts(self) -> None:
+        d = self.data
+        now: set[tuple[str, str]] = set()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            a, b = self._geom_part[c.geom1], self._geom_part[c.geom2]
+            if a in self._robot_parts:
+                a, b = b, a
+            if b in self._robot_parts and a not in self._robot_parts:
+                now.add((a, b))
+        for pair in now - self._contacts_now:
+            self.collisions.add(pair)
+            self.emit('collision', f'{pair[0]} {pair[1]}')
+        self._contacts_now = now
+
+    def _take_snapshot(self) -> None:
+        q, v = self.data.qpos, self.data.qvel
+        snap = {n: (float(q[self._qadr[n]]), float(v[self._vadr[n]])) for n in self._qadr}
+        snap['time'] = (self.time_s, 0.0)
+        with self._snapshot_lock:
+            self._snapshot = snap
+
+    # -- readings ---------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, tuple[float, float]]:
+        """(position, velocity) per joint name as of the last snapshot step; thread-safe."""
+        with self._snapshot_lock:
+            return dict(self._snapshot)
+
+    def opening(self) -> float:
+        """Door angle (rad) or drawer travel (m) now (physics thread)."""
+        return float(self.data.qpos[self._qadr[self.object_joint]])
+
+    def site_pos(self, name: str) -> np.ndarray:
+        return self.data.site(name).xpos.copy()
+
+
+class RealTimeLoop:
+    """Steps a world on its own thread, paced to wall-clock time (`rate` x real time).
+
+    Behind by more than `max_lag_s` (a stalled machine), it drops the backlog rather than
+    sprinting, and counts the overrun; `real_time_factor()` says how fast it really ran.
+    """
+
+    def __init__(self, world: World, rate: float = 1.0, max_lag_s: float = 0.1,
+                 lock: threading.Lock | None = None) -> None:
+        self.world = world
+        self.rate = rate
+        self.max_lag_s = max_lag_s
+        self.lock = lock or threading.Lock()
+        self.overruns = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name='sim_world_physics', daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def real_time_factor(self) -> float:
+        wall = time.monotonic() - self._wall0
+        return (self.world.time_s - self._sim0) / wall if wall > 0 else 0.0
+
+    def _run(self) -> None:
+        dt = self.world.dt_s
+        self._wall0 = time.monotonic()
+        self._sim0 = self.world.time_s
+        origin_wall, origin_sim = self._wall0, self._sim0
+        while not self._stop.is_set():
+            target = origin_sim + (time.monotonic() - origin_wall) * self.rate
+            behind = target - self.world.time_s
+            if behind > self.max_lag_s:
+                self.overruns += 1
+                origin_wall, origin_sim = time.monotonic(), self.world.time_s
+                continue
+            n = int(behind / dt)
+            if n > 0:
+                with self.lock:
+                    self.world.step(min(n, 50))
+            else:
+                time.sleep(max(0.0, dt - behind) / self.rate)
