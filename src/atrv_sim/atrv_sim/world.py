@@ -53,7 +53,7 @@ class RobotGeometry:
     base_width_m: float = 0.81
     base_height_m: float = 0.71
     # PR 90 axis (the paper's platform point) relative to base_link; the arm is on the rear.
-    arm_mount_x_m: float = -0.50
+    arm_mount_x_m: float = -0.45
     arm_mount_y_m: float = 0.0
     grasp_height_m: float = 0.89
     base_mass_kg: float = 118.0
@@ -84,15 +84,90 @@ class ObjectProfile:
     width_m: float = 0.5              # drawer front width
 
 
+# The paper's objects with the sim fields of config/doors.yaml (used when no file is given).
 DEFAULT_OBJECTS: dict[str, ObjectProfile] = {
-    'cabinet': ObjectProfile(name='cabinet', radius_m=0.39, mass_kg=4.0, damping=0.1,
-                             height_m=0.7, bottom_m=0.55, thickness_m=0.02),
-    'human': ObjectProfile(name='human', radius_m=0.88, mass_kg=25.0, damping=1.0),
-    'cage': ObjectProfile(name='cage', radius_m=1.79, mass_kg=40.0, damping=2.0,
+    'cabinet': ObjectProfile(name='cabinet', radius_m=0.39, mass_kg=3.0, damping=0.2,
+                             stop_angle_rad=math.radians(120.0), edge_margin_m=0.04,
+                             height_m=0.7, bottom_m=0.54, thickness_m=0.018),
+    'human': ObjectProfile(name='human', radius_m=0.88, mass_kg=20.0, damping=1.0,
+                           stop_angle_rad=math.radians(120.0), edge_margin_m=0.05),
+    'cage': ObjectProfile(name='cage', radius_m=1.79, mass_kg=30.0, damping=2.0,
+                          stop_angle_rad=math.radians(120.0), edge_margin_m=0.05,
                           thickness_m=0.03),
-    'drawer': ObjectProfile(name='drawer', kind='drawer', travel_m=0.578, mass_kg=8.0,
-                            damping=5.0, height_m=0.25, bottom_m=0.77, thickness_m=0.02),
+    'drawer': ObjectProfile(name='drawer', kind='drawer', travel_m=0.578, mass_kg=5.0,
+                            damping=5.0, height_m=0.25, bottom_m=0.765, thickness_m=0.02),
 }
+
+
+def _ros_params(path: str) -> dict:
+    import yaml  # only the loaders need it
+
+    with open(path, encoding='utf-8') as fh:
+        doc = yaml.safe_load(fh) or {}
+    for section in doc.values() if isinstance(doc, dict) else ():
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            return section['ros__parameters']
+    raise ValueError(f'{path}: no ros__parameters mapping')
+
+
+def load_robot_geometry(path: str) -> RobotGeometry:
+    """config/robot.yaml (issue-5's file) as the sim's RobotGeometry (masses stay defaults).
+
+    Read here rather than through door_opening_behavior so that the world the kinematics are
+    validated against does not share code with them."""
+    params = _ros_params(path)
+    arm, base = params.get('arm', {}), params.get('base', {})
+    d = RobotGeometry()
+    return RobotGeometry(
+        arm_m=float(arm.get('arm_length_m', d.arm_m)),
+        hand_m=float(arm.get('hand_length_m', d.hand_m)),
+        base_length_m=float(base.get('footprint_length_m', d.base_length_m)),
+        base_width_m=float(base.get('footprint_width_m', d.base_width_m)),
+        base_height_m=float(base.get('height_m', d.base_height_m)),
+        arm_mount_x_m=float(arm.get('mount_x_m', d.arm_mount_x_m)),
+        arm_mount_y_m=float(arm.get('mount_y_m', d.arm_mount_y_m)),
+        grasp_height_m=float(arm.get('grasp_height_m', d.grasp_height_m)))
+
+
+def load_object_profile(path: str, name: str) -> ObjectProfile:
+    """One profile of config/doors.yaml, with its sim fields (leaf box, mass, damping)."""
+    params = _ros_params(path)
+    values = params.get(name)
+    if not isinstance(values, dict):
+        known = ', '.join(params.get('object_names', []))
+        raise ValueError(f"{path}: no object profile '{name}' (known: {known})")
+
+    def num(key: str, default: float) -> float:
+        value = values.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise ValueError(f'{name}.{key} must be a finite number, got {value!r}')
+        return float(value)
+
+    kind = values.get('kind', 'door')
+    base = DEFAULT_OBJECTS.get(name, DEFAULT_OBJECTS['drawer' if kind == 'drawer' else 'human'])
+    handle_z = num('handle_height_m', 0.89)
+    if kind == 'drawer':
+        height = num('front_height_m', base.height_m)
+        return ObjectProfile(
+            name=name, kind='drawer', travel_m=num('travel_m', base.travel_m),
+            knob_m=num('knob_m', base.knob_m), pull_direction=values.get('opens_toward', 'pull'),
+            mass_kg=num('mass_kg', base.mass_kg), damping=num('damping', base.damping),
+            closer_stiffness=num('closer_stiffness', 0.0), height_m=height,
+            bottom_m=handle_z - height / 2, width_m=num('front_width_m', base.width_m),
+            thickness_m=num('front_thickness_m', base.thickness_m))
+    radius = num('radius_m', base.radius_m)
+    height = num('leaf_height_m', base.height_m)
+    bottom = 0.01 if height >= 1.5 else handle_z - height / 2   # cabinets hang at handle height
+    return ObjectProfile(
+        name=name, kind=kind, radius_m=radius, knob_m=num('knob_m', base.knob_m),
+        hinge_side=values.get('hinge_side', 'right'),
+        pull_direction=values.get('opens_toward', 'pull'),
+        mass_kg=num('mass_kg', base.mass_kg), damping=num('damping', base.damping),
+        closer_stiffness=num('closer_stiffness', 0.0),
+        stop_angle_rad=num('stop_angle_rad', base.stop_angle_rad), height_m=height,
+        bottom_m=bottom, thickness_m=num('leaf_thickness_m', base.thickness_m),
+        edge_margin_m=max(0.0, num('leaf_width_m', radius + base.edge_margin_m) - radius))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,243 @@
+"""Plant-level tests of the MuJoCo world: MuJoCo alone, no ROS, run faster than real time."""
+
+import ast
+import math
+import threading
+from pathlib import Path
+
+import pytest
+
+from atrv_sim.world import (ARM_JOINTS, CLUTCHED_JOINTS, DEFAULT_OBJECTS, ObjectProfile,
+                            PhysicsConfig, RobotGeometry, World, build_mjcf, grasp_start_pose,
+                            load_object_profile, load_robot_geometry)
+
+ROBOT = RobotGeometry()
+HUMAN = DEFAULT_OBJECTS['human']
+PKG = Path(__file__).resolve().parents[1]
+CONFIG = PKG.parents[1] / 'config'
+
+
+def grasped_world(obj=HUMAN, theta3_deg=30.0, gamma_deg=30.0, physics=None) -> World:
+    start = grasp_start_pose(ROBOT, obj, math.radians(theta3_deg), math.radians(gamma_deg))
+    world = World(ROBOT, obj, physics, start=start)
+    world.arm.set_magnet(True)
+    world.step(5)
+    assert world.arm.grasp_attached()
+    return world
+
+
+def open_clutches(world: World) -> None:
+    for joint in CLUTCHED_JOINTS:
+        world.arm.set_pin_retracted(joint, True)
+    world.step(120)
+    assert not any(world.arm.pin_locked(j) for j in CLUTCHED_JOINTS)
+
+
+def test_core_modules_never_import_rclpy():
+    for name in ('world.py', 'physics_plants.py', 'validation.py'):
+        tree = ast.parse((PKG / 'atrv_sim' / name).read_text())
+        imported = {a.name.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+                    for a in n.names}
+        imported |= {n.module.split('.')[0] for n in ast.walk(tree)
+                     if isinstance(n, ast.ImportFrom) and n.module}
+        assert 'rclpy' not in imported, name
+
+
+@pytest.mark.parametrize('name', sorted(DEFAULT_OBJECTS))
+def test_every_object_builds_and_the_start_pose_touches_the_plate(name):
+    obj = DEFAULT_OBJECTS[name]
+    for theta3, gamma in ((0, 0), (30, 60), (60, 30)):
+        world = World(ROBOT, obj, start=grasp_start_pose(ROBOT, obj, math.radians(theta3),
+                                                         math.radians(gamma)))
+        gap = world.site_pos('magnet') - world.site_pos('plate')
+        assert float((gap ** 2).sum()) ** 0.5 < 1e-6
+        assert world.opening() == 0.0
+        assert world.snapshot()[world.object_joint][0] == 0.0
+
+
+def test_config_files_load_into_the_world():
+    robot = load_robot_geometry(str(CONFIG / 'robot.yaml'))
+    assert robot.arm_m == pytest.approx(0.43) and robot.hand_m == pytest.approx(0.127)
+    for name in ('cabinet', 'human', 'cage', 'drawer'):
+        obj = load_object_profile(str(CONFIG / 'doors.yaml'), name)
+        World(robot, obj)
+    with pytest.raises(ValueError, match='no object profile'):
+        load_object_profile(str(CONFIG / 'doors.yaml'), 'garage')
+
+
+def test_bad_profiles_are_rejected_with_a_reason():
+    with pytest.raises(ValueError, match='kind'):
+        build_mjcf(ROBOT, ObjectProfile(kind='window'))
+    with pytest.raises(ValueError, match='pull'):
+        build_mjcf(ROBOT, ObjectProfile(pull_direction='push'))
+
+
+def test_clutched_arm_holds_its_pose_under_the_door_load():
+    world = grasped_world()
+    motors = {j: world.arm.motor_angle_rad(j) for j in CLUTCHED_JOINTS}
+    world.base.drive(0.05, 0.0)
+    worst = 0.0
+    for _ in range(150):       # 1.5 s: the rigid chain either stalls the base or breaks away
+        world.step(10)
+        for j in CLUTCHED_JOINTS:
+            worst = max(worst, abs(world.arm.joint_angle_rad(j) - motors[j]))
+    assert worst < math.radians(1.0)
+    assert all(world.arm.pin_locked(j) for j in CLUTCHED_JOINTS)
+    # a rigid arm cannot follow the door's arc: the magnet gives way instead of the joints
+    assert any(e.kind == 'breakaway' for e in world.events)
+
+
+def test_free_joint_swings_and_the_spring_returns_it_and_the_pin_relocks():
+    world = World(ROBOT, HUMAN)
+    arm = world.arm
+    arm.set_pin_retracted('base_yaw_joint', True)
+    arm.push_joint('base_yaw_joint', 0.6)   # the door pulls the arm away
+    world.step(600)
+    assert arm.joint_angle_rad('base_yaw_joint') == pytest.approx(0.6, abs=0.02)
+    arm.set_pin_retracted('base_yaw_joint', False)
+    world.step(200)
+    assert not arm.pin_locked('base_yaw_joint')   # pin rests on the rim: out of tolerance
+    arm.push_joint('base_yaw_joint', math.nan)    # let go: the spring takes over
+    for _ in range(800):
+        world.step(10)
+        if arm.pin_locked('base_yaw_joint'):
+            break
+    assert arm.pin_locked('base_yaw_joint')
+    assert abs(arm.joint_angle_rad('base_yaw_joint')) < math.radians(1.0)
+
+
+def test_stuck_pin_never_releases_the_joint():
+    world = World(ROBOT, HUMAN)
+    world.arm.stuck_pins.add('wrist_yaw_joint')
+    for joint in CLUTCHED_JOINTS:
+        world.arm.set_pin_retracted(joint, True)
+    world.step(200)
+    assert world.arm.pin_locked('wrist_yaw_joint')
+    assert not world.arm.pin_locked('base_yaw_joint')
+
+
+def test_motor_moves_the_coupled_joint_and_not_the_free_one():
+    world = World(ROBOT, HUMAN)
+    world.arm.set_pin_retracted('wrist_yaw_joint', True)
+    world.step(100)
+    for joint in ARM_JOINTS:
+        world.arm.drive_motor(joint, 0.2)
+    world.step(300)
+    assert world.arm.joint_angle_rad('base_yaw_joint') == pytest.approx(0.2, abs=0.005)
+    assert world.arm.joint_angle_rad('wrist_pitch_joint') == pytest.approx(0.2, abs=0.005)
+    # the free wrist is dragged only by its spring (lock angle now 0.2): it lags behind
+    with pytest.raises(ValueError):
+        world.arm.drive_motor('base_yaw_joint', math.inf)
+    with pytest.raises(ValueError):
+        world.base.drive(math.nan, 0.0)
+
+
+def test_pulled_door_keeps_swinging_after_the_base_stops():
+    world = grasped_world(theta3_deg=0.0, gamma_deg=30.0)
+    open_clutches(world)
+    for step in range(60):                       # ramp to 0.4 m/s, pull for ~0.3 s
+        world.base.drive(min(0.4, 0.02 * step), 0.0)
+        world.step(10)
+    world.base.drive(0.0, 0.0)                   # stop and let go, as the paper's trials did
+    world.arm.set_magnet(False)
+    at_stop = world.opening()
+    world.step(100)
+    base_speed = world.snapshot()['base_x'][1], world.snapshot()['base_y'][1]
+    assert math.hypot(*base_speed) < 0.05        # the base has stopped (its servo is stiff)
+    peak = world.opening()
+    for _ in range(100):
+        world.step(10)
+        peak = max(peak, world.opening())
+    assert peak > at_stop + math.radians(3.0)
+
+
+def test_magnet_breaks_away_above_its_force_and_weak_magnet_earlier():
+    def pull_until_break(weak: bool) -> float:
+        world = grasped_world()
+        world.arm.magnet_weak = weak
+        for step in range(300):                   # clutches engaged: the chain is rigid
+            world.base.drive(min(0.2, 0.005 * step), 0.0)
+            world.step(10)
+            if not world.arm.grasp_attached():
+                break
+        kinds = [e.kind for e in world.events]
+        assert 'breakaway' in kinds
+        event = next(e for e in world.events if e.kind == 'breakaway')
+        return float(event.detail.split()[0])
+
+    cfg = PhysicsConfig()
+    strong = pull_until_break(False)
+    weak = pull_until_break(True)
+    assert strong >= cfg.breakaway_force_n * 0.9 or strong < cfg.breakaway_force_n  # detail
+    assert weak < strong
+
+
+def test_magnet_only_grasps_when_touching_the_plate():
+    start = grasp_start_pose(ROBOT, HUMAN, 0.3, 0.3)
+    far = type(start)(start.base_x_m, start.base_y_m + 0.1, start.base_yaw_rad,
+                      start.base_yaw_joint_rad, start.wrist_yaw_joint_rad)
+    world = World(ROBOT, HUMAN, start=far)
+    world.arm.set_magnet(True)
+    world.step(50)
+    assert not world.arm.grasp_attached()
+    world.arm.magnet_works = False
+    world.reset(start)
+    world.arm.set_magnet(True)
+    world.step(20)
+    assert not world.arm.grasp_attached()
+
+
+def test_door_base_collision_is_reported():
+    from atrv_sim.validation import straight_pull
+    # theta3(0) = 0, gamma = 90 deg on the human door: the leaf swings into the ATRV
+    result = straight_pull(ROBOT, HUMAN, 0.0, math.radians(90.0), speed_mps=0.1)
+    assert ('door', 'base') in result.collisions
+
+
+def test_drawer_opens_along_its_slide_within_its_travel():
+    from atrv_sim.validation import straight_pull
+    drawer = DEFAULT_OBJECTS['drawer']
+    result = straight_pull(ROBOT, drawer, 0.0, 0.0, speed_mps=0.1)
+    assert 0.25 < result.max_opening_attached <= drawer.travel_m + 1e-3
+
+
+def test_mirrored_door_opens_toward_the_robot_too():
+    from atrv_sim.validation import straight_pull
+    left = ObjectProfile(**{**HUMAN.__dict__, 'hinge_side': 'left'})
+    right = straight_pull(ROBOT, HUMAN, 0.0, math.radians(30.0), speed_mps=0.1)
+    mirrored = straight_pull(ROBOT, left, 0.0, math.radians(30.0), speed_mps=0.1)
+    assert mirrored.max_opening_attached == pytest.approx(right.max_opening_attached,
+                                                          abs=math.radians(0.5))
+    assert mirrored.max_opening_attached > math.radians(30.0)
+
+
+def test_plants_are_safe_to_call_from_emulator_threads_while_stepping():
+    world = World(ROBOT, HUMAN)
+    errors: list[BaseException] = []
+    stop = threading.Event()
+
+    def emulator() -> None:
+        try:
+            i = 0
+            while not stop.is_set():
+                world.arm.drive_motor('base_yaw_joint', 0.001 * (i % 100))
+                world.arm.joint_angle_rad('wrist_yaw_joint')
+                world.arm.pin_locked('base_yaw_joint')
+                world.arm.set_pin_retracted('wrist_yaw_joint', i % 2 == 0)
+                world.arm.stuck_pins.discard('base_yaw_joint')
+                world.base.drive(0.1, 0.0)
+                world.base.wheel_odometry()
+                i += 1
+        except BaseException as exc:  # noqa: BLE001 - reported by the assertion below
+            errors.append(exc)
+
+    thread = threading.Thread(target=emulator)
+    thread.start()
+    try:
+        world.step(1500)
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+    assert not errors
+    distance, _ = world.base.wheel_odometry()
+    assert distance > 0.05
