@@ -1,0 +1,51 @@
+"""Acceptance subset: the simulated straight pull matches the kinematic prediction (the paper's
+Section IV.B) on the human door within the paper's own simulation deviation (4.2 deg).
+
+Clutches open, base driven slowly along a straight line by its plant (what the rFLEX emulator
+does for the bridge); MuJoCo only, faster than real time. The full 48-case grid with the table
+and max/std deviations is bench/bench_sim_validation.py."""
+
+import math
+from pathlib import Path
+
+import pytest
+
+from atrv_sim.validation import straight_pull
+from atrv_sim.world import World, grasp_start_pose, load_object_profile, load_robot_geometry
+from door_opening_behavior.kinematics import ArmGeometry, load_objects
+
+CONFIG = Path(__file__).resolve().parents[3] / 'config'
+PAPER_MAX_DEVIATION_RAD = {'cabinet': math.radians(5.5), 'human': math.radians(4.2),
+                           'cage': math.radians(1.6)}
+
+
+@pytest.fixture(scope='module')
+def human():
+    robot = load_robot_geometry(str(CONFIG / 'robot.yaml'))
+    obj = load_object_profile(str(CONFIG / 'doors.yaml'), 'human')
+    model = load_objects(CONFIG / 'doors.yaml')['human'].model(ArmGeometry(robot.arm_m,
+                                                                           robot.hand_m))
+    return robot, obj, model, World(robot, obj)
+
+
+@pytest.mark.parametrize('theta3_deg,gamma_deg', [(0, 0), (0, 60), (30, 30), (90, 0)])
+def test_straight_pull_matches_the_kinematics(human, theta3_deg, gamma_deg):
+    robot, obj, model, world = human
+    theta3, gamma = math.radians(theta3_deg), math.radians(gamma_deg)
+    predicted = model.predict_straight(theta3, gamma)
+    result = straight_pull(robot, obj, theta3, gamma, speed_mps=0.05, world=world)
+    assert not result.door_collision, result.collisions
+    assert result.end_reason in ('breakaway', 'stall')
+    deviation = result.max_opening_attached - predicted.max_opening
+    assert abs(deviation) <= PAPER_MAX_DEVIATION_RAD['human'], math.degrees(deviation)
+    # momentum: after the release the door swings on at least a little
+    assert result.max_opening >= result.max_opening_attached
+
+
+def test_start_pose_inside_the_wall_is_reported_not_simulated(human):
+    robot, obj, _model, world = human
+    start = grasp_start_pose(robot, obj, math.radians(90), math.radians(90))
+    world.reset(start, 0.0)
+    assert any(part == 'wall' for part, _ in world.collisions)
+    result = straight_pull(robot, obj, math.radians(90), math.radians(90), world=world)
+    assert result.start_collision and result.end_reason == 'start_collision'
