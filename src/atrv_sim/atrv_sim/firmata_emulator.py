@@ -1,0 +1,255 @@
+"""A microcontroller running StandardFirmata on a pseudo-terminal, wired to the arm's I/O.
+
+Solenoid output pins drive `plant.set_pin_retracted` (HIGH = energised = pin retracted), the
+magnet pin drives `plant.set_magnet`, and the pin-lock sensor inputs read `plant.pin_locked`,
+so the sensors follow the solenoids only as fast as the plant lets the pins travel, and only
+when the joint is within the lock tolerance (a stuck pin is a plant fault). Like the firmware,
+it announces its protocol version and firmware on start, answers the version and firmware
+queries, and reports a digital port when reporting is enabled and on every change, sampled
+every `sampling_interval_s`.
+
+The Firmata parsing here is independent of clutch_arm_driver's codec.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass
+
+from atrv_sim.plant import ArmPlant
+from atrv_sim.pty_device import PtyDevice
+
+INPUT, OUTPUT = 0x00, 0x01
+
+
+@dataclass(frozen=True)
+class FirmataEmulatorConfig:
+    solenoid_pins: tuple[tuple[str, int], ...] = (('base_yaw_joint', 8), ('wrist_yaw_joint', 9))
+    lock_sensor_pins: tuple[tuple[str, int], ...] = (('base_yaw_joint', 2),
+                                                     ('wrist_yaw_joint', 3))
+    magnet_pin: int = 10
+    firmware_name: str = 'StandardFirmata.ino'
+    firmware_version: tuple[int, int] = (2, 5)
+    protocol_version: tuple[int, int] = (2, 5)
+    total_pins: int = 20
+    sampling_interval_s: float = 0.019
+
+
+def _two_byte(text: str) -> bytes:
+    out = bytearray()
+    for ch in text:
+        c = ord(ch)
+        out += bytes([c & 0x7F, (c >> 7) & 0x7F])
+    return bytes(out)
+
+
+class FirmataEmulator:
+    def __init__(self, device: PtyDevice, plant: ArmPlant,
+                 config: FirmataEmulatorConfig | None = None) -> None:
+        self.device = device
+        self.plant = plant
+        self.config = config or FirmataEmulatorConfig()
+        self._solenoids = dict((pin, joint) for joint, pin in self.config.solenoid_pins)
+        self._sensors = dict((pin, joint) for joint, pin in self.config.lock_sensor_pins)
+        self._lock = threading.Lock()
+        self._write_lock = threading.Lock()
+        self.pin_modes: dict[int, int] = {}
+        self.outputs: dict[int, bool] = {}
+        self._reported_ports: set[int] = set()
+        self._last_sent: dict[int, int] = {}
+        self._buf = bytearray()
+        self.stats = {'bytes_rx': 0, 'messages': 0, 'unknown_bytes': 0, 'reports_sent': 0,
+                      'garbage_injected': 0}
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def start(self) -> None:
+        if self._threads:
+            return
+        self._stop.clear()
+        self._announce()
+        for target, name in ((self._rx_loop, 'firmata-rx'), (self._sample_loop, 'firmata-io')):
+            t = threading.Thread(target=target, name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._threads.clear()
+
+    def inject_garbage(self, data: bytes | None = None) -> int:
+        """Bytes no firmware sends: stray data bytes, unknown commands, a cut-off sysex."""
+        if data is None:
+            data = os.urandom(24) + bytes([0x91, 0x05, 0xF0, 0x79, 0x02, 0x33, 0x42, 0x90])
+        self.stats['garbage_injected'] += len(data)
+        self._send(data)
+        return len(data)
+
+    # -- board -> host -------------------------------------------------------------------------
+    def _send(self, data: bytes) -> None:
+        with self._write_lock:
+            self.device.write(data)
+
+    def _announce(self) -> None:
+        major, minor = self.config.protocol_version
+        self._send(bytes([0xF9, major, minor]))
+        self._send_firmware()
+
+    def _send_firmware(self) -> None:
+        major, minor = self.config.firmware_version
+        self._send(bytes([0xF0, 0x79, major, minor]) + _two_byte(self.config.firmware_name)
+                   + bytes([0xF7]))
+
+    def _pin_level(self, pin: int) -> bool:
+        if self.pin_modes.get(pin) == OUTPUT:
+            return self.outputs.get(pin, False)
+        joint = self._sensors.get(pin)
+        return self.plant.pin_locked(joint) if joint is not None else False
+
+    def _port_mask(self, port: int) -> int:
+        mask = 0
+        for i in range(8):
+            pin = port * 8 + i
+            if self.pin_modes.get(pin, OUTPUT) == INPUT and self._pin_level(pin):
+                mask |= 1 << i
+        return mask
+
+    def _report_port(self, port: int, force: bool) -> None:
+        mask = self._port_mask(port)
+        if force or self._last_sent.get(port) != mask:
+            self._last_sent[port] = mask
+            self.stats['reports_sent'] += 1
+            self._send(bytes([0x90 | port, mask & 0x7F, (mask >> 7) & 1]))
+
+    def _sample_loop(self) -> None:
+        while not self._stop.wait(self.config.sampling_interval_s):
+            with self._lock:
+                for port in sorted(self._reported_ports):
+                    self._report_port(port, force=False)
+
+    # -- host -> board -------------------------------------------------------------------------
+    def _rx_loop(self) -> None:
+        while not self._stop.is_set():
+            data = self.device.read(timeout_s=0.05)
+            if not data:
+                continue
+            self.stats['bytes_rx'] += len(data)
+            for b in data:
+                self._byte(b)
+
+    @staticmethod
+    def _length(cmd: int) -> int | None:
+        if cmd & 0xF0 in (0x90, 0xE0) or cmd in (0xF4, 0xF5, 0xF9):
+            return 2 if cmd != 0xF9 else 0
+        if cmd & 0xF0 in (0xC0, 0xD0):
+            return 1
+        if cmd == 0xFF:
+            return 0
+        return None
+
+    def _byte(self, b: int) -> None:
+        buf = self._buf
+        if buf and buf[0] == 0xF0:
+            if b == 0xF7:
+                self._sysex(bytes(buf[1:]))
+                buf.clear()
+            elif b & 0x80 or len(buf) > 128:
+                self.stats['unknown_bytes'] += len(buf)
+                buf.clear()
+                if b & 0x80:
+                    self._byte(b)
+            else:
+                buf.append(b)
+            return
+        if b & 0x80:
+            if buf:
+                self.stats['unknown_bytes'] += len(buf)
+                buf.clear()
+            if b != 0xF0 and self._length(b) is None:
+                self.stats['unknown_bytes'] += 1
+                return
+            buf.append(b)
+            if b == 0xF0:
+                return
+        elif not buf:
+            self.stats['unknown_bytes'] += 1
+            return
+        else:
+            buf.append(b)
+        need = self._length(buf[0])
+        if need is not None and len(buf) - 1 >= need:
+            msg = bytes(buf)
+            buf.clear()
+            self.stats['messages'] += 1
+            with self._lock:
+                self._command(msg)
+
+    def _command(self, msg: bytes) -> None:
+        cmd = msg[0]
+        if cmd == 0xF9:
+            major, minor = self.config.protocol_version
+            self._send(bytes([0xF9, major, minor]))
+        elif cmd == 0xFF:
+            self.pin_modes.clear()
+            self._reported_ports.clear()
+            for pin in list(self.outputs):
+                self._write_pin(pin, False)
+        elif cmd == 0xF4:
+            pin, mode = msg[1], msg[2]
+            if pin < self.config.total_pins:
+                self.pin_modes[pin] = mode
+        elif cmd == 0xF5:
+            self._write_pin(msg[1], bool(msg[2]))
+        elif cmd & 0xF0 == 0x90:
+            port, mask = cmd & 0x0F, msg[1] | (msg[2] << 7)
+            for i in range(8):
+                pin = port * 8 + i
+                if self.pin_modes.get(pin) == OUTPUT:
+                    self._write_pin(pin, bool(mask >> i & 1))
+        elif cmd & 0xF0 == 0xD0:
+            port = cmd & 0x0F
+            if msg[1]:
+                self._reported_ports.add(port)
+                self._report_port(port, force=True)  # as StandardFirmata: report at once
+            else:
+                self._reported_ports.discard(port)
+
+    def _write_pin(self, pin: int, level: bool) -> None:
+        if self.pin_modes.get(pin) != OUTPUT:
+            return
+        self.outputs[pin] = level
+        joint = self._solenoids.get(pin)
+        if joint is not None:
+            self.plant.set_pin_retracted(joint, level)
+        elif pin == self.config.magnet_pin:
+            self.plant.set_magnet(level)
+
+    def _sysex(self, body: bytes) -> None:
+        if not body:
+            return
+        if body[0] == 0x79:
+            self._send_firmware()
+        elif body[0] == 0x6B:  # capability query: digital in/out on every pin
+            out = bytearray([0xF0, 0x6C])
+            for _ in range(self.config.total_pins):
+                out += bytes([INPUT, 1, OUTPUT, 1, 0x7F])
+            self._send(bytes(out) + b'\xF7')
+        elif body[0] == 0x6D and len(body) >= 2:  # pin state query
+            pin = body[1]
+            self._send(bytes([0xF0, 0x6E, pin, self.pin_modes.get(pin, OUTPUT) & 0x7F,
+                              int(self._pin_level(pin)), 0xF7]))
+
+
+def wait_for_reporting(emulator: FirmataEmulator, port: int, timeout_s: float) -> bool:
+    """Test helper: True once the host has enabled reporting for `port`."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if port in emulator._reported_ports:
+            return True
+        time.sleep(0.01)
+    return False

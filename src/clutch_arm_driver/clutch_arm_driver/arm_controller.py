@@ -1,0 +1,624 @@
+"""The arm's safety logic without ROS: clutch interlock, motion gating, faults, e-stop.
+
+Per clutched joint the interlock runs engaged -> disengaging (energise the solenoid, wait for
+the pin sensor to read unlocked) -> compliant -> reengaging (release the solenoid; the spring
+pin only drops in once the torsion spring has brought the joint back to the lock angle, so wait
+for the sensor to read locked, then re-sync the module position) -> engaged. Motion for a joint
+is refused unless its clutch is confirmed engaged, the module is homed and healthy, no fault is
+latched and the e-stop is released. A module that stops answering or reports ERROR is halted
+together with all others and reported until `recover()`.
+
+The controller is given its transport (a PowerCubeBus-like `bus`, a FirmataLink-like `io`) and
+its clock from outside, so it runs unchanged against fakes in unit tests.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+from clutch_arm_driver.powercube_bus import ModuleInfo, PosState
+from clutch_arm_driver.powercube_codec import (
+    Command,
+    ModuleState,
+    PowerCubeError,
+    PowerCubeTimeout,
+    StateFlag,
+)
+
+
+class ClutchState(enum.Enum):
+    ENGAGED = 'engaged'
+    DISENGAGING = 'disengaging'
+    COMPLIANT = 'compliant'
+    REENGAGING = 'reengaging'
+
+
+class CommandRefused(Exception):
+    """A request the controller will not execute; the message is the reason."""
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    name: str
+    module_id: int
+    min_pos_rad: float
+    max_pos_rad: float
+    max_vel_radps: float
+    max_acc_radps2: float
+    solenoid_pin: int | None = None  # None: the joint has no clutch
+    lock_sensor_pin: int | None = None
+
+    @property
+    def clutched(self) -> bool:
+        return self.solenoid_pin is not None
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    joints: tuple[JointConfig, ...]
+    magnet_pin: int
+    encoder_sees_joint_when_free: bool = False
+    home_on_activate: bool = True
+    homing_timeout_s: float = 15.0
+    pin_confirm_timeout_s: float = 1.0
+    reengage_timeout_s: float = 2.0
+    lock_tolerance_rad: float = math.radians(1.0)
+    silent_after_failures: int = 3
+    state_word_every_n: int = 10
+    poll_rate_hz: float = 100.0
+    watchdog_period_s: float = 0.0
+    min_move_vel_radps: float = 0.05
+
+
+@dataclass
+class ModuleHealth:
+    info: ModuleInfo | None = None
+    sample: PosState | None = None
+    state: ModuleState | None = None
+    responding: bool = False
+    consecutive_failures: int = 0
+    fault: str = ''
+    last_error: str = ''
+    target_rad: float = math.nan
+
+
+@dataclass
+class ControllerStats:
+    polls: int = 0
+    poll_overruns: int = 0
+    commands_accepted: int = 0
+    commands_refused: int = 0
+    last_refusal: str = ''
+    faults: int = 0
+    clutch_transitions: int = 0
+
+    def as_dict(self) -> dict[str, str]:
+        return {k: str(v) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class JointSample:
+    names: tuple[str, ...]
+    positions_rad: tuple[float, ...]
+    velocities_radps: tuple[float, ...] = field(default=())
+
+
+class ArmController:
+    def __init__(self, bus, io, config: ControllerConfig, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep,
+                 log: Callable[[str], None] = lambda _msg: None) -> None:
+        self.bus = bus
+        self.io = io
+        self.config = config
+        self.clock = clock
+        self.sleep = sleep
+        self.log = log
+        self.joints: dict[str, JointConfig] = {j.name: j for j in config.joints}
+        self.health: dict[str, ModuleHealth] = {j.name: ModuleHealth() for j in config.joints}
+        self.clutch: dict[str, ClutchState] = {
+            j.name: ClutchState.ENGAGED for j in config.joints if j.clutched}
+        self.clutch_reason: dict[str, str] = {name: '' for name in self.clutch}
+        self.lock_angle_rad: dict[str, float] = {name: math.nan for name in self.clutch}
+        self.e_stopped = False
+        self.active = False
+        self.stats = ControllerStats()
+        self._lock = threading.RLock()
+        self._clutch_op = threading.Lock()  # one clutch transition at a time
+        self._poll_thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._last_watchdog = -math.inf
+        self.on_fault: Callable[[str, str], None] | None = None
+
+    # -- start-up ------------------------------------------------------------------------------
+    def start_up(self) -> None:
+        """Discover and reset every module, read its limits, bring the clutches to a known state.
+
+        Raises PowerCubeError if a configured module does not answer (configure fails).
+        """
+        ids = [j.module_id for j in self.config.joints]
+        found = self.bus.discover(ids)
+        missing = [f'{j.name} (id {j.module_id})' for j in self.config.joints
+                   if j.module_id not in found]
+        if missing:
+            raise PowerCubeTimeout('modules not answering: ' + ', '.join(missing))
+        for j in self.config.joints:
+            info = self.bus.read_info(j.module_id)
+            h = self.health[j.name]
+            h.info, h.state, h.responding = info, info.state, True
+            h.fault, h.consecutive_failures = '', 0
+        for j in self.config.joints:
+            if j.clutched:
+                self.io.digital_write(j.solenoid_pin, False)
+        self.io.digital_write(self.config.magnet_pin, False)
+        self.io.wait_for_inputs(self.config.pin_confirm_timeout_s)
+        deadline = self.clock() + self.config.pin_confirm_timeout_s
+        while not self.all_pins_locked() and self.clock() < deadline:
+            self.sleep(0.01)
+        for name in self.clutch:
+            locked = self.pin_locked(name)
+            self.clutch[name] = ClutchState.ENGAGED if locked else ClutchState.COMPLIANT
+            self.clutch_reason[name] = '' if locked else 'pin not locked at start-up'
+            if not locked:
+                self.io.digital_write(self.joints[name].solenoid_pin, True)
+
+    def joint_limits(self, name: str) -> tuple[float, float]:
+        """Parameter limits intersected with the module's own soft limits."""
+        j, info = self.joints[name], self.health[name].info
+        lo, hi = j.min_pos_rad, j.max_pos_rad
+        if info is not None:
+            lo, hi = max(lo, info.min_pos_rad), min(hi, info.max_pos_rad)
+        return lo, hi
+
+    def activate(self) -> None:
+        """Allow motion; home the modules that are not homed (if configured)."""
+        with self._lock:
+            self.active = True
+        if self.config.home_on_activate:
+            ok, reason = self.home(only_unhomed=True)
+            if not ok:
+                raise CommandRefused(f'homing failed: {reason}')
+
+    def deactivate(self) -> None:
+        """Stop motion and refuse new commands (the modules hold position)."""
+        with self._lock:
+            self.active = False
+        self._halt_and_reset()
+
+    # -- polling -------------------------------------------------------------------------------
+    def start_polling(self) -> None:
+        if self._poll_thread is None:
+            self._stop.clear()
+            self._poll_thread = threading.Thread(target=self._poll_loop, name='arm-poll',
+                                                 daemon=True)
+            self._poll_thread.start()
+
+    def stop_polling(self) -> None:
+        self._stop.set()
+        thread, self._poll_thread = self._poll_thread, None
+        if thread is not None:
+            thread.join(timeout=2.0)
+
+    def _poll_loop(self) -> None:
+        period = 1.0 / self.config.poll_rate_hz
+        next_t = self.clock()
+        while not self._stop.is_set():
+            try:
+                self.poll_once()
+            except Exception as exc:  # a bug must not silently end polling
+                self.log(f'poll failed: {exc!r}')
+            next_t += period
+            now = self.clock()
+            if next_t < now:
+                self.stats.poll_overruns += 1
+                next_t = now
+            self._stop.wait(max(0.0, next_t - now))
+
+    def poll_once(self) -> None:
+        """Read every module once, update health, react to faults."""
+        names = [j.name for j in self.config.joints]
+        ids = [self.joints[n].module_id for n in names]
+        results = self.bus.poll(ids)
+        self.stats.polls += 1
+        need_state = self.stats.polls % max(1, self.config.state_word_every_n) == 0
+        for name, mid in zip(names, ids):
+            r = results[mid]
+            h = self.health[name]
+            if isinstance(r, PosState):
+                h.sample, h.responding, h.consecutive_failures = r, True, 0
+                if r.not_ready:
+                    need_state = True
+            else:
+                h.consecutive_failures += 1
+                h.last_error = str(r)
+                if h.consecutive_failures >= self.config.silent_after_failures and h.responding:
+                    h.responding = False
+                    self._fault(name, f'module {mid} not responding: {r}')
+        if need_state:
+            alive = [(n, self.joints[n].module_id) for n in names if self.health[n].responding]
+            states = self.bus.read_states([mid for _, mid in alive])
+            for name, mid in alive:
+                s = states[mid]
+                if isinstance(s, ModuleState):
+                    self.health[name].state = s
+                    if s.faulted and not self.health[name].fault:
+                        self._fault(name, f'module {mid} reports ' + '|'.join(s.names()))
+        if self.config.watchdog_period_s > 0:
+            now = self.clock()
+            if now - self._last_watchdog >= self.config.watchdog_period_s:
+                self._last_watchdog = now
+                try:
+                    self.bus.send_watchdog()
+                except PowerCubeError as exc:
+                    self.log(f'watchdog broadcast failed: {exc}')
+
+    def _fault(self, name: str, reason: str) -> None:
+        """Latch a module fault: halt every module, keep reporting until recover()."""
+        with self._lock:
+            if self.health[name].fault:
+                return
+            self.health[name].fault = reason
+            self.stats.faults += 1
+        self.log(f'FAULT {name}: {reason}; halting all modules')
+        self._halt_all()
+        if self.on_fault is not None:
+            self.on_fault(name, reason)
+
+    def _halt_all(self) -> list[str]:
+        errors = []
+        try:
+            self.bus.broadcast(Command.HALT)
+        except PowerCubeError as exc:
+            errors.append(str(exc))
+        for j in self.config.joints:
+            if not self.health[j.name].responding:
+                continue
+            try:
+                self.bus.halt(j.module_id)
+            except PowerCubeError as exc:
+                errors.append(f'{j.name}: {exc}')
+        return errors
+
+    def _halt_and_reset(self) -> list[str]:
+        errors = self._halt_all()
+        if self.e_stopped or self.fault_reason():
+            return errors  # stay halted until released / recovered
+        for j in self.config.joints:
+            if self.health[j.name].responding:
+                try:
+                    self.bus.reset(j.module_id)
+                except PowerCubeError as exc:
+                    errors.append(f'{j.name}: {exc}')
+        return errors
+
+    # -- queries -------------------------------------------------------------------------------
+    def fault_reason(self) -> str:
+        return '; '.join(f'{n}: {h.fault}' for n, h in self.health.items() if h.fault)
+
+    def pin_locked(self, name: str) -> bool:
+        pin = self.joints[name].lock_sensor_pin
+        if pin is None or not getattr(self.io, 'connected', True):
+            return False
+        return bool(self.io.digital_read(pin))
+
+    def all_pins_locked(self) -> bool:
+        return all(self.pin_locked(n) for n in self.clutch)
+
+    def clutch_engaged(self) -> bool:
+        """True only when every clutch is confirmed engaged and every pin sensor reads locked."""
+        return all(s is ClutchState.ENGAGED for s in self.clutch.values()) \
+            and self.all_pins_locked()
+
+    def sample(self) -> JointSample:
+        """Joint positions for /joint_states: NaN when unknown, never a stale number."""
+        names, positions = [], []
+        for j in self.config.joints:
+            h = self.health[j.name]
+            pos = math.nan
+            if h.sample is not None and h.responding:
+                pos = h.sample.position_rad
+            if j.clutched and self.clutch[j.name] is not ClutchState.ENGAGED \
+                    and not self.config.encoder_sees_joint_when_free:
+                pos = math.nan
+            names.append(j.name)
+            positions.append(pos)
+        return JointSample(tuple(names), tuple(positions))
+
+    # -- motion --------------------------------------------------------------------------------
+    def _refuse(self, reason: str) -> None:
+        self.stats.commands_refused += 1
+        self.stats.last_refusal = reason
+        raise CommandRefused(reason)
+
+    def _check_can_move(self, name: str) -> None:
+        if not self.active:
+            self._refuse('driver is not active')
+        if self.e_stopped:
+            self._refuse('e-stop is latched')
+        fault = self.fault_reason()
+        if fault:
+            self._refuse(f'fault latched ({fault}); call /arm/recover')
+        if name not in self.joints:
+            self._refuse(f'unknown joint {name!r}')
+        j, h = self.joints[name], self.health[name]
+        if not h.responding:
+            self._refuse(f'{name}: module {j.module_id} not responding')
+        if j.clutched:
+            state = self.clutch[name]
+            if state is not ClutchState.ENGAGED:
+                self._refuse(f'{name}: clutch is {state.value}, not engaged')
+            if not self.pin_locked(name):
+                self._refuse(f'{name}: pin sensor does not read locked')
+
+    def move(self, targets: Mapping[str, float], duration_s: float | None = None) -> None:
+        """Ramp each named joint to its target (rad); all-or-nothing checks first.
+
+        `duration_s` > 0 slows the moves so they take about that long (never faster than the
+        velocity limit allows).
+        """
+        if not targets:
+            self._refuse('no joints in the command')
+        for name, target in targets.items():
+            self._check_can_move(name)
+            if not isinstance(target, (int, float)) or not math.isfinite(target):
+                self._refuse(f'{name}: target {target!r} is not a finite number')
+            lo, hi = self.joint_limits(name)
+            if not lo <= target <= hi:
+                self._refuse(f'{name}: target {target:.4f} rad outside [{lo:.4f}, {hi:.4f}]')
+            h = self.health[name]
+            if h.state is not None and not h.state.homed:
+                self._refuse(f'{name}: module not homed')
+        if duration_s is not None and (not math.isfinite(duration_s) or duration_s < 0):
+            self._refuse(f'duration {duration_s!r} is not a finite, non-negative number')
+        plan = []
+        for name, target in targets.items():
+            j, h = self.joints[name], self.health[name]
+            vel, acc = j.max_vel_radps, j.max_acc_radps2
+            if h.info is not None:
+                vel, acc = min(vel, h.info.max_vel_radps), min(acc, h.info.max_acc_radps2)
+            current = h.sample.position_rad if h.sample is not None else math.nan
+            if duration_s and math.isfinite(current):
+                distance = abs(target - current)
+                # trapezoid that reaches `distance` in `duration_s` with acceleration `acc`
+                disc = duration_s ** 2 - 4.0 * distance / acc
+                needed = acc * (duration_s - math.sqrt(disc)) / 2.0 if disc > 0 else vel
+                vel = max(self.config.min_move_vel_radps, min(vel, needed))
+            plan.append((name, j.module_id, float(target), vel, acc))
+        for name, module_id, target, vel, acc in plan:
+            try:
+                self.bus.ramp_move(module_id, target, vel, acc)
+            except PowerCubeError as exc:
+                self._halt_all()
+                self._refuse(f'{name}: module {module_id} rejected the move: {exc}')
+            self.health[name].target_rad = target
+        self.stats.commands_accepted += 1
+
+    def home(self, only_unhomed: bool = False) -> tuple[bool, str]:
+        """Home the modules (those not HOME_OK if `only_unhomed`) and wait for HOME_OK."""
+        if self.e_stopped:
+            return False, 'e-stop is latched'
+        if self.fault_reason():
+            return False, f'fault latched ({self.fault_reason()}); call /arm/recover'
+        for name, state in self.clutch.items():
+            if state is not ClutchState.ENGAGED:
+                return False, f'{name}: clutch is {state.value}; homing needs it engaged'
+        todo = []
+        for j in self.config.joints:
+            try:
+                state = self.bus.state(j.module_id)
+            except PowerCubeError as exc:
+                return False, f'{j.name}: {exc}'
+            self.health[j.name].state = state
+            if not (only_unhomed and state.homed):
+                todo.append(j)
+        for j in todo:
+            try:
+                self.bus.home(j.module_id)
+            except PowerCubeError as exc:
+                return False, f'{j.name}: HOME failed: {exc}'
+        deadline = self.clock() + self.config.homing_timeout_s
+        waiting = {j.name: j for j in todo}
+        while waiting:
+            for name, j in list(waiting.items()):
+                try:
+                    state = self.bus.state(j.module_id)
+                except PowerCubeError as exc:
+                    return False, f'{name}: {exc}'
+                self.health[name].state = state
+                if state.faulted:
+                    return False, f'{name}: ERROR while homing ({"|".join(state.names())})'
+                if state.homed and state.has(StateFlag.RAMP_END) and not state.moving:
+                    del waiting[name]
+            if not waiting:
+                break
+            if self.clock() > deadline:
+                return False, ('homing timed out after '
+                               f'{self.config.homing_timeout_s:.1f} s: {", ".join(waiting)}')
+            self.sleep(0.02)
+        return True, f'homed {", ".join(j.name for j in todo) or "nothing (all homed)"}'
+
+    def halt(self) -> tuple[bool, str]:
+        """Stop every module now (HALT), then RESET so they hold and accept commands again."""
+        errors = self._halt_and_reset()
+        return (not errors), ('halted' if not errors else 'halted with errors: '
+                              + '; '.join(errors))
+
+    def set_e_stop(self, active: bool) -> None:
+        with self._lock:
+            changed = active != self.e_stopped
+            self.e_stopped = active
+        if active:
+            self._halt_all()
+        elif changed:
+            self._halt_and_reset()  # releases HALTED so commands are accepted again
+
+    def recover(self) -> tuple[bool, str]:
+        """RESET every module, clear the fault latch if all answer, re-home what needs it."""
+        if self.e_stopped:
+            return False, 'e-stop is latched'
+        problems = []
+        for j in self.config.joints:
+            h = self.health[j.name]
+            try:
+                self.bus.reset(j.module_id)
+                state = self.bus.state(j.module_id)
+            except PowerCubeError as exc:
+                problems.append(f'{j.name}: {exc}')
+                continue
+            if state.faulted:
+                problems.append(f'{j.name}: still {"|".join(state.names())} after RESET')
+                continue
+            h.state, h.responding, h.consecutive_failures, h.fault = state, True, 0, ''
+        if problems:
+            return False, 'recover failed: ' + '; '.join(problems)
+        if all(s is ClutchState.ENGAGED for s in self.clutch.values()):
+            ok, reason = self.home(only_unhomed=True)
+            if not ok:
+                return False, f'recovered but homing failed: {reason}'
+        return True, 'recovered'
+
+    # -- clutch interlock ----------------------------------------------------------------------
+    def _any_moving(self, names: Sequence[str]) -> str:
+        for name in names:
+            s = self.health[name].sample
+            if s is not None and s.moving:
+                return name
+        return ''
+
+    def set_engaged(self, engage: bool) -> tuple[bool, str]:
+        if not self._clutch_op.acquire(timeout=0.1):
+            return False, 'another clutch transition is in progress'
+        try:
+            return self._reengage() if engage else self._disengage()
+        finally:
+            self._clutch_op.release()
+
+    def _wait_pins(self, names: Sequence[str], locked: bool, timeout_s: float) -> list[str]:
+        """Wait until every named pin sensor reads `locked`; return those that did not."""
+        deadline = self.clock() + timeout_s
+        while True:
+            pending = [n for n in names if self.pin_locked(n) != locked]
+            if not pending or self.clock() >= deadline:
+                return pending
+            self.sleep(0.005)
+
+    def _disengage(self) -> tuple[bool, str]:
+        names = [n for n, s in self.clutch.items() if s is not ClutchState.COMPLIANT]
+        if not names:
+            return True, 'already compliant'
+        moving = self._any_moving(names)
+        if moving:
+            return False, f'{moving} is moving; halt or wait before disengaging'
+        if not getattr(self.io, 'connected', True):
+            return False, 'I/O bridge disconnected'
+        for n in names:
+            h = self.health[n]
+            self.lock_angle_rad[n] = h.sample.position_rad if h.sample else math.nan
+            self.clutch[n] = ClutchState.DISENGAGING
+            self.io.digital_write(self.joints[n].solenoid_pin, True)
+        self.stats.clutch_transitions += 1
+        stuck = self._wait_pins(names, False, self.config.pin_confirm_timeout_s)
+        for n in names:
+            if n in stuck:  # the pin is still in: the joint is still coupled
+                self.io.digital_write(self.joints[n].solenoid_pin, False)
+                self.clutch[n] = ClutchState.ENGAGED
+                self.clutch_reason[n] = 'pin did not retract'
+            else:
+                self.clutch[n] = ClutchState.COMPLIANT
+                self.clutch_reason[n] = ''
+        if stuck:
+            return False, (f'pin of {", ".join(stuck)} did not retract within '
+                           f'{self.config.pin_confirm_timeout_s:.1f} s (sensor still locked)')
+        return True, f'compliant: {", ".join(names)}'
+
+    def _reengage(self) -> tuple[bool, str]:
+        names = [n for n, s in self.clutch.items() if s is not ClutchState.ENGAGED]
+        if not names:
+            return True, 'already engaged'
+        if not getattr(self.io, 'connected', True):
+            return False, 'I/O bridge disconnected'
+        if self.config.encoder_sees_joint_when_free:
+            away = []
+            for n in names:
+                s, lock = self.health[n].sample, self.lock_angle_rad[n]
+                if s is not None and math.isfinite(lock) \
+                        and abs(s.position_rad - lock) > self.config.lock_tolerance_rad:
+                    away.append(f'{n} is {math.degrees(s.position_rad - lock):+.1f} deg '
+                                'from the lock angle')
+            if away:
+                return False, 'not re-engaging: ' + '; '.join(away)
+        for n in names:
+            self.clutch[n] = ClutchState.REENGAGING
+            self.io.digital_write(self.joints[n].solenoid_pin, False)
+        self.stats.clutch_transitions += 1
+        not_locked = self._wait_pins(names, True, self.config.reengage_timeout_s)
+        for n in names:
+            if n in not_locked:  # back to a defined state: pin held out again
+                self.io.digital_write(self.joints[n].solenoid_pin, True)
+                self.clutch[n] = ClutchState.COMPLIANT
+                self.clutch_reason[n] = 'pin did not lock'
+                continue
+            try:  # re-sync: the module position is valid again from this read on
+                pos = self.bus.get(self.joints[n].module_id, 0x3C)
+                h = self.health[n]
+                if h.sample is not None:
+                    h.sample = PosState(h.sample.module_id, float(pos), h.sample.short_state,
+                                        h.sample.dio)
+            except PowerCubeError as exc:
+                self.log(f'{n}: position re-sync failed: {exc}')
+            self.clutch[n] = ClutchState.ENGAGED
+            self.clutch_reason[n] = ''
+        if not_locked:
+            return False, (f'pin of {", ".join(not_locked)} did not lock within '
+                           f'{self.config.reengage_timeout_s:.1f} s: joint away from the lock '
+                           'angle or pin stuck; clutch left compliant')
+        return True, f'engaged: {", ".join(names)}'
+
+    def set_magnet(self, on: bool) -> tuple[bool, str]:
+        if not getattr(self.io, 'connected', True):
+            return False, 'I/O bridge disconnected'
+        if not self.io.digital_write(self.config.magnet_pin, on):
+            return False, 'write to the I/O bridge failed'
+        return True, 'magnet on' if on else 'magnet off'
+
+    # -- reporting -----------------------------------------------------------------------------
+    def module_report(self, name: str) -> tuple[str, str, dict[str, str]]:
+        """(level, message, values) for a module's diagnostic status."""
+        j, h = self.joints[name], self.health[name]
+        values: dict[str, str] = {'joint': name, 'module_id': str(j.module_id)}
+        if h.state is not None:
+            values['state_word'] = f'0x{h.state.word:08X}'
+            values['state_flags'] = '|'.join(h.state.names()) or 'none'
+        if h.sample is not None:
+            values['position_rad'] = f'{h.sample.position_rad:.5f}'
+        if h.info is not None:
+            values.update(version=f'0x{h.info.version:04X}', serial_no=str(h.info.serial_no),
+                          gear_ratio=f'{h.info.gear_ratio:g}',
+                          min_pos_rad=f'{h.info.min_pos_rad:g}',
+                          max_pos_rad=f'{h.info.max_pos_rad:g}',
+                          max_vel_radps=f'{h.info.max_vel_radps:g}',
+                          max_acc_radps2=f'{h.info.max_acc_radps2:g}')
+        values['consecutive_failures'] = str(h.consecutive_failures)
+        values['last_error'] = h.last_error
+        if j.clutched:
+            values['clutch'] = self.clutch[name].value
+            values['pin_locked'] = str(self.pin_locked(name))
+            values['clutch_reason'] = self.clutch_reason[name]
+        stats = self.bus.module_stats.get(j.module_id) if hasattr(self.bus, 'module_stats') \
+            else None
+        if stats is not None:
+            values.update(stats.as_dict())
+        if h.fault:
+            return 'error', h.fault, values
+        if not h.responding:
+            return 'error', 'not responding', values
+        if h.state is not None and h.state.halted:
+            return 'warn', 'halted', values
+        if h.state is not None and not h.state.homed:
+            return 'warn', 'not homed', values
+        return 'ok', 'ok', values
