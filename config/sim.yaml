@@ -112,5 +112,52 @@ arm_emulator:
     silent_module_joint: wrist_yaw_joint
 
 # ---- sim_world (atrv_sim) ----
+# The MuJoCo world (1 kHz, paced to wall-clock time) behind the rFLEX, PowerCube-over-SLCAN and
+# Firmata emulators. Device links appear in device_dir; the drivers above point at them. Frames:
+# the door frame (origin on the hinge axis, X toward the handle, Y toward the robot).
 sim_world:
-  ros__parameters: {}
+  ros__parameters:
+    device_dir: /tmp/atrv_sim/default
+    rflex_device_name: rflex
+    can_device_name: can0
+    firmata_device_name: firmata
+    robot_config: ''            # '' = the repo's config/robot.yaml
+    doors_config: ''            # '' = the repo's config/doors.yaml
+    object: human               # cabinet | human | cage | drawer
+    start_mode: grasp           # grasp: paper start pose; pose: start_x/y/yaw, arm at 0
+    start_theta3_rad: 0.0
+    start_gamma_rad: 0.5236     # 30 deg
+    start_x_m: 0.4
+    start_y_m: 1.6
+    start_yaw_rad: 1.5708
+    door_opening: 0.0
+    timestep_s: 0.001
+    real_time_rate: 1.0
+    breakaway_force_n: 150.0
+    breakaway_torque_nm: 50.0
+    weak_magnet_factor: 0.1
+    pin_travel_s: 0.08
+    lock_tolerance_rad: 0.0174533
+    ground_truth_rate_hz: 50.0
+    diagnostics_period_s: 1.0
+    distance_units_per_m: 143214.0
+    angle_units_per_rad: 37781.0
+    command_timeout_s: 0.5
+    battery_volts: 26.4
+    brake_on_at_start: true
+    stuff_replies: true
+    garbage_bytes: 64
+    can_bitrate: 500000
+    joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
+    module_ids: [13, 12, 11]
+    max_vel_radps: [1.0, 1.2, 1.2]
+    max_acc_radps2: [2.0, 2.5, 2.5]
+    min_pos_rad: [-3.0, -3.0, -2.1]
+    max_pos_rad: [3.0, 3.0, 2.1]
+    homing_vel_radps: 0.6
+    homed_at_start: false
+    clutched_joints: [base_yaw_joint, wrist_yaw_joint]
+    solenoid_pins: [8, 9]
+    lock_sensor_pins: [2, 3]
+    magnet_pin: 10
+    silent_module_joint: wrist_yaw_joint

@@ -190,7 +190,7 @@ class MujocoArmPlant(StepHook):
         with self._lock:
             self._init_state()
             for j in self.joint_names:  # motors start where the joints are: no jump at reset
-                self._motor[j] = float(world.data.qpos[self._qadr[j]])
+                self._motor[j] = self._joint[j] = float(world.data.qpos[self._qadr[j]])
         world.data.eq_active[self._grasp_eq] = 0
         self.before_step(world)
 

@@ -38,7 +38,7 @@ class PullResult:
 
 
 def straight_pull(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float, gamma_rad: float,
-                  *, speed_mps: float = 0.05, accel_mps2: float = 0.2, max_travel_m: float = 2.5,
+                  *, speed_mps: float = 0.05, accel_mps2: float = 0.2, max_travel_m: float = 5.0,
                   settle_s: float = 1.5, physics: PhysicsConfig | None = None,
                   world: World | None = None) -> PullResult:
     """Run one trial as fast as the machine allows (no pacing)."""

@@ -494,6 +494,7 @@ class World:
         self._snapshot: dict[str, tuple[float, float]] = {}
         self._snapshot_every = max(1, snapshot_every)
         self.steps = 0
+        self.steps_total = 0
         self.base = MujocoBasePlant(self)
         self.arm = MujocoArmPlant(self)
         self.hooks: list[StepHook] = [self.base, self.arm]
@@ -555,6 +556,7 @@ class World:
                 hook.before_step(self)
             mujoco.mj_step(m, d)
             self.steps += 1
+            self.steps_total += 1
             for hook in self.hooks:
                 hook.after_step(self)
             if d.ncon:
@@ -618,6 +620,7 @@ class RealTimeLoop:
         self._thread: threading.Thread | None = None
         self._wall0 = 0.0
         self._sim0 = 0.0
+        self._sample = (time.monotonic(), 0)
 
     def start(self) -> None:
         self._stop.clear()
@@ -631,13 +634,24 @@ class RealTimeLoop:
             self._thread = None
 
     def real_time_factor(self) -> float:
+        """Sim seconds per wall second since start()."""
         wall = time.monotonic() - self._wall0
         return (self.world.time_s - self._sim0) / wall if wall > 0 else 0.0
+
+    def sample_real_time_factor(self) -> float:
+        """Sim seconds per wall second since the previous call (steps count, not sim time:
+        a reset in between does not distort it)."""
+        now, steps = time.monotonic(), self.world.steps_total
+        last_wall, last_steps = self._sample
+        self._sample = (now, steps)
+        wall = now - last_wall
+        return (steps - last_steps) * self.world.dt_s / wall if wall > 0 else 0.0
 
     def _run(self) -> None:
         dt = self.world.dt_s
         self._wall0 = time.monotonic()
         self._sim0 = self.world.time_s
+        self._sample = (self._wall0, self.world.steps_total)
         origin_wall, origin_sim = self._wall0, self._sim0
         while not self._stop.is_set():
             target = origin_sim + (time.monotonic() - origin_wall) * self.rate
