@@ -23,8 +23,7 @@ import serial  # noqa: E402
 
 from atrv_base_bridge import codec as rflex  # noqa: E402
 from atrv_sim.sim_rig import SimRig, SimRigConfig  # noqa: E402
-from atrv_sim.world import (CLUTCHED_JOINTS, DEFAULT_OBJECTS, RobotGeometry, World,  # noqa: E402
-                            grasp_start_pose)
+from atrv_sim.world import CLUTCHED_JOINTS, DEFAULT_OBJECTS, RobotGeometry, World, grasp_start_pose  # noqa: E402
 from clutch_arm_driver import powercube_codec as pc  # noqa: E402
 
 ROBOT = RobotGeometry()

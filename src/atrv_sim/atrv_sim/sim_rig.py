@@ -17,14 +17,26 @@ from pathlib import Path
 
 from atrv_common.params import ParameterError, ParamSpec
 from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
-from atrv_sim.powercube_emulator import (PowerCubeEmulator, PowerCubeEmulatorConfig,
-                                         PowerCubeModuleConfig)
+from atrv_sim.powercube_emulator import (
+    PowerCubeEmulator,
+    PowerCubeEmulatorConfig,
+    PowerCubeModuleConfig,
+)
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
 from atrv_sim.slcan_adapter import SlcanAdapter
-from atrv_sim.world import (DEFAULT_OBJECTS, ObjectProfile, PhysicsConfig, RealTimeLoop,
-                            RobotGeometry, StartPose, World, grasp_start_pose,
-                            load_object_profile, load_robot_geometry)
+from atrv_sim.world import (
+    DEFAULT_OBJECTS,
+    ObjectProfile,
+    PhysicsConfig,
+    RealTimeLoop,
+    RobotGeometry,
+    StartPose,
+    World,
+    grasp_start_pose,
+    load_object_profile,
+    load_robot_geometry,
+)
 
 
 @dataclass(frozen=True)

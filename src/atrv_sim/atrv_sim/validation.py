@@ -16,8 +16,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from atrv_sim.world import (CLUTCHED_JOINTS, ObjectProfile, PhysicsConfig, RobotGeometry, World,
-                            grasp_start_pose)
+from atrv_sim.world import (
+    CLUTCHED_JOINTS,
+    ObjectProfile,
+    PhysicsConfig,
+    RobotGeometry,
+    World,
+    grasp_start_pose,
+)
 
 
 @dataclass

@@ -7,9 +7,19 @@ from pathlib import Path
 
 import pytest
 
-from atrv_sim.world import (ARM_JOINTS, CLUTCHED_JOINTS, DEFAULT_OBJECTS, ObjectProfile,
-                            PhysicsConfig, RobotGeometry, World, build_mjcf, grasp_start_pose,
-                            load_object_profile, load_robot_geometry)
+from atrv_sim.world import (
+    ARM_JOINTS,
+    CLUTCHED_JOINTS,
+    DEFAULT_OBJECTS,
+    ObjectProfile,
+    PhysicsConfig,
+    RobotGeometry,
+    World,
+    build_mjcf,
+    grasp_start_pose,
+    load_object_profile,
+    load_robot_geometry,
+)
 
 ROBOT = RobotGeometry()
 HUMAN = DEFAULT_OBJECTS['human']
