@@ -19,6 +19,7 @@ arm_driver:
     poll_rate_hz: 100.0
     state_word_every_n: 10
     silent_after_failures: 3
+    bus_silent_timeout_s: 1.0
     watchdog_period_s: 0.0
     joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
     module_ids: [13, 12, 11]

@@ -73,6 +73,8 @@ class ControllerConfig:
     poll_rate_hz: float = 100.0
     watchdog_period_s: float = 0.0
     min_move_vel_radps: float = 0.05
+    motion_settle_timeout_s: float = 2.0
+    bus_silent_timeout_s: float = 1.0
 
 
 @dataclass
@@ -85,6 +87,7 @@ class ModuleHealth:
     fault: str = ''
     last_error: str = ''
     target_rad: float = math.nan
+    last_reply_t: float = -math.inf
 
 
 @dataclass
@@ -151,6 +154,7 @@ class ArmController:
             info = self.bus.read_info(j.module_id)
             h = self.health[j.name]
             h.info, h.state, h.responding = info, info.state, True
+            h.last_reply_t = self.clock()
             h.fault, h.consecutive_failures = '', 0
         for j in self.config.joints:
             if j.clutched:
@@ -177,12 +181,12 @@ class ArmController:
 
     def activate(self) -> None:
         """Allow motion; home the modules that are not homed (if configured)."""
-        with self._lock:
-            self.active = True
         if self.config.home_on_activate:
             ok, reason = self.home(only_unhomed=True)
             if not ok:
                 raise CommandRefused(f'homing failed: {reason}')
+        with self._lock:
+            self.active = True
 
     def deactivate(self) -> None:
         """Stop motion and refuse new commands (the modules hold position)."""
@@ -224,21 +228,30 @@ class ArmController:
         names = [j.name for j in self.config.joints]
         ids = [self.joints[n].module_id for n in names]
         results = self.bus.poll(ids)
+        now = self.clock()
         self.stats.polls += 1
         need_state = self.stats.polls % max(1, self.config.state_word_every_n) == 0
+        # One module silent while its peers answer is that module; the whole bus silent may
+        # also be this host starved of CPU, so that verdict waits for `bus_silent_timeout_s`.
+        peers_answer = any(isinstance(r, PosState) for r in results.values())
         for name, mid in zip(names, ids):
             r = results[mid]
             h = self.health[name]
             if isinstance(r, PosState):
                 h.sample, h.responding, h.consecutive_failures = r, True, 0
+                h.last_reply_t = now
                 if r.not_ready:
                     need_state = True
-            else:
-                h.consecutive_failures += 1
-                h.last_error = str(r)
-                if h.consecutive_failures >= self.config.silent_after_failures and h.responding:
-                    h.responding = False
-                    self._fault(name, f'module {mid} not responding: {r}')
+                continue
+            h.consecutive_failures += 1
+            h.last_error = str(r)
+            if not h.responding:
+                continue
+            silent_s = now - h.last_reply_t
+            if (peers_answer and h.consecutive_failures >= self.config.silent_after_failures) \
+                    or silent_s >= self.config.bus_silent_timeout_s:
+                h.responding = False
+                self._fault(name, f'module {mid} not responding for {silent_s:.2f} s: {r}')
         if need_state:
             alive = [(n, self.joints[n].module_id) for n in names if self.health[n].responding]
             states = self.bus.read_states([mid for _, mid in alive])
@@ -474,6 +487,7 @@ class ArmController:
                 problems.append(f'{j.name}: still {"|".join(state.names())} after RESET')
                 continue
             h.state, h.responding, h.consecutive_failures, h.fault = state, True, 0, ''
+            h.last_reply_t = self.clock()
         if problems:
             return False, 'recover failed: ' + '; '.join(problems)
         if all(s is ClutchState.ENGAGED for s in self.clutch.values()):
@@ -511,9 +525,11 @@ class ArmController:
         names = [n for n, s in self.clutch.items() if s is not ClutchState.COMPLIANT]
         if not names:
             return True, 'already compliant'
-        moving = self._any_moving(names)
+        deadline = self.clock() + self.config.motion_settle_timeout_s
+        while (moving := self._any_moving(names)) and self.clock() < deadline:
+            self.sleep(0.01)  # a ramp that is just finishing is worth waiting for
         if moving:
-            return False, f'{moving} is moving; halt or wait before disengaging'
+            return False, f'{moving} is still moving; halt or wait before disengaging'
         if not getattr(self.io, 'connected', True):
             return False, 'I/O bridge disconnected'
         for n in names:

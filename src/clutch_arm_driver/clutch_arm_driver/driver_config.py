@@ -32,6 +32,9 @@ PARAM_SPECS: list[ParamSpec] = [
     ParamSpec('silent_after_failures', 'int', 3,
               'consecutive failed polls before a module is declared not responding',
               min=1, max=100),
+    ParamSpec('bus_silent_timeout_s', 'double', 1.0,
+              'every module silent this long: all are declared not responding',
+              min=0.05, max=60.0),
     ParamSpec('watchdog_period_s', 'double', 0.0, 'watchdog broadcast period (0 = off)',
               min=0.0, max=10.0),
     # joints
@@ -131,6 +134,7 @@ def build_config(values: Mapping[str, Any]) -> DriverConfig:
         reengage_timeout_s=values['reengage_timeout_s'],
         lock_tolerance_rad=values['lock_tolerance_rad'],
         silent_after_failures=values['silent_after_failures'],
+        bus_silent_timeout_s=values['bus_silent_timeout_s'],
         state_word_every_n=values['state_word_every_n'],
         poll_rate_hz=values['poll_rate_hz'],
         watchdog_period_s=values['watchdog_period_s'])

@@ -223,11 +223,17 @@ class PowerCubeBus:
             except can.CanOperationError as exc:
                 if isinstance(exc.__cause__, UnicodeDecodeError):
                     # python-can's slcan keeps undecodable bytes in its line buffer; drop them.
+                    # Clear just that line (a private attribute; flush() would also drop the
+                    # replies queued behind it).
                     self.stats.garbage_lines += 1
-                    try:
-                        bus.flush()
-                    except (can.CanError, OSError, AttributeError):
-                        pass
+                    line = getattr(bus, '_buffer', None)
+                    if isinstance(line, bytearray):
+                        line.clear()
+                    else:
+                        try:
+                            bus.flush()
+                        except (can.CanError, OSError, AttributeError):
+                            pass
                     continue
                 self.stats.rx_errors += 1
                 self.stats.last_error = f'recv: {exc}'

@@ -1,0 +1,267 @@
+"""arm_driver against arm_emulator: two real processes, real DDS, SLCAN and Firmata on ptys.
+
+One driver + emulator pair serves the whole module (start-up costs seconds on a shared machine);
+every test leaves the arm engaged, healthy and near zero for the next one, and the destructive
+silent-module test runs last. Everything is observed through ROS: /joint_states,
+/diagnostics, /arm/clutch/engaged, the services, and the emulator's /sim/ground_truth.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.srv import GetState
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from rosharness import (
+    CONFIG,
+    INSTALL,
+    REPO_ROOT,
+    ProcessGroup,
+    RosProbe,
+    allocate_domain,
+    latched_qos,
+    wait_until,
+)
+
+pytestmark = pytest.mark.system
+
+JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+TOL_RAD = math.radians(0.5)
+
+
+class ArmRig:
+    def __init__(self, procs: ProcessGroup, probe: RosProbe, device_dir) -> None:
+        self.procs, self.probe = procs, probe
+        self.emulator = procs.start('atrv_sim', 'arm_emulator', params_file=CONFIG / 'sim.yaml',
+                                    ros_args=['-p', f'device_dir:={device_dir}'])
+        wait_until(lambda: (device_dir / 'can0').exists() and (device_dir / 'firmata').exists(),
+                   20, 'emulator device links')
+        self.driver = procs.start('clutch_arm_driver', 'arm_driver',
+                                  params_file=CONFIG / 'sim.yaml',
+                                  ros_args=['-p', f'can_channel:={device_dir}/can0',
+                                            '-p', f'firmata_port:={device_dir}/firmata'])
+        self.joint_states = probe.subscribe('/joint_states', JointState, keep=2000)
+        self.truth = probe.subscribe('/sim/ground_truth', JointState, keep=500)
+        self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
+        self.engaged = probe.subscribe('/arm/clutch/engaged', Bool, qos=latched_qos())
+        self.command_pub = probe.publisher('/arm/command', JointTrajectory)
+        self.push_pub = probe.publisher('/sim/push_joint', JointState)
+        self.e_stop_pub = probe.publisher('/e_stop', Bool, qos=latched_qos())
+
+    # -- helpers -------------------------------------------------------------------------------
+    def status(self, name: str, predicate=lambda s: True, timeout_s: float = 5.0,
+               after: float = -math.inf):
+        def match(msg):
+            return any(s.name == name and predicate(s) for s in msg.status)
+        msg = self.diag.wait_for(match, timeout_s, f'diagnostics {name}', after=after)
+        return next(s for s in msg.status if s.name == name and predicate(s))
+
+    @staticmethod
+    def values(status) -> dict[str, str]:
+        return {kv.key: kv.value for kv in status.values}
+
+    def truth_now(self) -> dict[str, float]:
+        msg = self.truth.wait_for(lambda m: True, 5.0, 'ground truth', after=time.monotonic())
+        return dict(zip(msg.name, msg.position))
+
+    def wait_truth(self, targets: dict[str, float], timeout_s: float = 10.0):
+        def near(msg):
+            pos = dict(zip(msg.name, msg.position))
+            return all(abs(pos[j] - t) <= TOL_RAD for j, t in targets.items())
+        return self.truth.wait_for(near, timeout_s, f'ground truth at {targets}',
+                                   after=time.monotonic())
+
+    def command(self, targets: dict[str, float], duration_s: float = 0.0) -> None:
+        msg = JointTrajectory()
+        msg.joint_names = list(targets)
+        point = JointTrajectoryPoint(positions=[float(v) for v in targets.values()])
+        point.time_from_start = Duration(sec=int(duration_s),
+                                         nanosec=int((duration_s % 1) * 1e9))
+        msg.points = [point]
+        self.command_pub.publish(msg)
+
+    def set_engaged(self, engaged: bool):
+        return self.probe.call('/arm/clutch/set_engaged', SetBool,
+                               SetBool.Request(data=engaged), timeout_s=10)
+
+    def trigger(self, name: str):
+        return self.probe.call(name, Trigger, timeout_s=20)
+
+    def push(self, joint: str, angle_rad: float) -> None:
+        self.push_pub.publish(JointState(name=[joint], position=[angle_rad]))
+
+    def wait_active(self) -> None:
+        self.status('arm_driver: controller', lambda s: s.message == 'active', timeout_s=40)
+
+
+@pytest.fixture(scope='module')
+def rig(request, tmp_path_factory):
+    lease = allocate_domain()
+    log_dir = tmp_path_factory.mktemp('arm_rig')
+    procs = ProcessGroup(lease.domain_id, log_dir, install=INSTALL, cwd=REPO_ROOT)
+    probe = RosProbe(lease.domain_id)
+    failed_before = request.session.testsfailed
+    try:
+        rig = ArmRig(procs, probe, log_dir)
+        rig.wait_active()
+        yield rig
+    finally:
+        if request.session.testsfailed > failed_before:
+            print(procs.logs())
+        probe.close()
+        procs.stop_all()
+        lease.release()
+
+
+def test_startup_homes_and_publishes_joint_states_at_100hz(rig):
+    reply = rig.probe.call('/arm_driver/get_state', GetState, timeout_s=10)
+    assert reply.current_state.label == 'active'
+    for j in JOINTS:  # the emulator powers up off zero; homing drives every module to 0
+        module = rig.status(f'arm_driver: {j} module', after=time.monotonic())
+        assert 'HOME_OK' in rig.values(module)['state_flags'], rig.values(module)
+    rig.wait_truth({j: 0.0 for j in JOINTS}, timeout_s=5)
+
+    start = time.monotonic()
+    wait_until(lambda: len(rig.joint_states.since(start)) >= 200, 10, '200 joint states')
+    stamps = [ts for ts, _ in rig.joint_states.messages if ts >= start]
+    rate_hz = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert rate_hz >= 100.0, f'/joint_states at {rate_hz:.1f} Hz'
+    msg = rig.joint_states.latest()
+    assert list(msg.name) == JOINTS
+    assert all(abs(p) < TOL_RAD for p in msg.position)
+    assert rig.engaged.wait_for(lambda m: m.data, 5, 'engaged true')
+
+
+def test_trajectory_moves_each_joint_within_half_a_degree(rig):
+    targets = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': -0.35, 'wrist_pitch_joint': 0.25}
+    rig.command(targets, duration_s=1.0)
+    rig.wait_truth(targets, timeout_s=10)
+    rig.joint_states.wait_for(
+        lambda m: all(abs(p - targets[n]) <= TOL_RAD for n, p in zip(m.name, m.position)),
+        5, 'joint_states at target', after=time.monotonic())
+    # limits are checked: out of range is refused and nothing moves
+    rig.command({'base_yaw_joint': 9.0})
+    status = rig.status('arm_driver: controller',
+                        lambda s: 'outside' in rig.values(s)['last_refusal'])
+    assert 'base_yaw_joint' in rig.values(status)['last_refusal']
+    rig.command({j: 0.0 for j in JOINTS})
+    rig.wait_truth({j: 0.0 for j in JOINTS}, timeout_s=10)
+
+
+def test_disengage_refuses_motion_and_reengage_waits_for_the_spring(rig):
+    reply = rig.set_engaged(False)
+    assert reply.success, reply.message
+    rig.engaged.wait_for(lambda m: not m.data, 5, 'engaged false', after=-math.inf)
+    io = rig.status('arm_driver: I/O bridge', lambda s: rig.values(s)[
+        'base_yaw_joint_pin_locked'] == 'False' and rig.values(s)[
+        'wrist_yaw_joint_pin_locked'] == 'False', timeout_s=5)
+    assert rig.values(io)['base_yaw_joint_solenoid'] == 'True'
+    msg = rig.joint_states.wait_for(lambda m: True, 2, 'joint states', after=time.monotonic())
+    pos = dict(zip(msg.name, msg.position))
+    assert math.isnan(pos['base_yaw_joint']) and math.isnan(pos['wrist_yaw_joint'])
+    assert math.isfinite(pos['wrist_pitch_joint'])
+
+    before = rig.truth_now()
+    rig.command({'wrist_yaw_joint': 0.5})
+    rig.status('arm_driver: controller',
+               lambda s: 'wrist_yaw_joint: clutch is compliant' in rig.values(s)['last_refusal'])
+    time.sleep(0.5)  # give a wrongly accepted move time to show (bounded, asserting absence)
+    assert abs(rig.truth_now()['wrist_yaw_joint'] - before['wrist_yaw_joint']) < TOL_RAD
+
+    # the door holds the joint away from its lock angle: re-engaging fails with a reason
+    rig.push('wrist_yaw_joint', 0.35)
+    wait_until(lambda: abs(rig.truth_now()['wrist_yaw_joint'] - 0.35) < 0.01, 5, 'joint held')
+    reply = rig.set_engaged(True)
+    assert not reply.success
+    assert 'wrist_yaw_joint' in reply.message and 'did not lock' in reply.message, reply.message
+    # released: the spring returns it and the pins drop in
+    rig.push('wrist_yaw_joint', math.nan)
+    reply = rig.set_engaged(True)
+    assert reply.success, reply.message
+    rig.engaged.wait_for(lambda m: m.data, 5, 'engaged true', after=-math.inf)
+    assert abs(rig.truth_now()['wrist_yaw_joint']) < math.radians(1.0)
+    msg = rig.joint_states.wait_for(lambda m: True, 2, 'joint states', after=time.monotonic())
+    assert all(math.isfinite(p) for p in msg.position)
+
+
+def test_stuck_pin_fails_reengage_and_motion_stays_refused(rig):
+    assert rig.set_engaged(False).success
+    assert rig.probe.call('/sim/fault/stuck_pin', SetBool, SetBool.Request(data=True)).success
+    try:
+        reply = rig.set_engaged(True)
+        assert not reply.success
+        assert 'did not lock' in reply.message, reply.message
+        rig.command({'base_yaw_joint': 0.3})
+        rig.status('arm_driver: controller',
+                   lambda s: 'base_yaw_joint: clutch is compliant' in rig.values(s)[
+                       'last_refusal'])
+        time.sleep(0.3)
+        assert abs(rig.truth_now()['base_yaw_joint']) < TOL_RAD
+    finally:
+        rig.probe.call('/sim/fault/stuck_pin', SetBool, SetBool.Request(data=False))
+    reply = rig.set_engaged(True)
+    assert reply.success, reply.message
+
+
+def test_garbage_on_can_and_serial_is_counted_and_e_stop_latches(rig):
+    def counts():
+        can = rig.values(rig.status('arm_driver: CAN bus', after=time.monotonic()))
+        io = rig.values(rig.status('arm_driver: I/O bridge', after=time.monotonic()))
+        return (int(can['garbage_lines']) + int(can['malformed_frames'])
+                + int(can['foreign_frames']), int(io['discarded_bytes']))
+    can0, io0 = counts()
+    for _ in range(3):
+        assert rig.trigger('/sim/fault/can_garbage').success
+        assert rig.trigger('/sim/fault/firmata_garbage').success
+    wait_until(lambda: (lambda c: c[0] > can0 and c[1] > io0)(counts()), 10, 'garbage counted')
+    assert rig.driver.alive()
+    rig.command({'wrist_pitch_joint': 0.2})  # still fully working
+    rig.wait_truth({'wrist_pitch_joint': 0.2}, timeout_s=8)
+
+    t = time.monotonic()
+    rig.e_stop_pub.publish(Bool(data=True))
+    rig.status('arm_driver: controller', lambda s: s.message == 'e-stop latched', after=t)
+    rig.command({'wrist_pitch_joint': 0.0})
+    rig.status('arm_driver: controller',
+               lambda s: 'e-stop' in rig.values(s)['last_refusal'])
+    time.sleep(0.3)
+    assert abs(rig.truth_now()['wrist_pitch_joint'] - 0.2) < TOL_RAD
+    t = time.monotonic()
+    rig.e_stop_pub.publish(Bool(data=False))
+    rig.status('arm_driver: controller', lambda s: s.message == 'active', after=t)
+    rig.command({'wrist_pitch_joint': 0.0})
+    rig.wait_truth({'wrist_pitch_joint': 0.0}, timeout_s=8)
+
+
+def test_silent_module_is_error_within_half_a_second_and_halts_the_others(rig):
+    reply = rig.probe.call('/sim/fault/silent_module', SetBool, SetBool.Request(data=True))
+    t0 = time.monotonic()
+    assert reply.success
+    status = rig.status('arm_driver: wrist_yaw_joint module', lambda s: s.level == bytes([2]),
+                        timeout_s=3, after=t0)
+    arrival = next(ts for ts, m in rig.diag.messages if ts >= t0 and any(
+        s.name == status.name and s.level == bytes([2]) for s in m.status))
+    assert arrival - t0 <= 0.5, f'ERROR reported after {arrival - t0:.2f} s'
+    assert 'not responding' in status.message
+    for j in ('base_yaw_joint', 'wrist_pitch_joint'):
+        other = rig.status(f'arm_driver: {j} module',
+                           lambda s: 'HALTED' in rig.values(s).get('state_flags', ''),
+                           timeout_s=3)
+        assert other.level != bytes([0])
+    rig.command({'wrist_pitch_joint': 0.3})
+    rig.status('arm_driver: controller', lambda s: 'fault latched' in rig.values(s)[
+        'last_refusal'])
+    assert not rig.trigger('/arm/recover').success  # still silent
+    rig.probe.call('/sim/fault/silent_module', SetBool, SetBool.Request(data=False))
+    reply = rig.trigger('/arm/recover')
+    assert reply.success, reply.message
+    rig.command({'wrist_pitch_joint': 0.3})
+    rig.wait_truth({'wrist_pitch_joint': 0.3}, timeout_s=8)
