@@ -30,12 +30,13 @@ ROBOT = RobotGeometry()
 HUMAN = DEFAULT_OBJECTS['human']
 
 
-def world_alone(seconds: float) -> float:
+def world_alone(seconds: float, pulling: bool) -> float:
     world = World(ROBOT, HUMAN, start=grasp_start_pose(ROBOT, HUMAN, 0.0, math.radians(30)))
-    world.arm.set_magnet(True)
-    for joint in CLUTCHED_JOINTS:
-        world.arm.set_pin_retracted(joint, True)
-    world.base.drive(0.05, 0.0)
+    if pulling:   # magnet weld on, clutches open, base pulling the door
+        world.arm.set_magnet(True)
+        for joint in CLUTCHED_JOINTS:
+            world.arm.set_pin_retracted(joint, True)
+        world.base.drive(0.05, 0.0)
     n = int(seconds / world.dt_s)
     t0 = time.perf_counter()
     world.step(n)
@@ -109,7 +110,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=8.0)
     args = ap.parse_args()
-    print(f'world alone, unpaced:                     RTF {world_alone(args.seconds):6.2f}')
+    print(f'world alone, unpaced, idle scene:          RTF {world_alone(args.seconds, False):6.2f}')
+    print(f'world alone, unpaced, pulling the door:    RTF {world_alone(args.seconds, True):6.2f}')
     r = rig_paced(args.seconds, 1.0, load=False)
     print(f"paced 1x, emulators idle:                  RTF {r['rtf']:6.3f} overruns "
           f"{r['overruns']}")
@@ -118,7 +120,7 @@ def main() -> None:
           f"{r['overruns']}  (rflex rx {r['rflex_rx_bytes']} B, can replies "
           f"{r['can_replies']}, firmata rx {r['firmata_rx_bytes']} B, odom {r['odom_m']:.2f} m)")
     r = rig_paced(args.seconds, 10.0, load=True)
-    print(f"asked 10x, emulators + driver load (max):  RTF {r['rtf']:6.3f}")
+    print(f"asked 10x, emulators + load (idle scene):  RTF {r['rtf']:6.3f}")
 
 
 if __name__ == '__main__':
