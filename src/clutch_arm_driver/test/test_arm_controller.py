@@ -1,0 +1,275 @@
+"""ArmController with a fake bus, fake I/O board and a manual clock (no threads, no ROS).
+
+The fakes stand in for PowerCubeBus and FirmataLink at their Python interface; the real ones
+are exercised against the emulators in tests/test_arm_driver_pty.py.
+"""
+
+import math
+
+import pytest
+
+from clutch_arm_driver.arm_controller import (
+    ArmController,
+    ClutchState,
+    CommandRefused,
+    ControllerConfig,
+    JointConfig,
+)
+from clutch_arm_driver.powercube_bus import ModuleInfo, ModuleLinkStats, PosState
+from clutch_arm_driver.powercube_codec import ModuleState, PowerCubeTimeout, StateFlag
+
+JOINTS = (JointConfig('base_yaw_joint', 13, -2.0, 2.0, 1.0, 2.0, 8, 2),
+          JointConfig('wrist_yaw_joint', 12, -2.0, 2.0, 1.0, 2.0, 9, 3),
+          JointConfig('wrist_pitch_joint', 11, -1.0, 1.0, 1.0, 2.0))
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+    def sleep(self, s):
+        self.t += max(s, 1e-3)
+
+
+class FakeBus:
+    def __init__(self):
+        self.module_stats = {m: ModuleLinkStats() for m in (11, 12, 13)}
+        self.pos = {11: 0.0, 12: 0.0, 13: 0.0}
+        self.words = {m: StateFlag.RAMP_END for m in self.pos}
+        self.silent = set()
+        self.log = []
+
+    def _check(self, m):
+        if m in self.silent:
+            raise PowerCubeTimeout(f'module {m}: no reply')
+
+    def discover(self, ids):
+        return {m: 0x3518 for m in ids if m not in self.silent}
+
+    def read_info(self, m):
+        self._check(m)
+        return ModuleInfo(m, 0x3518, 1, 160.0, 4096, -3.0, 3.0, 0.5, 1.0, 5.0,
+                          ModuleState(self.words[m]))
+
+    def poll(self, ids):
+        out = {}
+        for m in ids:
+            out[m] = PowerCubeTimeout('silent') if m in self.silent else PosState(
+                m, self.pos[m], 0x20 | (1 if self.words[m] & (1 | 4) else 0), 0)
+        return out
+
+    def read_states(self, ids):
+        return {m: ModuleState(self.words[m]) for m in ids}
+
+    def state(self, m):
+        self._check(m)
+        return ModuleState(self.words[m])
+
+    def home(self, m):
+        self._check(m)
+        self.log.append(('home', m))
+        self.words[m] |= StateFlag.HOME_OK
+        self.pos[m] = 0.0
+
+    def halt(self, m):
+        self._check(m)
+        self.log.append(('halt', m))
+        self.words[m] |= StateFlag.HALTED
+
+    def reset(self, m):
+        self._check(m)
+        self.log.append(('reset', m))
+        self.words[m] &= ~(StateFlag.HALTED | StateFlag.ERROR)
+
+    def broadcast(self, command, payload=b''):
+        self.log.append(('broadcast', int(command)))
+
+    def ramp_move(self, m, target, vel, acc):
+        self._check(m)
+        self.log.append(('ramp', m, target, vel, acc))
+        self.pos[m] = target
+
+    def get(self, m, param):
+        self._check(m)
+        return self.pos[m]
+
+    def send_watchdog(self):
+        self.log.append(('watchdog',))
+
+
+class FakeBoard:
+    """Solenoid HIGH retracts the pin; it locks again only if the joint is not held away."""
+
+    def __init__(self):
+        self.connected = True
+        self.out = {}
+        self.held_away = set()
+        self.stuck = set()
+        self.locked = {2: True, 3: True}
+
+    def digital_write(self, pin, value):
+        self.out[pin] = value
+        sensor = {8: 2, 9: 3}.get(pin)
+        if sensor is not None and sensor not in self.stuck:
+            if value:
+                self.locked[sensor] = False
+            elif sensor not in self.held_away:
+                self.locked[sensor] = True
+        return True
+
+    def digital_read(self, pin):
+        return self.locked.get(pin)
+
+    def wait_for_inputs(self, timeout_s):
+        return True
+
+
+@pytest.fixture
+def rig():
+    bus, board, clock = FakeBus(), FakeBoard(), Clock()
+    ctl = ArmController(bus, board, ControllerConfig(JOINTS, magnet_pin=10),
+                        clock=clock, sleep=clock.sleep)
+    ctl.start_up()
+    ctl.activate()
+    ctl.poll_once()
+    return ctl, bus, board, clock
+
+
+def test_start_up_homes_and_allows_motion(rig):
+    ctl, bus, board, _ = rig
+    assert {('home', m) for m in (11, 12, 13)} <= set(bus.log)
+    assert ctl.clutch_engaged()
+    ctl.move({'base_yaw_joint': 0.3, 'wrist_pitch_joint': -0.2}, duration_s=2.0)
+    ramps = [e for e in bus.log if e[0] == 'ramp']
+    assert [(e[1], e[2]) for e in ramps] == [(13, 0.3), (11, -0.2)]
+    # velocity limited by the module's own MaxVel (0.5) and slowed for a 2 s move
+    assert all(e[3] <= 0.5 for e in ramps)
+    assert board.out[8] is False and board.out[10] is False
+
+
+@pytest.mark.parametrize('targets,reason', [
+    ({'base_yaw_joint': 2.5}, 'outside'),
+    ({'base_yaw_joint': math.nan}, 'finite'),
+    ({'elbow': 0.1}, 'unknown joint'),
+    ({}, 'no joints'),
+])
+def test_bad_commands_are_refused_with_a_reason(rig, targets, reason):
+    ctl, bus, _, _ = rig
+    with pytest.raises(CommandRefused, match=reason):
+        ctl.move(targets)
+    assert not [e for e in bus.log if e[0] == 'ramp']
+    assert ctl.stats.commands_refused == 1
+
+
+def test_interlock_disengage_refuse_nan_and_reengage(rig):
+    ctl, bus, board, _ = rig
+    ok, msg = ctl.set_engaged(False)
+    assert ok, msg
+    assert set(ctl.clutch.values()) == {ClutchState.COMPLIANT}
+    assert not ctl.clutch_engaged()
+    sample = dict(zip(ctl.sample().names, ctl.sample().positions_rad))
+    assert math.isnan(sample['base_yaw_joint']) and math.isnan(sample['wrist_yaw_joint'])
+    assert sample['wrist_pitch_joint'] == 0.0
+    with pytest.raises(CommandRefused, match='wrist_yaw_joint: clutch is compliant'):
+        ctl.move({'wrist_yaw_joint': 0.1})
+    ctl.move({'wrist_pitch_joint': 0.1})  # no clutch on the pitch axis
+
+    board.held_away.add(3)
+    ok, msg = ctl.set_engaged(True)
+    assert not ok and 'wrist_yaw_joint' in msg and 'did not lock' in msg
+    assert ctl.clutch['base_yaw_joint'] is ClutchState.ENGAGED
+    assert ctl.clutch['wrist_yaw_joint'] is ClutchState.COMPLIANT
+    assert board.out[9] is True  # pin held out again: a defined state
+    board.held_away.clear()
+    ok, msg = ctl.set_engaged(True)
+    assert ok, msg
+    assert ctl.clutch_engaged()
+    ctl.move({'wrist_yaw_joint': 0.1})
+
+
+def test_stuck_pin_on_disengage_leaves_the_joint_engaged(rig):
+    ctl, _, board, _ = rig
+    board.stuck.add(2)
+    ok, msg = ctl.set_engaged(False)
+    assert not ok and 'base_yaw_joint' in msg and 'did not retract' in msg
+    assert ctl.clutch['base_yaw_joint'] is ClutchState.ENGAGED
+    assert board.out[8] is False
+
+
+def test_encoder_on_the_joint_side_reports_positions_and_checks_the_lock_angle():
+    bus, board, clock = FakeBus(), FakeBoard(), Clock()
+    cfg = ControllerConfig(JOINTS, magnet_pin=10, encoder_sees_joint_when_free=True)
+    ctl = ArmController(bus, board, cfg, clock=clock, sleep=clock.sleep)
+    ctl.start_up()
+    ctl.activate()
+    ctl.poll_once()
+    assert ctl.set_engaged(False)[0]
+    bus.pos[12] = 0.4  # the door pulled the free joint; this encoder sees it
+    ctl.poll_once()
+    assert dict(zip(ctl.sample().names, ctl.sample().positions_rad))['wrist_yaw_joint'] == 0.4
+    ok, msg = ctl.set_engaged(True)
+    assert not ok and 'from the lock angle' in msg
+
+
+def test_silent_module_faults_halts_the_others_and_recovers(rig):
+    ctl, bus, _, _ = rig
+    bus.silent.add(12)
+    for _ in range(ctl.config.silent_after_failures):
+        ctl.poll_once()
+    assert 'not responding' in ctl.fault_reason()
+    assert ('halt', 13) in bus.log and ('halt', 11) in bus.log
+    level, message, _ = ctl.module_report('wrist_yaw_joint')
+    assert level == 'error' and 'not responding' in message
+    with pytest.raises(CommandRefused, match='fault latched'):
+        ctl.move({'wrist_pitch_joint': 0.1})
+    assert not ctl.recover()[0]
+    bus.silent.clear()
+    ok, msg = ctl.recover()
+    assert ok, msg
+    ctl.move({'wrist_pitch_joint': 0.1})
+
+
+def test_whole_bus_silence_waits_for_the_bus_timeout(rig):
+    ctl, bus, _, clock = rig
+    bus.silent = {11, 12, 13}
+    for _ in range(5):
+        ctl.poll_once()
+        clock.t += 0.01
+    assert not ctl.fault_reason()  # might be this host starving; not yet a verdict
+    clock.t += ctl.config.bus_silent_timeout_s
+    ctl.poll_once()
+    assert ctl.fault_reason().count('not responding') == 3
+
+
+def test_module_error_bit_faults_and_halts(rig):
+    ctl, bus, _, _ = rig
+    bus.words[11] |= StateFlag.ERROR
+    ctl.poll_once()  # short state says not ready -> the state word is read
+    assert 'wrist_pitch_joint' in ctl.fault_reason() and 'ERROR' in ctl.fault_reason()
+    assert ('halt', 13) in bus.log
+
+
+def test_e_stop_halts_all_latches_and_release_resets(rig):
+    ctl, bus, _, _ = rig
+    ctl.set_e_stop(True)
+    assert {('halt', m) for m in (11, 12, 13)} <= set(bus.log)
+    with pytest.raises(CommandRefused, match='e-stop'):
+        ctl.move({'wrist_pitch_joint': 0.1})
+    assert not ctl.home()[0] and not ctl.recover()[0]
+    ctl.set_e_stop(False)
+    assert ('reset', 11) in bus.log
+    ctl.move({'wrist_pitch_joint': 0.1})
+
+
+def test_magnet_and_inactive_refusal(rig):
+    ctl, _, board, _ = rig
+    assert ctl.set_magnet(True) == (True, 'magnet on') and board.out[10] is True
+    ctl.deactivate()
+    with pytest.raises(CommandRefused, match='not active'):
+        ctl.move({'wrist_pitch_joint': 0.1})
+    board.connected = False
+    assert not ctl.set_magnet(False)[0]
+    assert not ctl.clutch_engaged()
