@@ -1,0 +1,111 @@
+"""FirmataEmulator on a pty, spoken to with raw StandardFirmata bytes (no driver code)."""
+
+import time
+
+import pytest
+import serial
+
+from atrv_sim.firmata_emulator import FirmataEmulator
+from atrv_sim.plant import KinematicArm
+from atrv_sim.pty_device import PtyDevice
+
+JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+
+
+class Host:
+    def __init__(self, path):
+        self.port = serial.serial_for_url(str(path), timeout=0.05)
+        self.rx = bytearray()
+
+    def send(self, data):
+        self.port.write(data)
+
+    def wait_for(self, needle: bytes, timeout_s=2.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.rx += self.port.read(256)
+            if needle in self.rx:
+                return True
+        return False
+
+
+@pytest.fixture
+def board(tmp_path):
+    plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2], pin_travel_s=0.08)
+    dev = PtyDevice(tmp_path / 'firmata')
+    emu = FirmataEmulator(dev, plant)
+    emu.start()
+    stop = False
+
+    import threading
+
+    def stepper():
+        while not stop:
+            plant.step(0.005)
+            time.sleep(0.005)
+    t = threading.Thread(target=stepper, daemon=True)
+    t.start()
+    host = Host(tmp_path / 'firmata')
+    yield emu, plant, host
+    stop = True  # noqa: F841
+    t.join(timeout=1)
+    host.port.close()
+    emu.stop()
+    dev.close()
+
+
+def setup_pins(host):
+    for pin, mode in ((8, 1), (9, 1), (10, 1), (2, 0), (3, 0)):
+        host.send(bytes([0xF4, pin, mode]))
+    host.send(b'\xd0\x01')
+
+
+def test_version_and_firmware_queries(board):
+    _, _, host = board
+    host.send(b'\xf9')
+    assert host.wait_for(b'\xf9\x02\x05')
+    host.rx.clear()
+    host.send(b'\xf0\x79\xf7')
+    assert host.wait_for(b'S\x00t\x00a\x00n\x00d\x00a\x00r\x00d\x00') and host.wait_for(b'\xf7')
+
+
+def test_pin_lock_sensors_follow_the_solenoid_after_the_travel_time(board):
+    emu, plant, host = board
+    setup_pins(host)
+    assert host.wait_for(b'\x90\x0c\x00')  # reported at once: both pins locked (D2, D3)
+    host.rx.clear()
+    t0 = time.monotonic()
+    host.send(b'\x91\x03\x00')  # D8, D9 high: retract both
+    assert host.wait_for(b'\x90\x00\x00')
+    assert time.monotonic() - t0 >= 0.01  # not instantaneous: the pin has to travel
+    assert plant._retract_cmd['base_yaw_joint'] and plant._retract_cmd['wrist_yaw_joint']
+    # joint held away: releasing the solenoid does not lock until the joint comes back
+    plant.push_joint('wrist_yaw_joint', 0.4)
+    host.rx.clear()
+    host.send(b'\x91\x00\x00')
+    assert host.wait_for(b'\x90\x04\x00')  # only D2 (base) locks
+    assert not host.wait_for(b'\x90\x0c\x00', timeout_s=0.3)
+    plant.push_joint('wrist_yaw_joint', None)
+    assert host.wait_for(b'\x90\x0c\x00', timeout_s=3.0)
+
+
+def test_stuck_pin_never_reports_locked(board):
+    emu, plant, host = board
+    setup_pins(host)
+    host.send(b'\x91\x03\x00')
+    assert host.wait_for(b'\x90\x00\x00')
+    plant.stuck_pins = {'base_yaw_joint', 'wrist_yaw_joint'}
+    host.rx.clear()
+    host.send(b'\x91\x00\x00')
+    assert not host.wait_for(b'\x90\x04', timeout_s=0.5)
+
+
+def test_magnet_pin_and_garbage_tolerance(board):
+    emu, plant, host = board
+    setup_pins(host)
+    host.send(b'\x55\xa3\xf0\x01\x02' + b'\x91\x04\x00')  # junk, then magnet on (D10)
+    deadline = time.monotonic() + 2
+    while not plant.magnet_on and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert plant.magnet_on and emu.stats['unknown_bytes'] >= 2
+    assert emu.inject_garbage() > 0

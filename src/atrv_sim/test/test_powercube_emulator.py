@@ -1,0 +1,138 @@
+"""PowerCubeEmulator behind the SLCAN adapter, driven with raw python-can frames.
+
+Encodes requests by hand (struct), independent of clutch_arm_driver, so the two
+implementations of the protocol check each other.
+"""
+
+import math
+import struct
+import time
+
+import can
+import pytest
+
+from atrv_sim.plant import KinematicArm
+from atrv_sim.powercube_emulator import (
+    PowerCubeEmulator,
+    PowerCubeEmulatorConfig,
+    PowerCubeModuleConfig,
+)
+from atrv_sim.pty_device import PtyDevice
+from atrv_sim.slcan_adapter import SlcanAdapter
+
+JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+
+
+@pytest.fixture
+def cubes(tmp_path):
+    plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2])
+    dev = PtyDevice(tmp_path / 'can0')
+    ad = SlcanAdapter(dev)
+    cfg = PowerCubeEmulatorConfig(tuple(
+        PowerCubeModuleConfig(mid, j, max_vel_radps=1.0, max_acc_radps2=2.0,
+                              start_angle_rad=0.2, homing_vel_radps=1.0)
+        for mid, j in zip((13, 12, 11), JOINTS)))
+    emu = PowerCubeEmulator(ad, plant, cfg)
+    ad.start()
+    emu.start()
+    bus = can.Bus(interface='slcan', channel=str(tmp_path / 'can0'), bitrate=500000,
+                  sleep_after_open=0)
+    yield emu, bus, plant
+    bus.shutdown()
+    emu.stop()
+    ad.stop()
+    dev.close()
+
+
+def ask(bus, aid, data, timeout=1.0):
+    bus.send(can.Message(arbitration_id=aid, data=data, is_extended_id=False))
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        msg = bus.recv(timeout=0.1)
+        if msg is not None:
+            return msg
+    return None
+
+
+def state(bus, mid):
+    reply = ask(bus, 0x0C0 + mid, b'\x0a\x27')
+    return struct.unpack_from('<I', reply.data, 2)[0]
+
+
+def test_get_set_and_command_acks(cubes):
+    _, bus, _ = cubes
+    reply = ask(bus, 0x0CD, b'\x0a\x1d')
+    assert reply.arbitration_id == 0x0AD and bytes(reply.data[:2]) == b'\x0a\x1d'
+    assert bytes(ask(bus, 0x0ED, b'\x08\x4f' + struct.pack('<f', 0.5)).data) == b'\x08\x4f\x64'
+    assert bytes(ask(bus, 0x0ED, b'\x00').data) == b'\x00'
+    pos = struct.unpack_from('<f', ask(bus, 0x0CD, b'\x0a\x3c').data, 2)[0]
+    assert pos == pytest.approx(0.2)
+    assert not state(bus, 13) & 0x2  # not homed at power-on
+
+
+def test_homing_then_ramp_respects_velocity_and_acceleration(cubes):
+    emu, bus, plant = cubes
+    assert bytes(ask(bus, 0x0EB, b'\x01').data) == b'\x01'
+    deadline = time.monotonic() + 3
+    while not state(bus, 11) & 0x2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert state(bus, 11) & 0x8002 == 0x8002 and plant.motor['wrist_pitch_joint'] == 0.0
+    ask(bus, 0x0EB, b'\x08\x4f' + struct.pack('<f', 0.5))
+    ask(bus, 0x0EB, b'\x08\x50' + struct.pack('<f', 1.0))
+    ext = ask(bus, 0x0EB, b'\x0b\x0e' + struct.pack('<f', 0.3))
+    assert len(ext.data) == 8 and bytes(ext.data[:2]) == b'\x0b\x0e'
+    samples = []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 2.0:
+        samples.append((time.monotonic(), plant.motor['wrist_pitch_joint']))
+        time.sleep(0.02)
+    assert samples[-1][1] == pytest.approx(0.3, abs=1e-6)
+    speeds = [(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(samples, samples[1:])]
+    assert max(speeds) <= 0.5 * 1.15  # TargetVel, with sampling slack
+    assert state(bus, 11) & 0x8000 and not state(bus, 11) & 0x800
+
+
+def test_soft_limits_clamp_and_flag(cubes):
+    _, bus, plant = cubes
+    ask(bus, 0x0EB, b'\x0b\x04' + struct.pack('<f', 50.0))
+    assert state(bus, 11) & 0x4000000  # BEYOND_SOFT
+
+
+def test_halt_refuses_motion_until_reset(cubes):
+    _, bus, plant = cubes
+    ask(bus, 0x0EB, b'\x02')
+    assert state(bus, 11) & 0x4
+    ask(bus, 0x0EB, b'\x0b\x04' + struct.pack('<f', 0.5))
+    time.sleep(0.2)
+    assert plant.motor['wrist_pitch_joint'] == pytest.approx(0.2)
+    ask(bus, 0x0EB, b'\x00')
+    assert not state(bus, 11) & 0x4
+
+
+def test_silent_and_faulty_modules(cubes):
+    emu, bus, _ = cubes
+    emu.set_silent(12, True)
+    assert ask(bus, 0x0CC, b'\x0a\x27', timeout=0.3) is None
+    assert ask(bus, 0x0CD, b'\x0a\x27') is not None  # the others still answer
+    emu.set_silent(12, False)
+    emu.set_fault(13, 0x1 | 0x8)
+    assert state(bus, 13) & 0x9 == 0x9
+    short = ask(bus, 0x0CD, b'\x0a\x62').data[6]
+    assert short & 0x1
+    ask(bus, 0x0ED, b'\x00')
+    assert not state(bus, 13) & 0x9
+
+
+def test_garbage_reaches_the_host(cubes):
+    emu, bus, _ = cubes
+    assert emu.inject_garbage(seed=1) > 0
+    errors = 0
+    for _ in range(30):
+        try:
+            bus.recv(timeout=0.05)
+        except (ValueError, IndexError, can.CanError):
+            errors += 1
+            if hasattr(bus, '_buffer'):
+                bus._buffer.clear()
+    assert errors >= 1
+    assert not math.isnan(state(bus, 13))  # the bus still works afterwards
