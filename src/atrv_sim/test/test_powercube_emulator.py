@@ -87,8 +87,9 @@ def test_homing_then_ramp_respects_velocity_and_acceleration(cubes):
         samples.append((time.monotonic(), plant.motor['wrist_pitch_joint']))
         time.sleep(0.02)
     assert samples[-1][1] == pytest.approx(0.3, abs=1e-6)
-    speeds = [(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(samples, samples[1:])]
-    assert max(speeds) <= 0.5 * 1.15  # TargetVel, with sampling slack
+    # speed over 0.2 s windows (single 20 ms samples are dominated by scheduling jitter)
+    speeds = [(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(samples, samples[10:])]
+    assert 0.3 < max(speeds) <= 0.5 * 1.1  # TargetVel is respected
     assert state(bus, 11) & 0x8000 and not state(bus, 11) & 0x800
 
 

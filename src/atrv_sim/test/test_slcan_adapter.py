@@ -57,10 +57,13 @@ def test_python_can_slcan_talks_to_it(adapter):
     bus = can.Bus(interface='slcan', channel=str(path), bitrate=500000, sleep_after_open=0)
     try:
         bus.send(can.Message(arbitration_id=0x0ED, data=b'\x00', is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while not frames and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert (0x0ED, b'\x00', False) in frames and ad.bitrate == 500000
         ad.send_frame(0x0AD, b'\x00')
         msg = bus.recv(timeout=2.0)
         assert msg is not None and msg.arbitration_id == 0x0AD and bytes(msg.data) == b'\x00'
-        assert (0x0ED, b'\x00', False) in frames and ad.bitrate == 500000
     finally:
         bus.shutdown()
     deadline = time.monotonic() + 2.0  # python-can closes the channel ('C') on shutdown
