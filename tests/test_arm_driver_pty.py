@@ -1,0 +1,122 @@
+"""The driver's transports against the emulators on real ptys (python-can slcan, pyserial).
+
+No ROS here: PowerCubeBus and FirmataLink from clutch_arm_driver talk to the atrv_sim
+emulators exactly as they would to the hardware, through the device paths only.
+"""
+
+import threading
+import time
+
+import pytest
+
+from atrv_sim.firmata_emulator import FirmataEmulator
+from atrv_sim.plant import KinematicArm
+from atrv_sim.powercube_emulator import (
+    PowerCubeEmulator,
+    PowerCubeEmulatorConfig,
+    PowerCubeModuleConfig,
+)
+from atrv_sim.pty_device import PtyDevice
+from atrv_sim.slcan_adapter import SlcanAdapter
+from clutch_arm_driver.firmata_link import FirmataLink
+from clutch_arm_driver.powercube_bus import BusConfig, PowerCubeBus
+from clutch_arm_driver.powercube_codec import Param, PowerCubeTimeout, StateFlag
+from rosharness import wait_until
+
+JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+
+
+@pytest.fixture
+def sim(tmp_path):
+    plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2])
+    can_dev, io_dev = PtyDevice(tmp_path / 'can0'), PtyDevice(tmp_path / 'firmata')
+    adapter = SlcanAdapter(can_dev)
+    cubes = PowerCubeEmulator(adapter, plant, PowerCubeEmulatorConfig(tuple(
+        PowerCubeModuleConfig(m, j, start_angle_rad=0.1) for m, j in zip((13, 12, 11), JOINTS))))
+    board = FirmataEmulator(io_dev, plant)
+    stop = threading.Event()
+
+    def stepper():
+        while not stop.wait(0.005):
+            plant.step(0.005)
+    threads = [threading.Thread(target=stepper, daemon=True)]
+    for part in (adapter, cubes, board):
+        part.start()
+    threads[0].start()
+    yield {'plant': plant, 'cubes': cubes, 'board': board, 'io_dev': io_dev, 'dir': tmp_path}
+    stop.set()
+    threads[0].join(timeout=1)
+    for part in (board, cubes, adapter):
+        part.stop()
+    can_dev.close()
+    io_dev.close()
+
+
+@pytest.fixture
+def bus(sim):
+    b = PowerCubeBus(BusConfig(interface='slcan', channel=str(sim['dir'] / 'can0'),
+                               reply_timeout_s=0.05, retries=2))
+    b.open()
+    yield b
+    b.close()
+    b.close()  # idempotent
+
+
+def test_discovery_start_up_and_homing(sim, bus):
+    assert bus.discover([13, 12, 11, 5], timeout_s=0.05) == {13: 0x3518, 12: 0x3518,
+                                                             11: 0x3518}
+    info = bus.read_info(12)
+    assert info.gear_ratio == pytest.approx(160.0) and not info.state.homed
+    bus.home(12)
+    wait_until(lambda: bus.state(12).has(StateFlag.HOME_OK), 5, 'HOME_OK')
+    assert bus.get(12, Param.ACT_POS) == pytest.approx(0.0)
+    bus.ramp_move(12, 0.2, 0.8, 2.0)
+    wait_until(lambda: abs(sim['plant'].motor['wrist_yaw_joint'] - 0.2) < 1e-6, 5, 'ramp')
+    polled = bus.poll([13, 12, 11])
+    assert polled[12].position_rad == pytest.approx(0.2) and polled[12].ramp_end
+    assert bus.module_stats[12].replies >= 5
+
+
+def test_silent_module_times_out_after_bounded_retries(sim, bus):
+    sim['cubes'].set_silent(11, True)
+    t0 = time.monotonic()
+    with pytest.raises(PowerCubeTimeout, match='3 attempts'):
+        bus.get(11, Param.CUBE_STATE)
+    assert time.monotonic() - t0 < 1.0
+    assert bus.module_stats[11].timeouts == 3 and bus.module_stats[11].retries == 2
+    polled = bus.poll([13, 11])
+    assert isinstance(polled[11], PowerCubeTimeout) and polled[13].position_rad == \
+        pytest.approx(0.1)
+
+
+def test_garbage_on_the_bus_is_counted_and_the_bus_keeps_working(sim, bus):
+    for seed in range(5):
+        sim['cubes'].inject_garbage(seed=seed)
+    wait_until(lambda: bus.stats.garbage_lines + bus.stats.malformed_frames
+               + bus.stats.foreign_frames >= 5, 5, 'garbage counted')
+    assert bus.get(13, Param.DEF_VERSION) == 0x3518
+
+
+def test_firmata_link_pins_and_reconnect(sim):
+    link = FirmataLink(str(sim['dir'] / 'firmata'), output_pins=[8, 9, 10], input_pins=[2, 3])
+    link.open()
+    try:
+        assert link.query_firmware(2.0).name == 'StandardFirmata.ino'
+        assert link.wait_for_inputs(2.0) and link.digital_read(2) is True
+        link.digital_write(8, True)
+        wait_until(lambda: link.digital_read(2) is False, 2, 'base pin retracted')
+        assert link.digital_read(3) is True
+        sim['board'].inject_garbage()
+        link.digital_write(10, True)
+        wait_until(lambda: sim['plant'].magnet_on, 2, 'magnet on')
+        wait_until(lambda: link.decoder.discarded_bytes > 0, 2, 'garbage counted')
+        # the board vanishes and comes back: the link reconnects and restores its outputs
+        sim['io_dev'].close()
+        wait_until(lambda: not link.connected, 3, 'link notices the unplug')
+        sim['plant'].set_magnet(False)
+        sim['io_dev'].reopen()
+        wait_until(lambda: link.connected and sim['plant'].magnet_on, 5, 'outputs restored')
+        with pytest.raises(ValueError):
+            link.digital_write(2, True)  # an input pin
+    finally:
+        link.close()
