@@ -1,0 +1,142 @@
+#!/usr/bin/env python3
+"""Benchmark: arm_driver on arm_emulator — /joint_states rate and jitter, CAN round trips.
+
+Starts the two real executables on their own ROS domain (loopback only), listens to
+/joint_states for `--seconds`, reads the driver's own round-trip statistics from /diagnostics,
+and separately times `--requests` GETs from an in-process PowerCubeBus against an emulator on a
+pty (transport only, no ROS). Prints figures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+for sub in ('src/atrv_common', 'src/atrv_sim', 'src/clutch_arm_driver'):
+    sys.path.insert(0, str(REPO / sub))
+
+from atrv_common.launch import ProcessGroup, allocate_domain, find_install_dir, wait_until  # noqa: E402
+from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
+
+
+def ros_part(seconds: float) -> None:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    lease = allocate_domain()
+    tmp = Path(tempfile.mkdtemp(prefix='bench_arm_'))
+    procs = ProcessGroup(lease.domain_id, tmp, install=find_install_dir(REPO), cwd=REPO)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=lease.domain_id)
+    node = rclpy.create_node('bench_arm', context=ctx)
+    arrivals: list[float] = []
+    diags: dict[str, dict[str, str]] = {}
+    node.create_subscription(JointState, '/joint_states',
+                             lambda m: arrivals.append(time.monotonic()), 100)
+
+    def on_diag(msg):
+        for s in msg.status:
+            diags[s.name] = {kv.key: kv.value for kv in s.values} | {'_msg': s.message}
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    spin = threading.Thread(target=lambda: executor.spin(), daemon=True)
+    try:
+        procs.start('atrv_sim', 'arm_emulator', params_file=REPO / 'config/sim.yaml',
+                    ros_args=['-p', f'device_dir:={tmp}'])
+        wait_until(lambda: (tmp / 'can0').exists() and (tmp / 'firmata').exists(), 20, 'ptys')
+        procs.start('clutch_arm_driver', 'arm_driver', params_file=REPO / 'config/sim.yaml',
+                    ros_args=['-p', f'can_channel:={tmp}/can0', '-p', f'firmata_port:={tmp}/firmata'])
+        spin.start()
+        wait_until(lambda: diags.get('arm_driver: controller', {}).get('_msg') == 'active', 40,
+                   'driver active')
+        arrivals.clear()
+        time.sleep(seconds)  # the measurement window itself
+        stamps = list(arrivals)
+        gaps_ms = [(b - a) * 1e3 for a, b in zip(stamps, stamps[1:])]
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        print(f'/joint_states: {len(stamps)} msgs in {seconds:.1f} s -> {rate:.1f} Hz '
+              f'(configured 125 Hz)')
+        print(f'  inter-arrival ms: mean {statistics.mean(gaps_ms):.2f}  '
+              f'std {statistics.pstdev(gaps_ms):.2f}  p50 {percentile(gaps_ms, 50):.2f}  '
+              f'p99 {percentile(gaps_ms, 99):.2f}  max {max(gaps_ms):.2f}')
+        for name, values in sorted(diags.items()):
+            if name.endswith(' module'):
+                print(f'  {name}: CAN RTT p50 {values.get("rtt_p50_ms")} ms  '
+                      f'p99 {values.get("rtt_p99_ms")} ms  requests {values.get("requests")}  '
+                      f'timeouts {values.get("timeouts")}')
+        ctl = diags.get('arm_driver: controller', {})
+        print(f'  driver polls {ctl.get("polls")}  poll overruns {ctl.get("poll_overruns")}')
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        ctx.try_shutdown()
+        procs.stop_all()
+        lease.release()
+
+
+def transport_part(requests: int) -> None:
+    from atrv_sim.plant import KinematicArm
+    from atrv_sim.powercube_emulator import (
+        PowerCubeEmulator,
+        PowerCubeEmulatorConfig,
+        PowerCubeModuleConfig,
+    )
+    from atrv_sim.pty_device import PtyDevice
+    from atrv_sim.slcan_adapter import SlcanAdapter
+    from clutch_arm_driver.powercube_bus import BusConfig, PowerCubeBus
+    from clutch_arm_driver.powercube_codec import Param
+
+    joints = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+    tmp = Path(tempfile.mkdtemp(prefix='bench_can_'))
+    dev = PtyDevice(tmp / 'can0')
+    adapter = SlcanAdapter(dev)
+    emu = PowerCubeEmulator(adapter, KinematicArm(joints), PowerCubeEmulatorConfig(tuple(
+        PowerCubeModuleConfig(m, j) for m, j in zip((13, 12, 11), joints))))
+    adapter.start()
+    emu.start()
+    bus = PowerCubeBus(BusConfig(interface='slcan', channel=str(tmp / 'can0'),
+                                 reply_timeout_s=0.1))
+    bus.open()
+    try:
+        single = []
+        for i in range(requests):
+            t0 = time.perf_counter()
+            bus.get((13, 12, 11)[i % 3], Param.ACT_POS)
+            single.append((time.perf_counter() - t0) * 1e3)
+        cycles = []
+        for _ in range(requests // 3):
+            t0 = time.perf_counter()
+            bus.poll([13, 12, 11])
+            cycles.append((time.perf_counter() - t0) * 1e3)
+        print(f'CAN request round trip (in-process PowerCubeBus -> slcan pty -> emulator), '
+              f'{requests} GETs: p50 {percentile(single, 50):.2f} ms  '
+              f'p99 {percentile(single, 99):.2f} ms  max {max(single):.2f} ms')
+        print(f'pipelined 3-module poll cycle, {len(cycles)} cycles: '
+              f'p50 {percentile(cycles, 50):.2f} ms  p99 {percentile(cycles, 99):.2f} ms')
+        print(f'  timeouts {sum(s.timeouts for s in bus.module_stats.values())}')
+    finally:
+        bus.close()
+        emu.stop()
+        adapter.stop()
+        dev.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=5.0)
+    parser.add_argument('--requests', type=int, default=1500)
+    args = parser.parse_args()
+    transport_part(args.requests)
+    ros_part(args.seconds)
+
+
+if __name__ == '__main__':
+    main()
