@@ -21,7 +21,12 @@ REPO = Path(__file__).resolve().parent.parent
 for sub in ('src/atrv_common', 'src/atrv_sim', 'src/clutch_arm_driver'):
     sys.path.insert(0, str(REPO / sub))
 
-from atrv_common.launch import ProcessGroup, allocate_domain, find_install_dir, wait_until  # noqa: E402
+from atrv_common.launch import (  # noqa: E402
+    ProcessGroup,
+    allocate_domain,
+    find_install_dir,
+    wait_until,
+)
 from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
 
 
@@ -53,10 +58,11 @@ def ros_part(seconds: float) -> None:
                     ros_args=['-p', f'device_dir:={tmp}'])
         wait_until(lambda: (tmp / 'can0').exists() and (tmp / 'firmata').exists(), 20, 'ptys')
         procs.start('clutch_arm_driver', 'arm_driver', params_file=REPO / 'config/sim.yaml',
-                    ros_args=['-p', f'can_channel:={tmp}/can0', '-p', f'firmata_port:={tmp}/firmata'])
+                    ros_args=['-p', f'can_channel:={tmp}/can0',
+                              '-p', f'firmata_port:={tmp}/firmata'])
         spin.start()
-        wait_until(lambda: diags.get('arm_driver: controller', {}).get('_msg') == 'active', 40,
-                   'driver active')
+        wait_until(lambda: diags.get('arm_driver: controller', {}).get('_msg') == 'active',
+                   40, 'driver active')
         arrivals.clear()
         time.sleep(seconds)  # the measurement window itself
         stamps = list(arrivals)

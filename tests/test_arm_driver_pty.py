@@ -72,8 +72,9 @@ def test_discovery_start_up_and_homing(sim, bus):
     assert bus.get(12, Param.ACT_POS) == pytest.approx(0.0)
     bus.ramp_move(12, 0.2, 0.8, 2.0)
     wait_until(lambda: abs(sim['plant'].motor['wrist_yaw_joint'] - 0.2) < 1e-6, 5, 'ramp')
+    wait_until(lambda: bus.poll([12])[12].ramp_end, 2, 'RAMP_END in the short state')
     polled = bus.poll([13, 12, 11])
-    assert polled[12].position_rad == pytest.approx(0.2) and polled[12].ramp_end
+    assert polled[12].position_rad == pytest.approx(0.2, abs=1e-6) and not polled[12].moving
     assert bus.module_stats[12].replies >= 5
 
 

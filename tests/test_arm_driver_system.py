@@ -265,3 +265,15 @@ def test_silent_module_is_error_within_half_a_second_and_halts_the_others(rig):
     assert reply.success, reply.message
     rig.command({'wrist_pitch_joint': 0.3})
     rig.wait_truth({'wrist_pitch_joint': 0.3}, timeout_s=8)
+
+
+def test_missing_devices_fail_configure_with_a_reason(procs, probe, tmp_path):
+    """No emulator: configure fails cleanly, the node stays up and unconfigured."""
+    driver = procs.start('clutch_arm_driver', 'arm_driver', params_file=CONFIG / 'sim.yaml',
+                         ros_args=['-p', f'can_channel:={tmp_path}/can0',
+                                   '-p', f'firmata_port:={tmp_path}/firmata'])
+    wait_until(lambda: 'configure failed' in driver.log(), 20, 'configure failure logged')
+    assert 'can0' in driver.log()
+    reply = probe.call('/arm_driver/get_state', GetState, timeout_s=10)
+    assert reply.current_state.label == 'unconfigured'
+    assert driver.alive()
