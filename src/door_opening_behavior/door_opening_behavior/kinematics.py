@@ -255,7 +255,7 @@ class DoorModel:
         if not (math.isfinite(travel_m) and travel_m >= 0.0):
             return None
         t3, g, s = _as_arrays(theta3_0, gamma, travel_m)
-        res = _door_straight(self, t3, g)
+        res = _door_straight(self, t3, g, need_valid=True)
         if s > res['valid'] + 1e-12:
             return None
         theta1 = float(_door_theta1(self, res['p0x'], res['p0y'], g, res['sigma'], s))
@@ -329,7 +329,8 @@ def _door_travel_to(door: DoorModel, p0x: np.ndarray, p0y: np.ndarray, g: np.nda
 
 
 def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray,
-                   t1: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   t1: np.ndarray | None = None, need_valid: bool = False
+                   ) -> dict[str, np.ndarray]:
     """The closed-form straight-drive analysis (see the module docstring).
 
     Starts from door angle t1 (default: shut) and wrist angle t3 with the platform heading g.
@@ -398,7 +399,7 @@ def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray,
     limit = np.where(nothing, np.where(exit_now, exit_limit, LIMITS.index(LIMIT_CLOSING)), limit)
     # Where the kinematic chain stays valid (opening_after): up to the exit, the stop, or the
     # re-closing after the peak (the door pulled back shut against its frame).
-    if np.any(np.isfinite(s_peak) & ~stop):
+    if need_valid and np.any(np.isfinite(s_peak) & ~stop):
         reclose = _door_travel_to(door, p0x, p0y, g, sigma, np.zeros(t3.shape),
                                   np.where(np.isfinite(s_peak), s_peak, 0.0), s_exit)
         reclose = np.where(np.isfinite(s_peak) & ~np.isnan(reclose), reclose, np.inf)
@@ -506,7 +507,7 @@ class DrawerModel:
         if not (math.isfinite(travel_m) and travel_m >= 0.0):
             return None
         t3, g, s = _as_arrays(theta3_0, gamma, travel_m)
-        res = _drawer_straight(self, t3, g)
+        res = _drawer_straight(self, t3, g, need_valid=True)
         if s > res['valid'] + 1e-12:
             return None
         opening, theta3 = _drawer_state(self, t3, g, res['sigma'], s)
@@ -554,7 +555,8 @@ def _drawer_travel_to(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray, sigma:
 
 
 def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray,
-                     o0: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                     o0: np.ndarray | None = None, need_valid: bool = False
+                     ) -> dict[str, np.ndarray]:
     """Closed-form straight drive for the drawer: opening(s) = y(s) - k - h - sigma sqrt(a^2-x^2).
 
     For sigma = +1 the opening is convex in s (monotone once it starts opening); for sigma = -1
@@ -596,7 +598,7 @@ def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray,
     limit = np.where(nothing, np.where(exit_now, LIMITS.index(LIMIT_ARM_STRETCHED),
                                        LIMITS.index(LIMIT_CLOSING)), limit)
     # Valid until the exit, the travel end, or (past a peak) the drawer pushed shut again.
-    if np.any(np.isfinite(s_peak) & ~end):
+    if need_valid and np.any(np.isfinite(s_peak) & ~end):
         reclose = _drawer_travel_to(drawer, t3, g, sigma, np.zeros(t3.shape),
                                     np.where(np.isfinite(s_peak), s_peak, 0.0), s_exit, o0)
         reclose = np.where(np.isfinite(s_peak) & ~np.isnan(reclose), reclose, np.inf)

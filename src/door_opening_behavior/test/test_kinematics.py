@@ -359,3 +359,19 @@ def test_core_modules_never_import_rclpy():
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
             assert not any(n.split('.')[0] == 'rclpy' for n in names), name
+
+
+@pytest.mark.parametrize('t3,g', [(0, 30), (30, 60), (60, 0), (-90, 20), (90, 90)])
+def test_prediction_from_a_mid_drive_state_continues_the_straight_one(t3, g):
+    # Re-planning from halfway along a straight drive, at the same heading, predicts the same
+    # end: the closed form is consistent with its own path.
+    t3, g = DEG(t3), DEG(g)
+    for model in (HUMAN, DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)):
+        pred = model.predict_straight(t3, g)
+        half = model.opening_after(t3, g, pred.travel_m / 2)
+        if pred.travel_m == 0.0:
+            continue
+        rest = model.straight_from(half[0], half[1], g)
+        assert float(rest.max_opening) == pytest.approx(pred.max_opening, abs=1e-9)
+        assert float(rest.travel_m) == pytest.approx(pred.travel_m / 2, abs=1e-9)
+        assert str(rest.limits()) == pred.limit
