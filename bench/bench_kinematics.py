@@ -36,11 +36,11 @@ def main() -> None:
     print('door_opening_behavior kinematics benchmark (ms; best / median)')
     print(f'{"object":>8} {"1-deg map":>16} {"map+corridor":>16} {"plan(time)":>16} '
           f'{"re-plan (41 hd)":>16} {"predict 1":>14} {"16 corrected":>14}')
+    step = math.radians(1.0)
+    free = P.corridor(1.6)
     for name, profile in objects.items():
         model = profile.model(robot.arm)
-        step = math.radians(1.0)
         m_best, m_med = timed(lambda model=model: P.success_map(model, step), 30)
-        free = P.corridor(1.6)
         c_best, c_med = timed(lambda model=model: P.success_map(model, step, free_space=free,
                                                                robot=robot), 10)
         p_best, p_med = timed(lambda model=model: P.plan(model, 'time'), 10)

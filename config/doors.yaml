@@ -38,7 +38,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.0944          # 120 deg
+      stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 3.0
       damping: 0.2
       closer_stiffness: 0.0
@@ -56,7 +56,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.0944          # 120 deg
+      stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 20.0
       damping: 1.0
       closer_stiffness: 0.0
@@ -74,7 +74,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.0944          # 120 deg
+      stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 30.0
       damping: 2.0
       closer_stiffness: 0.0

@@ -108,8 +108,26 @@ def _format_opening(model, value: float) -> str:
     return f'{math.degrees(value):7.2f} deg' if model.kind == 'door' else f'{value:7.4f} m'
 
 
+def _add_collisions(cases, model, robot, leaf, t3, g, travel) -> None:
+    """Doors: flag start poses whose door leaf sweeps through the base (the paper's tyre
+    interference): the kinematics ignores it, the simulation does not."""
+    if model.kind != 'door':
+        return
+    hits = P.door_sweep_hits_base(model, robot, t3, g, travel, leaf)
+    for case, hit in zip(cases, np.atleast_1d(hits)):
+        case['door_hits_base'] = bool(hit)
+
+
+def _leaf_width(args: argparse.Namespace, model) -> float | None:
+    if model.kind != 'door' or args.door is None or args.radius is not None:
+        return None
+    value = K.load_objects(args.doors_file)[args.door].extra.get('leaf_width_m')
+    return float(value) if isinstance(value, (int, float)) else None
+
+
 def cmd_predict(args: argparse.Namespace) -> int:
-    name, model, _ = resolve_object(args)
+    name, model, robot = resolve_object(args)
+    leaf = _leaf_width(args, model)
     if args.grid is not None:
         step = math.radians(args.grid)
         angles = P.grid(step)
@@ -119,6 +137,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
         cases = [_case(model, tt.ravel()[i], gg.ravel()[i], arr.max_opening[i],
                        arr.success[i], limits[i], arr.travel_m[i], arr.success_travel_m[i])
                  for i in range(tt.size)]
+        _add_collisions(cases, model, robot, leaf, tt.ravel(), gg.ravel(), arr.travel_m)
     else:
         if args.theta3 is None or args.gamma is None:
             raise ValueError('give --theta3 DEG and --gamma DEG, or --grid STEP')
@@ -128,6 +147,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
         pred = model.predict_straight(math.radians(args.theta3), math.radians(args.gamma))
         cases = [_case(model, pred.theta3_0_rad, pred.gamma_rad, pred.max_opening,
                        pred.success, pred.limit, pred.travel_m, pred.success_travel_m)]
+        _add_collisions(cases, model, robot, leaf, np.array([pred.theta3_0_rad]),
+                        np.array([pred.gamma_rad]), np.array([pred.travel_m]))
     if args.json:
         print(json.dumps({**_header(name, model), 'cases': cases}, indent=1))
         return 0

@@ -375,3 +375,13 @@ def test_prediction_from_a_mid_drive_state_continues_the_straight_one(t3, g):
         assert float(rest.max_opening) == pytest.approx(pred.max_opening, abs=1e-9)
         assert float(rest.travel_m) == pytest.approx(pred.travel_m / 2, abs=1e-9)
         assert str(rest.limits()) == pred.limit
+
+
+def test_drawer_driven_sideways_swings_the_arm_through_ninety_degrees():
+    # theta3 = 0, gamma = 90: the platform moves along -X; the arm swings until it is square to
+    # the slide (|x| = a), having pulled the drawer out by a (1 - cos 90 deg) = a.
+    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    pred = drawer.predict_straight(0.0, DEG(90))
+    assert pred.limit == K.LIMIT_ARM_STRETCHED
+    assert pred.max_opening == pytest.approx(0.43)
+    assert pred.travel_m == pytest.approx(0.43)
