@@ -223,7 +223,14 @@ def cmd_map(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     name, model, robot = resolve_object(args)
     free = _free_space(args)
-    result = P.plan(model, args.objective, math.radians(args.step), free_space=free, robot=robot)
+    margin = None
+    if args.margin is not None:
+        if not math.isfinite(args.margin) or args.margin < 0:
+            raise ValueError(f'--margin must be >= 0, got {args.margin}')
+        margin = math.radians(args.margin) if model.kind == 'door' else args.margin
+    leaf = _leaf_width(args, model)
+    result = P.plan(model, args.objective, math.radians(args.step), free_space=free, robot=robot,
+                    avoid_door_hits=not args.allow_door_hits, leaf_width_m=leaf, margin=margin)
     if result is None:
         msg = {'door': name, 'objective': args.objective, 'found': False,
                'reason': 'no start pose keeps the base inside the free space'}
@@ -325,6 +332,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     q.add_argument('--accel', type=float, default=0.5, metavar='MPS2')
     q.add_argument('--corrected', action='store_true',
                    help='also predict the course-corrected drive from the chosen pose')
+    q.add_argument('--margin', type=float, metavar='DEG|M',
+                   help="objective time: required opening beyond the threshold (deg for doors, "
+                        "m for drawers; default 5 deg / 0.03 m)")
+    q.add_argument('--allow-door-hits', action='store_true',
+                   help='also consider start poses whose door leaf sweeps through the base')
     q.add_argument('--json', action='store_true')
     _add_free_space_args(q)
     q.set_defaults(func=_guard(cmd_plan))

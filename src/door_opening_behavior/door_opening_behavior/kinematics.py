@@ -28,6 +28,7 @@ the slide line at the closed drawer front; opening is in metres. All angles in r
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,8 +56,9 @@ REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
 def _config_path(name: str) -> Path:
-    """config/<name>: the repo's copy when run from a checkout, else the CWD's."""
-    for base in (REPO_ROOT, Path.cwd()):
+    """config/<name>: $REPO_ROOT's, the checkout's this module lives in, else the CWD's."""
+    env_root = os.environ.get('REPO_ROOT')
+    for base in ([Path(env_root)] if env_root else []) + [REPO_ROOT, Path.cwd()]:
         path = base / 'config' / name
         if path.exists():
             return path

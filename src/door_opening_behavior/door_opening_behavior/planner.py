@@ -259,13 +259,19 @@ def plan(model: DoorModel | DrawerModel, objective: str = 'opening',
          step_rad: float = math.radians(1.0),
          theta3_range: tuple[float, float] = (0.0, math.pi / 2),
          gamma_range: tuple[float, float] = (0.0, math.pi / 2),
-         free_space: np.ndarray | None = None, robot: RobotProfile | None = None) -> Plan | None:
+         free_space: np.ndarray | None = None, robot: RobotProfile | None = None,
+         avoid_door_hits: bool = True, leaf_width_m: float | None = None,
+         margin: float | None = None) -> Plan | None:
     """Pick (theta3_0, gamma) for the largest opening or the shortest drive to success.
 
     'opening': the largest predicted opening (ties: the shorter drive to success, then the
     shorter drive). 'time': among the successes, the shortest drive to the success threshold;
     if none succeeds, falls back to the largest opening. Only cells whose swept footprint fits
-    the free space are considered when one is given; None if no cell fits.
+    the free space are considered when one is given, and (doors, avoid_door_hits) only cells
+    where the swinging leaf stays clear of the base until the base stops; None if none is left.
+    For 'time' the predicted maximum must clear the threshold by `margin` (default 5 deg for a
+    door, 3 cm for a drawer: the paper's simulation deviates by up to 5.5 deg), so the pick does
+    not succeed only in the instant before the arm stretches; without such a cell, no margin.
     """
     if objective not in OBJECTIVES:
         raise ValueError(f'objective must be one of {OBJECTIVES}, got {objective!r}')
@@ -273,23 +279,56 @@ def plan(model: DoorModel | DrawerModel, objective: str = 'opening',
                        drive_to='success' if objective == 'time' else 'max')
     res = smap.result
     allowed = np.ones(res.max_opening.shape, dtype=bool) if smap.fits is None else smap.fits
-    if not np.any(allowed):
-        return None
     succ_travel = np.where(res.success & allowed, res.success_travel_m, np.inf)
     succ_travel = np.where(np.isnan(succ_travel), np.inf, succ_travel)
+    if objective == 'time':
+        if margin is None:
+            margin = math.radians(5.0) if isinstance(model, DoorModel) else 0.03
+        robust = res.max_opening >= model.success_rad + margin
+        if np.isfinite(np.where(robust, succ_travel, np.inf)).any():
+            succ_travel = np.where(robust, succ_travel, np.inf)
     if objective == 'time' and np.isfinite(succ_travel).any():
-        flat = int(np.argmin(succ_travel))
+        score = succ_travel
+        drive = np.where(np.isfinite(succ_travel), succ_travel, res.travel_m)
     else:
         opening = np.where(allowed, res.max_opening, -np.inf)
-        best = opening.max()
-        ties = np.where(opening >= best - 1e-9, succ_travel * 1e3 + res.travel_m, np.inf)
-        flat = int(np.argmin(ties))
+        # Lexicographic: opening first (to 1e-9), then the drive to success, then the drive.
+        score = -np.round(opening, 9) * 1e6 + np.minimum(succ_travel, 1e3) + res.travel_m * 1e-3
+        score = np.where(allowed, score, np.inf)
+        drive = res.travel_m
+    order = np.argsort(score, axis=None, kind='stable')
+    order = order[np.isfinite(score.ravel()[order])]
+    if order.size == 0:
+        return None
+    flat = int(order[0])
+    if avoid_door_hits and isinstance(model, DoorModel):
+        robot = robot or _default_robot(model)
+        tt, gg = np.meshgrid(smap.theta3_rad, smap.gamma_rad, indexing='ij')
+        flat = -1
+        for start in range(0, order.size, 64):      # best candidates first, in chunks
+            chunk = order[start:start + 64]
+            hits = door_sweep_hits_base(model, robot, tt.ravel()[chunk], gg.ravel()[chunk],
+                                        drive.ravel()[chunk], leaf_width_m)
+            clear = np.flatnonzero(~hits)
+            if clear.size:
+                flat = int(chunk[clear[0]])
+                break
+        if flat < 0:
+            return None
     i, j = np.unravel_index(flat, res.max_opening.shape)
     t3, g = float(smap.theta3_rad[i]), float(smap.gamma_rad[j])
     pred = model.predict_straight(t3, g)
-    drive = pred.success_travel_m if (objective == 'time' and pred.success) else pred.travel_m
-    return Plan(objective, t3, g, pred, float(drive), int(res.max_opening.size),
+    drive_m = pred.success_travel_m if (objective == 'time' and pred.success) else pred.travel_m
+    return Plan(objective, t3, g, pred, float(drive_m), int(res.max_opening.size),
                 int(np.count_nonzero(smap.feasible)))
+
+
+def _default_robot(model: DoorModel | DrawerModel) -> RobotProfile:
+    from door_opening_behavior.kinematics import load_robot
+
+    robot = load_robot()
+    return RobotProfile(model.arm, robot.footprint_length_m, robot.footprint_width_m,
+                        robot.height_m, robot.mount_x_m, robot.mount_y_m, robot.grasp_height_m)
 
 
 def limit_name(index: int) -> str:

@@ -36,13 +36,30 @@ def test_success_map_cells_are_the_scalar_predictions():
 def test_plan_picks_the_extreme_of_the_map(name):
     model = OBJECTS[name].model(ROBOT.arm)
     smap = P.success_map(model, DEG(2))
-    best_open = P.plan(model, 'opening', DEG(2))
+    best_open = P.plan(model, 'opening', DEG(2), avoid_door_hits=False)
     assert best_open.prediction.max_opening == pytest.approx(smap.result.max_opening.max())
-    fastest = P.plan(model, 'time', DEG(2))
+    fastest = P.plan(model, 'time', DEG(2), avoid_door_hits=False, margin=0.0)
     assert fastest.prediction.success
     travel = np.where(smap.result.success, smap.result.success_travel_m, np.inf)
     assert fastest.drive_m == pytest.approx(np.nanmin(travel))
     assert fastest.drive_m <= best_open.prediction.success_travel_m + 1e-12
+
+
+@pytest.mark.parametrize('name', ['cabinet', 'human', 'cage', 'drawer'])
+def test_default_plan_keeps_a_margin_and_the_door_clear_of_the_base(name):
+    model = OBJECTS[name].model(ROBOT.arm)
+    plan = P.plan(model, 'time', DEG(2), robot=ROBOT)
+    margin = DEG(5) if model.kind == 'door' else 0.03
+    assert plan.prediction.max_opening >= model.success_rad + margin
+    bare = P.plan(model, 'time', DEG(2), avoid_door_hits=False, margin=0.0)
+    assert plan.drive_m >= bare.drive_m - 1e-12
+    if model.kind == 'door':
+        assert not P.door_sweep_hits_base(model, ROBOT, plan.theta3_0_rad, plan.gamma_rad,
+                                          plan.drive_m)
+        # The bare fastest human-door pick drives along the wall into the door's swing.
+        if name == 'human':
+            assert P.door_sweep_hits_base(model, ROBOT, bare.theta3_0_rad, bare.gamma_rad,
+                                          bare.drive_m)
 
 
 def test_plan_rejects_unknown_objectives():
