@@ -305,8 +305,8 @@ def plan(model: DoorModel | DrawerModel, objective: str = 'opening',
         robot = robot or _default_robot(model)
         tt, gg = np.meshgrid(smap.theta3_rad, smap.gamma_rad, indexing='ij')
         flat = -1
-        for start in range(0, order.size, 64):      # best candidates first, in chunks
-            chunk = order[start:start + 64]
+        for start in range(0, order.size, 512):     # best candidates first, in chunks
+            chunk = order[start:start + 512]
             hits = door_sweep_hits_base(model, robot, tt.ravel()[chunk], gg.ravel()[chunk],
                                         drive.ravel()[chunk], leaf_width_m)
             clear = np.flatnonzero(~hits)

@@ -125,6 +125,21 @@ def test_ik_is_continuous_along_the_straight_path(t3, g):
         near, prev = sol[:2], sol
 
 
+@given(t3=st.floats(min_value=-1.3, max_value=1.7), g=st.floats(min_value=-1.5, max_value=2.0))
+def test_ik_by_continuity_tracks_the_closed_form_on_random_straight_paths(t3, g):
+    assume(abs(math.cos(t3 - HUMAN.beta_rad)) > 0.05)
+    pred = HUMAN.predict_straight(t3, g)
+    x0, y0, phi = HUMAN.start_pose(t3, g)
+    near = (0.0, t3)
+    for s in np.linspace(0.0, pred.travel_m, 60)[:-1]:
+        sol = HUMAN.inverse(x0 - s * math.sin(g), y0 + s * math.cos(g), phi, near=near)
+        closed = HUMAN.opening_after(t3, g, float(s))
+        assert sol is not None and closed is not None
+        assert sol[0] == pytest.approx(closed[0], abs=1e-7)
+        assert K._wrap(sol[1] - closed[1]) == pytest.approx(0.0, abs=1e-7)
+        near = sol[:2]
+
+
 # ---- the straight-drive prediction ---------------------------------------------------------
 
 def test_straight_out_from_the_handle_ends_with_the_arm_stretched_by_hand():
