@@ -268,6 +268,17 @@ def cmd_correct(args: argparse.Namespace) -> int:
 
     name, model, _ = resolve_object(args)
     rows = C.compare_paper_poses(model)
+    if args.plot_dir:
+        from door_opening_behavior import plots
+
+        out_dir = Path(args.plot_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for r in rows:
+            plots.plot_corrected_path(
+                model, r.corrected, name,
+                out_dir / f'{name}_t3_{math.degrees(r.theta3_0_rad):.0f}'
+                          f'_g_{math.degrees(r.gamma_rad):.0f}.png',
+                straight_travel_m=r.straight.travel_m)
     if args.json:
         print(json.dumps({**_header(name, model), 'cases': [
             {'theta3_deg': round(math.degrees(r.theta3_0_rad), 4),
@@ -345,6 +356,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               help='the paper\'s 16 start poses: straight vs course-corrected')
     _add_object_args(c)
     c.add_argument('--json', action='store_true')
+    c.add_argument('--plot-dir', metavar='DIR',
+                   help='write a top view of each corrected vs straight path (16 PNGs)')
     c.set_defaults(func=_guard(cmd_correct))
 
 

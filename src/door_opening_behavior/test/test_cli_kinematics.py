@@ -116,8 +116,11 @@ def test_plan_json_and_corridor(capsys):
     assert code == 1 and json.loads(out)['found'] is False
 
 
-def test_correct_counts_the_sixteen_poses(capsys):
-    code, out, _ = run(capsys, 'correct', '--door', 'human', '--json')
+def test_correct_counts_the_sixteen_poses(capsys, tmp_path):
+    code, out, _ = run(capsys, 'correct', '--door', 'human', '--json', '--plot-dir',
+                       str(tmp_path))
+    pngs = sorted(tmp_path.glob('human_t3_*_g_*.png'))
+    assert len(pngs) == 16 and pngs[0].read_bytes()[:4] == b'\x89PNG'
     assert code == 0
     doc = json.loads(out)
     assert len(doc['cases']) == 16
