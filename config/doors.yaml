@@ -15,7 +15,7 @@
 #   knob_m                    k, handle standoff from the door/drawer face toward the pull side
 #   hinge_side                right | left: where the hinge is as seen from the pull side (the
 #                             robot's side). The kinematic frame above is a right-hinged door;
-#                             the sim mirrors the world (X -> -X, gamma -> -gamma) for `left`.
+#                             for `left` mirror X -> -X (theta3, theta4, gamma change sign).
 #   opens_toward              pull: the door swings toward the robot (the only case modelled)
 #   stop_angle_rad            hinge stop: the door cannot open further (<= pi)
 #   mass_kg                   door leaf / drawer mass (sim)

@@ -122,8 +122,12 @@ def _wrap(angle: Any, low: float = -math.pi) -> Any:
 
 
 def _as_arrays(*values: Any) -> list[np.ndarray]:
+    """Broadcast float arrays; NaN/inf are rejected (a prediction of garbage is not a number)."""
     arrays = np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in values])
-    return [np.array(a, dtype=float) for a in arrays]
+    out = [np.array(a, dtype=float) for a in arrays]
+    if not all(np.all(np.isfinite(a)) for a in out):
+        raise ValueError('kinematics inputs must be finite numbers')
+    return out
 
 
 class DoorModel:

@@ -400,3 +400,13 @@ def test_drawer_driven_sideways_swings_the_arm_through_ninety_degrees():
     assert pred.limit == K.LIMIT_ARM_STRETCHED
     assert pred.max_opening == pytest.approx(0.43)
     assert pred.travel_m == pytest.approx(0.43)
+
+
+def test_non_finite_inputs_are_rejected_clearly():
+    for args in ((math.nan, 0.0), (0.0, math.inf)):
+        with pytest.raises(ValueError, match='finite'):
+            HUMAN.predict_straight(*args)
+        with pytest.raises(ValueError, match='finite'):
+            HUMAN.straight_arrays(np.array([0.0, args[0]]), np.array([0.0, args[1]]))
+    assert HUMAN.opening_after(0.0, 0.0, math.nan) is None
+    assert HUMAN.opening_after(0.0, 0.0, -0.1) is None
