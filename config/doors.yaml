@@ -15,7 +15,7 @@
 #   knob_m                    k, handle standoff from the door/drawer face toward the pull side
 #   hinge_side                right | left: where the hinge is as seen from the pull side (the
 #                             robot's side). The kinematic frame above is a right-hinged door;
-#                             the sim mirrors the world (X -> -X, gamma -> -gamma) for `left`.
+#                             for `left` mirror X -> -X (theta3, theta4, gamma change sign).
 #   opens_toward              pull: the door swings toward the robot (the only case modelled)
 #   stop_angle_rad            hinge stop: the door cannot open further (<= pi)
 #   mass_kg                   door leaf / drawer mass (sim)
@@ -38,7 +38,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.0944          # 120 deg
+      stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 3.0
       damping: 0.2
       closer_stiffness: 0.0
@@ -56,7 +56,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.0944          # 120 deg
+      stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 20.0
       damping: 1.0
       closer_stiffness: 0.0
@@ -74,7 +74,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.0944          # 120 deg
+      stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 30.0
       damping: 2.0
       closer_stiffness: 0.0

@@ -108,8 +108,26 @@ def _format_opening(model, value: float) -> str:
     return f'{math.degrees(value):7.2f} deg' if model.kind == 'door' else f'{value:7.4f} m'
 
 
+def _add_collisions(cases, model, robot, leaf, t3, g, travel) -> None:
+    """Doors: flag start poses whose door leaf sweeps through the base (the paper's tyre
+    interference): the kinematics ignores it, the simulation does not."""
+    if model.kind != 'door':
+        return
+    hits = P.door_sweep_hits_base(model, robot, t3, g, travel, leaf)
+    for case, hit in zip(cases, np.atleast_1d(hits)):
+        case['door_hits_base'] = bool(hit)
+
+
+def _leaf_width(args: argparse.Namespace, model) -> float | None:
+    if model.kind != 'door' or args.door is None or args.radius is not None:
+        return None
+    value = K.load_objects(args.doors_file)[args.door].extra.get('leaf_width_m')
+    return float(value) if isinstance(value, (int, float)) else None
+
+
 def cmd_predict(args: argparse.Namespace) -> int:
-    name, model, _ = resolve_object(args)
+    name, model, robot = resolve_object(args)
+    leaf = _leaf_width(args, model)
     if args.grid is not None:
         step = math.radians(args.grid)
         angles = P.grid(step)
@@ -119,6 +137,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
         cases = [_case(model, tt.ravel()[i], gg.ravel()[i], arr.max_opening[i],
                        arr.success[i], limits[i], arr.travel_m[i], arr.success_travel_m[i])
                  for i in range(tt.size)]
+        _add_collisions(cases, model, robot, leaf, tt.ravel(), gg.ravel(), arr.travel_m)
     else:
         if args.theta3 is None or args.gamma is None:
             raise ValueError('give --theta3 DEG and --gamma DEG, or --grid STEP')
@@ -128,6 +147,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
         pred = model.predict_straight(math.radians(args.theta3), math.radians(args.gamma))
         cases = [_case(model, pred.theta3_0_rad, pred.gamma_rad, pred.max_opening,
                        pred.success, pred.limit, pred.travel_m, pred.success_travel_m)]
+        _add_collisions(cases, model, robot, leaf, np.array([pred.theta3_0_rad]),
+                        np.array([pred.gamma_rad]), np.array([pred.travel_m]))
     if args.json:
         print(json.dumps({**_header(name, model), 'cases': cases}, indent=1))
         return 0
@@ -202,7 +223,14 @@ def cmd_map(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     name, model, robot = resolve_object(args)
     free = _free_space(args)
-    result = P.plan(model, args.objective, math.radians(args.step), free_space=free, robot=robot)
+    margin = None
+    if args.margin is not None:
+        if not math.isfinite(args.margin) or args.margin < 0:
+            raise ValueError(f'--margin must be >= 0, got {args.margin}')
+        margin = math.radians(args.margin) if model.kind == 'door' else args.margin
+    leaf = _leaf_width(args, model)
+    result = P.plan(model, args.objective, math.radians(args.step), free_space=free, robot=robot,
+                    avoid_door_hits=not args.allow_door_hits, leaf_width_m=leaf, margin=margin)
     if result is None:
         msg = {'door': name, 'objective': args.objective, 'found': False,
                'reason': 'no start pose keeps the base inside the free space'}
@@ -240,6 +268,17 @@ def cmd_correct(args: argparse.Namespace) -> int:
 
     name, model, _ = resolve_object(args)
     rows = C.compare_paper_poses(model)
+    if args.plot_dir:
+        from door_opening_behavior import plots
+
+        out_dir = Path(args.plot_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for r in rows:
+            plots.plot_corrected_path(
+                model, r.corrected, name,
+                out_dir / f'{name}_t3_{math.degrees(r.theta3_0_rad):.0f}'
+                          f'_g_{math.degrees(r.gamma_rad):.0f}.png',
+                straight_travel_m=r.straight.travel_m)
     if args.json:
         print(json.dumps({**_header(name, model), 'cases': [
             {'theta3_deg': round(math.degrees(r.theta3_0_rad), 4),
@@ -304,6 +343,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     q.add_argument('--accel', type=float, default=0.5, metavar='MPS2')
     q.add_argument('--corrected', action='store_true',
                    help='also predict the course-corrected drive from the chosen pose')
+    q.add_argument('--margin', type=float, metavar='DEG|M',
+                   help="objective time: required opening beyond the threshold (deg for doors, "
+                        "m for drawers; default 5 deg / 0.03 m)")
+    q.add_argument('--allow-door-hits', action='store_true',
+                   help='also consider start poses whose door leaf sweeps through the base')
     q.add_argument('--json', action='store_true')
     _add_free_space_args(q)
     q.set_defaults(func=_guard(cmd_plan))
@@ -312,6 +356,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               help='the paper\'s 16 start poses: straight vs course-corrected')
     _add_object_args(c)
     c.add_argument('--json', action='store_true')
+    c.add_argument('--plot-dir', metavar='DIR',
+                   help='write a top view of each corrected vs straight path (16 PNGs)')
     c.set_defaults(func=_guard(cmd_correct))
 
 

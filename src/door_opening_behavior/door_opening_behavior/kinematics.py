@@ -28,6 +28,7 @@ the slide line at the closed drawer front; opening is in metres. All angles in r
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,8 +56,9 @@ REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
 def _config_path(name: str) -> Path:
-    """config/<name>: the repo's copy when run from a checkout, else the CWD's."""
-    for base in (REPO_ROOT, Path.cwd()):
+    """config/<name>: $REPO_ROOT's, the checkout's this module lives in, else the CWD's."""
+    env_root = os.environ.get('REPO_ROOT')
+    for base in ([Path(env_root)] if env_root else []) + [REPO_ROOT, Path.cwd()]:
         path = base / 'config' / name
         if path.exists():
             return path
@@ -120,8 +122,12 @@ def _wrap(angle: Any, low: float = -math.pi) -> Any:
 
 
 def _as_arrays(*values: Any) -> list[np.ndarray]:
+    """Broadcast float arrays; NaN/inf are rejected (a prediction of garbage is not a number)."""
     arrays = np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in values])
-    return [np.array(a, dtype=float) for a in arrays]
+    out = [np.array(a, dtype=float) for a in arrays]
+    if not all(np.all(np.isfinite(a)) for a in out):
+        raise ValueError('kinematics inputs must be finite numbers')
+    return out
 
 
 class DoorModel:
@@ -255,7 +261,7 @@ class DoorModel:
         if not (math.isfinite(travel_m) and travel_m >= 0.0):
             return None
         t3, g, s = _as_arrays(theta3_0, gamma, travel_m)
-        res = _door_straight(self, t3, g)
+        res = _door_straight(self, t3, g, need_valid=True)
         if s > res['valid'] + 1e-12:
             return None
         theta1 = float(_door_theta1(self, res['p0x'], res['p0y'], g, res['sigma'], s))
@@ -329,7 +335,8 @@ def _door_travel_to(door: DoorModel, p0x: np.ndarray, p0y: np.ndarray, g: np.nda
 
 
 def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray,
-                   t1: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   t1: np.ndarray | None = None, need_valid: bool = False
+                   ) -> dict[str, np.ndarray]:
     """The closed-form straight-drive analysis (see the module docstring).
 
     Starts from door angle t1 (default: shut) and wrist angle t3 with the platform heading g.
@@ -398,7 +405,7 @@ def _door_straight(door: DoorModel, t3: np.ndarray, g: np.ndarray,
     limit = np.where(nothing, np.where(exit_now, exit_limit, LIMITS.index(LIMIT_CLOSING)), limit)
     # Where the kinematic chain stays valid (opening_after): up to the exit, the stop, or the
     # re-closing after the peak (the door pulled back shut against its frame).
-    if np.any(np.isfinite(s_peak) & ~stop):
+    if need_valid and np.any(np.isfinite(s_peak) & ~stop):
         reclose = _door_travel_to(door, p0x, p0y, g, sigma, np.zeros(t3.shape),
                                   np.where(np.isfinite(s_peak), s_peak, 0.0), s_exit)
         reclose = np.where(np.isfinite(s_peak) & ~np.isnan(reclose), reclose, np.inf)
@@ -506,7 +513,7 @@ class DrawerModel:
         if not (math.isfinite(travel_m) and travel_m >= 0.0):
             return None
         t3, g, s = _as_arrays(theta3_0, gamma, travel_m)
-        res = _drawer_straight(self, t3, g)
+        res = _drawer_straight(self, t3, g, need_valid=True)
         if s > res['valid'] + 1e-12:
             return None
         opening, theta3 = _drawer_state(self, t3, g, res['sigma'], s)
@@ -554,7 +561,8 @@ def _drawer_travel_to(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray, sigma:
 
 
 def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray,
-                     o0: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                     o0: np.ndarray | None = None, need_valid: bool = False
+                     ) -> dict[str, np.ndarray]:
     """Closed-form straight drive for the drawer: opening(s) = y(s) - k - h - sigma sqrt(a^2-x^2).
 
     For sigma = +1 the opening is convex in s (monotone once it starts opening); for sigma = -1
@@ -596,7 +604,7 @@ def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray,
     limit = np.where(nothing, np.where(exit_now, LIMITS.index(LIMIT_ARM_STRETCHED),
                                        LIMITS.index(LIMIT_CLOSING)), limit)
     # Valid until the exit, the travel end, or (past a peak) the drawer pushed shut again.
-    if np.any(np.isfinite(s_peak) & ~end):
+    if need_valid and np.any(np.isfinite(s_peak) & ~end):
         reclose = _drawer_travel_to(drawer, t3, g, sigma, np.zeros(t3.shape),
                                     np.where(np.isfinite(s_peak), s_peak, 0.0), s_exit, o0)
         reclose = np.where(np.isfinite(s_peak) & ~np.isnan(reclose), reclose, np.inf)

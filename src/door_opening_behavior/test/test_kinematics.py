@@ -125,6 +125,21 @@ def test_ik_is_continuous_along_the_straight_path(t3, g):
         near, prev = sol[:2], sol
 
 
+@given(t3=st.floats(min_value=-1.3, max_value=1.7), g=st.floats(min_value=-1.5, max_value=2.0))
+def test_ik_by_continuity_tracks_the_closed_form_on_random_straight_paths(t3, g):
+    assume(abs(math.cos(t3 - HUMAN.beta_rad)) > 0.05)
+    pred = HUMAN.predict_straight(t3, g)
+    x0, y0, phi = HUMAN.start_pose(t3, g)
+    near = (0.0, t3)
+    for s in np.linspace(0.0, pred.travel_m, 60)[:-1]:
+        sol = HUMAN.inverse(x0 - s * math.sin(g), y0 + s * math.cos(g), phi, near=near)
+        closed = HUMAN.opening_after(t3, g, float(s))
+        assert sol is not None and closed is not None
+        assert sol[0] == pytest.approx(closed[0], abs=1e-7)
+        assert K._wrap(sol[1] - closed[1]) == pytest.approx(0.0, abs=1e-7)
+        near = sol[:2]
+
+
 # ---- the straight-drive prediction ---------------------------------------------------------
 
 def test_straight_out_from_the_handle_ends_with_the_arm_stretched_by_hand():
@@ -359,3 +374,39 @@ def test_core_modules_never_import_rclpy():
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
             assert not any(n.split('.')[0] == 'rclpy' for n in names), name
+
+
+@pytest.mark.parametrize('t3,g', [(0, 30), (30, 60), (60, 0), (-90, 20), (90, 90)])
+def test_prediction_from_a_mid_drive_state_continues_the_straight_one(t3, g):
+    # Re-planning from halfway along a straight drive, at the same heading, predicts the same
+    # end: the closed form is consistent with its own path.
+    t3, g = DEG(t3), DEG(g)
+    for model in (HUMAN, DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)):
+        pred = model.predict_straight(t3, g)
+        half = model.opening_after(t3, g, pred.travel_m / 2)
+        if pred.travel_m == 0.0:
+            continue
+        rest = model.straight_from(half[0], half[1], g)
+        assert float(rest.max_opening) == pytest.approx(pred.max_opening, abs=1e-9)
+        assert float(rest.travel_m) == pytest.approx(pred.travel_m / 2, abs=1e-9)
+        assert str(rest.limits()) == pred.limit
+
+
+def test_drawer_driven_sideways_swings_the_arm_through_ninety_degrees():
+    # theta3 = 0, gamma = 90: the platform moves along -X; the arm swings until it is square to
+    # the slide (|x| = a), having pulled the drawer out by a (1 - cos 90 deg) = a.
+    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    pred = drawer.predict_straight(0.0, DEG(90))
+    assert pred.limit == K.LIMIT_ARM_STRETCHED
+    assert pred.max_opening == pytest.approx(0.43)
+    assert pred.travel_m == pytest.approx(0.43)
+
+
+def test_non_finite_inputs_are_rejected_clearly():
+    for args in ((math.nan, 0.0), (0.0, math.inf)):
+        with pytest.raises(ValueError, match='finite'):
+            HUMAN.predict_straight(*args)
+        with pytest.raises(ValueError, match='finite'):
+            HUMAN.straight_arrays(np.array([0.0, args[0]]), np.array([0.0, args[1]]))
+    assert HUMAN.opening_after(0.0, 0.0, math.nan) is None
+    assert HUMAN.opening_after(0.0, 0.0, -0.1) is None
