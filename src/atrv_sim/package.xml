@@ -18,6 +18,7 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-can</exec_depend>
 
+  <test_depend>atrv_base_bridge</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 
