@@ -11,13 +11,13 @@ WORKDIR /ws
 COPY src/ /ws/src/
 COPY config/ /ws/config/
 
-# mujoco, mcap and rosbags have no rosdep keys; the robot needs none of them at run time
-# except mcap for the trial recorder.
+# mujoco and mcap have no rosdep keys: skipped there, installed with pip (mujoco only matters
+# for running the simulator on this image).
 RUN apt-get update \
  && rosdep update --rosdistro jazzy \
- && rosdep install --from-paths src --ignore-src -y --rosdistro jazzy --skip-keys "python3-mujoco" \
+ && rosdep install --from-paths src --ignore-src -y --rosdistro jazzy --skip-keys "python3-mujoco python3-mcap python3-mcap-ros2-support" \
  && apt-get install -y --no-install-recommends python3-pip \
- && pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0 \
+ && pip3 install --break-system-packages mcap==1.6.0 mcap-ros2-support==0.6.0 mujoco==3.3.7 \
  && rm -rf /var/lib/apt/lists/*
 
 RUN source /opt/ros/jazzy/setup.bash && colcon build --symlink-install
