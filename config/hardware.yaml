@@ -65,6 +65,8 @@ arm_driver:
     solenoid_pins: [8, 9]
     lock_sensor_pins: [2, 3]
     magnet_pin: 10
+    grasp_sensor_pin: 4         # grasp-contact sensor on the magnet face, HIGH = plate held; -1 = none
+    grasp_confirm_timeout_s: 0.5
     firmata_port: /dev/ttyACM0
     firmata_baudrate: 57600
     pin_confirm_timeout_s: 1.0

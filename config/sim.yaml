@@ -79,6 +79,8 @@ arm_driver:
     solenoid_pins: [8, 9]
     lock_sensor_pins: [2, 3]
     magnet_pin: 10
+    grasp_sensor_pin: 4         # grasp-contact sensor on the magnet face, HIGH = plate held; -1 = none
+    grasp_confirm_timeout_s: 0.5
     firmata_port: /tmp/atrv_sim/default/firmata
     firmata_baudrate: 57600
     pin_confirm_timeout_s: 1.0
@@ -105,6 +107,7 @@ arm_emulator:
     solenoid_pins: [8, 9]
     lock_sensor_pins: [2, 3]
     magnet_pin: 10
+    grasp_sensor_pin: 4         # HIGH while the magnet holds the plate; -1 = no sensor
     pin_travel_s: 0.08
     lock_tolerance_rad: 0.0174533
     spring_time_constant_s: 0.3
@@ -161,6 +164,7 @@ sim_world:
     solenoid_pins: [8, 9]
     lock_sensor_pins: [2, 3]
     magnet_pin: 10
+    grasp_sensor_pin: 4         # HIGH while the magnet holds the plate; -1 = no sensor
     silent_module_joint: wrist_yaw_joint
 
 # ---- trial_recorder (door_opening_behavior) ----

@@ -2,7 +2,8 @@
 
 It owns the kinematic plant and steps it; the emulators only talk to it through the ArmPlant
 interface. Publishes the true joint angles on /sim/ground_truth, accepts /sim/push_joint
-(hold free joints; NaN releases) and offers the CAN/Firmata fault services of CONTRACTS.md.
+(hold free joints; NaN releases) and offers the CAN/Firmata fault services of CONTRACTS.md,
+plus /sim/fault/weak_magnet (the magnet holds nothing while on).
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ PARAM_SPECS = [
     ParamSpec('solenoid_pins', 'int_array', [8, 9], 'Firmata output per clutched joint'),
     ParamSpec('lock_sensor_pins', 'int_array', [2, 3], 'Firmata input per clutched joint'),
     ParamSpec('magnet_pin', 'int', 10, 'Firmata output of the electromagnet'),
+    ParamSpec('grasp_sensor_pin', 'int', 4, 'Firmata input of the grasp-contact sensor '
+              '(HIGH = plate held; -1 = none)', min=-1, max=127),
     ParamSpec('pin_travel_s', 'double', 0.08, 'pin travel time', min=0.001),
     ParamSpec('lock_tolerance_rad', 'double', math.radians(1.0), 'pin enters within', min=0.0),
     ParamSpec('spring_time_constant_s', 'double', 0.3, 'torsion spring return lag', min=0.01),
@@ -87,7 +90,8 @@ class ArmEmulatorNode(Node):
         self.board = FirmataEmulator(self.firmata_dev, self.plant, FirmataEmulatorConfig(
             solenoid_pins=tuple(zip(clutched, p['solenoid_pins'])),
             lock_sensor_pins=tuple(zip(clutched, p['lock_sensor_pins'])),
-            magnet_pin=p['magnet_pin']))
+            magnet_pin=p['magnet_pin'],
+            grasp_sensor_pin=p['grasp_sensor_pin'] if p['grasp_sensor_pin'] >= 0 else None))
         # settle the plant at the modules' power-on angles before anyone looks
         self.plant.step(0.0)
         self.truth_pub = self.create_publisher(JointState, '/sim/ground_truth', 10)
@@ -97,6 +101,7 @@ class ArmEmulatorNode(Node):
         self.create_service(Trigger, '/sim/fault/firmata_garbage', self._firmata_garbage)
         self.create_service(SetBool, '/sim/fault/stuck_pin', self._stuck_pin)
         self.create_service(SetBool, '/sim/fault/silent_module', self._silent_module)
+        self.create_service(SetBool, '/sim/fault/weak_magnet', self._weak_magnet)
         self.create_timer(1.0 / p['ground_truth_rate_hz'], self._publish_truth)
         self._stop = threading.Event()
         self._step_thread = threading.Thread(target=self._step_loop, daemon=True)
@@ -146,6 +151,16 @@ class ArmEmulatorNode(Node):
         self.plant.stuck_pins = set(self.plant.clutched) if request.data else set()
         response.success, response.message = True, f'stuck pins: {sorted(self.plant.stuck_pins)}'
         self._event(f'fault: stuck_pin {bool(request.data)}')
+        return response
+
+    def _weak_magnet(self, request, response):
+        # No contact forces here: a weak magnet is one that holds nothing (the handle slips off
+        # at once), so the grasp sensor reads no contact while the fault is on.
+        self.plant.magnet_works = not request.data
+        response.success, response.message = True, f'magnet holds: {self.plant.magnet_works}'
+        self._event(f'fault: weak_magnet {bool(request.data)}')
+        if request.data and self.plant.magnet_on:
+            self._event('breakaway: weak magnet (kinematic arm)')
         return response
 
     def _silent_module(self, request, response):

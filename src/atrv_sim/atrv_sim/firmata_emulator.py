@@ -1,8 +1,9 @@
 """A microcontroller running StandardFirmata on a pseudo-terminal, wired to the arm's I/O.
 
 Solenoid output pins drive `plant.set_pin_retracted` (HIGH = energised = pin retracted), the
-magnet pin drives `plant.set_magnet`, and the pin-lock sensor inputs read `plant.pin_locked`,
-so the sensors follow the solenoids only as fast as the plant lets the pins travel, and only
+magnet pin drives `plant.set_magnet`, the pin-lock sensor inputs read `plant.pin_locked` and the
+grasp-contact input (a hall switch on the magnet face, HIGH = plate held) reads
+`plant.grasp_attached`, so the sensors follow the solenoids only as fast as the plant lets the pins travel, and only
 when the joint is within the lock tolerance (a stuck pin is a plant fault). Like the firmware,
 it announces its protocol version and firmware on start, answers the version and firmware
 queries, and reports a digital port when reporting is enabled and on every change, sampled
@@ -30,6 +31,7 @@ class FirmataEmulatorConfig:
     lock_sensor_pins: tuple[tuple[str, int], ...] = (('base_yaw_joint', 2),
                                                      ('wrist_yaw_joint', 3))
     magnet_pin: int = 10
+    grasp_sensor_pin: int | None = 4      # None: the gripper has no contact sensor
     firmware_name: str = 'StandardFirmata.ino'
     firmware_version: tuple[int, int] = (2, 5)
     protocol_version: tuple[int, int] = (2, 5)
@@ -108,6 +110,8 @@ class FirmataEmulator:
     def _pin_level(self, pin: int) -> bool:
         if self.pin_modes.get(pin) == OUTPUT:
             return self.outputs.get(pin, False)
+        if pin == self.config.grasp_sensor_pin:
+            return self.plant.grasp_attached()
         joint = self._sensors.get(pin)
         return self.plant.pin_locked(joint) if joint is not None else False
 

@@ -54,6 +54,7 @@ class ArmBusConfig:
     solenoid_pins: tuple[int, ...] = (8, 9)
     lock_sensor_pins: tuple[int, ...] = (2, 3)
     magnet_pin: int = 10
+    grasp_sensor_pin: int = 4       # -1: no grasp-contact sensor on the board
 
 
 @dataclass(frozen=True)
@@ -110,7 +111,8 @@ class SimRig:
         self.board = FirmataEmulator(self.firmata_dev, self.world.arm, FirmataEmulatorConfig(
             solenoid_pins=tuple(zip(arm.clutched_joints, arm.solenoid_pins)),
             lock_sensor_pins=tuple(zip(arm.clutched_joints, arm.lock_sensor_pins)),
-            magnet_pin=arm.magnet_pin))
+            magnet_pin=arm.magnet_pin,
+            grasp_sensor_pin=arm.grasp_sensor_pin if arm.grasp_sensor_pin >= 0 else None))
 
     def _start_angles(self) -> dict[str, float]:
         """Motor angles at power-on = the start pose's joint angles (no jump at start)."""
@@ -270,6 +272,8 @@ PARAM_SPECS = [
     ParamSpec('solenoid_pins', 'int_array', [8, 9], 'Firmata output per clutched joint'),
     ParamSpec('lock_sensor_pins', 'int_array', [2, 3], 'Firmata input per clutched joint'),
     ParamSpec('magnet_pin', 'int', 10, 'Firmata output of the electromagnet'),
+    ParamSpec('grasp_sensor_pin', 'int', 4, 'Firmata input of the grasp-contact sensor '
+              '(HIGH = plate held; -1 = none)', min=-1, max=127),
     ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
               'the module /sim/fault/silent_module silences'),
 ]
@@ -308,6 +312,9 @@ def rig_config_from_params(p: dict) -> SimRigConfig:
     for key in ('solenoid_pins', 'lock_sensor_pins'):
         if len(p[key]) != len(p['clutched_joints']):
             raise ParameterError(key, 'needs one pin per clutched joint')
+    if p['grasp_sensor_pin'] in (list(p['solenoid_pins']) + list(p['lock_sensor_pins'])
+                                 + [p['magnet_pin']]):
+        raise ParameterError('grasp_sensor_pin', 'already used by a solenoid, sensor or magnet')
     if p['silent_module_joint'] not in p['joint_names']:
         raise ParameterError('silent_module_joint', 'not one of joint_names')
     physics = dataclasses.replace(
@@ -326,7 +333,7 @@ def rig_config_from_params(p: dict) -> SimRigConfig:
         homing_vel_radps=p['homing_vel_radps'], homed_at_start=p['homed_at_start'],
         can_bitrate=p['can_bitrate'], clutched_joints=tuple(p['clutched_joints']),
         solenoid_pins=tuple(p['solenoid_pins']), lock_sensor_pins=tuple(p['lock_sensor_pins']),
-        magnet_pin=p['magnet_pin'])
+        magnet_pin=p['magnet_pin'], grasp_sensor_pin=p['grasp_sensor_pin'])
     rflex = RflexEmulatorConfig(
         distance_units_per_m=p['distance_units_per_m'],
         angle_units_per_rad=p['angle_units_per_rad'], command_timeout_s=p['command_timeout_s'],

@@ -109,3 +109,31 @@ def test_magnet_pin_and_garbage_tolerance(board):
         time.sleep(0.01)
     assert plant.magnet_on and emu.stats['unknown_bytes'] >= 2
     assert emu.inject_garbage() > 0
+
+
+def test_grasp_sensor_input_follows_the_plant_grasp(board):
+    emu, plant, host = board
+    setup_pins(host)
+    host.send(bytes([0xF4, 4, 0]))                 # D4 input: the grasp-contact sensor
+    host.send(b'\xd0\x01')
+    assert host.wait_for(b'\x90\x0c\x00')          # pins locked (D2, D3), no contact (D4 low)
+    host.rx.clear()
+    host.send(b'\x91\x04\x00')                     # magnet on (D10): the plate is held
+    assert host.wait_for(b'\x90\x1c\x00')          # D4 reports HIGH
+    host.rx.clear()
+    plant.magnet_works = False                     # the plate slips off (weak magnet)
+    assert host.wait_for(b'\x90\x0c\x00')          # D4 LOW again, magnet still on
+    assert plant.magnet_on
+
+
+def test_no_grasp_sensor_pin_reads_low(tmp_path):
+    from atrv_sim.firmata_emulator import FirmataEmulatorConfig
+    plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2])
+    plant.set_magnet(True)
+    dev = PtyDevice(tmp_path / 'firmata')
+    emu = FirmataEmulator(dev, plant, FirmataEmulatorConfig(grasp_sensor_pin=None))
+    emu.pin_modes[4] = 0
+    try:
+        assert plant.grasp_attached() and not emu._pin_level(4)
+    finally:
+        dev.close()
