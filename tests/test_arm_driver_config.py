@@ -21,6 +21,7 @@ def test_arm_driver_sections_build(file):
     assert [j.solenoid_pin for j in cfg.controller.joints] == [8, 9, None]
     assert [j.lock_sensor_pin for j in cfg.controller.joints] == [2, 3, None]
     assert cfg.controller.magnet_pin == 10 and not cfg.controller.encoder_sees_joint_when_free
+    assert cfg.controller.grasp_sensor_pin == 4
     assert cfg.joint_state_rate_hz >= 100.0
 
 
@@ -44,6 +45,8 @@ def test_arm_emulator_section_validates():
     ({'min_pos_rad': [1.0, -2.9, -2.0]}, None),
     ({'can_bitrate': 123}, 'can_bitrate'),
     ({'typo_param': 1}, 'typo_param'),
+    ({'grasp_sensor_pin': 10}, 'grasp_sensor_pin'),
+    ({'grasp_sensor_pin': -2}, 'grasp_sensor_pin'),
 ])
 def test_bad_parameters_name_the_parameter(override, name):
     values = {**section('sim.yaml', 'arm_driver'), **override}
@@ -53,3 +56,8 @@ def test_bad_parameters_name_the_parameter(override, name):
     with pytest.raises(ParameterError) as err:
         build_config(validate(PARAM_SPECS, values))
     assert err.value.name == name
+
+
+def test_no_grasp_sensor_is_minus_one():
+    values = {**section('sim.yaml', 'arm_driver'), 'grasp_sensor_pin': -1}
+    assert build_config(validate(PARAM_SPECS, values)).controller.grasp_sensor_pin is None

@@ -8,6 +8,12 @@ is refused unless its clutch is confirmed engaged, the module is homed and healt
 latched and the e-stop is released. A module that stops answering or reports ERROR is halted
 together with all others and reported until `recover()`.
 
+The grasp: the magnet is an output; an optional contact sensor on the magnet face (an input
+pin, HIGH = plate held) is the only thing that can tell a held plate from a released one while
+the clutches are open (the encoders then see nothing). With it, `set_magnet(True)` succeeds only
+once contact is confirmed and a loss of contact while the magnet is on is counted as a
+breakaway; without it (`grasp_sensor_pin` None) attachment is reported as unconfirmable.
+
 The controller is given its transport (a PowerCubeBus-like `bus`, a FirmataLink-like `io`) and
 its clock from outside, so it runs unchanged against fakes in unit tests.
 """
@@ -75,6 +81,8 @@ class ControllerConfig:
     min_move_vel_radps: float = 0.05
     motion_settle_timeout_s: float = 2.0
     bus_silent_timeout_s: float = 1.0
+    grasp_sensor_pin: int | None = None   # None: no grasp-contact sensor
+    grasp_confirm_timeout_s: float = 0.5
 
 
 @dataclass
@@ -99,6 +107,8 @@ class ControllerStats:
     last_refusal: str = ''
     faults: int = 0
     clutch_transitions: int = 0
+    grasp_losses: int = 0          # contact lost while the magnet was on (breakaway)
+    grasp_unconfirmed: int = 0     # set_magnet(True) without contact within the timeout
 
     def as_dict(self) -> dict[str, str]:
         return {k: str(v) for k, v in self.__dict__.items()}
@@ -130,6 +140,8 @@ class ArmController:
         self.lock_angle_rad: dict[str, float] = {name: math.nan for name in self.clutch}
         self.e_stopped = False
         self.active = False
+        self.magnet_on = False
+        self._grasp_seen: bool | None = None   # last sensor reading the tracker saw
         self.stats = ControllerStats()
         self._lock = threading.RLock()
         self._clutch_op = threading.Lock()  # one clutch transition at a time
@@ -227,6 +239,7 @@ class ArmController:
         """Read every module once, update health, react to faults."""
         names = [j.name for j in self.config.joints]
         ids = [self.joints[n].module_id for n in names]
+        self.track_grasp()
         results = self.bus.poll(ids)
         now = self.clock()
         self.stats.polls += 1
@@ -595,12 +608,81 @@ class ArmController:
                            'angle or pin stuck; clutch left compliant')
         return True, f'engaged: {", ".join(names)}'
 
+    # -- grasp -----------------------------------------------------------------------------------
+    @property
+    def has_grasp_sensor(self) -> bool:
+        return self.config.grasp_sensor_pin is not None
+
+    def grasp_attached(self) -> bool | None:
+        """Contact sensor: True while the magnet holds the plate; None without a sensor.
+
+        A disconnected bridge or a port not yet reported reads False (contact not confirmed)."""
+        pin = self.config.grasp_sensor_pin
+        if pin is None:
+            return None
+        if not getattr(self.io, 'connected', True):
+            return False
+        return bool(self.io.digital_read(pin))
+
+    def track_grasp(self) -> bool | None:
+        """Sample the sensor; count and log a loss of contact while the magnet is on."""
+        attached = self.grasp_attached()
+        with self._lock:
+            before, self._grasp_seen = self._grasp_seen, attached
+            lost = before is True and attached is False and self.magnet_on
+            if lost:
+                self.stats.grasp_losses += 1
+        if lost:
+            self.log('grasp lost while the magnet is on (breakaway): the contact sensor on '
+                     f'D{self.config.grasp_sensor_pin} reads no contact')
+        return attached
+
     def set_magnet(self, on: bool) -> tuple[bool, str]:
+        """Magnet on/off; on succeeds only when the contact sensor confirms the plate is held."""
         if not getattr(self.io, 'connected', True):
             return False, 'I/O bridge disconnected'
+        if not on:  # before the write: the contact that goes away now is no breakaway
+            with self._lock:
+                self.magnet_on = False
         if not self.io.digital_write(self.config.magnet_pin, on):
             return False, 'write to the I/O bridge failed'
-        return True, 'magnet on' if on else 'magnet off'
+        if not on:
+            return True, 'magnet off'
+        with self._lock:
+            self.magnet_on = True
+        pin = self.config.grasp_sensor_pin
+        if pin is None:
+            return True, ('magnet on; attachment cannot be confirmed (no grasp sensor, '
+                          'grasp_sensor_pin -1)')
+        timeout = self.config.grasp_confirm_timeout_s
+        start = self.clock()
+        while not self.grasp_attached():
+            if self.clock() - start >= timeout:
+                self.stats.grasp_unconfirmed += 1
+                return False, (f'magnet on, but the grasp sensor (D{pin}) reports no contact '
+                               f'after {timeout:.2f} s (plate out of reach or magnet weak); '
+                               'magnet left on')
+            self.sleep(0.005)
+        self.track_grasp()
+        return True, f'magnet on, contact confirmed by D{pin} in {self.clock() - start:.3f} s'
+
+    def grasp_report(self) -> tuple[str, str, dict[str, str]]:
+        """(level, message, values) for the gripper's diagnostic status."""
+        attached = self.grasp_attached()
+        pin = self.config.grasp_sensor_pin
+        values = {'magnet_on': str(self.magnet_on),
+                  'grasp_sensor_pin': str(pin) if pin is not None else 'none',
+                  'attached': 'unknown' if attached is None else str(attached),
+                  'grasp_losses': str(self.stats.grasp_losses),
+                  'grasp_unconfirmed': str(self.stats.grasp_unconfirmed)}
+        if attached is None:
+            return 'ok', ('magnet on (no grasp sensor)' if self.magnet_on else 'magnet off'), \
+                values
+        if self.magnet_on and not attached:
+            return 'warn', 'magnet on, no contact', values
+        if attached:
+            return 'ok', 'attached', values
+        return 'ok', 'magnet off', values
 
     # -- reporting -----------------------------------------------------------------------------
     def module_report(self, name: str) -> tuple[str, str, dict[str, str]]:

@@ -61,6 +61,12 @@ PARAM_SPECS: list[ParamSpec] = [
               min=0, max=127),
     ParamSpec('magnet_pin', 'int', 10, 'Firmata output pin of the electromagnet', min=0,
               max=127),
+    ParamSpec('grasp_sensor_pin', 'int', 4,
+              'Firmata input of the grasp-contact sensor on the magnet face (HIGH = plate held); '
+              '-1 = no sensor: attachment cannot be confirmed', min=-1, max=127),
+    ParamSpec('grasp_confirm_timeout_s', 'double', 0.5,
+              'set_attached(true) fails unless the sensor reports contact within', min=0.01,
+              max=10.0),
     ParamSpec('firmata_port', 'string', '/dev/ttyACM0', 'serial port of the I/O bridge'),
     ParamSpec('firmata_baudrate', 'int', 57600, 'I/O bridge baud rate', min=1200),
     ParamSpec('pin_confirm_timeout_s', 'double', 1.0, 'pins must retract within',
@@ -110,6 +116,9 @@ def build_config(values: Mapping[str, Any]) -> DriverConfig:
         + [values['magnet_pin']]
     if len(set(pins)) != len(pins):
         raise ParameterError('solenoid_pins', 'Firmata pins must all be different')
+    grasp_pin = values['grasp_sensor_pin']
+    if grasp_pin in pins:
+        raise ParameterError('grasp_sensor_pin', f'pin {grasp_pin} is already used')
     joints = []
     for i, name in enumerate(names):
         lo, hi = values['min_pos_rad'][i], values['max_pos_rad'][i]
@@ -127,6 +136,8 @@ def build_config(values: Mapping[str, Any]) -> DriverConfig:
                     slcan_sleep_after_open_s=values['slcan_sleep_after_open_s'])
     controller = ControllerConfig(
         joints=tuple(joints), magnet_pin=values['magnet_pin'],
+        grasp_sensor_pin=grasp_pin if grasp_pin >= 0 else None,
+        grasp_confirm_timeout_s=values['grasp_confirm_timeout_s'],
         encoder_sees_joint_when_free=values['encoder_sees_joint_when_free'],
         home_on_activate=values['home_on_activate'],
         homing_timeout_s=values['homing_timeout_s'],

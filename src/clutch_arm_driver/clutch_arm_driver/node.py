@@ -5,6 +5,10 @@ limits, brings the clutches to a known state and starts polling and /joint_state
 a device or module is missing). activate: homes unhomed modules and allows motion.
 deactivate: halts and refuses motion. cleanup/shutdown: halts and closes the devices.
 With `autostart` the node configures and activates itself once it spins.
+
+/arm/gripper/attached (Bool, transient local) carries the grasp-contact sensor: published on
+every change and every `attached_republish_s`; never published when no sensor is configured
+(`grasp_sensor_pin` -1), so a subscriber can tell "no contact" from "cannot know".
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from clutch_arm_driver.powercube_bus import PowerCubeBus
 from clutch_arm_driver.powercube_codec import PowerCubeError
 
 _LEVELS = {'ok': diagnostics.OK, 'warn': diagnostics.WARN, 'error': diagnostics.ERROR}
+ATTACHED_REPUBLISH_S = 1.0
 
 
 def latched_qos() -> QoSProfile:
@@ -75,8 +80,10 @@ class ArmDriverNode(LifecycleNode):
         self._js_thread: threading.Thread | None = None
         self._js_stop = threading.Event()
         self._engaged_published: bool | None = None
+        self._attached_published: bool | None = None
+        self._attached_published_t = -float('inf')
         self._diag_lock = threading.Lock()
-        self.js_pub = self.diag_pub = self.engaged_pub = None
+        self.js_pub = self.diag_pub = self.engaged_pub = self.attached_pub = None
         if self.cfg.autostart:
             self._autostart_timer = self.create_timer(
                 0.05, self._autostart, callback_group=MutuallyExclusiveCallbackGroup())
@@ -100,7 +107,9 @@ class ArmDriverNode(LifecycleNode):
             cfg.firmata_port, cfg.firmata_baudrate,
             output_pins=[j.solenoid_pin for j in joints if j.clutched] + [
                 cfg.controller.magnet_pin],
-            input_pins=[j.lock_sensor_pin for j in joints if j.clutched])
+            input_pins=[j.lock_sensor_pin for j in joints if j.clutched] + (
+                [cfg.controller.grasp_sensor_pin]
+                if cfg.controller.grasp_sensor_pin is not None else []))
         try:
             self.bus.open()
             self.io.open()
@@ -189,6 +198,11 @@ class ArmDriverNode(LifecycleNode):
         self.engaged_pub = self.create_publisher(Bool, '/arm/clutch/engaged', latched_qos())
         self._engaged_published = None
         self._entities += [self.js_pub, self.diag_pub, self.engaged_pub]
+        if self.cfg.controller.grasp_sensor_pin is not None:
+            self.attached_pub = self.create_publisher(Bool, '/arm/gripper/attached',
+                                                      latched_qos())
+            self._attached_published = None
+            self._entities.append(self.attached_pub)
         self._entities += [
             self.create_subscription(JointTrajectory, '/arm/command', self._on_command, 10,
                                      callback_group=g),
@@ -227,6 +241,7 @@ class ArmDriverNode(LifecycleNode):
                 if engaged != self._engaged_published:
                     self.engaged_pub.publish(Bool(data=engaged))
                     self._engaged_published = engaged
+                self._publish_attached(ctl)
             except Exception:  # publisher destroyed during cleanup/shutdown
                 return
             next_t += period
@@ -234,6 +249,18 @@ class ArmDriverNode(LifecycleNode):
             if delay < -period:  # fell far behind: do not burst to catch up
                 next_t = time.monotonic()
             self._js_stop.wait(max(0.0, delay))
+
+    def _publish_attached(self, ctl: ArmController) -> None:
+        """/arm/gripper/attached on every change of the contact sensor and periodically."""
+        if self.attached_pub is None:
+            return
+        attached = bool(ctl.grasp_attached())
+        now = time.monotonic()
+        if attached != self._attached_published \
+                or now - self._attached_published_t >= ATTACHED_REPUBLISH_S:
+            self.attached_pub.publish(Bool(data=attached))
+            self._attached_published = attached
+            self._attached_published_t = now
 
     # -- callbacks -----------------------------------------------------------------------------
     def _on_command(self, msg: JointTrajectory) -> None:
@@ -261,6 +288,8 @@ class ArmDriverNode(LifecycleNode):
 
     def _srv_magnet(self, request: SetBool.Request, response: SetBool.Response):
         response.success, response.message = self.controller.set_magnet(bool(request.data))
+        log = self.get_logger().info if response.success else self.get_logger().warn
+        log(f'set_attached({request.data}): {response.success} {response.message}')
         return response
 
     def _srv_trigger(self, what: str):
@@ -305,13 +334,20 @@ class ArmDriverNode(LifecycleNode):
                     io_values[f'{j.name}_solenoid'] = str(io.output_level(j.solenoid_pin))
                     io_values[f'{j.name}_pin_locked'] = str(io.digital_read(j.lock_sensor_pin))
             io_values['magnet'] = str(io.output_level(ctl.config.magnet_pin))
+            if ctl.has_grasp_sensor:
+                io_values['grasp_contact'] = str(io.digital_read(ctl.config.grasp_sensor_pin))
             io_level = diagnostics.OK if io.connected else diagnostics.ERROR
             statuses.append(diagnostics.status(
                 'arm_driver: I/O bridge', f'firmata:{self.cfg.firmata_port}', io_level,
                 'connected' if io.connected else 'disconnected', io_values))
+            level, message, values = ctl.grasp_report()
+            statuses.append(diagnostics.status(
+                'arm_driver: gripper', f'firmata:{self.cfg.firmata_port}', _LEVELS[level],
+                message, values))
             ctl_values = ctl.stats.as_dict()
             ctl_values.update(active=ctl.active, e_stopped=ctl.e_stopped,
                               clutch_engaged=ctl.clutch_engaged(),
+                              grasp_attached=ctl.grasp_attached(),
                               fault=ctl.fault_reason() or 'none')
             fault = ctl.fault_reason()
             level = diagnostics.ERROR if fault else (

@@ -266,10 +266,86 @@ def test_e_stop_halts_all_latches_and_release_resets(rig):
 
 def test_magnet_and_inactive_refusal(rig):
     ctl, _, board, _ = rig
-    assert ctl.set_magnet(True) == (True, 'magnet on') and board.out[10] is True
+    ok, msg = ctl.set_magnet(True)
+    assert ok and board.out[10] is True and 'cannot be confirmed' in msg  # no grasp sensor
     ctl.deactivate()
     with pytest.raises(CommandRefused, match='not active'):
         ctl.move({'wrist_pitch_joint': 0.1})
     board.connected = False
     assert not ctl.set_magnet(False)[0]
     assert not ctl.clutch_engaged()
+
+
+class SensorBoard(FakeBoard):
+    """FakeBoard plus a grasp-contact sensor on D4: HIGH while the magnet holds the plate."""
+
+    def __init__(self, plate_in_reach=True):
+        super().__init__()
+        self.plate_in_reach = plate_in_reach
+        self.locked[4] = False
+
+    def digital_write(self, pin, value):
+        if pin == 10:
+            self.locked[4] = bool(value) and self.plate_in_reach
+        return super().digital_write(pin, value)
+
+
+def sensor_rig(board, timeout_s=0.5):
+    bus, clock = FakeBus(), Clock()
+    logs = []
+    ctl = ArmController(bus, board, ControllerConfig(JOINTS, magnet_pin=10, grasp_sensor_pin=4,
+                                                     grasp_confirm_timeout_s=timeout_s),
+                        clock=clock, sleep=clock.sleep, log=logs.append)
+    ctl.start_up()
+    ctl.activate()
+    ctl.poll_once()
+    return ctl, clock, logs
+
+
+def test_attach_succeeds_only_once_the_sensor_confirms_contact():
+    board = SensorBoard()
+    ctl, clock, _ = sensor_rig(board)
+    assert ctl.grasp_attached() is False
+    ok, msg = ctl.set_magnet(True)
+    assert ok and 'contact confirmed by D4' in msg and ctl.grasp_attached() is True
+    assert ctl.grasp_report()[:2] == ('ok', 'attached')
+
+
+def test_attach_without_contact_fails_after_the_timeout_with_a_reason():
+    board = SensorBoard(plate_in_reach=False)
+    ctl, clock, _ = sensor_rig(board, timeout_s=0.3)
+    t0 = clock.t
+    ok, msg = ctl.set_magnet(True)
+    assert not ok and 'no contact' in msg and 'D4' in msg
+    assert 0.3 <= clock.t - t0 < 0.35
+    assert board.out[10] is True and ctl.magnet_on      # left on, and said so
+    assert ctl.stats.grasp_unconfirmed == 1
+    assert ctl.grasp_report()[:2] == ('warn', 'magnet on, no contact')
+
+
+def test_contact_lost_while_the_magnet_is_on_counts_as_a_breakaway():
+    board = SensorBoard()
+    ctl, _, logs = sensor_rig(board)
+    assert ctl.set_magnet(True)[0]
+    ctl.poll_once()
+    board.locked[4] = False                   # the plate slipped off; magnet still on
+    ctl.poll_once()
+    assert ctl.stats.grasp_losses == 1 and any('breakaway' in m for m in logs)
+    assert ctl.grasp_report()[0] == 'warn'
+    # Re-grasp, then a commanded release: the contact goes away but that is no breakaway.
+    board.locked[4] = True
+    ctl.poll_once()
+    assert ctl.set_magnet(False) == (True, 'magnet off')
+    ctl.poll_once()
+    assert ctl.stats.grasp_losses == 1 and ctl.grasp_attached() is False
+
+
+def test_grasp_unknown_without_a_sensor_and_false_when_the_bridge_is_gone(rig):
+    ctl, _, board, _ = rig
+    assert ctl.grasp_attached() is None and not ctl.has_grasp_sensor
+    assert ctl.grasp_report()[2]['attached'] == 'unknown'
+    board2 = SensorBoard()
+    ctl2, _, _ = sensor_rig(board2)
+    assert ctl2.set_magnet(True)[0]
+    board2.connected = False
+    assert ctl2.grasp_attached() is False
