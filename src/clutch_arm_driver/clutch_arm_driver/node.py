@@ -288,8 +288,11 @@ class ArmDriverNode(LifecycleNode):
 
     def _srv_magnet(self, request: SetBool.Request, response: SetBool.Response):
         response.success, response.message = self.controller.set_magnet(bool(request.data))
-        log = self.get_logger().info if response.success else self.get_logger().warn
-        log(f'set_attached({request.data}): {response.success} {response.message}')
+        text = f'set_attached({request.data}): {response.message}'
+        if response.success:  # one call site per severity (rclpy requires it)
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warn(text)
         return response
 
     def _srv_trigger(self, what: str):

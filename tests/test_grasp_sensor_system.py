@@ -1,0 +1,112 @@
+"""The grasp-contact sensor end to end at driver level: real arm_driver + arm_emulator processes.
+
+The emulator's Firmata board reports the kinematic plant's `grasp_attached()` on D4 and offers
+/sim/fault/weak_magnet (the magnet holds nothing). Everything is observed through ROS:
+/arm/gripper/attached, /arm/gripper/set_attached, /diagnostics and /sim/events.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from std_msgs.msg import Bool, String
+from std_srvs.srv import SetBool
+
+from rosharness import CONFIG, latched_qos, wait_until
+
+pytestmark = pytest.mark.system
+
+
+class Rig:
+    def __init__(self, procs, probe, device_dir, driver_args=()) -> None:
+        self.probe = probe
+        procs.start('atrv_sim', 'arm_emulator', params_file=CONFIG / 'sim.yaml',
+                    ros_args=['-p', f'device_dir:={device_dir}'])
+        wait_until(lambda: (device_dir / 'can0').exists() and (device_dir / 'firmata').exists(),
+                   20, 'emulator device links')
+        self.driver = procs.start(
+            'clutch_arm_driver', 'arm_driver', params_file=CONFIG / 'sim.yaml',
+            ros_args=['-p', f'can_channel:={device_dir}/can0',
+                      '-p', f'firmata_port:={device_dir}/firmata', *driver_args])
+        self.attached = probe.subscribe('/arm/gripper/attached', Bool, qos=latched_qos())
+        self.engaged = probe.subscribe('/arm/clutch/engaged', Bool, qos=latched_qos())
+        self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
+        self.events = probe.subscribe('/sim/events', String)
+
+    def status(self, name, predicate=lambda s: True, timeout_s=5.0, after=-math.inf):
+        def match(msg):
+            return any(s.name == name and predicate(s) for s in msg.status)
+        msg = self.diag.wait_for(match, timeout_s, f'diagnostics {name}', after=after)
+        return next(s for s in msg.status if s.name == name and predicate(s))
+
+    @staticmethod
+    def values(status) -> dict[str, str]:
+        return {kv.key: kv.value for kv in status.values}
+
+    def wait_active(self) -> None:
+        self.status('arm_driver: controller', lambda s: s.message == 'active', timeout_s=40)
+
+    def call(self, name, data: bool):
+        return self.probe.call(name, SetBool, SetBool.Request(data=data), timeout_s=10)
+
+
+def test_attached_follows_the_magnet_and_a_weak_magnet_breakaway(procs, probe, tmp_path):
+    rig = Rig(procs, probe, tmp_path)
+    rig.wait_active()
+    rig.attached.wait_for(lambda m: m.data is False, 5, 'attached false (magnet off)')
+
+    reply = rig.call('/arm/gripper/set_attached', True)
+    assert reply.success and 'contact confirmed' in reply.message, reply.message
+    rig.attached.wait_for(lambda m: m.data, 2, 'attached true')
+    rig.status('arm_driver: gripper', lambda s: s.message == 'attached')
+
+    # As in drive_away: clutches open, so /joint_states cannot see the arm any more.
+    assert rig.call('/arm/clutch/set_engaged', False).success
+    rig.engaged.wait_for(lambda m: not m.data, 5, 'engaged false')
+
+    # Unchanged state is still re-published (a late joiner or a lost sample catches up).
+    t = time.monotonic()
+    wait_until(lambda: len([m for m in rig.attached.since(t) if m.data]) >= 2, 4,
+               'attached re-published while unchanged')
+
+    t_fault = time.monotonic()
+    assert rig.call('/sim/fault/weak_magnet', True).success
+    rig.attached.wait_for(lambda m: m.data is False, 1.0, 'attached false after the fault',
+                          after=t_fault)
+    lost_at = next(ts for ts, m in rig.attached.messages if ts >= t_fault and not m.data)
+    assert lost_at - t_fault < 0.5, f'grasp loss published {lost_at - t_fault:.2f} s late'
+    gripper = rig.status('arm_driver: gripper', lambda s: s.level == bytes([1]), after=t_fault)
+    assert gripper.message == 'magnet on, no contact'
+    assert rig.values(gripper)['grasp_losses'] == '1'
+    rig.events.wait_for(lambda m: m.data.startswith('breakaway'), 2, 'breakaway event')
+
+    # While the magnet holds nothing, attaching is refused with a reason.
+    reply = rig.call('/arm/gripper/set_attached', True)
+    assert not reply.success and 'no contact' in reply.message, reply.message
+
+    # Fault cleared: the magnet (still on) holds again; release and re-engage end clean.
+    assert rig.call('/sim/fault/weak_magnet', False).success
+    rig.attached.wait_for(lambda m: m.data, 2, 'attached again', after=time.monotonic() - 0.1)
+    assert rig.call('/arm/gripper/set_attached', False).success
+    rig.attached.wait_for(lambda m: not m.data, 2, 'attached false after release',
+                          after=time.monotonic() - 0.1)
+    assert rig.call('/arm/clutch/set_engaged', True).success
+    gripper = rig.status('arm_driver: gripper', lambda s: s.message == 'magnet off',
+                         after=time.monotonic())
+    assert rig.values(gripper)['grasp_losses'] == '1'   # a commanded release is no breakaway
+
+
+def test_without_a_sensor_attach_is_unconfirmed_and_nothing_is_published(procs, probe,
+                                                                          tmp_path):
+    rig = Rig(procs, probe, tmp_path, driver_args=['-p', 'grasp_sensor_pin:=-1'])
+    rig.wait_active()
+    reply = rig.call('/arm/gripper/set_attached', True)
+    assert reply.success and 'cannot be confirmed' in reply.message, reply.message
+    gripper = rig.status('arm_driver: gripper', after=time.monotonic())
+    assert rig.values(gripper)['attached'] == 'unknown'
+    assert probe.node.count_publishers('/arm/gripper/attached') == 0
+    assert rig.attached.latest() is None
+    assert rig.call('/arm/gripper/set_attached', False).success
