@@ -3,7 +3,8 @@
 `FakeRobot` implements the sequencer's `RobotInterface` and is also a tiny world: a unicycle
 base that follows the commanded twist (optionally with a first-order lag), arm joints that ramp
 to commanded angles, clutch pins and a magnet whose service calls answer after a configurable
-number of ticks. It is a boundary double: the real arm driver and base bridge are separate
+number of ticks, and optionally a grasp-contact sensor (`grasp_sensor`; `grasp_lost` makes the
+plate slip off the magnet). It is a boundary double: the real arm driver and base bridge are separate
 processes (tested elsewhere against the emulators); here we only need their contract.
 """
 
@@ -51,6 +52,8 @@ class FakeRobot:
     active_source: str = 'none'
     e_stop: bool = False
     odom_alive: bool = True
+    grasp_sensor: bool = False        # the driver publishes /arm/gripper/attached
+    grasp_lost: bool = False          # the magnet holds nothing (breakaway / weak magnet)
     now_s: float = 0.0
     ticks: int = 0
 
@@ -156,7 +159,8 @@ class FakeRobot:
             odom=(OdomSample(self.pose, self.v, self.w, self.now_s) if self.odom_alive
                   else None),
             joints=joints, clutch_engaged=self.clutch_engaged,
-            active_source=self.active_source, e_stop=self.e_stop)
+            active_source=self.active_source, e_stop=self.e_stop,
+            grasp_attached=(self.magnet and not self.grasp_lost) if self.grasp_sensor else None)
 
     def nonzero_commands_after(self, t_s: float) -> list[tuple[float, float, float]]:
         return [c for c in self.cmd_log if c[0] > t_s and (c[1] != 0.0 or c[2] != 0.0)]

@@ -161,6 +161,7 @@ class DoorOpenerNode(Node):
         self._clutch: bool | None = None
         self._source: str | None = None
         self._e_stop: bool | None = None
+        self._attached: bool | None = None      # None: no grasp sensor heard from
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
@@ -178,6 +179,7 @@ class DoorOpenerNode(Node):
         self.create_subscription(JointState, '/joint_states', self._on_joints,
                                  qos_profile_sensor_data)
         self.create_subscription(Bool, '/arm/clutch/engaged', self._on_clutch, latched)
+        self.create_subscription(Bool, '/arm/gripper/attached', self._on_attached, latched)
         self.create_subscription(String, '/base/active_source', self._on_source, 10)
         self.create_subscription(Bool, '/e_stop', self._on_e_stop, latched)
         self.create_service(Trigger, '/door_opening/start', self._on_start)
@@ -221,6 +223,10 @@ class DoorOpenerNode(Node):
         with self._lock:
             self._clutch = bool(msg.data)
 
+    def _on_attached(self, msg: Bool) -> None:
+        with self._lock:
+            self._attached = bool(msg.data)
+
     def _on_source(self, msg: String) -> None:
         with self._lock:
             self._source = msg.data
@@ -234,7 +240,7 @@ class DoorOpenerNode(Node):
             return Observation(now_s=self._now_s(), odom=self._odom,
                                joints=dict(self._joints) if self._joints else None,
                                clutch_engaged=self._clutch, active_source=self._source,
-                               e_stop=self._e_stop)
+                               e_stop=self._e_stop, grasp_attached=self._attached)
 
     def _on_start(self, request, response):
         try:
@@ -289,10 +295,13 @@ class DoorOpenerNode(Node):
             self._angle_pub.publish(Float64(data=float(out.opening)))
         if out.result is not None:
             self._result_pub.publish(conversions.result_status(out.result))
-            log = self.get_logger().info if out.result.success else self.get_logger().warn
-            log(f'result: {out.result.outcome}: {out.result.reason}'
-                + (f' (unresolved: {"; ".join(out.result.unresolved)})'
-                   if out.result.unresolved else ''))
+            text = (f'result: {out.result.outcome}: {out.result.reason}'
+                    + (f' (unresolved: {"; ".join(out.result.unresolved)})'
+                       if out.result.unresolved else ''))
+            if out.result.success:  # one call site per severity: rclpy raises otherwise
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warn(text)
 
     def _report(self) -> None:
         seq = self.sequencer
@@ -304,6 +313,8 @@ class DoorOpenerNode(Node):
         st = diagnostics.status('door_opener', 'door_opening', level, seq.phase.value, {
             'phase': seq.phase.value, 'object': self._profile.name,
             'last_outcome': seq.last_result.outcome if seq.last_result else '',
+            'grasp_attached': 'unknown (no sensor)' if self._attached is None
+            else str(self._attached),
             'rejected_odom': rejected})
         self._diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [st]))
 

@@ -19,6 +19,11 @@ Safety rules the code is built around:
   re-engage the clutches, and lists whatever it could not do in the result.
 - Success is claimed only when the kinematic estimate passed the target during a drive-away
   that finished without an abort. Any abort reports `aborted`, never success.
+- The grasp: with a grasp-contact sensor (`Observation.grasp_attached` not None) the grasp
+  must be confirmed by it, and contact lost during disengage or drive_away aborts at once with
+  `grasp lost (breakaway)`. Without one, a released magnet is noticed only indirectly (progress
+  mismatch, joints the driver can still see, pins re-locking), which a free-rolling base after a
+  clean release can defeat; the result says so in its notes.
 """
 
 from __future__ import annotations
@@ -70,6 +75,7 @@ class Observation:
     clutch_engaged: bool | None = None
     active_source: str | None = None
     e_stop: bool | None = None
+    grasp_attached: bool | None = None            # contact sensor; None: no sensor / not heard
 
 
 class Request(Protocol):
@@ -461,6 +467,8 @@ class Sequencer:
             return 'disengagement not confirmed (/arm/clutch/engaged is not false)'
         if not self._grasp_on:
             return 'grasp not confirmed'
+        if obs.grasp_attached is False:
+            return 'grasp lost (breakaway): the grasp sensor reports no contact'
         if not self._odom_fresh(obs):
             return 'no fresh /odom'
         return None
@@ -472,6 +480,9 @@ class Sequencer:
         self._model_speed = 0.0
         self._expected_travel = 0.0
         self._opening = 0.0
+        if obs.grasp_attached is None:
+            self._notes.append('no grasp sensor: a breakaway is detected only from progress '
+                               'mismatch, visible joints or pins re-locking')
 
     def _on_enter_release(self, obs: Observation) -> None:
         self._request(self._require_robot().set_gripper_attached(False), obs)
@@ -540,11 +551,24 @@ class Sequencer:
                 return
             self._stamp_s = obs.now_s
         self._waiting_for = 'the grasp to settle'
-        if obs.now_s - self._stamp_s >= self.config.grasp_settle_s:
-            self._enter(Phase.DISENGAGE, obs)
+        if obs.now_s - self._stamp_s < self.config.grasp_settle_s:
+            return
+        if obs.grasp_attached is False:   # the phase timeout ends this if it never comes
+            self._waiting_for = 'the grasp sensor to confirm contact'
+            return
+        self._enter(Phase.DISENGAGE, obs)
+
+    def _grasp_lost(self, obs: Observation, where: str) -> str | None:
+        if obs.grasp_attached is False:
+            return f'grasp lost (breakaway): the grasp sensor reports no contact {where}'
+        return None
 
     def _tick_disengage(self, obs: Observation, dt: float) -> None:
         self._stop_base()
+        lost = self._grasp_lost(obs, 'while disengaging')
+        if lost:
+            self._abort(lost, obs)
+            return
         if self._pending is not None:
             self._waiting_for = 'the arm driver to retract the clutch pins'
             res = self._take_result()
@@ -616,6 +640,9 @@ class Sequencer:
                    dt: float) -> str | None:
         """Why the grasp (or the drive) is no longer what the kinematics assumes, if it isn't."""
         cfg = self.config
+        lost = self._grasp_lost(obs, f'{travel:.3f} m into the drive')
+        if lost:
+            return lost
         if obs.clutch_engaged is True:
             return ('breakaway: clutch pins report locked during drive_away '
                     '(the joints sprang back, so the grasp is lost)')

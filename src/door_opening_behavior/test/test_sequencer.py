@@ -344,3 +344,79 @@ def test_course_correction_steers_back_onto_the_line():
                         robot.pose.yaw_rad + math.radians(5))   # a bump turns the base
     run(seq, robot, max_s=0.3)
     assert robot.cmd[1] < 0.0, 'turns back toward the planned heading'
+
+
+# -- grasp-contact sensor (/arm/gripper/attached) --------------------------------------------------
+
+def test_with_a_grasp_sensor_the_happy_path_still_succeeds_without_a_blind_spot_note():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=True))
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+    assert not any('no grasp sensor' in n for n in result.notes)
+
+
+def test_without_a_grasp_sensor_the_result_names_the_blind_spot():
+    seq, robot = started()
+    _, result = run(seq, robot)
+    assert result.outcome == 'success'
+    assert any('no grasp sensor' in n for n in result.notes), result.notes
+
+
+def test_grasp_lost_during_drive_away_aborts_at_once_and_stops_the_base():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=True))
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.3)
+    assert seq.phase is Phase.DRIVE_AWAY and robot.cmd[0] > 0.1
+    robot.grasp_lost = True           # the plate slips off; odometry, pins, joints look fine
+    t_lost = robot.now_s
+    out = seq.tick(robot.observe())
+    assert out.phase is Phase.ABORTED and robot.cmd == (0.0, 0.0)
+    _, result = run(seq, robot)
+    _assert_safe_end(robot, result, 'grasp lost (breakaway)')
+    assert not result.success and result.time_to_success_s is None
+    assert result.aborted_in == 'drive_away'
+    assert robot.nonzero_commands_after(t_lost - 1e-9) == []
+    assert robot.clutch_engaged and not robot.magnet and result.unresolved == ()
+
+
+def test_grasp_lost_while_braking_after_the_target_is_never_success():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=True))
+    run(seq, robot, until=lambda o: seq._success_s is not None)
+    robot.grasp_lost = True
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and 'grasp lost (breakaway)' in result.reason
+    assert any('no success is claimed' in n for n in result.notes)
+
+
+def test_grasp_lost_while_disengaging_aborts_before_driving():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=True))
+    run(seq, robot, until=_until_phase(Phase.DISENGAGE))
+    robot.grasp_lost = True
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and result.aborted_in == 'disengage'
+    assert 'grasp lost (breakaway)' in result.reason and result.drive_away_s is None
+    assert robot.clutch_engaged and not robot.magnet
+
+
+def test_grasp_the_sensor_never_confirms_times_out_in_grasp():
+    # The driver said yes (say, an old one without confirmation) but the sensor never agrees.
+    robot = FakeRobot(grasp_sensor=True, grasp_lost=True)
+    seq, _ = started(robot=robot, grasp_timeout_s=1.0)
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and result.aborted_in == 'grasp'
+    assert 'grasp sensor to confirm contact' in result.reason, result.reason
+    assert robot.clutch_engaged and not robot.magnet
+
+
+def test_stall_is_still_caught_from_progress_with_a_sensor():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=True))
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    real_step = robot.step
+
+    def stuck_step(dt):
+        pose = robot.pose
+        real_step(dt)
+        robot.pose = pose
+    robot.step = stuck_step
+    _, result = run(seq, robot)
+    assert 'progress mismatch' in result.reason and result.outcome == 'aborted'

@@ -1,0 +1,106 @@
+"""door_opener (a real process) hears /arm/gripper/attached and aborts on a lost grasp.
+
+The drivers are the stand-ins of door_opener_standins (their real ROS interface, offered by the
+test process), plus a stand-in grasp-contact sensor publishing /arm/gripper/attached latched, as
+arm_driver does: true while the magnet is on and the plate has not slipped off. The full stack
+(sim_world's MuJoCo breakaway) is tests/test_weak_magnet.py; this one pins the node's wiring:
+the subscription and its QoS, the abort reason, and a second trial after a first one.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticStatus
+from door_opener_standins import StandInDrivers
+from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.conversions import status_values
+from door_opening_behavior.door_estimator import plan_trial
+from door_opening_behavior.kinematics import load_objects, load_robot
+from rosharness import CONFIG, latched_qos, wait_until
+
+pytestmark = pytest.mark.system
+
+DOOR = Pose2D(1.0, -1.5, 0.0)
+
+
+class GraspSensor:
+    """Publishes what a contact sensor on the magnet face would read."""
+
+    def __init__(self, node, drivers: StandInDrivers) -> None:
+        self.drivers = drivers
+        self.slipped = False
+        self.pub = node.create_publisher(Bool, '/arm/gripper/attached', latched_qos())
+        node.create_timer(0.01, self._publish)
+
+    def _publish(self) -> None:
+        with self.drivers.lock:
+            attached = self.drivers.magnet and not self.slipped
+        self.pub.publish(Bool(data=attached))
+
+
+def bring_up(procs, probe, tmp_path, **overrides):
+    plan = plan_trial(load_objects(CONFIG / 'doors.yaml')['human'],
+                      load_robot(CONFIG / 'robot.yaml'), DOOR, None, None,
+                      speed_mps=1.0, accel_mps2=1.0)
+    pose = plan.grasp_pose.compose(Pose2D(-0.3, 0.1, 0.2))
+    drivers = StandInDrivers(probe.node, pose.x_m, pose.y_m, pose.yaw_rad)
+    sensor = GraspSensor(probe.node, drivers)
+    params = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
+    params.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
+                   'objects_file': str(CONFIG / 'doors.yaml'),
+                   'robot_file': str(CONFIG / 'robot.yaml'), 'arm_move_duration_s': 0.5,
+                   'release_settle_s': 0.2, 'approach_speed_mps': 0.5, **overrides})
+    path = tmp_path / 'door_opener.yaml'
+    path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': params}}))
+    procs.start('door_opening_behavior', 'door_opener', params_file=path)
+    phases = probe.subscribe('/door_opening/phase', String, latched_qos())
+    results = probe.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
+    phases.wait_for(lambda m: m.data == 'idle', 20.0, 'phase idle')
+    return drivers, sensor, pose, phases, results
+
+
+def start(probe):
+    replies = []
+
+    def accepted():
+        replies.append(probe.call('/door_opening/start', Trigger, timeout_s=10))
+        msg = replies[-1].message
+        return replies[-1].success or ('not ready' not in msg and 'held by' not in msg)
+    wait_until(accepted, 10.0, 'door_opener ready to start', poll_s=0.1)
+    assert replies[-1].success, replies[-1].message
+
+
+def test_grasp_lost_in_drive_away_aborts_after_a_successful_trial(procs, probe, tmp_path):
+    drivers, sensor, pose, phases, results = bring_up(procs, probe, tmp_path,
+                                                      drive_speed_mps=0.3,
+                                                      drive_accel_mps2=0.5)
+    # 1: the sensor holds throughout: success, and no blind-spot note (the sensor was heard).
+    t0 = time.monotonic()
+    start(probe)
+    kv = status_values(results.wait_for(lambda m: True, 40.0, 'first result', after=t0))
+    assert kv['outcome'] == 'success', kv
+    assert 'no grasp sensor' not in kv['notes'], kv
+
+    # 2: the plate slips off the magnet mid drive-away; nothing else betrays it.
+    with drivers.lock:
+        drivers.x, drivers.y, drivers.yaw = pose.x_m, pose.y_m, pose.yaw_rad
+    t1 = time.monotonic()
+    start(probe)
+    phases.wait_for(lambda m: m.data == 'drive_away', 30.0, 'drive_away', after=t1)
+    wait_until(lambda: drivers.v > 0.1, 5.0, 'base driving away')
+    sensor.slipped = True
+    t_lost = time.monotonic()
+    phases.wait_for(lambda m: m.data == 'aborted', 1.0, 'aborted', after=t_lost)
+    kv = status_values(results.wait_for(lambda m: True, 20.0, 'second result', after=t_lost))
+    assert kv['outcome'] == 'aborted' and kv['aborted_in'] == 'drive_away', kv
+    assert 'grasp lost (breakaway)' in kv['reason'], kv
+    assert kv['time_to_success_s'] == ''
+    assert drivers.nonzero_after(t_lost + 0.2) == [], 'base commanded after the grasp was lost'
+    assert drivers.last_cmd() == (0.0, 0.0)
+    assert drivers.clutch_engaged and not drivers.magnet
