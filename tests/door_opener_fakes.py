@@ -4,8 +4,8 @@
 base that follows the commanded twist (optionally with a first-order lag), arm joints that ramp
 to commanded angles, clutch pins and a magnet whose service calls answer after a configurable
 number of ticks, and optionally a grasp-contact sensor (`grasp_sensor`; `grasp_lost` makes the
-plate slip off the magnet). It is a boundary double: the real arm driver and base bridge are separate
-processes (tested elsewhere against the emulators); here we only need their contract.
+plate slip off the magnet). It is a boundary double: the real arm driver and base bridge are
+separate processes (tested elsewhere against the emulators); here we only need their contract.
 """
 
 from __future__ import annotations

@@ -110,3 +110,65 @@ def test_without_a_sensor_attach_is_unconfirmed_and_nothing_is_published(procs, 
     assert probe.node.count_publishers('/arm/gripper/attached') == 0
     assert rig.attached.latest() is None
     assert rig.call('/arm/gripper/set_attached', False).success
+
+
+def test_mujoco_breakaway_under_a_weak_magnet_reaches_the_driver(procs, probe, tmp_path):
+    """sim_world (MuJoCo) + arm_driver: the magnet on the handle plate at the paper's start
+    pose (theta3 0, gamma 0: homing does not move the arm), clutches open, weak magnet, then the
+    free wrist joint is pulled: the weld breaks away and /arm/gripper/attached goes false."""
+    from sensor_msgs.msg import JointState
+
+    procs.start('atrv_sim', 'sim_world', params_file=CONFIG / 'sim.yaml',
+                ros_args=['-p', f'device_dir:={tmp_path}', '-p', 'start_mode:=grasp',
+                          '-p', 'start_theta3_rad:=0.0', '-p', 'start_gamma_rad:=0.0'])
+    wait_until(lambda: (tmp_path / 'can0').exists() and (tmp_path / 'firmata').exists(), 30,
+               'sim_world device links')
+    driver = procs.start('clutch_arm_driver', 'arm_driver', params_file=CONFIG / 'sim.yaml',
+                         ros_args=['-p', f'can_channel:={tmp_path}/can0',
+                                   '-p', f'firmata_port:={tmp_path}/firmata'])
+    rig = Rig.__new__(Rig)
+    rig.probe, rig.driver = probe, driver
+    rig.attached = probe.subscribe('/arm/gripper/attached', Bool, qos=latched_qos())
+    rig.engaged = probe.subscribe('/arm/clutch/engaged', Bool, qos=latched_qos())
+    rig.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
+    rig.events = probe.subscribe('/sim/events', String)
+    rig.wait_active()
+
+    reply = rig.call('/arm/gripper/set_attached', True)
+    assert reply.success and 'contact confirmed' in reply.message, reply.message
+    rig.events.wait_for(lambda m: m.data.startswith('grasp: attached'), 2, 'MuJoCo grasp')
+    assert rig.call('/arm/clutch/set_engaged', False).success
+    rig.engaged.wait_for(lambda m: not m.data, 5, 'engaged false')
+    t = time.monotonic()
+    wait_until(lambda: time.monotonic() - t > 0.5, 1, 'a moment with the clutches open')
+    assert rig.attached.latest().data, 'the grasp holds by itself with the clutches open'
+
+    push = probe.publisher('/sim/push_joint', JointState)
+
+    def pull(until_s: float) -> None:
+        """Turn the free wrist joint 0.3 rad over 1 s against the grasped door, then hold."""
+        t0 = time.monotonic()
+        wait_until(lambda: push.publish(JointState(name=['wrist_yaw_joint'], position=[
+            0.3 * min(1.0, time.monotonic() - t0)])) or time.monotonic() - t0 > until_s
+            or any(not m.data for m in rig.attached.since(t0)), until_s + 1, 'pull', poll_s=0.01)
+        push.publish(JointState(name=['wrist_yaw_joint'], position=[math.nan]))
+
+    # Full strength: the same pull does not tear the plate off.
+    t_strong = time.monotonic()
+    pull(1.5)
+    assert all(m.data for m in rig.attached.since(t_strong)), 'full-strength magnet let go'
+    assert not any(m.data.startswith('breakaway') for m in rig.events.since(t_strong))
+
+    assert rig.call('/sim/fault/weak_magnet', True).success
+    t_pull = time.monotonic()
+    pull(3.0)
+    rig.attached.wait_for(lambda m: not m.data, 1, 'attached false after the pull', after=t_pull)
+    rig.events.wait_for(lambda m: m.data.startswith('breakaway'), 2, 'breakaway event')
+    gripper = rig.status('arm_driver: gripper', lambda s: s.level == bytes([1]), after=t_pull)
+    assert rig.values(gripper)['grasp_losses'] == '1'
+
+    # Clean end: magnet off, the spring returns the joint, the pins drop in.
+    assert rig.call('/arm/gripper/set_attached', False).success
+    wait_until(lambda: rig.call('/arm/clutch/set_engaged', True).success, 10, 're-engaged',
+               poll_s=0.5)
+    rig.engaged.wait_for(lambda m: m.data, 5, 'engaged true', after=t_pull)
