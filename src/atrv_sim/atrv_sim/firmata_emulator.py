@@ -5,10 +5,9 @@ magnet pin drives `plant.set_magnet`, the pin-lock sensor inputs read `plant.pin
 grasp-contact input (a hall switch on the magnet face, HIGH = plate held) reads
 `plant.grasp_attached`. The pin sensors follow the solenoids only as fast as the plant lets the
 pins travel, and only when the joint is within the lock tolerance (a stuck pin is a plant
-fault). Like the firmware,
-it announces its protocol version and firmware on start, answers the version and firmware
-queries, and reports a digital port when reporting is enabled and on every change, sampled
-every `sampling_interval_s`.
+fault). Like the firmware, it announces its protocol version and firmware on start, answers
+the version and firmware queries, and reports a digital port when reporting is enabled and on
+every change, sampled every `sampling_interval_s`.
 
 The Firmata parsing here is independent of clutch_arm_driver's codec.
 """
