@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""Benchmark: grasp-loss detection latency, plate slips off -> /arm/gripper/attached false.
+
+Starts arm_emulator + arm_driver (real executables, own ROS domain, loopback only), attaches,
+then `--cycles` times toggles /sim/fault/weak_magnet (on the kinematic arm: the magnet holds
+nothing) and times, from sending the fault request, the arrival of attached=false and, after
+clearing it, of attached=true. The path measured: service -> plant -> Firmata emulator sampling
+(19 ms) -> pty -> FirmataLink -> driver loop (125 Hz) -> DDS. The door_opener adds up to one
+tick (20 ms at 50 Hz) on top. Prints figures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+for sub in ('src/atrv_common', 'src/clutch_arm_driver'):
+    sys.path.insert(0, str(REPO / sub))
+
+from atrv_common.launch import (  # noqa: E402
+    ProcessGroup,
+    allocate_domain,
+    find_install_dir,
+    wait_until,
+)
+from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--cycles', type=int, default=30)
+    args = parser.parse_args()
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Bool
+    from std_srvs.srv import SetBool
+
+    lease = allocate_domain()
+    tmp = Path(tempfile.mkdtemp(prefix='bench_grasp_'))
+    procs = ProcessGroup(lease.domain_id, tmp, install=find_install_dir(REPO), cwd=REPO)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=lease.domain_id)
+    node = rclpy.create_node('bench_grasp', context=ctx)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+    attached: list[tuple[float, bool]] = []
+    node.create_subscription(Bool, '/arm/gripper/attached',
+                             lambda m: attached.append((time.monotonic(), m.data)), latched)
+    status: dict[str, str] = {}
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: status.update(
+        {s.name: s.message for s in m.status}), 10)
+    executor = rclpy.executors.MultiThreadedExecutor(num_threads=2, context=ctx)
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+
+    def call(name: str, data: bool):
+        client = node.create_client(SetBool, name)
+        wait_until(client.service_is_ready, 20, name)
+        sent = time.monotonic()   # the change may be published before the reply arrives
+        future = client.call_async(SetBool.Request(data=data))
+        wait_until(future.done, 10, f'{name} reply')
+        node.destroy_client(client)
+        return sent, future.result()
+
+    def wait_value(value: bool, after: float) -> float:
+        def seen():
+            return next((t for t, v in list(attached) if t >= after and v is value), None)
+        wait_until(lambda: seen() is not None, 5, f'attached {value}')
+        return seen() - after
+
+    try:
+        procs.start('atrv_sim', 'arm_emulator', params_file=REPO / 'config/sim.yaml',
+                    ros_args=['-p', f'device_dir:={tmp}'])
+        wait_until(lambda: (tmp / 'can0').exists() and (tmp / 'firmata').exists(), 20, 'ptys')
+        procs.start('clutch_arm_driver', 'arm_driver', params_file=REPO / 'config/sim.yaml',
+                    ros_args=['-p', f'can_channel:={tmp}/can0',
+                              '-p', f'firmata_port:={tmp}/firmata'])
+        wait_until(lambda: status.get('arm_driver: controller') == 'active', 40, 'driver active')
+        t_on, reply = call('/arm/gripper/set_attached', True)
+        assert reply.success, reply.message
+        lost_ms, regained_ms = [], []
+        for _ in range(args.cycles):
+            t, _ = call('/sim/fault/weak_magnet', True)
+            lost_ms.append(wait_value(False, t) * 1e3)
+            t, _ = call('/sim/fault/weak_magnet', False)
+            regained_ms.append(wait_value(True, t) * 1e3)
+        for label, xs in (('contact lost -> attached false', lost_ms),
+                          ('contact back -> attached true', regained_ms)):
+            print(f'{label}, {len(xs)} cycles: mean {statistics.mean(xs):.1f} ms  '
+                  f'p50 {percentile(xs, 50):.1f} ms  p99 {percentile(xs, 99):.1f} ms  '
+                  f'max {max(xs):.1f} ms')
+        print(f'set_attached(true) with contact confirmed: reply "{reply.message}"')
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        ctx.try_shutdown()
+        procs.stop_all()
+        lease.release()
+
+
+if __name__ == '__main__':
+    main()
