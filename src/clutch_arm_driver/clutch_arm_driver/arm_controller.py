@@ -335,6 +335,8 @@ class ArmController:
             pos = math.nan
             if h.sample is not None and h.responding:
                 pos = h.sample.position_rad
+            if h.state is not None and not h.state.homed:
+                pos = math.nan   # not referenced yet (homing pending or running): unknown
             if j.clutched and self.clutch[j.name] is not ClutchState.ENGAGED \
                     and not self.config.encoder_sees_joint_when_free:
                 pos = math.nan
