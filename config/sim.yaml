@@ -11,9 +11,11 @@ base_bridge:
     hardware_id: atrv-rflex-sim
     distance_units_per_m: 143214.0
     angle_units_per_rad: 37781.0
-    max_speed_mps: 0.5
+    # the paper's drive-away runs at 1 m/s, 1 m/s^2 (door_opener drive_speed/accel must not
+    # exceed these; `door_trials` checks)
+    max_speed_mps: 1.0
     max_turn_radps: 1.0
-    max_accel_mps2: 0.7
+    max_accel_mps2: 1.0
     max_turn_accel_radps2: 2.6
     trans_torque: 30000
     rot_torque: 35000
@@ -173,8 +175,9 @@ trial_recorder:
     tail_s: 1.0
 
 # ---- door_opener (door_opening_behavior) ----
-# The door's hinge in the odom frame (the robot starts at the odom origin facing +x): sim_world
-# must place the same door at the same spot relative to the robot's spawn pose.
+# The door's hinge in the odom frame (the robot starts at the odom origin facing +x). The full
+# stack (`door_trials demo/sweep`, tests/stack.py) derives sim_world's object and spawn pose
+# (start_mode pose) from these values (trial_stack.stack_parameters): set the door here only.
 door_opener:
   ros__parameters:
     object_profile: human
@@ -189,8 +192,12 @@ door_opener:
     drive_speed_mps: 1.0
     drive_accel_mps2: 1.0
     course_correction: false
-    approach_speed_mps: 0.3
+    approach_speed_mps: 0.4
     approach_accel_mps2: 0.5
     approach_turn_rate_radps: 0.6
+    # the magnet grasps within about a centimetre: arrive close, the arm re-aims at the handle
+    approach_position_tolerance_m: 0.005
+    approach_heading_tolerance_rad: 0.01
+    approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     tick_hz: 50.0

@@ -67,6 +67,16 @@ class ApproachConfig:
     max_cross_track_m: float = 0.10
     allow_reverse: bool = True
     max_replans: int = 3
+    # Braking is planned at this fraction of max_accel, with this much response lag of the base
+    # (command -> bridge -> controller -> wheels), so the drive ends on the goal, not past it.
+    brake_fraction: float = 0.5
+    response_lag_s: float = 0.2
+    # The goal counts as reached only with the base at rest (pose change per second below these).
+    rest_speed_mps: float = 0.005
+    rest_turn_rate_radps: float = 0.01
+    # ApproachPath without an explicit pre-goal: the last `standoff_m` into the goal is a
+    # straight drive along the goal's heading.
+    standoff_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ('max_speed_mps', 'max_accel_mps2', 'max_turn_rate_radps',
@@ -80,6 +90,7 @@ class Stage(StrEnum):
     TURN_TO_PATH = 'turn_to_path'
     DRIVE = 'drive'
     TURN_TO_GOAL = 'turn_to_goal'
+    WAYPOINT = 'waypoint'
     DONE = 'done'
     FAILED = 'failed'
 
@@ -99,9 +110,13 @@ def _ramp(current: float, target: float, max_step: float) -> float:
     return current + max(-max_step, min(max_step, target - current))
 
 
-def _stopping_profile(remaining: float, v_max: float, accel: float, v_min: float) -> float:
-    """Largest speed (>= v_min) from which `accel` still stops within `remaining`."""
-    return max(v_min, min(v_max, math.sqrt(2.0 * accel * max(0.0, remaining))))
+def _stopping_profile(remaining: float, v_max: float, accel: float, v_min: float,
+                      lag_s: float = 0.0) -> float:
+    """Largest speed (>= v_min) from which `accel` still stops within `remaining`, counting
+    `lag_s` of travel at that speed before the base starts to slow down."""
+    r = max(0.0, remaining)
+    v = math.sqrt(2.0 * accel * r + (accel * lag_s) ** 2) - accel * lag_s
+    return max(v_min, min(v_max, v))
 
 
 class TurnDriveTurn:
@@ -117,6 +132,7 @@ class TurnDriveTurn:
         self._w = 0.0
         self._direction = 1.0
         self._path_origin: Pose2D | None = None
+        self._last_pose: Pose2D | None = None
         self._path_heading = 0.0
 
     # -- planning --------------------------------------------------------------------------
@@ -156,10 +172,18 @@ class TurnDriveTurn:
                                 cfg.max_turn_accel_radps2, cfg.min_turn_rate_radps)
         return _ramp(self._w, math.copysign(mag, heading_err), cfg.max_turn_accel_radps2 * dt_s)
 
-    def update(self, pose: Pose2D, dt_s: float) -> DriveCommand:
-        """One control step from the measured pose; `dt_s` is the time since the last call."""
+    def update(self, pose: Pose2D, dt_s: float, moving: bool | None = None) -> DriveCommand:
+        """One control step from the measured pose; `dt_s` is the time since the last call;
+        `moving`: whether the base is still in motion (from its odometry twist; None = judge
+        from the pose change since the last call)."""
         cfg = self.config
         dt_s = max(0.0, dt_s)
+        if moving is None and self._last_pose is not None and dt_s > 0.0:
+            moving = (self._last_pose.distance_to(pose) > cfg.rest_speed_mps * dt_s
+                      or abs(wrap_angle(pose.yaw_rad - self._last_pose.yaw_rad))
+                      > cfg.rest_turn_rate_radps * dt_s)
+        moving = bool(moving)
+        self._last_pose = pose
         if self._path_origin is None:
             self._plan(pose)
         if self.stage is Stage.TURN_TO_PATH:
@@ -184,8 +208,9 @@ class TurnDriveTurn:
                 self._replan(pose, f'{abs(cross):.3f} m off the line')
                 return DriveCommand(0.0, 0.0, self.stage)
             else:
-                speed = _stopping_profile(along, cfg.max_speed_mps, cfg.max_accel_mps2,
-                                          cfg.min_speed_mps)
+                speed = _stopping_profile(along, cfg.max_speed_mps,
+                                          cfg.max_accel_mps2 * cfg.brake_fraction,
+                                          cfg.min_speed_mps, cfg.response_lag_s)
                 v_target = self._direction * speed
                 heading_err = wrap_angle(self._path_heading - pose.yaw_rad)
                 # Steer back onto the line to the goal. Turning CCW turns the travel direction
@@ -198,11 +223,15 @@ class TurnDriveTurn:
                 self._w = _ramp(self._w, w_target, cfg.max_turn_accel_radps2 * dt_s)
                 return DriveCommand(self._v, self._w, self.stage)
         if self.stage is Stage.TURN_TO_GOAL:
-            if pose.distance_to(self.goal) > 2.0 * cfg.position_tolerance_m:
+            err = wrap_angle(self.goal.yaw_rad - pose.yaw_rad)
+            if abs(err) <= cfg.heading_tolerance_rad and moving:
+                # Heading is right but the base is still coasting: wait for rest, then judge.
+                self._v, self._w = 0.0, 0.0
+                return DriveCommand(0.0, 0.0, self.stage)
+            if pose.distance_to(self.goal) > 2.0 * cfg.position_tolerance_m and not moving:
                 self._v, self._w = 0.0, 0.0
                 self._replan(pose, f'{pose.distance_to(self.goal):.3f} m from the goal')
                 return DriveCommand(0.0, 0.0, self.stage)
-            err = wrap_angle(self.goal.yaw_rad - pose.yaw_rad)
             if abs(err) <= cfg.heading_tolerance_rad:
                 self.stage = Stage.DONE
             else:
@@ -211,3 +240,65 @@ class TurnDriveTurn:
                 return DriveCommand(self._v, self._w, self.stage)
         self._v, self._w = 0.0, 0.0
         return DriveCommand(0.0, 0.0, self.stage)
+
+
+class ApproachPath:
+    """Two legs: turn-drive-turn to a pre-grasp pose in front of the goal on the goal's own line
+    (`pre_goal`, default `standoff_m` ahead along the goal's heading), a stop there
+    (`Stage.WAYPOINT`: the caller readies the arm, then calls `proceed()`), and a straight
+    drive along that line into the goal. So all turning happens away from the door, and the
+    last stretch moves the robot (the rear-mounted arm first) straight toward the handle.
+    Same `update()` interface as TurnDriveTurn."""
+
+    def __init__(self, goal: Pose2D, config: ApproachConfig | None = None,
+                 pre_goal: Pose2D | None = None) -> None:
+        self.goal = goal
+        self.config = config or ApproachConfig()
+        self.pre_goal = pre_goal if pre_goal is not None else goal.compose(
+            Pose2D(self.config.standoff_m, 0.0, 0.0))
+        self._legs: list[TurnDriveTurn] | None = None
+        self._leg = 0
+        self._at_waypoint = False
+
+    def _on_final_line(self, pose: Pose2D) -> bool:
+        rel = pose.relative_to(self.goal)
+        reach = self.pre_goal.relative_to(self.goal).x_m
+        cfg = self.config
+        return (abs(rel.y_m) <= cfg.position_tolerance_m
+                and -cfg.position_tolerance_m <= rel.x_m <= reach + cfg.position_tolerance_m
+                and abs(rel.yaw_rad) <= cfg.heading_tolerance_rad)
+
+    @property
+    def stage(self) -> Stage:
+        if self._legs is None:
+            return Stage.TURN_TO_PATH
+        if self._at_waypoint:
+            return Stage.WAYPOINT
+        return self._legs[self._leg].stage
+
+    @property
+    def failure(self) -> str:
+        return '' if self._legs is None else self._legs[self._leg].failure
+
+    def proceed(self) -> None:
+        """Leave the pre-grasp waypoint for the goal."""
+        if self._at_waypoint:
+            self._at_waypoint = False
+            if self._leg < len(self._legs) - 1:
+                self._leg += 1
+
+    def update(self, pose: Pose2D, dt_s: float, moving: bool | None = None) -> DriveCommand:
+        if self._legs is None:
+            goals = [self.goal]
+            if self.pre_goal.distance_to(self.goal) > self.config.position_tolerance_m \
+                    and not self._on_final_line(pose):
+                goals.insert(0, self.pre_goal)
+            self._legs = [TurnDriveTurn(g, self.config) for g in goals]
+            self._at_waypoint = len(goals) == 1   # already on the line: ready the arm here
+        if self._at_waypoint:
+            return DriveCommand(0.0, 0.0, Stage.WAYPOINT)
+        cmd = self._legs[self._leg].update(pose, dt_s, moving)
+        if cmd.stage is Stage.DONE and self._leg < len(self._legs) - 1:
+            self._at_waypoint = True
+            return DriveCommand(0.0, 0.0, Stage.WAYPOINT)
+        return cmd

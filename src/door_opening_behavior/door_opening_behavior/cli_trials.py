@@ -12,15 +12,25 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 from door_opening_behavior import analysis
+from door_opening_behavior.opener_params import (
+    COURSE_CORRECTION,
+    GAMMA,
+    OBJECT_PROFILE,
+    THETA3_0,
+)
 from door_opening_behavior.recording import TERMINAL_PHASES
-from door_opening_behavior.trial_stack import SimStack, StackError, find_repo_root
+from door_opening_behavior.trial_stack import (
+    SimStack,
+    StackError,
+    find_repo_root,
+    stack_parameters,
+)
 
 EXIT_OK, EXIT_TRIAL_FAILED, EXIT_STACK_FAILED = 0, 1, 2
 SWEEP_ANGLES_DEG = (0.0, 30.0, 60.0, 90.0)
-# door_opener parameters the sweep sets per trial (its trial settings, DESIGN §4)
-OBJECT_PARAM, THETA3_PARAM, GAMMA_PARAM = 'object', 'theta3_0_rad', 'gamma_rad'
-COURSE_PARAM = 'course_correction'
 
 
 def register(subparsers) -> None:
@@ -38,7 +48,7 @@ def register(subparsers) -> None:
             ('demo', cmd_demo, 'the whole simulated stack opening the human door, one trial'),
             ('sweep', cmd_sweep, "the paper's 16 trials (theta3(0) x gamma) for one object")):
         p = subparsers.add_parser(name, help=text)
-        p.add_argument('--door', default='human_door' if name == 'demo' else None,
+        p.add_argument('--door', default='human' if name == 'demo' else None,
                        required=name == 'sweep', help='object name from config/doors.yaml')
         p.add_argument('--out', type=Path, default=None,
                        help='directory for bags, logs, plots (default trials/<name>-<time>)')
@@ -49,7 +59,7 @@ def register(subparsers) -> None:
         p.add_argument('--params-file', type=Path, default=None,
                        help='ROS params for every part (default config/sim.yaml)')
         p.add_argument('-p', '--param', action='append', default=[], metavar='PART:NAME:=VALUE',
-                       help='override one parameter of one part, e.g. door_opener:gamma_rad:=0.5')
+                       help='override one parameter of one part, e.g. door_opener:gamma:=0.5')
         if name == 'sweep':
             p.add_argument('--course-corrected', action='store_true',
                            help='run the grid a second time with course correction on')
@@ -82,14 +92,19 @@ class TrialRun:
     message: str
 
 
-def parse_overrides(items: list[str]) -> dict[str, dict[str, str]]:
-    out: dict[str, dict[str, str]] = {}
+def parse_overrides(items: list[str]) -> dict[str, dict[str, object]]:
+    """PART:NAME:=VALUE items; VALUE is read as YAML, as `ros2 run ... -p` would."""
+    out: dict[str, dict[str, object]] = {}
     for item in items:
         part, sep, rest = item.partition(':')
         name, sep2, value = rest.partition(':=')
         if not (sep and sep2 and part and name):
             raise SystemExit(f'--param {item!r}: expected PART:NAME:=VALUE')
-        out.setdefault(part, {})[name] = value
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            parsed = value
+        out.setdefault(part, {})[name] = value if parsed is None else parsed
     return out
 
 
@@ -103,10 +118,15 @@ def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str,
     from door_opening_behavior.trial_runner import TrialRunner
 
     repo = find_repo_root()
+    params_file = args.params_file or repo / 'config' / 'sim.yaml'
     parts_overrides = {k: dict(v) for k, v in overrides.items()}
     parts_overrides.setdefault('trial_recorder', {})['output_dir'] = str(out_dir)
-    stack = SimStack(log_dir=out_dir / 'logs' / label,
-                     params_file=args.params_file or repo / 'config' / 'sim.yaml',
+    try:
+        parts_overrides = stack_parameters(params_file, parts_overrides,
+                                           out_dir / 'dev' / label, repo)
+    except ValueError as exc:   # ParameterError is one: it names the parameter
+        raise StackError('configuration', str(exc)) from exc
+    stack = SimStack(log_dir=out_dir / 'logs' / label, params_file=params_file,
                      overrides=parts_overrides, install=args.install, cwd=repo,
                      startup_timeout_s=args.startup_timeout_s)
     runner = None
@@ -116,20 +136,34 @@ def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str,
         runner = TrialRunner(domain)
         stack.start(runner.is_up, runner.activate,
                     progress=lambda text: print(f'[{label}] {text}', flush=True))
-        return _follow_trial(stack, runner, args.trial_timeout_s, label)
+        return _follow_trial(stack, runner, args.trial_timeout_s, label,
+                             ready_timeout_s=args.startup_timeout_s)
     finally:
         if runner is not None:
             runner.close()
         stack.stop()
 
 
-def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str) -> TrialRun:
-    t0 = time.monotonic()
+def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
+                  ready_timeout_s: float = 30.0) -> TrialRun:
     seen_phases = len(runner.phase_history)
     seen_recordings = len(runner.recording_history)
-    ok, message = runner.start_trial()
+    # door_opener refuses with 'not ready: ...' until odometry flows and the arm driver has
+    # homed (joints known, clutches engaged): wait for that, bounded.
+    ready_deadline = time.monotonic() + ready_timeout_s
+    said = ''
+    while True:
+        stack.check_alive()
+        ok, message = runner.start_trial()
+        if ok or not message.startswith('not ready') or time.monotonic() > ready_deadline:
+            break
+        if message != said:
+            print(f'[{label}] waiting: {message}', flush=True)
+            said = message
+        time.sleep(0.2)
     if not ok:
         raise StackError('door_opener', f'refused to start the trial: {message}')
+    t0 = time.monotonic()
     print(f'[{label}] trial started: {message}', flush=True)
     last_line, last_print = '', 0.0
     while True:
@@ -179,7 +213,7 @@ def cmd_demo(args) -> int:
     out = args.out or find_repo_root() / 'trials' / f'demo-{_stamp()}'
     overrides: dict[str, dict[str, object]] = parse_overrides(args.param)
     if args.door:
-        overrides.setdefault('door_opener', {}).setdefault(OBJECT_PARAM, args.door)
+        overrides.setdefault('door_opener', {}).setdefault(OBJECT_PROFILE, args.door)
     try:
         run = run_trial_on_fresh_stack(args, out, overrides, 'demo')
     except StackError as exc:
@@ -205,8 +239,8 @@ def cmd_sweep(args) -> int:
                          f'g{gamma_deg:.0f}')
                 overrides = {k: dict(v) for k, v in base.items()}
                 overrides.setdefault('door_opener', {}).update({
-                    OBJECT_PARAM: args.door, THETA3_PARAM: math.radians(theta3_deg),
-                    GAMMA_PARAM: math.radians(gamma_deg), COURSE_PARAM: course})
+                    OBJECT_PROFILE: args.door, THETA3_0: str(math.radians(theta3_deg)),
+                    GAMMA: str(math.radians(gamma_deg)), COURSE_CORRECTION: course})
                 try:
                     run = run_trial_on_fresh_stack(args, out, overrides, label)
                 except StackError as exc:

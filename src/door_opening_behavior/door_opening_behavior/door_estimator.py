@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.conversions import paper_to_joints
 from door_opening_behavior.kinematics import (
     DoorModel,
@@ -32,6 +32,8 @@ from door_opening_behavior.sequencer import DoorEstimate, TrialPlan
 # A jump of the estimate larger than this between ticks means the IK switched branch or the
 # pose went through a singularity: the estimate is no longer trustworthy.
 _MAX_STEP_RAD = 0.35
+# A stretched arm may fall this short of the plate: the magnet pulls in over about a centimetre.
+_REACH_SLACK_M = 0.005
 
 
 class DoorEstimator:
@@ -63,6 +65,66 @@ class DoorEstimator:
             return None
         self._near = (opening, theta3)
         return DoorEstimate(opening=opening, joints=paper_to_joints(theta3, theta4))
+
+
+def grasp_arm_angles(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_door: Pose2D,
+                     near: tuple[float, float], max_tilt_rad: float
+                     ) -> tuple[float, float, float] | None:
+    """(theta3, theta4, hand tilt) that put the magnet on the (shut) handle from this base pose.
+
+    Two links (a: theta4 -> theta3 axis, h: theta3 axis -> magnet) from the platform point to the
+    plate: of the two elbow solutions the one nearest `near` = (theta3, theta4). The hand then
+    meets the plate tilted by the returned angle from the door normal (0 at the nominal pose);
+    None if the plate is out of reach or the tilt exceeds `max_tilt_rad`.
+    """
+    px, py, phi = robot.platform_pose(base_in_door.x_m, base_in_door.y_m, base_in_door.yaw_rad)
+    a, h = model.arm.arm_m, model.arm.hand_m
+    mx = model.radius_m if model.kind == 'door' else 0.0
+    my = model.knob_m
+    dx, dy = px - mx, py - my
+    dist = math.hypot(dx, dy)
+    if abs(a - h) + 1e-6 < dist < a + h + _REACH_SLACK_M:
+        dist = min(dist, a + h - 1e-9)   # a hair beyond reach: stretched, the magnet closes it
+    else:
+        return None
+    norm = math.hypot(dx, dy)
+    ux, uy = dx / norm, dy / norm
+    along = (h * h - a * a + dist * dist) / (2.0 * dist)
+    across = math.sqrt(max(0.0, h * h - along * along))
+    best = None
+    for sign in (1.0, -1.0):
+        wx = mx + along * ux - sign * across * uy
+        wy = my + along * uy + sign * across * ux
+        tilt = math.atan2(-(wx - mx), wy - my)
+        t23 = math.atan2(-(px - wx), py - wy)
+        theta3 = wrap_angle(t23 - tilt)
+        theta4 = wrap_angle(phi - t23)
+        cost = abs(wrap_angle(theta3 - near[0])) + abs(wrap_angle(theta4 - near[1]))
+        if best is None or cost < best[0]:
+            best = (cost, theta3, theta4, tilt)
+    _, theta3, theta4, tilt = best
+    if abs(tilt) > max_tilt_rad:
+        return None
+    return theta3, theta4, tilt
+
+
+def pre_grasp_standoff_m(robot: RobotProfile, grasp_base_in_door: Pose2D, *,
+                         min_m: float = 0.5, max_m: float = 3.0,
+                         clearance_m: float = 0.15) -> float:
+    """How far in front of the grasp pose (along its heading) the approach turns and brings
+    the arm out: far enough that the base with the arm at home (straight back) can spin in
+    place without reaching the wall plane y = 0, within [min_m, max_m]."""
+    a = robot.arm.arm_m + robot.arm.hand_m
+    arm_tip = math.hypot(robot.mount_x_m - a, robot.mount_y_m)
+    corner = math.hypot(robot.footprint_length_m / 2, robot.footprint_width_m / 2)
+    radius = max(arm_tip, corner) + clearance_m
+    away = math.sin(grasp_base_in_door.yaw_rad)        # +Y component of the heading
+    short = radius - grasp_base_in_door.y_m
+    if short <= 0.0:
+        return min_m
+    if away <= 1e-3:
+        return max_m
+    return min(max_m, max(min_m, short / away))
 
 
 @dataclass(frozen=True)
@@ -147,7 +209,8 @@ def _issue5_planner(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2):
 def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D,
                theta3_0_rad: float | None, gamma_rad: float | None, *,
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
-               wrist_pitch_rad: float = 0.0) -> TrialPlan:
+               wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
+               min_standoff_m: float = 0.5) -> TrialPlan:
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel)."""
     if str(profile.extra.get('hinge_side', 'right')) != 'right':
@@ -166,6 +229,8 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     pred = model.predict_straight(theta3_0_rad, gamma_rad)
     estimator = DoorEstimator(model, robot, theta3_0_rad, gamma_rad)
     grasp_pose = door_in_odom.compose(estimator.grasp_base)
+    standoff = pre_grasp_standoff_m(robot, estimator.grasp_base, min_m=min_standoff_m)
+    pre_grasp = grasp_pose.compose(Pose2D(standoff, 0.0, 0.0))
     end_m = pred.travel_m
 
     def travel_ok(travel_m: float) -> bool:
@@ -173,6 +238,12 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
 
     arm = paper_to_joints(theta3_0_rad, gamma_rad - theta3_0_rad)
     arm['wrist_pitch_joint'] = wrist_pitch_rad
+    nominal = (theta3_0_rad, gamma_rad - theta3_0_rad)
+
+    def arm_targets_at(base_in_odom: Pose2D) -> dict[str, float] | None:
+        sol = grasp_arm_angles(model, robot, base_in_odom.relative_to(door_in_odom), nominal,
+                               max_hand_tilt_rad)
+        return None if sol is None else paper_to_joints(sol[0], sol[1])
     unit = 'm' if model.kind == 'drawer' else 'rad'
     return TrialPlan(
         object_name=profile.name, opening_unit=unit, theta3_0_rad=theta3_0_rad,
@@ -180,4 +251,5 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         estimate=estimator.estimate, travel_ok=travel_ok,
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
-        planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m')
+        planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
+        arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp)

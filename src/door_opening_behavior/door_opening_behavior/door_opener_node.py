@@ -26,58 +26,14 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from atrv_common import diagnostics
-from atrv_common.params import ParameterError, ParamSpec
+from atrv_common.params import ParameterError
 from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.opener_params import PARAMS
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
-
-D = 'double'
-PARAMS = [
-    ParamSpec('object_profile', 'string', 'human', 'door/drawer profile name in objects_file'),
-    ParamSpec('objects_file', 'string', 'config/doors.yaml', 'object profiles (issue-5 format)'),
-    ParamSpec('robot_file', 'string', 'config/robot.yaml', 'arm geometry and mount'),
-    ParamSpec('door_x_m', D, 1.0, 'door frame origin (hinge axis) in odom, x'),
-    ParamSpec('door_y_m', D, 0.0, 'door frame origin (hinge axis) in odom, y'),
-    ParamSpec('door_yaw_rad', D, 0.0, 'door frame +X (along the closed door) in odom',
-              min=-math.pi, max=math.pi),
-    ParamSpec('theta3_0', 'string', 'auto', "initial theta3 in rad, or 'auto' (planner)"),
-    ParamSpec('gamma', 'string', 'auto', "path angle gamma in rad, or 'auto' (planner)"),
-    ParamSpec('success_target', 'string', 'auto',
-              "opening that counts as success (rad; m for a drawer), or 'auto' (profile)"),
-    ParamSpec('drive_speed_mps', D, 1.0, 'drive-away speed', min=0.01, max=1.0),
-    ParamSpec('drive_accel_mps2', D, 1.0, 'drive-away acceleration', min=0.01, max=1.0),
-    ParamSpec('course_correction', 'bool', False,
-              'steer the drive-away back onto the planned line from odometry'),
-    ParamSpec('approach_speed_mps', D, 0.3, 'approach top speed', min=0.01, max=1.0),
-    ParamSpec('approach_accel_mps2', D, 0.5, 'approach acceleration', min=0.01, max=1.0),
-    ParamSpec('approach_turn_rate_radps', D, 0.6, 'approach turn rate', min=0.01, max=2.0),
-    ParamSpec('approach_position_tolerance_m', D, 0.02, '', min=0.002, max=0.2),
-    ParamSpec('approach_heading_tolerance_rad', D, 0.017, '', min=0.001, max=0.2),
-    ParamSpec('wrist_pitch_rad', D, 0.0, 'the fixed second PW 70 axis', min=-1.6, max=1.6),
-    ParamSpec('arm_move_duration_s', D, 2.0, 'position_arm ramp time', min=0.1, max=30.0),
-    ParamSpec('joint_tolerance_rad', D, 0.026, 'grasp angles reached within', min=0.001,
-              max=0.3),
-    ParamSpec('approach_timeout_s', D, 60.0, '', min=0.1, max=600.0),
-    ParamSpec('position_arm_timeout_s', D, 15.0, '', min=0.1, max=120.0),
-    ParamSpec('grasp_timeout_s', D, 3.0, '', min=0.1, max=60.0),
-    ParamSpec('disengage_timeout_s', D, 3.0, '', min=0.1, max=60.0),
-    ParamSpec('drive_away_timeout_s', D, 10.0, '', min=0.1, max=120.0),
-    ParamSpec('release_timeout_s', D, 3.0, '', min=0.1, max=60.0),
-    ParamSpec('reengage_timeout_s', D, 10.0, '', min=0.1, max=120.0),
-    ParamSpec('abort_cleanup_timeout_s', D, 10.0, '', min=0.1, max=120.0),
-    ParamSpec('release_settle_s', D, 0.5, 'springs return the joints', min=0.0, max=10.0),
-    ParamSpec('odom_timeout_s', D, 0.5, 'odometry older than this is lost', min=0.05,
-              max=5.0),
-    ParamSpec('source_grace_s', D, 1.0, 'time for the base bridge to select autonomy',
-              min=0.1, max=10.0),
-    ParamSpec('progress_tolerance_m', D, 0.15, 'stall/breakaway: travel mismatch allowed',
-              min=0.01, max=2.0),
-    ParamSpec('breakaway_joint_tolerance_rad', D, 0.17, '', min=0.01, max=1.5),
-    ParamSpec('tick_hz', D, 50.0, 'sequencer rate', min=5.0, max=500.0),
-]
 
 
 def _auto_or_float(name: str, text: str) -> float | None:
@@ -106,7 +62,8 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
         max_speed_mps=p['approach_speed_mps'], max_accel_mps2=p['approach_accel_mps2'],
         max_turn_rate_radps=p['approach_turn_rate_radps'],
         position_tolerance_m=p['approach_position_tolerance_m'],
-        heading_tolerance_rad=p['approach_heading_tolerance_rad'])
+        heading_tolerance_rad=p['approach_heading_tolerance_rad'],
+        standoff_m=p['approach_standoff_m'])
     keys = ('drive_speed_mps', 'drive_accel_mps2', 'course_correction', 'arm_move_duration_s',
             'joint_tolerance_rad', 'approach_timeout_s', 'position_arm_timeout_s',
             'grasp_timeout_s', 'disengage_timeout_s', 'drive_away_timeout_s',
@@ -198,7 +155,9 @@ class DoorOpenerNode(Node):
         return plan_trial(self._profile, self._robot_profile, self._door, self._theta3,
                           self._gamma, speed_mps=p['drive_speed_mps'],
                           accel_mps2=p['drive_accel_mps2'], success_target=self._target,
-                          wrist_pitch_rad=p['wrist_pitch_rad'])
+                          wrist_pitch_rad=p['wrist_pitch_rad'],
+                          max_hand_tilt_rad=p['max_hand_tilt_rad'],
+                          min_standoff_m=p['approach_standoff_m'])
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Protocol
 
-from door_opening_behavior.approach import ApproachConfig, Pose2D, Stage, TurnDriveTurn
+from door_opening_behavior.approach import ApproachConfig, ApproachPath, Pose2D, Stage
 
 
 class Phase(StrEnum):
@@ -118,6 +118,12 @@ class TrialPlan:
     predicted_success: bool | None = None
     planned_by: str = 'parameters'
     limit_reason: str = ''                # why the straight drive ends (for the result)
+    # Arm angles that put the magnet on the handle from where the base really stopped (base_link
+    # in odom), or None when it cannot from there; None = use arm_targets as they are.
+    arm_targets_at: Callable[[Pose2D], Mapping[str, float] | None] | None = None
+    # Where the approach stops to bring the arm out before the straight last stretch into
+    # grasp_pose (base_link in odom, on grasp_pose's line); None = config.approach.standoff_m.
+    pre_grasp_pose: Pose2D | None = None
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,8 @@ class SequencerConfig:
     arm_move_duration_s: float = 2.0
     joint_tolerance_rad: float = math.radians(1.5)
     grasp_settle_s: float = 0.2
+    arm_settle_s: float = 0.2             # the arm still (within arm_rest_rad) before grasping
+    arm_rest_rad: float = 0.0005
     release_settle_s: float = 0.5
     reengage_retry_s: float = 0.5
     settled_speed_mps: float = 0.01
@@ -253,6 +261,7 @@ class Sequencer:
         self._robot: RobotInterface | None = None
         self.phase = Phase.IDLE
         self.last_result: TrialResult | None = None
+        self._starting: TrialPlan | None = None
         self._reset_trial()
 
     def setup(self, robot: RobotInterface) -> None:
@@ -269,12 +278,17 @@ class Sequencer:
         self._pending_since_s = 0.0
         self._stamp_s = 0.0            # phase-local timestamp (settling, retries)
         self._last_failure = ''
-        self._approach: TurnDriveTurn | None = None
+        self._approach: ApproachPath | None = None
         self._hold_start_s: float | None = None
         self._seen_autonomy = False
         self._grasp_on = False          # we asked for the magnet and have not released it
         self._clutch_opened = False     # we retracted the pins and have not re-engaged them
         self._arm_moving = False
+        self._arm_targets: dict[str, float] | None = None
+        self._arm_out = False
+        self._arm_out_s = 0.0
+        self._arm_rest_ref: dict[str, float | None] | None = None
+        self._arm_rest_since = 0.0
         self._v = 0.0
         self._w = 0.0
         self._origin: Pose2D | None = None
@@ -321,7 +335,11 @@ class Sequencer:
             return False, 'e-stop is active'
         if obs.active_source in ('teleop', 'e_stop'):
             return False, f'base is held by {obs.active_source}'
-        problem = self._precondition_approach(obs)
+        self._starting = plan
+        try:
+            problem = self._precondition_approach(obs)
+        finally:
+            self._starting = None
         if problem:
             return False, f'not ready: {problem}'
         self._reset_trial()
@@ -409,11 +427,19 @@ class Sequencer:
             return 'no fresh /odom'
         if obs.clutch_engaged is not True:
             return f'clutches not reported engaged (/arm/clutch/engaged is {obs.clutch_engaged})'
+        # The arm driver reports a joint unknown (NaN) until its module is homed: starting
+        # before then would send position_arm a move the driver refuses.
+        plan = self._starting or self._plan
+        unknown = [n for n in (plan.arm_targets if plan else ())
+                   if not _finite((obs.joints or {}).get(n))]
+        if unknown:
+            return f'arm not ready: {", ".join(unknown)} position unknown (homing?)'
         return None
 
     def _on_enter_approach(self, obs: Observation) -> None:
         self._hold_start_s = obs.now_s
-        self._approach = TurnDriveTurn(self._plan.grasp_pose, self.config.approach)
+        self._approach = ApproachPath(self._plan.grasp_pose, self.config.approach,
+                                      pre_goal=self._plan.pre_grasp_pose)
 
     def _precondition_position_arm(self, obs: Observation) -> str | None:
         if obs.clutch_engaged is not True:
@@ -421,14 +447,25 @@ class Sequencer:
         return None
 
     def _on_enter_position_arm(self, obs: Observation) -> None:
-        self._require_robot().move_arm(dict(self._plan.arm_targets),
-                                       self.config.arm_move_duration_s)
+        # The approach stops within its tolerance, the magnet grasps within millimetres: aim the
+        # arm at the handle from the pose the base actually reached.
+        targets = dict(self._plan.arm_targets)
+        if self._plan.arm_targets_at is not None:
+            corrected = self._plan.arm_targets_at(obs.odom.pose)
+            if corrected is None:
+                self._abort('the handle is out of the arm\'s reach from where the approach '
+                            f'stopped ({obs.odom.pose.distance_to(self._plan.grasp_pose):.3f} m '
+                            'from the grasp pose)', obs)
+                return
+            targets.update(corrected)
+        self._arm_targets = targets
+        self._require_robot().move_arm(targets, self.config.arm_move_duration_s)
         self._arm_moving = True
 
     def _arm_error(self, obs: Observation) -> str | None:
         """None when every commanded joint is at its grasp angle, else what is off."""
         joints = obs.joints or {}
-        for name, target in self._plan.arm_targets.items():
+        for name, target in (self._arm_targets or self._plan.arm_targets).items():
             pos = joints.get(name)
             if not _finite(pos):
                 return f'{name} position unknown'
@@ -499,12 +536,50 @@ class Sequencer:
         self._v = self._w = 0.0
         self._require_robot().drive(0.0, 0.0)
 
+    def _settled(self, obs: Observation) -> bool:
+        return (abs(obs.odom.speed_mps) <= self.config.settled_speed_mps
+                and abs(obs.odom.turn_rate_radps) <= self.config.settled_turn_rate_radps)
+
+    def _tick_waypoint(self, obs: Observation) -> None:
+        """At the pre-grasp pose: bring the arm out to the grasp angles (clear of the door
+        here), then carry on along the line into the grasp pose."""
+        self._stop_base()
+        if not self._arm_out:
+            self._waiting_for = 'the base to come to rest at the pre-grasp pose'
+            if not self._settled(obs):
+                return
+            if obs.clutch_engaged is not True:
+                self._abort('the arm must not move with a clutch open (/arm/clutch/engaged '
+                            'is not true)', obs)
+                return
+            self._require_robot().move_arm(dict(self._plan.arm_targets),
+                                           self.config.arm_move_duration_s)
+            self._arm_moving = self._arm_out = True
+            self._arm_out_s = obs.now_s
+            return
+        err = self._arm_error(obs)
+        if err is not None:
+            self._waiting_for = f'the arm out at the grasp angles ({err})'
+            if obs.now_s - self._arm_out_s > self.config.position_arm_timeout_s:
+                self._abort(f'position_arm timed out after '
+                            f'{self.config.position_arm_timeout_s:.1f} s at the pre-grasp pose '
+                            f'waiting for the arm out at the grasp angles ({err})', obs)
+            return
+        self._arm_moving = False
+        self._approach.proceed()
+
     def _tick_approach(self, obs: Observation, dt: float) -> None:
         robot = self._require_robot()
+        if self._approach.stage is Stage.WAYPOINT:
+            self._tick_waypoint(obs)
+            return
         if self._approach.stage is not Stage.DONE:
-            cmd = self._approach.update(obs.odom.pose, dt)
+            cmd = self._approach.update(obs.odom.pose, dt, moving=not self._settled(obs))
             if cmd.stage is Stage.FAILED:
                 self._abort(self._approach.failure, obs)
+                return
+            if cmd.stage is Stage.WAYPOINT:
+                self._tick_waypoint(obs)
                 return
             if cmd.stage is not Stage.DONE:
                 self._waiting_for = f'the grasp pose ({cmd.stage.value})'
@@ -512,18 +587,32 @@ class Sequencer:
                 return
             self._stamp_s = obs.now_s
         self._stop_base()
-        odom = obs.odom
         self._waiting_for = 'the base to come to rest at the grasp pose'
-        if (abs(odom.speed_mps) <= self.config.settled_speed_mps
-                and abs(odom.turn_rate_radps) <= self.config.settled_turn_rate_radps):
+        if self._settled(obs):
             self._enter(Phase.POSITION_ARM, obs)
+
+    def _arm_at_rest(self, obs: Observation) -> bool:
+        """The commanded joints have not moved (beyond `arm_rest_rad`) for `arm_settle_s`: a
+        ramp still finishing inside the tolerance would push the rigid arm against the fresh
+        grasp (and tear the magnet off)."""
+        joints = obs.joints or {}
+        now = {n: joints.get(n) for n in (self._arm_targets or self._plan.arm_targets)}
+        last = self._arm_rest_ref
+        if last is None or any(not _finite(now[n]) or abs(now[n] - last[n])
+                               > self.config.arm_rest_rad for n in now):
+            self._arm_rest_ref, self._arm_rest_since = now, obs.now_s
+            return False
+        return obs.now_s - self._arm_rest_since >= self.config.arm_settle_s
 
     def _tick_position_arm(self, obs: Observation, dt: float) -> None:
         self._stop_base()
         err = self._arm_error(obs)
-        if err is None:
+        at_rest = self._arm_at_rest(obs)
+        if err is None and at_rest:
             self._arm_moving = False
             self._enter(Phase.GRASP, obs)
+        elif err is None:
+            self._waiting_for = 'the arm to come to rest at the grasp angles'
         else:
             self._waiting_for = f'the arm at the grasp angles ({err})'
 

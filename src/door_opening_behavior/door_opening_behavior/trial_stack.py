@@ -4,6 +4,12 @@ Each part is started from the colcon install space with config/sim.yaml in one d
 own (`atrv_common.launch`), then waited for until its node is on the graph; the check is handed
 in (`is_up`), so this module never imports rclpy. Parts come up in order, so the first one that
 dies or never appears is the one named in the `StackError`.
+
+`stack_parameters` is the one place where the parts' settings that must agree are derived from
+each other (the demo, the sweep and the full-stack tests all use it): sim_world builds the
+object door_opener was told about and spawns the robot where door_opener expects it (the odom
+origin; door_opener has the door's hinge pose in odom), the drivers point at the run's own
+device directory, and door_opener's overrides are checked against its declared parameters.
 """
 
 from __future__ import annotations
@@ -12,6 +18,9 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from atrv_common.launch import (
     DomainLease,
@@ -20,6 +29,9 @@ from atrv_common.launch import (
     allocate_domain,
     find_install_dir,
 )
+from atrv_common.params import validate
+from door_opening_behavior import opener_params
+from door_opening_behavior.approach import Pose2D
 
 
 @dataclass(frozen=True)
@@ -66,6 +78,70 @@ def find_repo_root(start: Path | None = None) -> Path:
         if (path / 'config' / 'sim.yaml').is_file():
             return path
     raise FileNotFoundError('config/sim.yaml not found: run from the repository checkout')
+
+
+def read_sections(params_file: Path) -> dict[str, dict[str, Any]]:
+    """node name -> its ros__parameters in a params file."""
+    doc = yaml.safe_load(Path(params_file).read_text()) or {}
+    return {name: dict(sec.get('ros__parameters') or {}) for name, sec in doc.items()
+            if isinstance(sec, dict)}
+
+
+def _absolute(path: str, repo: Path) -> str:
+    p = Path(path)
+    if p.is_absolute():
+        return str(p)
+    return str((repo / p).resolve())
+
+
+def sim_spawn_pose(door_in_odom: Pose2D) -> Pose2D:
+    """base_link's start pose in the door frame (sim_world's frame) for a robot that starts at
+    the odom origin facing +x, given the door's hinge pose in odom (door_opener's parameters)."""
+    return door_in_odom.inverse()
+
+
+def stack_parameters(params_file: Path, overrides: Mapping[str, Mapping[str, Any]],
+                     device_dir: Path, repo: Path) -> dict[str, dict[str, Any]]:
+    """Per-part `-p` overrides that make one consistent simulated stack.
+
+    `overrides` (part label -> name -> value) are the caller's trial settings; door_opener's are
+    validated against its parameter list (ParameterError names a misspelt or bad one). Raises
+    ValueError when the settings contradict each other (e.g. a drive speed the base bridge
+    would clamp).
+    """
+    sections = read_sections(params_file)
+    out: dict[str, dict[str, Any]] = {k: dict(v) for k, v in overrides.items()}
+    opener_over = out.setdefault('door_opener', {})
+    string_params = {p.name for p in opener_params.PARAMS if p.type == 'string'}
+    for name, value in list(opener_over.items()):
+        if name in string_params and isinstance(value, (int, float)) \
+                and not isinstance(value, bool):
+            opener_over[name] = repr(float(value))     # theta3_0/gamma: a number or 'auto'
+    opener = validate(opener_params.PARAMS, {**sections.get('door_opener', {}), **opener_over})
+    objects_file = _absolute(opener['objects_file'], repo)
+    robot_file = _absolute(opener['robot_file'], repo)
+    opener_over.update(objects_file=objects_file, robot_file=robot_file)
+    door = Pose2D(*(opener[k] for k in opener_params.DOOR_POSE))
+    spawn = sim_spawn_pose(door)
+    sim = {'device_dir': str(device_dir), 'object': opener[opener_params.OBJECT_PROFILE],
+           'doors_config': objects_file, 'robot_config': robot_file, 'start_mode': 'pose',
+           'start_x_m': round(spawn.x_m, 9), 'start_y_m': round(spawn.y_m, 9),
+           'start_yaw_rad': round(spawn.yaw_rad, 9)}
+    out['sim_world'] = {**sim, **out.get('sim_world', {})}
+    world = {**sections.get('sim_world', {}), **out['sim_world']}
+    dev = Path(world['device_dir'])
+    out['base_bridge'] = {'port': str(dev / world.get('rflex_device_name', 'rflex')),
+                          **out.get('base_bridge', {})}
+    out['arm_driver'] = {'can_channel': str(dev / world.get('can_device_name', 'can0')),
+                         'firmata_port': str(dev / world.get('firmata_device_name', 'firmata')),
+                         **out.get('arm_driver', {})}
+    bridge = {**sections.get('base_bridge', {}), **out['base_bridge']}
+    for mine, theirs in (('drive_speed_mps', 'max_speed_mps'),
+                         ('drive_accel_mps2', 'max_accel_mps2')):
+        if theirs in bridge and float(opener[mine]) > float(bridge[theirs]) + 1e-9:
+            raise ValueError(f'door_opener.{mine} {opener[mine]} exceeds base_bridge.{theirs} '
+                             f'{bridge[theirs]}: the bridge would clamp the drive-away')
+    return out
 
 
 @dataclass
@@ -161,8 +237,16 @@ class SimStack:
 
 
 def _ros_value(value: object) -> str:
+    """A `-p name:=value` value: rcl reads it as YAML, so a string that YAML would read as
+    something else (a number, a bool, empty) is quoted to stay a string."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, (list, tuple)):
         return '[' + ','.join(_ros_value(v) for v in value) + ']'
-    return str(value) if str(value) != '' else "''"  # rcl needs a YAML empty string
+    if isinstance(value, str):
+        try:
+            same = yaml.safe_load(value) == value
+        except yaml.YAMLError:
+            same = False
+        return value if same and value else "'" + value.replace("'", "''") + "'"
+    return str(value)

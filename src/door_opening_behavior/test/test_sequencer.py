@@ -60,7 +60,8 @@ def phases_seen(outputs):
 
 def test_core_never_imports_rclpy():
     pkg = Path(__file__).resolve().parents[1] / 'door_opening_behavior'
-    for name in ('sequencer.py', 'approach.py', 'door_estimator.py', 'conversions.py'):
+    for name in ('sequencer.py', 'approach.py', 'door_estimator.py', 'conversions.py',
+                 'opener_params.py', 'trial_stack.py'):
         tree = ast.parse((pkg / name).read_text())
         for node in ast.walk(tree):
             mods = ([a.name for a in node.names] if isinstance(node, ast.Import)
@@ -79,7 +80,8 @@ def test_happy_path_runs_every_phase_in_order_and_succeeds():
     # Accelerating at 1 m/s^2 to 0.6 m takes ~1.1 s (plus a tick or two of latency).
     assert 1.0 < result.time_to_success_s < 1.3
     assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
-    assert robot.arm_cmd_log == [TARGETS]
+    # out to the grasp angles at the pre-grasp waypoint, then position_arm (no re-aim here)
+    assert robot.arm_cmd_log == [TARGETS, TARGETS]
     assert [c for c in robot.calls if c[0] != 'halt'] == [
         ('gripper', True), ('clutch', False), ('gripper', False), ('clutch', True)]
     kv = result.key_values()
