@@ -114,10 +114,7 @@ def pre_grasp_standoff_m(robot: RobotProfile, grasp_base_in_door: Pose2D, *,
     """How far in front of the grasp pose (along its heading) the approach turns and brings
     the arm out: far enough that the base with the arm at home (straight back) can spin in
     place without reaching the wall plane y = 0, within [min_m, max_m]."""
-    a = robot.arm.arm_m + robot.arm.hand_m
-    arm_tip = math.hypot(robot.mount_x_m - a, robot.mount_y_m)
-    corner = math.hypot(robot.footprint_length_m / 2, robot.footprint_width_m / 2)
-    radius = max(arm_tip, corner) + clearance_m
+    radius = _turn_radius_m(robot, clearance_m)
     away = math.sin(grasp_base_in_door.yaw_rad)        # +Y component of the heading
     short = radius - grasp_base_in_door.y_m
     if short <= 0.0:
@@ -133,21 +130,24 @@ class GammaChoice:
     gamma_rad: float
     predicted_time_s: float
     how: str
+    speed_mps: float = 1.0
 
 
 def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
                  accel_mps2: float, reaction_s: float = 0.25, dt_s: float = 0.02,
-                 max_s: float = 20.0) -> np.ndarray:
+                 max_s: float = 20.0, with_stop: bool = False):
     """Time to reach `target_m` under the sequencer's drive rule, for arrays of candidates:
     accelerate at `accel_mps2` up to `speed_mps`; brake at the same rate from the moment
     s + v^2/2a + v*reaction > end (its look-ahead plus the base response). inf if never.
-    Simulated on the sequencer's tick, vectorised over the candidates."""
+    Simulated on the sequencer's tick, vectorised over the candidates. `with_stop`: also
+    return where the base comes to rest when it brakes at the target (for collision checks)."""
     target, end = np.broadcast_arrays(np.atleast_1d(np.asarray(target_m, dtype=float)),
                                       np.atleast_1d(np.asarray(end_m, dtype=float)))
     s = np.zeros(target.shape)
     v = np.zeros(target.shape)
     braking = np.zeros(target.shape, dtype=bool)
     hit = np.where(np.isfinite(target) & (target <= 0.0), 0.0, np.inf)
+    v_hit = np.zeros(target.shape)
     live = np.isfinite(target) & np.isfinite(end)
     a = accel_mps2
     for k in range(int(max_s / dt_s)):
@@ -155,55 +155,115 @@ def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
         v = np.where(braking, np.maximum(v - a * dt_s, 0.0), np.minimum(v + a * dt_s,
                                                                         speed_mps))
         s = s + v * dt_s
-        hit = np.where(live & np.isinf(hit) & (s >= target), (k + 1) * dt_s, hit)
+        new = live & np.isinf(hit) & (s >= target)
+        hit = np.where(new, (k + 1) * dt_s, hit)
+        v_hit = np.where(new, v, v_hit)
         if not np.any(live & np.isinf(hit) & ~(braking & (v <= 0.0))):
             break
-    return hit
+    if not with_stop:
+        return hit
+    stop = np.where(np.isfinite(hit),
+                    np.minimum(end, target + v_hit * v_hit / (2.0 * a) + v_hit * reaction_s),
+                    end)
+    return hit, stop
 
 
-def choose_start(model: DoorModel | DrawerModel, theta3_0_rad: float | None,
-                 gamma_rad: float | None, speed_mps: float, accel_mps2: float,
-                 step_rad: float = math.radians(1.0), margin_m: float = 0.03) -> GammaChoice:
-    """Fill in whichever of theta3_0 / gamma is None: fastest predicted time to success over a
-    grid of the paper's range [0, 90] deg; without any success, the largest opening.
+def approachable(model: DoorModel | DrawerModel, robot: RobotProfile, theta3_0: np.ndarray,
+                 gamma: np.ndarray, max_standoff_m: float = 3.0) -> np.ndarray:
+    """Whether the approach can reach the grasp pose: somewhere within `max_standoff_m` back
+    along the grasp line the robot can turn in place clear of the wall (the same rule as
+    `pre_grasp_standoff_m`), vectorised."""
+    from door_opening_behavior.planner import _start_pose_arrays
 
-    Times follow the sequencer's braking rule (`drive_time_s`), with the success point at
-    least `margin_m` before the end of the straight drive (odometry error)."""
-    grid = np.arange(0.0, math.pi / 2 + 1e-9, step_rad)
-    t3 = np.array([theta3_0_rad]) if theta3_0_rad is not None else grid
-    g = np.array([gamma_rad]) if gamma_rad is not None else grid
-    t3g, gg = np.meshgrid(t3, g, indexing='ij')
-    arr = model.straight_arrays(t3g, gg)
-    times = drive_time_s(np.where(arr.success, arr.success_travel_m, np.nan),
-                         arr.travel_m - margin_m, speed_mps, accel_mps2).reshape(t3g.shape)
-    if np.any(np.isfinite(times)):
-        i = np.unravel_index(int(np.nanargmin(np.where(np.isfinite(times), times, np.nan))),
-                             t3g.shape)
-        return GammaChoice(float(t3g[i]), float(gg[i]), float(times[i]), 'fastest to success')
-    i = np.unravel_index(int(np.argmax(arr.max_opening)), t3g.shape)
-    return GammaChoice(float(t3g[i]), float(gg[i]), math.inf,
-                       'largest opening (no start pose succeeds)')
+    t3, g = np.broadcast_arrays(np.asarray(theta3_0, dtype=float), np.asarray(gamma, float))
+    _, py, _ = _start_pose_arrays(model, t3, g)
+    centre_y = py - robot.mount_x_m * np.cos(g) - robot.mount_y_m * np.sin(g)
+    return centre_y + max_standoff_m * np.cos(g) >= _turn_radius_m(robot)
 
 
-def _issue5_planner(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2):
-    """planner.plan(objective='time'), kept only if its pick is reachable under the
-    sequencer's braking rule (its shortest drive to success may sit right at the workspace
-    edge, where braking in time would stop short); else None."""
+def _turn_radius_m(robot: RobotProfile, clearance_m: float = 0.15) -> float:
+    """Radius the robot sweeps turning in place with the arm at home (straight back)."""
+    a = robot.arm.arm_m + robot.arm.hand_m
+    arm_tip = math.hypot(robot.mount_x_m - a, robot.mount_y_m)
+    corner = math.hypot(robot.footprint_length_m / 2, robot.footprint_width_m / 2)
+    return max(arm_tip, corner) + clearance_m
+
+
+# Speeds tried, fastest first, when no start pose succeeds at the configured drive speed (a
+# short drawer cannot brake from 1 m/s between the success travel and its end stop; a cabinet
+# reachable without scraping the wall succeeds only centimetres before the arm is stretched).
+_FALLBACK_SPEEDS_MPS = (0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.08, 0.06)
+
+
+def choose_start(model: DoorModel | DrawerModel, robot: RobotProfile,
+                 theta3_0_rad: float | None, gamma_rad: float | None, speed_mps: float,
+                 accel_mps2: float, *, leaf_width_m: float | None = None,
+                 step_rad: float = math.radians(1.0), margin_m: float = 0.03,
+                 opening_margin: float | None = None, wall_clearance_m: float = 0.05,
+                 slower: bool = True) -> GammaChoice:
+    """Fill in whichever of theta3_0 / gamma is None over the paper's range [0, 90] deg: the
+    fastest predicted time to success under the sequencer's braking rule (`drive_time_s`; the
+    success point at least `margin_m` before the end of the straight drive), among start poses
+    (planner.success_map / door_sweep_hits_base) whose base stays `wall_clearance_m` in front
+    of the wall and clear of the swinging leaf until it stops, preferring those whose predicted
+    maximum clears the target by `opening_margin` (planner.plan's 5 deg / 3 cm). Without any
+    success at `speed_mps`, slower speeds are tried (`slower`); without any at all, the largest
+    opening among collision-free poses."""
     from door_opening_behavior import planner
 
     full = (0.0, math.pi / 2)
     t3r = (theta3_0_rad, theta3_0_rad) if theta3_0_rad is not None else full
     gr = (gamma_rad, gamma_rad) if gamma_rad is not None else full
-    pick = planner.plan(model, 'time', theta3_range=t3r, gamma_range=gr)
-    if pick is None or not pick.prediction.success:
+    free = np.array([[-50.0, wall_clearance_m], [50.0, wall_clearance_m], [50.0, 50.0],
+                     [-50.0, 50.0]])
+    smap = planner.success_map(model, step_rad, t3r, gr)
+    arr = smap.result
+    tt, gg = np.meshgrid(smap.theta3_rad, smap.gamma_rad, indexing='ij')
+    if opening_margin is None:
+        opening_margin = math.radians(5.0) if model.kind == 'door' else 0.03
+    robust = arr.max_opening >= model.success_rad + opening_margin
+    is_door = isinstance(model, DoorModel)
+
+    def clear(flat: np.ndarray, travel: np.ndarray) -> np.ndarray:
+        t3, g, s = tt.ravel()[flat], gg.ravel()[flat], travel.ravel()[flat]
+        ok = approachable(model, robot, t3, g)
+        ok &= planner.swept_footprint_fits(model, robot, t3, g, s, free)
+        if is_door:
+            ok &= ~planner.door_sweep_hits_base(model, robot, t3, g, s, leaf_width_m)
+        return ok
+
+    def first_clear(order: np.ndarray, travel: np.ndarray) -> int | None:
+        for start in range(0, order.size, 512):
+            chunk = order[start:start + 512]
+            ok = np.flatnonzero(clear(chunk, travel))
+            if ok.size:
+                return int(chunk[ok[0]])
         return None
-    pred = pick.prediction
-    t = float(drive_time_s(pred.success_travel_m, pred.travel_m - 0.03, speed_mps,
-                           accel_mps2)[0])
-    if not math.isfinite(t):
-        return None
-    return (pick.theta3_0_rad, pick.gamma_rad,
-            f'planner.plan(time) (predicted {t:.2f} s to success)')
+
+    speeds = [speed_mps] + ([v for v in _FALLBACK_SPEEDS_MPS if v < speed_mps] if slower
+                            else [])
+    for speed in speeds:
+        times, stop = drive_time_s(np.where(arr.success, arr.success_travel_m, np.nan),
+                                   arr.travel_m - margin_m, speed, accel_mps2, with_stop=True)
+        times, stop = times.reshape(tt.shape), stop.reshape(tt.shape)
+        for pool in (robust, np.ones(tt.shape, dtype=bool)):
+            score = np.where(np.isfinite(times) & pool, times, np.inf).ravel()
+            order = np.argsort(score, kind='stable')
+            order = order[np.isfinite(score[order])]
+            pick = first_clear(order, stop) if order.size else None
+            if pick is not None:
+                i = np.unravel_index(pick, tt.shape)
+                how = 'fastest to success' + ('' if pool is robust else ' (no margin)')
+                if speed < speed_mps:
+                    how += f' at {speed:.2f} m/s (none at {speed_mps:.2f} m/s)'
+                return GammaChoice(float(tt[i]), float(gg[i]), float(times[i]), how, speed)
+    order = np.argsort(-np.nan_to_num(arr.max_opening, nan=-np.inf).ravel(), kind='stable')
+    pick = first_clear(order, arr.travel_m)
+    if pick is None:
+        raise ValueError(f'{model!r}: no start pose keeps the base clear of the wall and door')
+    i = np.unravel_index(pick, tt.shape)
+    return GammaChoice(float(tt[i]), float(gg[i]), math.inf,
+                       'largest opening (no start pose succeeds)', speed_mps)
 
 
 def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D,
@@ -218,13 +278,14 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                          '(mirror the door frame for a left hinge)')
     model = profile.model(robot.arm)
     planned_by = 'parameters'
+    drive_speed = speed_mps
     if theta3_0_rad is None or gamma_rad is None:
-        picked = _issue5_planner(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2)
-        if picked is None:
-            choice = choose_start(model, theta3_0_rad, gamma_rad, speed_mps, accel_mps2)
-            picked = (choice.theta3_0_rad, choice.gamma_rad,
-                      f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)')
-        theta3_0_rad, gamma_rad, planned_by = picked
+        leaf = profile.extra.get('leaf_width_m')
+        choice = choose_start(model, robot, theta3_0_rad, gamma_rad, speed_mps, accel_mps2,
+                              leaf_width_m=float(leaf) if leaf is not None else None)
+        theta3_0_rad, gamma_rad, drive_speed = (choice.theta3_0_rad, choice.gamma_rad,
+                                                choice.speed_mps)
+        planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
     target = model.success_rad if success_target is None else float(success_target)
     pred = model.predict_straight(theta3_0_rad, gamma_rad)
     estimator = DoorEstimator(model, robot, theta3_0_rad, gamma_rad)
@@ -252,4 +313,4 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
-        arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp)
+        arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp, drive_speed_mps=drive_speed)

@@ -124,6 +124,8 @@ class TrialPlan:
     # Where the approach stops to bring the arm out before the straight last stretch into
     # grasp_pose (base_link in odom, on grasp_pose's line); None = config.approach.standoff_m.
     pre_grasp_pose: Pose2D | None = None
+    # Drive-away top speed the planner chose (<= config.drive_speed_mps); None = the config's.
+    drive_speed_mps: float | None = None
 
 
 @dataclass(frozen=True)
@@ -679,7 +681,8 @@ class Sequencer:
                 why = f' ({plan.limit_reason})' if plan.limit_reason else ''
                 self._begin_braking(obs, f'kinematic limit{why}: braking {travel:.3f} m into '
                                          'the drive to stay inside the arm workspace')
-        target = 0.0 if self._braking_since is not None else cfg.drive_speed_mps
+        top = min(cfg.drive_speed_mps, plan.drive_speed_mps or cfg.drive_speed_mps)
+        target = 0.0 if self._braking_since is not None else top
         self._v = max(0.0, _ramp(self._v, target, cfg.drive_accel_mps2 * dt))
         self._w = 0.0
         if cfg.course_correction and self._v > 0.0:
