@@ -8,7 +8,8 @@ Safety rules that live here:
 - while active the current set point goes out every tick (the rFLEX stops by itself when move
   commands cease), and a new command goes out at once;
 - no fresh command within the source's timeout -> zero (the mux decides);
-- e-stop sends zero immediately; deactivate sends zero and sets the brake; shutdown runs the
+- e-stop sends zero immediately and sets the brake (released with it); deactivate sends zero
+  and sets the brake; shutdown runs the
   reference's full stop sequence.
 """
 
@@ -194,11 +195,16 @@ class BaseController:
         return False
 
     def set_e_stop(self, active: bool) -> None:
+        """Latch: zero at once and set the brake (the controller's own deceleration ramp would
+        let a base at drive-away speed roll on for a second); release lifts the brake."""
         was = self.mux.e_stopped
         self.mux.set_e_stop(active)
         if active and not was and self.active:
             now = self.clock()
             self._send_setpoint(self.mux.output(now), now)
+            self._send(codec.brake(True))
+        elif was and not active and self.active:
+            self._send(codec.brake(False))
 
     def tick(self) -> MuxOutput:
         """Resend the current set point (zero when nothing valid is fresh) and poll status."""

@@ -111,12 +111,15 @@ def test_e_stop_sends_zero_immediately_and_latches():
     link.sent.clear()
     ctl.set_e_stop(True)
     assert velocity(link.axis_commands()[0]) == 0.0
+    assert codec.brake(True) in link.sent          # held by the brake, not the decel ramp
     clock.t += 0.05
     ctl.command(TELEOP, 0.4, 0.0)
     ctl.tick()
     assert all(a.speed_raw == 0 for a in link.axis_commands())
     assert ctl.last_output.source == 'e_stop'
+    link.sent.clear()
     ctl.set_e_stop(False)
+    assert codec.brake(False) in link.sent
     clock.t += 0.05
     ctl.command(TELEOP, 0.4, 0.0)
     assert ctl.last_output.source == TELEOP
