@@ -1,98 +1,131 @@
 """The whole simulated stack for acceptance tests: sim_world + arm_driver + base_bridge +
-door_opener, each a real process on the test's domain, all from config/sim.yaml.
+door_opener (+ trial_recorder), each a real process on the test's domain, from config/sim.yaml.
 
-Startable once issues 3, 4 and 6 are merged (until then sim_world, arm_driver and base_bridge
-are skeletons and a trial cannot run). Usage in a test:
+The parts' settings that must agree (the door's pose vs. the robot's spawn, the object, the
+device paths in the test's own directory) come from `trial_stack.stack_parameters`, the same
+function `door_trials demo` uses, so the tests run the stack the demo runs. Usage:
 
-    from stack import SimStack
-    def test_human_door(procs, probe, tmp_path):
-        stack = SimStack(procs, probe, tmp_path, object_profile='human').start()
-        result = stack.run_trial(timeout_s=60)
-        assert result['outcome'] == 'success'
-        assert stack.ground_truth_max('door_hinge') >= stack.success_target()
-
-Per-test device paths: every emulator gets `device_dir:=<tmp_path>/dev` and each driver its
-port under it (CONTRACTS.md, "Device paths"); `extra` adds per-node -p overrides.
+    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'cage'}).start()
+    result = stack.run_trial(timeout_s=90)
+    assert stack.truth_max('door_hinge') >= stack.target
 """
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
-import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
-from rosharness import CONFIG, latched_qos, wait_until
+from door_opening_behavior.kinematics import load_objects, success_threshold
+from door_opening_behavior.trial_stack import ros_param_args, stack_parameters
+from rosharness import CONFIG, REPO_ROOT, latched_qos, wait_until
+
+PARAMS_FILE = CONFIG / 'sim.yaml'
 
 
-def _values(msg) -> dict[str, str]:
+def values(msg) -> dict[str, str]:
     return {kv.key: kv.value for kv in msg.values}
 
 
-class SimStack:
-    NODES = (('atrv_sim', 'sim_world'), ('clutch_arm_driver', 'arm_driver'),
-             ('atrv_base_bridge', 'base_bridge'), ('door_opening_behavior', 'door_opener'))
+class FullStack:
+    PARTS = (('sim_world', 'atrv_sim'), ('arm_driver', 'clutch_arm_driver'),
+             ('base_bridge', 'atrv_base_bridge'), ('door_opener', 'door_opening_behavior'))
 
-    def __init__(self, procs, probe, tmp_path: Path, *, object_profile: str = 'human',
-                 door_opener: dict | None = None, extra: dict[str, dict] | None = None) -> None:
+    def __init__(self, procs, probe, tmp_path: Path, *, door_opener: dict | None = None,
+                 extra: dict[str, dict] | None = None, recorder: bool = False) -> None:
         self.procs, self.probe, self.tmp = procs, probe, Path(tmp_path)
-        self.device_dir = self.tmp / 'dev'
-        self.device_dir.mkdir(parents=True, exist_ok=True)
-        self.object_profile = object_profile
-        self.door_opener = dict(door_opener or {})
-        self.extra = extra or {}
-        self.params_file = self._write_params()
+        overrides = {k: dict(v) for k, v in (extra or {}).items()}
+        overrides.setdefault('door_opener', {}).update(door_opener or {})
+        parts = list(self.PARTS)
+        if recorder:
+            parts.append(('trial_recorder', 'door_opening_behavior'))
+            overrides.setdefault('trial_recorder', {})['output_dir'] = str(self.tmp / 'bags')
+        self.parts = parts
+        self.params = stack_parameters(PARAMS_FILE, overrides, self.tmp / 'dev', REPO_ROOT)
+        self.object_name = self.params['sim_world']['object']
+        profile = load_objects(CONFIG / 'doors.yaml')[self.object_name]
+        self.object_joint = 'drawer_slide' if profile.kind == 'drawer' else 'door_hinge'
+        self.target = success_threshold(profile)
+        self.trial_started = math.inf
 
-    def _write_params(self) -> Path:
-        doc = yaml.safe_load((CONFIG / 'sim.yaml').read_text())
-        opener = doc.setdefault('door_opener', {}).setdefault('ros__parameters', {})
-        opener.update({'object_profile': self.object_profile,
-                       'objects_file': str(CONFIG / 'doors.yaml'),
-                       'robot_file': str(CONFIG / 'robot.yaml'), **self.door_opener})
-        path = self.tmp / 'sim.yaml'
-        path.write_text(yaml.safe_dump(doc))
-        return path
-
-    def _ros_args(self, exe: str) -> list[str]:
-        args = []
-        overrides = {'sim_world': {'device_dir': str(self.device_dir),
-                                   'object_profile': self.object_profile}}.get(exe, {})
-        overrides = {**overrides, **self.extra.get(exe, {})}
-        for key, value in overrides.items():
-            args += ['-p', f'{key}:={value}']
-        return args
-
-    def start(self, timeout_s: float = 30.0) -> SimStack:
-        for pkg, exe in self.NODES:
-            self.procs.start(pkg, exe, params_file=self.params_file, ros_args=self._ros_args(exe))
-        for _, exe in self.NODES:
-            self.probe.wait_for_node('/' + exe, timeout_s=timeout_s)
-        self.phases = self.probe.subscribe('/door_opening/phase', String, latched_qos())
-        self.results = self.probe.subscribe('/door_opening/result', DiagnosticStatus,
-                                            latched_qos())
-        self.truth = self.probe.subscribe('/sim/ground_truth', JointState)
+    def start(self, timeout_s: float = 40.0) -> FullStack:
+        p = self.probe
+        self.phases = p.subscribe('/door_opening/phase', String, latched_qos())
+        self.results = p.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
+        self.truth = p.subscribe('/sim/ground_truth', JointState, keep=20000)
+        self.engaged = p.subscribe('/arm/clutch/engaged', Bool, latched_qos())
+        self.source = p.subscribe('/base/active_source', String)
+        self.odom = p.subscribe('/odom', Odometry, keep=2000)
+        for label, pkg in self.parts:
+            self.procs.start(pkg, label, params_file=PARAMS_FILE,
+                             ros_args=ros_param_args(self.params.get(label, {})))
+            if label == 'sim_world':   # the drivers open the device links at configure
+                dev = Path(self.params['sim_world']['device_dir'])
+                wait_until(lambda d=dev: all((d / n).exists() for n in ('rflex', 'can0',
+                                                                         'firmata')),
+                           timeout_s, 'sim_world device links')
+        for label, _ in self.parts:
+            p.wait_for_node('/' + label, timeout_s=timeout_s)
+        self.phases.wait_for(lambda m: m.data == 'idle', timeout_s, 'door_opener idle')
         return self
 
-    def run_trial(self, timeout_s: float = 60.0) -> dict[str, str]:
-        t0 = time.monotonic()
+    def start_trial(self, ready_timeout_s: float = 60.0) -> str:
+        """/door_opening/start, retried (bounded) while door_opener says it is not ready yet
+        (odometry not flowing, arm still homing); returns its message."""
         replies = []
 
         def accepted():
             replies.append(self.probe.call('/door_opening/start', Trigger, timeout_s=10))
-            return replies[-1].success or 'not ready' not in replies[-1].message
-        wait_until(accepted, 30.0, 'door_opener ready to start', poll_s=0.2)
+            return replies[-1].success or not replies[-1].message.startswith('not ready')
+        try:
+            wait_until(accepted, ready_timeout_s, 'door_opener ready to start', poll_s=0.2)
+        except AssertionError as exc:
+            raise AssertionError(f'{exc}; last refusal: {replies[-1].message}') from None
         assert replies[-1].success, replies[-1].message
-        msg = self.results.wait_for(lambda m: True, timeout_s, 'trial result', after=t0)
-        self.trial_started = t0
-        return _values(msg)
+        self.trial_started = time.monotonic()
+        return replies[-1].message
 
-    def ground_truth_max(self, joint: str) -> float:
-        best = float('-inf')
-        for msg in self.truth.since(getattr(self, 'trial_started', 0.0)):
-            if joint in msg.name:
-                best = max(best, msg.position[list(msg.name).index(joint)])
-        return best
+    def wait_phase(self, phase: str, timeout_s: float) -> float:
+        """Monotonic time the phase was first seen since the trial started."""
+        self.phases.wait_for(lambda m: m.data == phase, timeout_s, f'phase {phase}',
+                             after=self.trial_started)
+        with self.phases._cond:
+            return next(ts for ts, m in self.phases.messages
+                        if ts >= self.trial_started and m.data == phase)
+
+    def wait_result(self, timeout_s: float) -> dict[str, str]:
+        msg = self.results.wait_for(lambda m: True, timeout_s, 'trial result',
+                                    after=self.trial_started)
+        return values(msg)
+
+    def run_trial(self, timeout_s: float = 90.0) -> dict[str, str]:
+        self.start_trial()
+        return self.wait_result(timeout_s)
+
+    # -- ground truth --------------------------------------------------------------------------
+    def truth_since(self, t: float) -> list[tuple[float, dict[str, float], dict[str, float]]]:
+        """(arrival time, positions, velocities) of /sim/ground_truth since t."""
+        with self.truth._cond:
+            msgs = [(ts, m) for ts, m in self.truth.messages if ts >= t]
+        return [(ts, dict(zip(m.name, m.position)), dict(zip(m.name, m.velocity)))
+                for ts, m in msgs]
+
+    def truth_max(self, joint: str, since: float | None = None) -> float:
+        rows = self.truth_since(self.trial_started if since is None else since)
+        return max((pos[joint] for _, pos, _ in rows), default=-math.inf)
+
+    def truth_latest(self) -> tuple[dict[str, float], dict[str, float]]:
+        msg = self.truth.wait_for(lambda m: True, 5.0, 'ground truth', after=time.monotonic())
+        return dict(zip(msg.name, msg.position)), dict(zip(msg.name, msg.velocity))
+
+
+def base_speed_mps(pos: dict[str, float], vel: dict[str, float]) -> float:
+    """Forward speed of base_link (ground truth) along its heading."""
+    yaw = pos['base_yaw']
+    return vel['base_x'] * math.cos(yaw) + vel['base_y'] * math.sin(yaw)

@@ -25,8 +25,10 @@ pytestmark = pytest.mark.system
 STUB_NODE = f"""#!{sys.executable}
 import os, sys, rclpy
 open(os.environ['STUB_PID_DIR'] + '/' + os.path.basename(sys.argv[0]), 'w').write(str(os.getpid()))
+from sensor_msgs.msg import JointState
 rclpy.init(args=sys.argv)
 node = rclpy.create_node('stub')
+truth = node.create_publisher(JointState, '/sim/ground_truth', 1)  # sim_world's "world is up"
 try:
     rclpy.spin(node)
 except BaseException:

@@ -8,6 +8,7 @@ ticks, so nothing here ever blocks the executor.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from pathlib import Path
@@ -109,8 +110,12 @@ class DoorOpenerNode(Node):
         self._robot_profile = load_robot(_resolve(p['robot_file']))
         self._door = Pose2D(p['door_x_m'], p['door_y_m'], p['door_yaw_rad'])
         self.config = build_config(p)
-        # Plan once now so a bad combination fails at start-up, not at the first trial.
-        self._make_plan()
+        # Plan once now so a bad combination fails at start-up, not at the first trial; the
+        # planner's pick is kept (the parameters are read-only): a start request then only
+        # builds a fresh plan around it, fast enough not to starve the odometry callback.
+        first = self._make_plan()
+        self._picked = (first.theta3_0_rad, first.gamma_rad, first.drive_speed_mps,
+                        first.planned_by)
 
         self._lock = threading.Lock()
         self._odom = None
@@ -152,6 +157,16 @@ class DoorOpenerNode(Node):
 
     def _make_plan(self) -> TrialPlan:
         p = self.params
+        picked = getattr(self, '_picked', None)
+        if picked is not None:
+            theta3, gamma, speed, planned_by = picked
+            plan = plan_trial(self._profile, self._robot_profile, self._door, theta3, gamma,
+                              speed_mps=speed or p['drive_speed_mps'],
+                              accel_mps2=p['drive_accel_mps2'], success_target=self._target,
+                              wrist_pitch_rad=p['wrist_pitch_rad'],
+                              max_hand_tilt_rad=p['max_hand_tilt_rad'],
+                              min_standoff_m=p['approach_standoff_m'])
+            return dataclasses.replace(plan, planned_by=planned_by)
         return plan_trial(self._profile, self._robot_profile, self._door, self._theta3,
                           self._gamma, speed_mps=p['drive_speed_mps'],
                           accel_mps2=p['drive_accel_mps2'], success_target=self._target,

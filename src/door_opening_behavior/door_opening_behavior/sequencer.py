@@ -841,8 +841,10 @@ class Sequencer:
             self._abort_stage = 'release'
         if self._abort_stage == 'release':
             if self._grasp_on:
-                if obs.e_stop and obs.clutch_engaged is True:
-                    self._notes.append('grasp held: the e-stop latches a rigid arm in place')
+                if obs.e_stop:
+                    # Everything holds still under an e-stop: letting go now would let the
+                    # springs swing free joints back and the door swing on.
+                    self._notes.append('grasp held: the e-stop latches the robot in place')
                     self._unresolved.append('gripper still attached (held during e-stop)')
                     self._abort_stage = 'reengage'
                 else:
@@ -867,6 +869,10 @@ class Sequencer:
             self._abort_stage = 'reengage'
         if self._abort_stage == 'reengage':
             if obs.clutch_engaged is True and not self._clutch_opened:
+                self._abort_stage = 'finish'
+            elif obs.e_stop and self._grasp_on:
+                self._unresolved.append('clutches left open: the e-stop holds the grasp, and '
+                                        'the pins lock only once the joints are back')
                 self._abort_stage = 'finish'
             else:
                 self._request(robot.set_clutch_engaged(True), obs)

@@ -94,6 +94,10 @@ class TrialRunner:
             return False
         with self.lock:
             phase_seen, recording_seen = self.phase is not None, self.recording is not None
+        if part.label == 'sim_world':
+            # its node joins the graph before the world and the device links exist; the ground
+            # truth publisher comes after them, and the drivers open those links at once
+            return self.node.count_publishers('/sim/ground_truth') > 0
         if part.label == 'door_opener':
             return phase_seen  # its latched phase reached us
         if part.label == 'trial_recorder':

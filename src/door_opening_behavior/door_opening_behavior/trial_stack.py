@@ -190,9 +190,7 @@ class SimStack:
 
     def start_part(self, part: Part) -> ManagedProcess:
         assert self.group is not None
-        ros_args: list[str] = []
-        for key, value in self.overrides.get(part.label, {}).items():
-            ros_args += ['-p', f'{key}:={_ros_value(value)}']
+        ros_args = ros_param_args(self.overrides.get(part.label, {}))
         try:
             proc = self.group.start(part.package, part.executable, params_file=self.params_file,
                                     ros_args=ros_args, node_name=part.node.rsplit('/', 1)[-1])
@@ -234,6 +232,14 @@ class SimStack:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def ros_param_args(values: Mapping[str, object]) -> list[str]:
+    """`--ros-args` items setting these parameters (`-p name:=value` each)."""
+    args: list[str] = []
+    for key, value in values.items():
+        args += ['-p', f'{key}:={_ros_value(value)}']
+    return args
 
 
 def _ros_value(value: object) -> str:

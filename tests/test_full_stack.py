@@ -1,0 +1,216 @@
+"""Acceptance of issues 7 and 8 on the whole simulated stack, asserted on ground truth.
+
+Real processes: sim_world (MuJoCo behind the rFLEX, PowerCube-over-SLCAN and Firmata emulators
+on ptys in the test's own directory), arm_driver, base_bridge, door_opener (and the
+trial_recorder in the demo run), all from config/sim.yaml through the same
+`trial_stack.stack_parameters` the demo uses. The test talks to them over ROS only and judges
+by /sim/ground_truth, never by the behaviour's own estimate.
+
+- the demo (`door_trials demo`, human door, planner's choice) exits 0, and its bag's ground
+  truth shows the door past the eq. 9 angle; cage, drawer and cabinet likewise on FullStack;
+- a start pose the kinematics predicts to fail reports failure with its reason, and the robot
+  ends stopped with the clutches engaged (never a false success);
+- teleop during drive_away: the base follows teleop at once and the trial aborts;
+- e-stop during drive_away: base and arm at rest within 0.3 s.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import Twist
+from stack import FullStack, base_speed_mps
+from std_msgs.msg import Bool
+from trial_bag_readers import read_with_mcap_ros2
+
+from door_opening_behavior.kinematics import load_objects, success_threshold
+from rosharness import CONFIG, INSTALL, REPO_ROOT, latched_qos
+
+pytestmark = pytest.mark.system
+
+TRIAL_TIMEOUT_S = 120.0
+ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
+
+
+def _stop_by_pid(proc: subprocess.Popen) -> None:
+    """End the demo by its PID: SIGINT first (it ends its own parts by PID), then harder."""
+    for sig, wait_s in ((signal.SIGINT, 20.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if proc.poll() is not None:
+            return
+        os.kill(proc.pid, sig)
+        try:
+            proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def test_demo_opens_the_human_door_end_to_end(tmp_path):
+    door_trials = INSTALL / 'door_opening_behavior' / 'lib' / 'door_opening_behavior' / \
+        'door_trials'
+    out = tmp_path / 'demo'
+    proc = subprocess.Popen([str(door_trials), 'demo', '--out', str(out)], cwd=REPO_ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        stdout, _ = proc.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        _stop_by_pid(proc)
+        stdout = proc.stdout.read() if proc.stdout else ''
+        pytest.fail(f'door_trials demo did not finish within 240 s:\n{stdout}')
+    finally:
+        _stop_by_pid(proc)
+    assert proc.returncode == 0, stdout
+    assert 'outcome: success' in stdout, stdout
+    assert re.search(r'phase drive_away +door +\d+\.\d deg', stdout), 'progress shown'
+    bag = Path(re.search(r'^bag: +(\S+)$', stdout, re.M).group(1))
+    plot = Path(re.search(r'^plot: +(\S+)$', stdout, re.M).group(1))
+    assert bag.is_file() and plot.is_file() and plot.stat().st_size > 0
+
+    # Ground truth, as the recorder captured /sim/ground_truth during the trial.
+    topics, metadata, _ = read_with_mcap_ros2(bag)
+    truth = [(t, dict(zip(m.name, m.position))) for t, m in
+             topics['/sim/ground_truth']['messages']]
+    target = success_threshold(load_objects(CONFIG / 'doors.yaml')['human'])
+    assert target == pytest.approx(math.radians(75.5), abs=math.radians(0.3))   # eq. 9
+    peak = max(pos['door_hinge'] for _, pos in truth)
+    assert peak >= target, f'ground truth peak {math.degrees(peak):.1f} deg'
+    result = topics['/door_opening/result']['messages'][-1][1]
+    kv = {v.key: v.value for v in result.values}
+    assert kv['outcome'] == 'success', kv
+    time_to_success = float(kv['time_to_success_s'])
+    assert 0.3 < time_to_success < 5.0, kv
+    # The door really was past the target when the behaviour said so (give it 0.3 s).
+    phases = topics['/door_opening/phase']['messages']
+    t_drive = next(t for t, m in phases if m.data == 'drive_away') * 1e-9
+    crossed = next(t * 1e-9 for t, pos in truth if pos['door_hinge'] >= target)
+    assert crossed - t_drive <= time_to_success + 0.3, (crossed - t_drive, time_to_success)
+    print(f'demo: drive_away to eq. 9 (ground truth) {crossed - t_drive:.2f} s, '
+          f'reported {time_to_success:.2f} s, peak {math.degrees(peak):.1f} deg')
+
+
+@pytest.mark.parametrize('name', ['cage', 'drawer', 'cabinet'])
+def test_object_opens_with_the_planners_choice(procs, probe, tmp_path, name):
+    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': name}).start()
+    message = stack.start_trial()
+    assert 'planner' in message, message
+    result = stack.wait_result(TRIAL_TIMEOUT_S)
+    assert result['outcome'] == 'success', result
+    time_to_success = float(result['time_to_success_s'])
+    assert 0.1 < time_to_success < 15.0, result
+    peak = stack.truth_max(stack.object_joint)
+    assert peak >= stack.target, (f'{name}: ground truth peak {peak:.3f} < target '
+                                  f'{stack.target:.3f} ({result})')
+    unit = 'm' if stack.object_joint == 'drawer_slide' else 'rad'
+    print(f'{name}: {message}; ground truth peak {peak:.3f} {unit} (target {stack.target:.3f}),'
+          f' estimate {result[f"max_opening_{unit}"]}, predicted max '
+          f'{result[f"predicted_max_opening_{unit}"]}, {time_to_success:.2f} s to success')
+
+
+def test_start_pose_predicted_to_fail_reports_failure_and_ends_safe(procs, probe, tmp_path):
+    # theta3(0) 30 deg, gamma 0: the arm stretches after ~0.6 m with the door near 50 deg.
+    stack = FullStack(procs, probe, tmp_path, door_opener={
+        'object_profile': 'human', 'theta3_0': math.radians(30.0), 'gamma': 0.0}).start()
+    result = stack.run_trial(TRIAL_TIMEOUT_S)
+    assert result['outcome'] == 'failure', result
+    assert result['predicted_success'] == 'false', result
+    assert 'kinematic limit' in result['reason'] and 'arm_stretched' in result['reason'], result
+    peak = stack.truth_max('door_hinge')
+    assert 0.3 < peak < stack.target, f'ground truth peak {math.degrees(peak):.1f} deg'
+    # Ends stopped (ground truth) with the pins locked (the driver's sensors).
+    pos, vel = stack.truth_latest()
+    assert abs(base_speed_mps(pos, vel)) < 0.01 and abs(vel['base_yaw']) < 0.01, vel
+    assert all(abs(vel[j]) < 0.02 for j in ARM_JOINTS), vel
+    assert stack.engaged.latest() is not None and stack.engaged.latest().data is True
+
+
+class _Repeat:
+    """Publish a message at a fixed rate from a thread until stopped (a joystick)."""
+
+    def __init__(self, pub, msg, period_s: float = 0.05) -> None:
+        self._stop = threading.Event()
+        self.first_s: float | None = None
+
+        def run():
+            while not self._stop.is_set():
+                pub.publish(msg)
+                if self.first_s is None:
+                    self.first_s = time.monotonic()
+                self._stop.wait(period_s)
+        self._thread = threading.Thread(target=run, daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_path):
+    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
+    stack.start_trial()
+    t_drive = stack.wait_phase('drive_away', 90.0)
+    stack.truth.wait_for(lambda m: base_speed_mps(dict(zip(m.name, m.position)),
+                                                  dict(zip(m.name, m.velocity))) > 0.3,
+                         3.0, 'the base pulling the door', after=t_drive)
+    teleop_mps = 0.2
+    twist = Twist()
+    twist.linear.x = teleop_mps
+    joystick = _Repeat(probe.publisher('/teleop/cmd_vel', Twist), twist)
+    try:
+        stack.source.wait_for(lambda m: m.data == 'teleop', 1.0, 'source teleop',
+                              after=time.monotonic() - 0.2)
+        t0 = joystick.first_s
+        # The bridge ramps at max_accel (1 m/s^2) from the drive-away speed to the teleop one.
+        follow = stack.truth.wait_for(
+            lambda m: abs(base_speed_mps(dict(zip(m.name, m.position)),
+                                         dict(zip(m.name, m.velocity))) - teleop_mps) < 0.05,
+            2.0, 'the base at the teleop speed', after=t0)
+        assert follow is not None
+        result = stack.wait_result(15.0)
+        assert result['outcome'] == 'aborted' and 'teleop' in result['reason'], result
+        assert result['aborted_in'] == 'drive_away', result
+        # Still the operator's base after the abort: the behaviour commands nothing against it.
+        t1 = time.monotonic()
+        stack.truth.wait_for(lambda m: True, 2.0, 'ground truth', after=t1 + 0.5)
+        for _, pos, vel in stack.truth_since(t1 + 0.2):
+            assert abs(base_speed_mps(pos, vel) - teleop_mps) < 0.05, vel
+    finally:
+        joystick.stop()
+
+
+def test_e_stop_during_drive_away_stops_base_and_arm_within_0p3_s(procs, probe, tmp_path):
+    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
+    e_stop = probe.publisher('/e_stop', Bool, qos=latched_qos())
+    stack.start_trial()
+    t_drive = stack.wait_phase('drive_away', 90.0)
+    stack.truth.wait_for(lambda m: base_speed_mps(dict(zip(m.name, m.position)),
+                                                  dict(zip(m.name, m.velocity))) > 0.4,
+                         3.0, 'the base pulling the door', after=t_drive)
+    t_stop = time.monotonic()
+    e_stop.publish(Bool(data=True))
+    try:
+        def at_rest(m) -> bool:
+            pos, vel = dict(zip(m.name, m.position)), dict(zip(m.name, m.velocity))
+            return (abs(base_speed_mps(pos, vel)) < 0.02 and abs(vel['base_yaw']) < 0.02
+                    and all(abs(vel[j]) < 0.05 for j in ARM_JOINTS))
+        rest = stack.truth.wait_for(at_rest, 2.0, 'base and arm at rest', after=t_stop)
+        with stack.truth._cond:
+            t_rest = next(ts for ts, m in stack.truth.messages if m is rest)
+        assert t_rest - t_stop <= 0.3, f'at rest {t_rest - t_stop:.3f} s after the e-stop'
+        # ...and they stay at rest while the e-stop latches.
+        stack.truth.wait_for(lambda m: True, 2.0, 'ground truth', after=t_rest + 1.0)
+        with stack.truth._cond:
+            later = [m for ts, m in stack.truth.messages if ts >= t_rest]
+        assert all(at_rest(m) for m in later)
+        result = stack.wait_result(20.0)
+        assert result['outcome'] == 'aborted' and 'e-stop' in result['reason'], result
+        print(f'e-stop: base and arm at rest {t_rest - t_stop:.3f} s after the message')
+    finally:
+        e_stop.publish(Bool(data=False))
+
