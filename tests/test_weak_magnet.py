@@ -7,7 +7,7 @@ for the free joints, so only the grasp-contact sensor (Firmata D4 -> /arm/grippe
 tell. The trial must abort with the breakaway as its reason, never report success, and end with
 the base stopped and the clutches re-engaged.
 
-Two ways in: `SimStack` (tests/stack.py: the whole trial from the spawn pose, approach
+Two ways in: `FullStack` (tests/stack.py: the whole trial from the spawn pose, approach
 included), and a stack spawned at the paper's grasp pose (magnet already on the plate; the
 door_opener's door pose is set so its grasp pose is the odom origin), which does not depend on
 the approach reaching the handle and runs the planner's (theta3, gamma) for the human door.
@@ -22,7 +22,7 @@ import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import JointState
-from stack import SimStack
+from stack import FullStack
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 
@@ -70,18 +70,14 @@ def assert_breakaway_abort_and_safe_end(result, *, t_start, truth, events, attac
 
 
 def test_weak_magnet_full_trial_aborts_with_the_breakaway(procs, probe, tmp_path):
-    stack = SimStack(procs, probe, tmp_path, object_profile='human')
-    if any(a.startswith('object_profile:=') for a in stack._ros_args('sim_world')):
-        pytest.skip('tests/stack.py still hands sim_world a parameter it does not declare '
-                    '(object_profile); the stack branch fixes SimStack')
-    stack.start()
     attached = probe.subscribe('/arm/gripper/attached', Bool, qos=latched_qos())
-    engaged = probe.subscribe('/arm/clutch/engaged', Bool, qos=latched_qos())
     events = probe.subscribe('/sim/events', String)
+    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
     weak_magnet_on(probe)
     result = stack.run_trial(timeout_s=90)
     assert_breakaway_abort_and_safe_end(result, t_start=stack.trial_started, truth=stack.truth,
-                                        events=events, attached=attached, engaged=engaged)
+                                        events=events, attached=attached, engaged=stack.engaged)
+    assert stack.truth_max(stack.object_joint) < stack.target
 
 
 def test_weak_magnet_from_the_grasp_pose_aborts_and_the_door_stays_short(procs, probe,
