@@ -20,6 +20,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -90,10 +91,15 @@ class ArmDriverNode(LifecycleNode):
 
     def _autostart(self) -> None:
         self._autostart_timer.cancel()
-        if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-            result = self.trigger_activate()
-            self.get_logger().info(f'autostart: activate -> {result.name}')
-        else:
+        try:
+            configured = self.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            if configured:
+                result = self.trigger_activate()
+                self.get_logger().info(f'autostart: activate -> {result.name}')
+        except _rclpy.RCLError as exc:  # a lifecycle manager got there first: its transition wins
+            self.get_logger().warn(f'autostart skipped, transition already in progress: {exc}')
+            return
+        if not configured:
             self.get_logger().error('autostart: configure failed')
 
     # -- lifecycle -----------------------------------------------------------------------------
