@@ -35,6 +35,17 @@ def walk_straight(model, theta3_0: float, gamma: float, step_m: float = 1e-3,
         return None
 
     near = (0.0, theta3_0)
+    # With theta4 just past +-90 deg the start dips the door into its frame only over the first
+    # ~2 a |cos theta4| of travel (0.45 mm at 0.03 deg past 90) before it swings open; a fixed
+    # step can jump that dip and report an opening the shut door never gets to. theta1 along
+    # the dip is a parabola, so halving the first step from step_m/2 always lands a probe where
+    # it is at least 3/4 of its depth. Tighter threshold than `failed`: IK noise is ~1e-15 here.
+    probe = step_m
+    for _ in range(40):
+        probe *= 0.5
+        sol = at(probe, near)
+        if sol is not None and sol[0] < -1e-12 and not _jump(sol[1], near[1]):
+            return 0.0, 0.0, 'close'
     best, best_s, s = 0.0, 0.0, 0.0
     while s < max_travel_m:
         s_next = s + step_m

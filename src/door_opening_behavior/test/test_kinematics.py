@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from kinematics_reference import walk_straight
 
@@ -205,6 +205,52 @@ def test_door_closes_from_the_start_exactly_when_theta4_exceeds_ninety():
     assert HUMAN.predict_straight(0.0, DEG(90)).max_opening > DEG(90)
 
 
+def test_a_hair_past_ninety_the_door_dips_into_its_frame_before_it_would_open():
+    """theta3 = 0, gamma = 90 deg + delta (delta = 0.03 deg), cabinet (d = 0.39 m).
+
+    By hand: shut door, wrist w0 = (d, L), arm along e = (0, 1), so p0 = w0 + a e; the drive
+    direction is u = (-sin g, cos g), with u.e = cos g = -sin delta. Holding the door shut,
+    |p(s) - w0|^2 = a^2 + 2 a s cos g + s^2 < a^2 for 0 < s < 2 a sin delta (0.45 mm): the
+    platform comes closer to the wrist than the arm is long. Opening the door moves the wrist
+    along t = (-sin beta, cos beta), toward p (e.t = cos beta > 0), shortening that distance
+    further at the rate r1 cos beta = d per radian; so the chain can only close up by theta1 < 0.
+    At mid-dip s = a sin delta the shortfall is a (1 - cos delta) ~ a delta^2 / 2, hence
+    theta1 ~ -a delta^2 / (2 d) = -1.5e-7 rad. The frame forbids it: `closing` at travel 0,
+    exactly as for gamma = 91 deg. (The step reference used to stride over this 0.45 mm dip with
+    its 1 mm step and report 114 deg; it now probes the first step finer.)
+    """
+    cabinet = DoorModel(radius_m=0.39, knob_m=0.03, arm=ARM)
+    a, d, delta = ARM.arm_m, 0.39, DEG(0.03)
+    gamma = math.pi / 2 + delta
+    assert 2 * a * math.sin(delta) == pytest.approx(0.45e-3, abs=0.01e-3)
+    x0, y0, phi = cabinet.start_pose(0.0, gamma)
+    s_mid = a * math.sin(delta)
+    exact = cabinet.inverse(x0 - s_mid * math.sin(gamma), y0 + s_mid * math.cos(gamma), phi,
+                            near=(0.0, 0.0))
+    assert exact[0] == pytest.approx(-a * delta ** 2 / (2 * d), rel=0.05)
+    pred = cabinet.predict_straight(0.0, gamma)
+    assert (pred.limit, pred.max_opening, pred.travel_m) == (K.LIMIT_CLOSING, 0.0, 0.0)
+    assert cabinet.opening_after(0.0, gamma, s_mid) is None
+    ref, ref_s, reason = walk_straight(cabinet, 0.0, gamma)
+    assert (ref, ref_s, reason) == (0.0, 0.0, 'close')
+    # The same delta short of 90 deg opens (the wrist's distance grows from the start), and the
+    # reference agrees there.
+    short = cabinet.predict_straight(0.0, math.pi / 2 - delta)
+    assert short.limit == K.LIMIT_ARM_STRETCHED and short.max_opening > DEG(110)
+    assert walk_straight(cabinet, 0.0, math.pi / 2 - delta)[0] == pytest.approx(
+        short.max_opening, abs=DEG(0.1))
+    # The vectorised path (success maps) decides the edge the same way, element by element,
+    # on both sides of +-90 deg.
+    gammas = np.array([90 - 0.03, 90.0, 90 + 0.03, 91.0, -90 + 0.03, -90 - 0.03])
+    arr = cabinet.straight_arrays(np.zeros(gammas.shape), np.radians(gammas))
+    for i, g in enumerate(np.radians(gammas)):
+        p = cabinet.predict_straight(0.0, float(g))
+        assert (arr.limits()[i], float(arr.max_opening[i]), float(arr.travel_m[i])) == (
+            p.limit, p.max_opening, p.travel_m)
+    assert list(arr.limits()[[2, 3, 5]]) == [K.LIMIT_CLOSING] * 3
+    assert np.all(arr.travel_m[[2, 3, 5]] == 0.0) and np.all(arr.max_opening[[0, 1, 4]] > 0.0)
+
+
 def test_arm_already_stretched_stops_at_once():
     beta = HUMAN.beta_rad
     t3 = beta - math.pi / 2                  # arm points radially out from the hinge
@@ -267,6 +313,7 @@ def test_paper_grid_matches_the_step_reference_within_a_tenth_of_a_degree(radius
 
 @given(t3=st.floats(min_value=-1.5, max_value=2.0), g=st.floats(min_value=-1.5, max_value=2.5),
        radius=st.sampled_from([0.39, 0.88, 1.79, 1.2]))
+@example(t3=0.0, g=math.radians(90.03), radius=0.39)   # the CI case: a sub-step closing dip
 def test_random_starts_match_the_reference(t3, g, radius):
     door = DoorModel(radius_m=radius, knob_m=0.03, arm=ARM)
     assume(abs(math.cos(t3 - door.beta_rad)) > 0.05)
