@@ -52,7 +52,7 @@ class FakeRobot:
     active_source: str = 'none'
     e_stop: bool = False
     odom_alive: bool = True
-    grasp_sensor: bool = False        # the driver publishes /arm/gripper/attached
+    grasp_sensor: bool = True         # the driver publishes /arm/gripper/attached
     grasp_lost: bool = False          # the magnet holds nothing (breakaway / weak magnet)
     now_s: float = 0.0
     ticks: int = 0

@@ -3,7 +3,8 @@
 Until the drivers (issues 3 and 4) and sim_world (issue 6) are merged, the door_opener node is
 tested against these: real services (/arm/clutch/set_engaged, /arm/gripper/set_attached,
 /arm/halt) and real topics (/odom, /base/active_source, /arm/clutch/engaged latched,
-/joint_states with NaN for free joints) offered by the test process over DDS. The base is a
+/joint_states with NaN for free joints, /arm/gripper/attached latched as the grasp-contact
+sensor reports it) offered by the test process over DDS. The base is a
 kinematic unicycle integrating /cmd_vel (the mux: teleop or e-stop wins over autonomy); the arm
 ramps to /arm/command targets and refuses to move with a clutch open. They are boundary doubles:
 the behaviour under test only ever talks to the drivers through these names.
@@ -29,7 +30,7 @@ JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
 
 class StandInDrivers:
     def __init__(self, node, x_m: float = 0.0, y_m: float = 0.0, yaw_rad: float = 0.0,
-                 rate_hz: float = 100.0) -> None:
+                 rate_hz: float = 100.0, grasp_sensor: bool = True) -> None:
         self.node = node
         self.lock = threading.Lock()
         self.x, self.y, self.yaw = x_m, y_m, yaw_rad
@@ -52,6 +53,8 @@ class StandInDrivers:
         self.source_pub = node.create_publisher(String, '/base/active_source', 10)
         self.clutch_pub = node.create_publisher(Bool, '/arm/clutch/engaged', latched_qos())
         self.e_stop_pub = node.create_publisher(Bool, '/e_stop', latched_qos())
+        self.attached_pub = (node.create_publisher(Bool, '/arm/gripper/attached', latched_qos())
+                             if grasp_sensor else None)
         node.create_subscription(Twist, '/cmd_vel', self._on_cmd, 10)
         node.create_subscription(JointTrajectory, '/arm/command', self._on_arm, 10)
         node.create_service(SetBool, '/arm/clutch/set_engaged', self._on_clutch)
@@ -89,6 +92,8 @@ class StandInDrivers:
         with self.lock:
             self.calls.append(('gripper', req.data))
             self.magnet = bool(req.data)
+        if self.attached_pub is not None:
+            self.attached_pub.publish(Bool(data=self.magnet))
         resp.success, resp.message = True, 'ok'
         return resp
 

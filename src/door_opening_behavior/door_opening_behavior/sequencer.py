@@ -187,7 +187,7 @@ class SequencerConfig:
 
 @dataclass(frozen=True)
 class TrialResult:
-    outcome: str                       # 'success', 'failure' or 'aborted'
+    outcome: str                       # 'success', 'unconfirmed', 'failure' or 'aborted'
     reason: str
     max_opening: float
     opening_unit: str
@@ -307,6 +307,7 @@ class Sequencer:
         self._opening: float | None = None
         self._max_opening = 0.0
         self._success_s: float | None = None
+        self._grasp_held_at_success = False
         self._braking_since: float | None = None
         self._stop_reason = ''
         self._joint_mismatch = 0
@@ -691,6 +692,7 @@ class Sequencer:
             self._max_opening = max(self._max_opening, est.opening)
             if self._success_s is None and est.opening >= plan.success_target:
                 self._success_s = obs.now_s - self._drive_start_s
+                self._grasp_held_at_success = obs.grasp_attached is True
                 self._begin_braking(obs, 'success target reached')
         breakaway = self._breakaway(obs, est, travel, dt)
         if breakaway:
@@ -804,9 +806,15 @@ class Sequencer:
     # -- ending --------------------------------------------------------------------------------
     def _finish(self, obs: Observation) -> None:
         plan = self._plan
-        if self._success_s is not None:
+        if self._success_s is not None and self._grasp_held_at_success:
             outcome, reason = 'success', (f'estimate passed the target after '
                                           f'{self._success_s:.2f} s of drive_away')
+        elif self._success_s is not None:
+            # The estimate comes from odometry through the kinematics and assumes the grasp
+            # held; without a contact sensor a breakaway is invisible, so never claim success.
+            outcome, reason = 'unconfirmed', (
+                f'estimate passed the target after {self._success_s:.2f} s of drive_away, but '
+                'no grasp sensor confirmed the handle was still held: the door may not be open')
         else:
             outcome = 'failure'
             reason = self._stop_reason or 'the target was not reached'

@@ -357,11 +357,20 @@ def test_with_a_grasp_sensor_the_happy_path_still_succeeds_without_a_blind_spot_
     assert not any('no grasp sensor' in n for n in result.notes)
 
 
-def test_without_a_grasp_sensor_the_result_names_the_blind_spot():
-    seq, robot = started()
+def test_without_a_grasp_sensor_reaching_the_target_is_unconfirmed_never_success():
+    """The estimate assumes the grasp held; with no contact sensor a breakaway is invisible."""
+    seq, robot = started(robot=FakeRobot(grasp_sensor=False))
     _, result = run(seq, robot)
-    assert result.outcome == 'success'
+    assert result.outcome == 'unconfirmed', result
+    assert not result.success
+    assert 'no grasp sensor confirmed' in result.reason
     assert any('no grasp sensor' in n for n in result.notes), result.notes
+
+
+def test_without_a_grasp_sensor_a_silent_breakaway_is_not_reported_as_success():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=False, grasp_lost=True))
+    _, result = run(seq, robot)
+    assert result.outcome != 'success', result
 
 
 def test_grasp_lost_during_drive_away_aborts_at_once_and_stops_the_base():
