@@ -49,6 +49,7 @@ class FakeRobot:
     gripper_fails: bool = False
     answer_services: bool = True
     active_source: str = 'none'
+    bridge_lost: bool = False         # the bridge stops selecting autonomy for our commands
     e_stop: bool = False
     odom_alive: bool = True
     now_s: float = 0.0
@@ -78,7 +79,7 @@ class FakeRobot:
         assert math.isfinite(speed_mps) and math.isfinite(turn_rate_radps)
         self.cmd = (speed_mps, turn_rate_radps)
         self.cmd_log.append((self.now_s, speed_mps, turn_rate_radps))
-        if self.active_source == 'none':
+        if self.active_source == 'none' and not self.bridge_lost:
             self.active_source = 'autonomy'
 
     def move_arm(self, positions_rad: Mapping[str, float], duration_s: float) -> None:

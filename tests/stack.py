@@ -129,3 +129,27 @@ def base_speed_mps(pos: dict[str, float], vel: dict[str, float]) -> float:
     """Forward speed of base_link (ground truth) along its heading."""
     yaw = pos['base_yaw']
     return vel['base_x'] * math.cos(yaw) + vel['base_y'] * math.sin(yaw)
+
+
+def magnet_error_m(pos: dict[str, float], robot, model, object_joint: str) -> float:
+    """Distance between where the paper's chain puts the magnet and where the handle plate is,
+    both from ground truth: base pose and joints (taken as the paper's theta4 = base_yaw_joint,
+    theta3 = wrist_yaw_joint) vs. the door angle (theta1 = door_hinge) or drawer travel.
+
+    Any sign convention that disagrees between sim_world and the kinematics shows up as
+    centimetres to decimetres here; a holding grasp is a few millimetres."""
+    px, py, phi = robot.platform_pose(pos['base_x'], pos['base_y'], pos['base_yaw'])
+    theta4, theta3 = pos['base_yaw_joint'], pos['wrist_yaw_joint']
+    a, h, k = model.arm.arm_m, model.arm.hand_m, model.knob_m
+    t13 = phi - theta4                        # arm link heading (theta1 + theta3)
+    wx, wy = px + a * math.sin(t13), py - a * math.cos(t13)
+    hand = t13 - theta3                       # hand heading (theta1 + hand tilt)
+    mx, my = wx + h * math.sin(hand), wy - h * math.cos(hand)
+    opening = pos[object_joint]
+    if object_joint == 'drawer_slide':
+        plate = (0.0, k + opening)
+    else:
+        d = model.radius_m
+        plate = (d * math.cos(opening) - k * math.sin(opening),
+                 d * math.sin(opening) + k * math.cos(opening))
+    return math.hypot(mx - plate[0], my - plate[1])

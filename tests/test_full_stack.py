@@ -27,11 +27,11 @@ from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import Twist
-from stack import FullStack, base_speed_mps
+from stack import FullStack, base_speed_mps, magnet_error_m
 from std_msgs.msg import Bool
 from trial_bag_readers import read_with_mcap_ros2
 
-from door_opening_behavior.kinematics import load_objects, success_threshold
+from door_opening_behavior.kinematics import load_objects, load_robot, success_threshold
 from rosharness import CONFIG, INSTALL, REPO_ROOT, latched_qos
 
 pytestmark = pytest.mark.system
@@ -100,6 +100,8 @@ def test_object_opens_with_the_planners_choice(procs, probe, tmp_path, name):
     stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': name}).start()
     message = stack.start_trial()
     assert 'planner' in message, message
+    t_drive = stack.wait_phase('drive_away', TRIAL_TIMEOUT_S)
+    t_release = stack.wait_phase('release', 30.0)
     result = stack.wait_result(TRIAL_TIMEOUT_S)
     assert result['outcome'] == 'success', result
     time_to_success = float(result['time_to_success_s'])
@@ -107,6 +109,16 @@ def test_object_opens_with_the_planners_choice(procs, probe, tmp_path, name):
     peak = stack.truth_max(stack.object_joint)
     assert peak >= stack.target, (f'{name}: ground truth peak {peak:.3f} < target '
                                   f'{stack.target:.3f} ({result})')
+    # Joint conventions (gap 5): sim_world's joints, read as the paper's theta4/theta3, close
+    # the chain onto the handle all through the pull.
+    robot = load_robot(CONFIG / 'robot.yaml')
+    model = load_objects(CONFIG / 'doors.yaml')[name].model(robot.arm)
+    rows = [pos for ts, pos, _ in stack.truth_since(t_drive) if ts <= t_release]
+    assert len(rows) > 10
+    worst = max(magnet_error_m(pos, robot, model, stack.object_joint) for pos in rows)
+    assert worst < 0.02, f'{name}: magnet {worst * 1000:.1f} mm off the handle (paper chain)'
+    print(f'{name}: paper chain vs handle during the pull: worst {worst * 1000:.1f} mm')
+
     unit = 'm' if stack.object_joint == 'drawer_slide' else 'rad'
     print(f'{name}: {message}; ground truth peak {peak:.3f} {unit} (target {stack.target:.3f}),'
           f' estimate {result[f"max_opening_{unit}"]}, predicted max '

@@ -283,6 +283,7 @@ class Sequencer:
         self._approach: ApproachPath | None = None
         self._hold_start_s: float | None = None
         self._seen_autonomy = False
+        self._source_lost_s: float | None = None
         self._grasp_on = False          # we asked for the magnet and have not released it
         self._clutch_opened = False     # we retracted the pins and have not re-engaged them
         self._arm_moving = False
@@ -395,10 +396,17 @@ class Sequencer:
             src = obs.active_source
             if src == 'autonomy':
                 self._seen_autonomy = True
+                self._source_lost_s = None
             elif src in ('teleop', 'e_stop'):
                 return f'{src} took over the base (active source {src!r})'
             elif self._seen_autonomy:
-                return f'base active source is {src!r}, no longer autonomy'
+                # 'none': the bridge saw no fresh command from us for its timeout (a stalled
+                # tick on a loaded machine); nobody else holds the base. Abort only if it lasts.
+                if self._source_lost_s is None:
+                    self._source_lost_s = obs.now_s
+                if obs.now_s - self._source_lost_s > cfg.source_grace_s:
+                    return (f'base active source is {src!r}, no longer autonomy, for '
+                            f'{cfg.source_grace_s:.1f} s')
             elif (self._hold_start_s is not None
                   and obs.now_s - self._hold_start_s > cfg.source_grace_s):
                 return (f'base bridge did not select autonomy within {cfg.source_grace_s:.1f} s '

@@ -18,6 +18,8 @@ from std_srvs.srv import Trigger
 
 from door_opening_behavior.trial_stack import Part
 
+_TRANSITION_STATES = ('configuring', 'activating', 'deactivating', 'cleaningup',
+                      'shuttingdown', 'errorprocessing')
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
 
@@ -123,11 +125,19 @@ class TrialRunner:
         finally:
             self.node.destroy_client(client)
 
-    def activate(self, part: Part, timeout_s: float = 15.0) -> str | None:
+    def activate(self, part: Part, timeout_s: float = 30.0) -> str | None:
         """Configure and activate a lifecycle node unless it already is active; None = ok."""
         state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
         if state is None:
             return None  # not a lifecycle node (or it manages itself): nothing to do
+        deadline = time.monotonic() + timeout_s
+        # A node that starts itself (autostart) may be mid-transition: the arm driver homes
+        # while 'activating'. Wait for it to settle, bounded.
+        while state.current_state.label in _TRANSITION_STATES and time.monotonic() < deadline:
+            time.sleep(0.1)
+            state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
+            if state is None:
+                return 'get_state stopped answering'
         for _ in range(3):
             label = state.current_state.label
             if label == 'active':

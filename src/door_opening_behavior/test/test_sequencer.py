@@ -167,13 +167,24 @@ def test_e_stop_with_rigid_arm_holds_the_grasp_and_reports_it():
     assert any('gripper still attached' in u for u in result.unresolved)
 
 
-def test_base_source_none_after_autonomy_aborts():
+def test_base_source_none_after_autonomy_aborts_once_it_lasts():
     seq, robot = started()
     run(seq, robot, max_s=0.3)
     assert robot.active_source == 'autonomy'
-    robot.active_source = 'none'
+    robot.active_source, robot.bridge_lost = 'none', True
+    t_lost = robot.now_s
     _, result = run(seq, robot)
     assert 'no longer autonomy' in result.reason
+    assert robot.now_s - t_lost > seq.config.source_grace_s
+
+
+def test_a_blip_of_source_none_does_not_abort():
+    """One stalled tick lets the bridge's command timeout report 'none' for a moment."""
+    seq, robot = started()
+    run(seq, robot, max_s=0.3)
+    robot.active_source = 'none'        # the next command re-selects autonomy
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
 
 
 def test_base_never_selecting_autonomy_aborts_after_the_grace():
