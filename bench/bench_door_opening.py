@@ -1,71 +1,140 @@
 #!/usr/bin/env python3
-"""Door-opening timing: seconds from drive_away start to the success angle, and for the whole
-trial, for each object with the planner's start pose (gamma = auto) at 1 m/s and 1 m/s^2.
+"""Door-opening timing on the real simulated stack: seconds from drive_away start to the
+success angle (by /sim/ground_truth, and as door_opener reports it) and for the whole trial,
+per object with the planner's start pose (gamma = auto), drive 1 m/s and 1 m/s^2 from
+config/sim.yaml. Goal (issue 7): <= 2.0 s drive-away for the human door.
 
-Until the simulated stack is merged this runs the real sequencer, kinematics and planner
-in process on the kinematic fake robot (tests/door_opener_fakes.py; simulated time, 50 Hz
-ticks), with and without a first-order base lag. It also prints the sequencer's own cost per
-tick (wall time). Goal: <= 2.0 s drive-away for the human door.
+Each trial brings up sim_world, arm_driver, base_bridge and door_opener as real processes in
+a domain of their own (trial_stack, as `door_trials demo` does), and ends them by PID.
 
-    python bench/bench_door_opening.py [--speed 1.0] [--accel 1.0]
+    python bench/bench_door_opening.py [--objects human cage] [--repeats 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import sys
+import tempfile
+import threading
 import time
-import warnings
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
-from door_opener_fakes import FakeRobot, run  # noqa: E402
+from door_opening_behavior.kinematics import load_objects, success_threshold
+from door_opening_behavior.trial_runner import _LATCHED, TrialRunner
+from door_opening_behavior.trial_stack import (
+    PARTS,
+    SimStack,
+    StackError,
+    find_repo_root,
+    stack_parameters,
+)
 
-from door_opening_behavior.approach import Pose2D  # noqa: E402
-from door_opening_behavior.door_estimator import plan_trial  # noqa: E402
-from door_opening_behavior.kinematics import load_objects, load_robot  # noqa: E402
-from door_opening_behavior.sequencer import Sequencer, SequencerConfig  # noqa: E402
+
+def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
+    repo = find_repo_root()
+    params_file = repo / 'config' / 'sim.yaml'
+    params = stack_parameters(params_file, {'door_opener': {'object_profile': name}},
+                              out / 'dev', repo)
+    parts = tuple(p for p in PARTS if p.label != 'trial_recorder')
+    stack = SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
+                     parts=parts, cwd=repo)
+    profile = load_objects(repo / 'config' / 'doors.yaml')[name]
+    joint = 'drawer_slide' if profile.kind == 'drawer' else 'door_hinge'
+    target = success_threshold(profile)
+    lock = threading.Lock()
+    truth: list[tuple[float, float]] = []
+    phases: list[tuple[float, str]] = []
+    runner = None
+    try:
+        runner = TrialRunner(stack.allocate(), name='bench_door_opening')
+
+        def on_truth(msg):
+            with lock:
+                truth.append((time.monotonic(), dict(zip(msg.name, msg.position))[joint]))
+
+        def on_phase(msg):
+            with lock:
+                phases.append((time.monotonic(), msg.data))
+        runner.node.create_subscription(JointState, '/sim/ground_truth', on_truth, 100)
+        runner.node.create_subscription(String, '/door_opening/phase', on_phase, _LATCHED)
+        stack.start(runner.is_up, runner.activate)
+        deadline = time.monotonic() + 60.0
+        while True:
+            ok, message = runner.start_trial()
+            if ok or not message.startswith('not ready') or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        if not ok:
+            raise StackError('door_opener', f'refused: {message}')
+        t_start = time.monotonic()
+        while runner.result_stamp <= t_start:
+            stack.check_alive()
+            if time.monotonic() - t_start > timeout_s:
+                raise StackError('door_opener', f'no result within {timeout_s:.0f} s')
+            time.sleep(0.05)
+        t_result = runner.result_stamp
+        kv = {v.key: v.value for v in runner.result.values}
+        with lock:
+            t_drive = next(t for t, p in phases if t >= t_start and p == 'drive_away')
+            crossed = next((t for t, v in truth if t >= t_drive and v >= target), math.nan)
+            peak = max(v for t, v in truth if t >= t_start)
+        unit = 'm' if profile.kind == 'drawer' else 'rad'
+        return {'object': name, 'outcome': kv['outcome'], 'planned': message,
+                'to_success_truth_s': crossed - t_drive,
+                'to_success_reported_s': float(kv['time_to_success_s'] or 'nan'),
+                'drive_away_s': float(kv['drive_away_s'] or 'nan'),
+                'trial_s': t_result - t_start, 'trial_reported_s': float(kv['trial_s']),
+                'peak_truth': peak, 'max_estimate': float(kv[f'max_opening_{unit}']),
+                'predicted_max': float(kv[f'predicted_max_opening_{unit}'] or 'nan'),
+                'target': target, 'unit': unit}
+    finally:
+        if runner is not None:
+            runner.close()
+        stack.stop()
 
 
-def trial(profile, robot_profile, speed, accel, lag_s, theta3=None):
-    plan = plan_trial(profile, robot_profile, Pose2D(0.0, 0.0, 0.0), theta3, None,
-                      speed_mps=speed, accel_mps2=accel)
-    start = plan.grasp_pose.compose(Pose2D(-0.5, 0.2, 0.3))   # a short approach first
-    robot = FakeRobot(pose=start, base_lag_s=lag_s)
-    seq = Sequencer(SequencerConfig(drive_speed_mps=speed, drive_accel_mps2=accel,
-                                    arm_move_duration_s=1.0))
-    seq.setup(robot)
-    ok, msg = seq.start(plan, robot.observe())
-    assert ok, msg
-    t_wall = time.perf_counter()
-    outputs, result = run(seq, robot)
-    per_tick_us = (time.perf_counter() - t_wall) / max(1, len(outputs)) * 1e6
-    return plan, result, per_tick_us
+def _fmt(value: float, unit: str) -> str:
+    return f'{math.degrees(value):7.1f}d' if unit == 'rad' else f'{value:7.3f}m'
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--speed', type=float, default=1.0)
-    ap.add_argument('--accel', type=float, default=1.0)
+    ap.add_argument('--objects', nargs='+', default=['human'])
+    ap.add_argument('--repeats', type=int, default=1)
+    ap.add_argument('--timeout-s', type=float, default=150.0)
     args = ap.parse_args()
-    warnings.simplefilter('ignore', RuntimeWarning)
-    objects, robot_profile = load_objects(), load_robot()
-    print(f'drive {args.speed} m/s, {args.accel} m/s^2; in-process kinematic fake robot')
-    print(f'{"object":8} {"lag_s":>5} {"theta3":>6} {"gamma":>6} {"outcome":8} '
-          f'{"to_success_s":>12} {"drive_s":>7} {"trial_s":>7} {"max_open":>9} {"tick_us":>7}')
-    for name, profile in objects.items():
-        for lag in (0.0, 0.15):
-            plan, res, tick_us = trial(profile, robot_profile, args.speed, args.accel, lag)
-            unit = plan.opening_unit
-            opening = (f'{math.degrees(res.max_opening):6.1f}deg' if unit == 'rad'
-                       else f'{res.max_opening * 100:6.1f}cm')
-            tts = '-' if res.time_to_success_s is None else f'{res.time_to_success_s:.2f}'
-            print(f'{name:8} {lag:5.2f} {math.degrees(plan.theta3_0_rad):6.1f} '
-                  f'{math.degrees(plan.gamma_rad):6.1f} {res.outcome:8} {tts:>12} '
-                  f'{res.drive_away_s:7.2f} {res.trial_s:7.2f} {opening:>9} {tick_us:7.1f}')
-    return 0
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='bench_door_opening_') as tmp:
+        for name in args.objects:
+            for i in range(args.repeats):
+                try:
+                    rows.append(one_trial(name, Path(tmp) / f'{name}-{i}', args.timeout_s))
+                except StackError as exc:
+                    print(f'{name} #{i}: stack failed: {exc}', file=sys.stderr)
+                    return 2
+                r = rows[-1]
+                print(f"{name} #{i}: {r['outcome']}; {r['planned']}", flush=True)
+    print('\nsimulated stack (sim_world + arm_driver + base_bridge + door_opener), wall clock')
+    print(f'{"object":8} {"outcome":8} {"to_success_truth_s":>18} {"reported_s":>10} '
+          f'{"drive_away_s":>12} {"trial_s":>7} {"peak_truth":>10} {"estimate":>9} '
+          f'{"predicted":>9} {"target":>8}')
+    for r in rows:
+        u = r['unit']
+        print(f"{r['object']:8} {r['outcome']:8} {r['to_success_truth_s']:18.2f} "
+              f"{r['to_success_reported_s']:10.2f} {r['drive_away_s']:12.2f} "
+              f"{r['trial_s']:7.1f} {_fmt(r['peak_truth'], u):>10} "
+              f"{_fmt(r['max_estimate'], u):>9} {_fmt(r['predicted_max'], u):>9} "
+              f"{_fmt(r['target'], u):>8}")
+    human = [r['to_success_truth_s'] for r in rows if r['object'] == 'human']
+    if human:
+        print(f'\nhuman door, drive_away start -> eq. 9 angle (ground truth): median '
+              f'{statistics.median(human):.2f} s over {len(human)} (goal <= 2.0 s)')
+    return 0 if all(r['outcome'] == 'success' for r in rows) else 1
 
 
 if __name__ == '__main__':
