@@ -97,7 +97,10 @@ class Rig:
         self.e_stop = probe.publisher('/e_stop', Bool, latched_qos())
 
     def truth_pose(self) -> tuple[float, float, float]:
-        m = self.truth.latest()
+        """Ground truth sampled after this call: `latest()` may predate the last motion when
+        the emulator's 20 Hz publisher or this probe lags on a loaded machine."""
+        m = self.truth.wait_for(lambda m: True, 3.0, 'a fresh ground-truth sample',
+                                after=time.monotonic())
         return tuple(m.position)
 
     def wait_still(self, timeout_s: float = 5.0) -> Odometry:

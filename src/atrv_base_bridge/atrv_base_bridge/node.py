@@ -16,11 +16,9 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, String
@@ -32,6 +30,7 @@ from atrv_base_bridge.mux import AUTONOMY, TELEOP
 from atrv_base_bridge.odometry import OdometryEstimate
 from atrv_base_bridge.params import SPECS, controller_config
 from atrv_common import diagnostics
+from atrv_common.node_main import run_node
 from atrv_common.params import ParameterError
 from atrv_common.ros_params import declare_params
 
@@ -250,17 +249,13 @@ class BaseBridgeNode(LifecycleNode):
         self._diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [status]))
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = BaseBridgeNode()
-    try:
-        if node.autostart:
-            if node.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-                node.trigger_activate()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.release_hardware()  # zero speed + brake on, whatever state we were in
-        node.destroy_node()
-        rclpy.try_shutdown()
+def _autostart(node: BaseBridgeNode) -> None:
+    if node.autostart and node.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+        node.trigger_activate()
+
+
+def main(args=None) -> int:
+    # release_hardware: zero speed + brake on, whatever state the node was in
+    return run_node(BaseBridgeNode, name='base_bridge', on_start=_autostart,
+                    stop=BaseBridgeNode.release_hardware, args=args)
+

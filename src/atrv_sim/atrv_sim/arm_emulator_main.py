@@ -12,13 +12,12 @@ import math
 import threading
 from pathlib import Path
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
+from atrv_common.node_main import run_node
 from atrv_common.params import ParamSpec
 from atrv_common.ros_params import declare_params
 from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
@@ -185,14 +184,6 @@ class ArmEmulatorNode(Node):
         self.firmata_dev.close()
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = ArmEmulatorNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(ArmEmulatorNode, name='arm_emulator', stop=ArmEmulatorNode.close, args=args)
+

@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import collections
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from atrv_common import diagnostics
+from atrv_common.node_main import run_node
 from atrv_common.ros_params import declare_params
 from atrv_sim.sim_rig import PARAM_SPECS, SimRig, rig_config_from_params
 from atrv_sim.world import BASE_JOINTS
@@ -140,19 +139,8 @@ class SimWorldNode(Node):
         self.rig.close()
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimWorldNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(SimWorldNode, name='sim_world', stop=SimWorldNode.close, args=args)
 
 
 if __name__ == '__main__':

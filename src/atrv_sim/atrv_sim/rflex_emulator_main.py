@@ -16,15 +16,14 @@ import threading
 import time
 from pathlib import Path
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from atrv_common import diagnostics
+from atrv_common.node_main import run_node
 from atrv_common.params import ParamSpec
 from atrv_common.ros_params import declare_params
 from atrv_sim.plant import KinematicBase
@@ -146,14 +145,7 @@ class RflexEmulatorNode(Node):
         self._diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [st]))
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = RflexEmulatorNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(RflexEmulatorNode, name='rflex_emulator', stop=RflexEmulatorNode.close,
+                    args=args)
+

@@ -16,10 +16,8 @@ from __future__ import annotations
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -29,7 +27,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from atrv_common import diagnostics
-from atrv_common.params import ParameterError
+from atrv_common.node_main import run_node
 from atrv_common.ros_params import declare_params
 from atrv_common.serial_link import LinkError
 from clutch_arm_driver.arm_controller import ArmController, CommandRefused
@@ -372,22 +370,8 @@ class ArmDriverNode(LifecycleNode):
                 self.get_logger().debug(f'diagnostics not published: {exc}')
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = ArmDriverNode()
-    except ParameterError as exc:
-        rclpy.logging.get_logger('arm_driver').fatal(str(exc))
-        rclpy.try_shutdown()
-        raise SystemExit(2) from exc
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node._teardown()  # every exit path leaves the arm halted and the devices closed
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    # _teardown: every exit path leaves the arm halted and the devices closed
+    return run_node(ArmDriverNode, name='arm_driver', stop=ArmDriverNode._teardown, threads=4,
+                    args=args)
+

@@ -14,11 +14,9 @@ import threading
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -27,6 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from atrv_common import diagnostics
+from atrv_common.node_main import run_node
 from atrv_common.params import ParameterError
 from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
@@ -300,20 +299,7 @@ class DoorOpenerNode(Node):
             pass
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DoorOpenerNode()
-        rclpy.spin(node)
-    except (ParameterError, ValueError, OSError) as exc:
-        # A bad parameter, profile file or start pose: say which, and exit non-zero.
-        print(f'door_opener: configuration error: {exc}', flush=True)
-        raise SystemExit(2) from None
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    # shutdown publishes a zero /cmd_vel: every exit path leaves the base commanded to stop
+    return run_node(DoorOpenerNode, name='door_opener', stop=DoorOpenerNode.shutdown, args=args)
+

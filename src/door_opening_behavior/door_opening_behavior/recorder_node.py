@@ -19,10 +19,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import GetParameters, ListParameters
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import (
@@ -36,7 +34,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from atrv_common import diagnostics
-from atrv_common.params import ParameterError, ParamSpec
+from atrv_common.node_main import run_node
+from atrv_common.params import ParamSpec
 from atrv_common.ros_params import declare_params
 from door_opening_behavior.mcap_writer import (
     COMPRESSIONS,
@@ -366,22 +365,8 @@ class TrialRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = TrialRecorder()
-    except (ParameterError, ValueError) as exc:
-        print(f'trial_recorder: {exc}', flush=True)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()  # a clean stop writes the summary and footer
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # shutdown: a clean stop writes the summary and footer
+    return run_node(TrialRecorder, name='trial_recorder', stop=TrialRecorder.shutdown, args=args)
 
 
 if __name__ == '__main__':
