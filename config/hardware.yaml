@@ -82,3 +82,30 @@ trial_recorder:
     chunk_size_bytes: 262144
     flush_interval_s: 1.0
     tail_s: 1.0
+
+# ---- door_opener (door_opening_behavior) ----
+# The door's hinge in the odom frame: measure it per trial and pass it with -p on the command
+# line. Drive-away limits stay within base_bridge's 0.5 m/s and 0.7 m/s^2 above until the base
+# has been tried faster (the simulation runs the paper's 1 m/s).
+door_opener:
+  ros__parameters:
+    object_profile: human
+    objects_file: config/doors.yaml
+    robot_file: config/robot.yaml
+    door_x_m: 1.0
+    door_y_m: -1.5
+    door_yaw_rad: 0.0
+    theta3_0: auto
+    gamma: auto
+    success_target: auto
+    drive_speed_mps: 0.5
+    drive_accel_mps2: 0.7
+    course_correction: false
+    approach_speed_mps: 0.3
+    approach_accel_mps2: 0.5
+    approach_turn_rate_radps: 0.5
+    approach_position_tolerance_m: 0.005
+    approach_heading_tolerance_rad: 0.01
+    approach_standoff_m: 0.5
+    arm_move_duration_s: 2.0
+    tick_hz: 50.0
