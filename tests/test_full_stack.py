@@ -29,7 +29,7 @@ import pytest
 from geometry_msgs.msg import Twist
 from stack import FullStack, base_speed_mps, magnet_error_m
 from std_msgs.msg import Bool
-from trial_bag_readers import read_with_mcap_ros2
+from trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 
 from door_opening_behavior.kinematics import load_objects, load_robot, success_threshold
 from rosharness import CONFIG, INSTALL, REPO_ROOT, latched_qos
@@ -74,7 +74,20 @@ def test_demo_opens_the_human_door_end_to_end(tmp_path):
     assert bag.is_file() and plot.is_file() and plot.stat().st_size > 0
 
     # Ground truth, as the recorder captured /sim/ground_truth during the trial.
-    topics, metadata, _ = read_with_mcap_ros2(bag)
+    topics, metadata, profile = read_with_mcap_ros2(bag)
+    # Both independent readers decode every recorded topic to its type.
+    assert profile == 'ros2'
+    by_rosbags = read_with_rosbags(bag)
+    assert set(by_rosbags) == set(topics)
+    for name, entry in topics.items():
+        assert by_rosbags[name]['type'] == entry['type'], name
+        assert len(by_rosbags[name]['messages']) == len(entry['messages']), name
+    for name in ('/sim/ground_truth', '/joint_states', '/odom', '/door_opening/phase'):
+        assert topics[name]['messages'], f'{name} was recorded'
+    # The trial parameters and the outcome are MCAP metadata.
+    assert metadata['outcome']['outcome'] == 'success', metadata.get('outcome')
+    params = metadata.get('parameters:/door_opener', {})
+    assert 'object_profile' in params and 'drive_speed_mps' in params, sorted(metadata)
     truth = [(t, dict(zip(m.name, m.position))) for t, m in
              topics['/sim/ground_truth']['messages']]
     target = success_threshold(load_objects(CONFIG / 'doors.yaml')['human'])
