@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from atrv_sim.plant import ArmPlant
 from atrv_sim.pty_device import PtyDevice
+from atrv_sim.workers import Workers
 
 INPUT, OUTPUT = 0x00, 0x01
 
@@ -64,25 +65,18 @@ class FirmataEmulator:
         self._buf = bytearray()
         self.stats = {'bytes_rx': 0, 'messages': 0, 'unknown_bytes': 0, 'reports_sent': 0,
                       'garbage_injected': 0}
-        self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
+        self._workers = Workers()
+        self._stop = self._workers.stop_event
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
-        if self._threads:
+        if self._workers.running:
             return
-        self._stop.clear()
         self._announce()
-        for target, name in ((self._rx_loop, 'firmata-rx'), (self._sample_loop, 'firmata-io')):
-            t = threading.Thread(target=target, name=name, daemon=True)
-            t.start()
-            self._threads.append(t)
+        self._workers.start((self._rx_loop, 'firmata-rx'), (self._sample_loop, 'firmata-io'))
 
     def stop(self) -> None:
-        self._stop.set()
-        for t in self._threads:
-            t.join(timeout=2.0)
-        self._threads.clear()
+        self._workers.stop()
 
     def inject_garbage(self, data: bytes | None = None) -> int:
         """Bytes no firmware sends: stray data bytes, unknown commands, a cut-off sysex."""

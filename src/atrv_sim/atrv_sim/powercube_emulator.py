@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 from atrv_sim.plant import ArmPlant
 from atrv_sim.slcan_adapter import SlcanAdapter
+from atrv_sim.workers import Workers
 
 GET_BASE, PUT_BASE, ACK_BASE, BROADCAST = 0x0C0, 0x0E0, 0x0A0, 0x100
 
@@ -97,22 +98,16 @@ class PowerCubeEmulator:
             plant.drive_motor(mc.joint, m.pos)
         self.stats = {'requests': 0, 'acks': 0, 'ignored_frames': 0, 'broadcasts': 0,
                       'watchdogs': 0, 'garbage_injected': 0}
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._workers = Workers()
+        self._stop = self._workers.stop_event
         adapter.add_listener(self._on_frame)
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name='powercube', daemon=True)
-            self._thread.start()
+        self._workers.start((self._run, 'powercube'))
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._workers.stop()
 
     # -- faults --------------------------------------------------------------------------------
     def set_silent(self, module_id: int, silent: bool) -> None:

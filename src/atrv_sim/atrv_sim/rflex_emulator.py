@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 
 from atrv_sim.plant import BasePlant
 from atrv_sim.pty_device import PtyDevice
+from atrv_sim.workers import Workers
 
 _ESC, _STX, _ETX = 0x1B, 0x02, 0x03
 
@@ -173,8 +174,8 @@ class RflexEmulator:
         self._axes = (_Axis(accel=self.config.default_accel_mps2),
                       _Axis(accel=self.config.default_accel_radps2))
         self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._workers = Workers()
+        self._stop = self._workers.stop_event
         self._t0 = time.monotonic()
         self._last_move_s = -math.inf
         self._failsafe_tripped = True
@@ -188,17 +189,10 @@ class RflexEmulator:
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name='rflex-emulator',
-                                            daemon=True)
-            self._thread.start()
+        self._workers.start((self._run, 'rflex-emulator'))
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._workers.stop()
         self.plant.drive(0.0, 0.0)
 
     # -- faults --------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from atrv_sim.pty_device import PtyDevice
+from atrv_sim.workers import Workers
 
 BITRATE_CODES = {'S0': 10000, 'S1': 20000, 'S2': 50000, 'S3': 100000, 'S4': 125000,
                  'S5': 250000, 'S6': 500000, 'S7': 750000, 'S8': 1000000}
@@ -58,23 +59,17 @@ class SlcanAdapter:
         self._listeners: list[FrameListener] = []
         self._buf = bytearray()
         self._write_lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._workers = Workers()
+        self._stop = self._workers.stop_event
 
     def add_listener(self, listener: FrameListener) -> None:
         self._listeners.append(listener)
 
     def start(self) -> None:
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name='slcan', daemon=True)
-            self._thread.start()
+        self._workers.start((self._run, 'slcan'))
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._workers.stop()
 
     # -- host side -----------------------------------------------------------------------------
     def _run(self) -> None:

@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from atrv_sim.workers import Workers
+
 ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
 CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
 BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')
@@ -616,22 +618,17 @@ class RealTimeLoop:
         self.max_lag_s = max_lag_s
         self.lock = lock or threading.Lock()
         self.overruns = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._workers = Workers()
+        self._stop = self._workers.stop_event
         self._wall0 = 0.0
         self._sim0 = 0.0
         self._sample = (time.monotonic(), 0)
 
     def start(self) -> None:
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name='sim_world_physics', daemon=True)
-        self._thread.start()
+        self._workers.start((self._run, 'sim_world_physics'))
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._workers.stop()
 
     def real_time_factor(self) -> float:
         """Sim seconds per wall second since start()."""
