@@ -7,6 +7,14 @@ reported for comparison with the kinematics is the largest one reached while sti
 paper measured at the time of maximum displacement for the same reason: afterwards the door's
 own momentum adds to it); the largest overall is reported too.
 
+`straight_pull_rflex` runs the same trial on a `SimRig` paced by its `RealTimeLoop` (optionally
+faster than real time), commanding the base only through the wire: rFLEX MOT_AXIS_SET_DIR
+packets built with atrv_base_bridge's codec, written with pyserial to the rig's rFLEX pty and
+resent at `command_hz` like the bridge, after the bridge's start-up (report request, brake
+release); travel comes from the MOT_SYSTEM_REPORTs read back. The arm side (magnet, clutches)
+still goes through the arm plant, and the opening is measured by a step hook on the physics
+thread, so nothing is lost between two host cycles.
+
 `reference_opening` is a small independent planar reference (circle intersection along the
 path, continuity branch) used to cross-check the world and the kinematics module alike.
 """
@@ -14,6 +22,8 @@ path, continuity branch) used to cross-check the world and the kinematics module
 from __future__ import annotations
 
 import math
+import tempfile
+import time
 from dataclasses import dataclass, field
 
 from atrv_sim.world import (
@@ -21,6 +31,7 @@ from atrv_sim.world import (
     ObjectProfile,
     PhysicsConfig,
     RobotGeometry,
+    StepHook,
     World,
     grasp_start_pose,
 )
@@ -37,6 +48,8 @@ class PullResult:
     collisions: set[tuple[str, str]] = field(default_factory=set)
     start_collision: bool = False
     peak_grasp_force_n: float = 0.0
+    rflex_stats: dict = field(default_factory=dict)   # straight_pull_rflex: emulator counters
+    real_time_factor: float = 0.0                      # straight_pull_rflex: achieved rate
 
     @property
     def door_collision(self) -> bool:
@@ -103,6 +116,161 @@ def straight_pull(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float, g
     result.max_opening = overall
     result.peak_grasp_force_n = arm.peak_grasp_force_n
     return result
+
+
+class _OpeningTracker(StepHook):
+    """Largest opening while attached, and overall, seen on the physics thread."""
+
+    def __init__(self) -> None:
+        self.armed = False          # set once the magnet holds
+        self.attached_best = 0.0
+        self.overall = 0.0
+        self.detached = False
+
+    def after_step(self, world: World) -> None:
+        if not self.armed:
+            return
+        opening = world.opening()
+        self.overall = max(self.overall, opening)
+        if self.detached:
+            return
+        if world.arm.grasp_attached():
+            self.attached_best = max(self.attached_best, opening)
+        else:
+            self.detached = True
+
+    def reset(self, world: World) -> None:
+        self.__init__()
+
+
+def straight_pull_rflex(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float,
+                        gamma_rad: float, *, speed_mps: float = 0.05, accel_mps2: float = 0.2,
+                        max_travel_m: float = 5.0, settle_s: float = 1.5,
+                        physics: PhysicsConfig | None = None, rate: float = 5.0,
+                        command_hz: float = 20.0, device_dir: str | None = None,
+                        wall_timeout_s: float = 60.0) -> PullResult:
+    """`straight_pull` with the base commanded through the rFLEX emulator on its pty.
+
+    Speeds and accelerations are in simulated time. The emulator ramps and times out in wall
+    time, so with `rate` x real time the accel sent is `accel_mps2 * rate` (the same sim-time
+    ramp) and the command timeout (0.5 s wall) is kept by resending at `command_hz` wall."""
+    import serial
+
+    from atrv_base_bridge import codec
+    from atrv_base_bridge.conversions import RflexScale, axis_command
+    from atrv_sim.sim_rig import SimRig, SimRigConfig
+
+    start = grasp_start_pose(robot, obj, theta3_rad, gamma_rad)
+    result = PullResult(theta3_rad, gamma_rad, 0.0, 0.0, 0.0, 'timeout')
+    with tempfile.TemporaryDirectory(prefix='atrv_rflexval_', dir=device_dir) as tmp:
+        rig = SimRig(SimRigConfig(device_dir=tmp, real_time_rate=rate, robot=robot, obj=obj,
+                                  physics=physics or PhysicsConfig(), start=start))
+        world, arm = rig.world, rig.world.arm
+        if world.collisions:
+            rig.close()
+            result.start_collision = True
+            result.collisions = set(world.collisions)
+            result.end_reason = 'start_collision'
+            return result
+        tracker = _OpeningTracker()
+        world.hooks.append(tracker)
+        cfg = rig.config.rflex
+        scale = RflexScale(cfg.distance_units_per_m, cfg.angle_units_per_rad)
+        port = None
+        try:
+            rig.start()
+            port = serial.serial_for_url(str(rig.rflex_dev.link_path), baudrate=115200,
+                                         timeout=0)
+            decoder = codec.StreamDecoder()
+            travel = [0.0, None]     # metres since the first report, first raw position
+
+            def send(packet: codec.Packet) -> None:
+                port.write(codec.encode_packet(packet))
+
+            def read_reports() -> None:
+                data = port.read(4096)
+                for packet in decoder.feed(data):
+                    msg = codec.parse_from_base(packet)
+                    if isinstance(msg, codec.MotorReport) and msg.axis == 0:
+                        if travel[1] is None:
+                            travel[1] = msg.position
+                        travel[0] = scale.distance_m(msg.position - travel[1])
+
+            def command(v: float) -> None:
+                send(codec.axis_set_dir(axis_command(0, v, accel_mps2 * rate, 0, scale)))
+                send(codec.axis_set_dir(axis_command(1, 0.0, 1.0 * rate, 0, scale)))
+
+            # the bridge's start-up: reports on, brake off, stand still
+            send(codec.report_request(int(1e6 / command_hz), 0b11))
+            send(codec.brake(False))
+            command(0.0)
+            with rig.loop.lock:
+                arm.set_magnet(True)
+                t_mag = world.time_s
+            t_wall = time.monotonic()
+            while world.time_s - t_mag < 0.05 and time.monotonic() - t_wall < 5.0:
+                time.sleep(0.002)
+            if not arm.grasp_attached():
+                result.end_reason = 'no_grasp'
+                return result
+            with rig.loop.lock:
+                for joint in CLUTCHED_JOINTS:
+                    arm.set_pin_retracted(joint, True)
+                tracker.armed = True
+                t_pins = world.time_s
+            while world.time_s - t_pins < 0.15:
+                command(0.0)
+                time.sleep(0.01)
+            period = 1.0 / command_hz
+            limit_s = max_travel_m / speed_mps + 10.0
+            t0, wall0 = world.time_s, time.monotonic()
+            next_cmd = 0.0
+            last_travel, last_progress_t = 0.0, t0
+            while True:
+                now_wall = time.monotonic()
+                if now_wall >= next_cmd:
+                    command(speed_mps)
+                    next_cmd = now_wall + period
+                read_reports()
+                t = world.time_s
+                if tracker.detached:
+                    result.end_reason = 'breakaway'
+                    break
+                # stall: the reported travel stops growing while driving at full speed
+                ramp_s = speed_mps / accel_mps2
+                if travel[0] - last_travel > 0.2 * speed_mps * 0.5:
+                    last_travel, last_progress_t = travel[0], t
+                elif t - t0 > ramp_s + 1.0 and t - last_progress_t > 1.5:
+                    result.end_reason = 'stall'
+                    break
+                if travel[0] > max_travel_m:
+                    result.end_reason = 'travel'
+                    break
+                if t - t0 > limit_s or now_wall - wall0 > wall_timeout_s:
+                    break
+                time.sleep(0.002)
+            with rig.loop.lock:
+                result.max_opening_attached = tracker.attached_best
+                result.collisions = set(world.collisions)
+            result.travel_m = travel[0]
+            command(0.0)
+            with rig.loop.lock:
+                arm.set_magnet(False)
+            t_end = world.time_s
+            while world.time_s - t_end < settle_s and time.monotonic() - now_wall < 30.0:
+                command(0.0)
+                time.sleep(period)
+            send(codec.brake(True))
+            with rig.loop.lock:
+                result.max_opening = max(tracker.overall, result.max_opening_attached)
+                result.peak_grasp_force_n = arm.peak_grasp_force_n
+            result.rflex_stats = rig.rflex.snapshot()
+            result.real_time_factor = rig.loop.real_time_factor()
+            return result
+        finally:
+            if port is not None:
+                port.close()
+            rig.close()
 
 
 def reference_opening(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float,
