@@ -7,6 +7,10 @@ deviation, and collisions. Prints one table per door and the max / std of the de
 the cases without a robot-door collision, next to the paper's Table 2 (5.5 / 4.2 / 1.6 deg).
 
     python bench/bench_sim_validation.py [--speed 0.02] [--objects cabinet human cage]
+        [--drive plant|rflex] [--rate 5]
+
+--drive rflex commands the base as the bridge would: rFLEX packets over the SimRig's pty, the
+world paced by its RealTimeLoop at --rate x real time (slower: use --speed 0.05 or so).
 """
 
 import argparse
@@ -19,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'src' / 'atrv_sim'), str(ROOT / 'src' / 'door_opening_behavior')]
 
-from atrv_sim.validation import straight_pull  # noqa: E402
+from atrv_sim.validation import straight_pull, straight_pull_rflex  # noqa: E402
 from atrv_sim.world import World, load_object_profile, load_robot_geometry  # noqa: E402
 from door_opening_behavior.kinematics import ArmGeometry, load_objects  # noqa: E402
 
@@ -27,13 +31,15 @@ PAPER = {'cabinet': (5.5, 1.3), 'human': (4.2, 0.9), 'cage': (1.6, 0.5)}
 GRID_DEG = (0, 30, 60, 90)
 
 
-def run(name: str, speed: float) -> tuple[list[float], int]:
+def run(name: str, speed: float, drive: str = 'plant',
+        rate: float = 5.0) -> tuple[list[float], int]:
     robot = load_robot_geometry(str(ROOT / 'config' / 'robot.yaml'))
     obj = load_object_profile(str(ROOT / 'config' / 'doors.yaml'), name)
     model = load_objects(ROOT / 'config' / 'doors.yaml')[name].model(
         ArmGeometry(robot.arm_m, robot.hand_m))
     world = World(robot, obj)
-    print(f'\n## {name} (d = {obj.radius_m} m), drive {speed} m/s')
+    print(f'\n## {name} (d = {obj.radius_m} m), drive {speed} m/s through the {drive}'
+          + (f' at {rate}x real time' if drive == 'rflex' else ''))
     print(f"{'th3':>4} {'gam':>4} {'predicted':>10} {'limit':>14} {'sim':>7} {'dev':>6} "
           f"{'+momentum':>9} {'end':>15}  collisions")
     deviations, collided = [], 0
@@ -41,7 +47,11 @@ def run(name: str, speed: float) -> tuple[list[float], int]:
         for g in GRID_DEG:
             th3, gam = math.radians(t3), math.radians(g)
             pred = model.predict_straight(th3, gam)
-            res = straight_pull(robot, obj, th3, gam, speed_mps=speed, world=world)
+            if drive == 'rflex':
+                res = straight_pull_rflex(robot, obj, th3, gam, speed_mps=speed, rate=rate,
+                                          wall_timeout_s=600.0)
+            else:
+                res = straight_pull(robot, obj, th3, gam, speed_mps=speed, world=world)
             dev = math.degrees(res.max_opening_attached - pred.max_opening)
             hit = res.door_collision or res.start_collision
             cols = ' '.join(f'{a}-{b}' for a, b in sorted(res.collisions)) or '-'
@@ -61,11 +71,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--speed', type=float, default=0.02, help='drive speed m/s (paper: 0.02)')
     ap.add_argument('--objects', nargs='+', default=['cabinet', 'human', 'cage'])
+    ap.add_argument('--drive', choices=('plant', 'rflex'), default='plant',
+                    help='base commanded by its plant, or over the rFLEX pty like the bridge')
+    ap.add_argument('--rate', type=float, default=5.0, help='--drive rflex: x real time')
     args = ap.parse_args()
     summary = []
     t0 = time.monotonic()
     for name in args.objects:
-        devs, collided = run(name, args.speed)
+        devs, collided = run(name, args.speed, args.drive, args.rate)
         summary.append((name, devs, collided))
     print('\n## deviation sim - kinematics over cases without robot-door collision (deg)')
     print(f"{'object':>8} {'n':>3} {'coll':>4} {'max|dev|':>9} {'std':>6} {'paper max':>10} "
