@@ -2,8 +2,9 @@
 Section IV.B) on the human door within the paper's own simulation deviation (4.2 deg).
 
 Clutches open, base driven slowly along a straight line by its plant (what the rFLEX emulator
-does for the bridge); MuJoCo only, faster than real time. The full 48-case grid with the table
-and max/std deviations is bench/bench_sim_validation.py."""
+does for the bridge); MuJoCo only, faster than real time. The same experiment over the rFLEX pty
+is test_world_validation_rflex.py. The full 48-case grid with the table and max/std deviations is
+bench/bench_sim_validation.py (--drive rflex for the wire path)."""
 
 import math
 from pathlib import Path
