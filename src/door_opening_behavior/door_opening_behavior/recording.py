@@ -27,11 +27,16 @@ class TrialControl:
     last_phase: str | None = None
 
     def on_phase(self, phase: str, now_s: float) -> list[str]:
-        self.last_phase = phase
         if not self.follow_phases or self.manual:
+            self.last_phase = phase
             return []
         actions: list[str] = []
+        previous, self.last_phase = self.last_phase, phase
         if phase in TERMINAL_PHASES:
+            if not self.recording and previous is not None and previous not in TERMINAL_PHASES:
+                # The phases in between were overwritten in the behaviour's depth-1 latched
+                # history (a trial faster than our callbacks): still record the outcome and tail.
+                actions.append(self._start())
             if self.recording and self.stop_due_s is None:
                 self.stop_due_s = now_s + self.tail_s
         elif phase == IDLE:

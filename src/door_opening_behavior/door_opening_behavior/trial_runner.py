@@ -131,14 +131,16 @@ class TrialRunner:
         if state is None:
             return None  # not a lifecycle node (or it manages itself): nothing to do
         deadline = time.monotonic() + timeout_s
-        # A node that starts itself (autostart) may be mid-transition: the arm driver homes
-        # while 'activating'. Wait for it to settle, bounded.
-        while state.current_state.label in _TRANSITION_STATES and time.monotonic() < deadline:
-            time.sleep(0.1)
-            state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
-            if state is None:
-                return 'get_state stopped answering'
-        for _ in range(3):
+        refused = ''
+        for _ in range(4):
+            # A node that starts itself (autostart) may be mid-transition: the arm driver homes
+            # while 'activating'. Wait for it to settle, bounded.
+            while (state.current_state.label in _TRANSITION_STATES
+                   and time.monotonic() < deadline):
+                time.sleep(0.1)
+                state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
+                if state is None:
+                    return 'get_state stopped answering'
             label = state.current_state.label
             if label == 'active':
                 return None
@@ -150,13 +152,19 @@ class TrialRunner:
                 return f'in lifecycle state {label!r}'
             reply = self._call(ChangeState, f'{part.node}/change_state',
                                ChangeState.Request(transition=Transition(id=transition)),
-                               timeout_s)
+                               max(0.1, deadline - time.monotonic()))
             if reply is None or not reply.success:
-                return f'transition {transition} from {label!r} refused or timed out'
+                # Refused also when the node's own autostart began the same transition a moment
+                # earlier: look again rather than fail on the race.
+                refused = f'transition {transition} from {label!r} refused or timed out'
             state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
             if state is None:
                 return 'get_state stopped answering'
-        return 'did not reach active'
+            if time.monotonic() >= deadline:
+                break
+        if state.current_state.label == 'active':
+            return None
+        return refused or 'did not reach active'
 
     def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
         reply = self._call(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)

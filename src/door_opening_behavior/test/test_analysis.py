@@ -171,3 +171,22 @@ def test_core_modules_never_import_rclpy(module):
     names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     assert not {n for n in names if n.split('.')[0] == 'rclpy'}
+
+
+def test_trial_control_records_a_trial_whose_middle_phases_were_overwritten():
+    """idle then straight to aborted: the latched depth-1 history dropped the phases between."""
+    from door_opening_behavior.recording import START, STOP, TrialControl
+
+    control = TrialControl(tail_s=1.0)
+    assert control.on_phase('idle', 0.0) == []
+    assert control.on_phase('aborted', 1.0) == [START]
+    assert control.poll(1.5) == []
+    assert control.poll(2.0) == [STOP]
+
+
+def test_trial_control_ignores_a_finished_trial_seen_on_joining():
+    from door_opening_behavior.recording import TrialControl
+
+    control = TrialControl(tail_s=1.0)
+    assert control.on_phase('done', 0.0) == []
+    assert control.poll(5.0) == []
