@@ -9,6 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>atrv_common</exec_depend>
+  <!-- validation.py drives the simulated base as the bridge would, with the driver's codec -->
+  <exec_depend>atrv_base_bridge</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -20,7 +22,6 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-can</exec_depend>
 
-  <test_depend>atrv_base_bridge</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 

@@ -151,6 +151,12 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
     # door_opener refuses with 'not ready: ...' until odometry flows and the arm driver has
     # homed (joints known, clutches engaged): wait for that, bounded.
     ready_deadline = time.monotonic() + ready_timeout_s
+    while not runner.recorder_follows_phases():
+        stack.check_alive()
+        if time.monotonic() > ready_deadline:
+            raise StackError('trial_recorder', 'never reported the current phase: its '
+                             '/door_opening/phase subscription did not match in time')
+        time.sleep(0.1)
     said = ''
     while True:
         stack.check_alive()

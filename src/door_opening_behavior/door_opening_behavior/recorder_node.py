@@ -350,6 +350,8 @@ class TrialRecorder(Node):
     def _publish_diagnostics(self) -> None:
         level = diagnostics.WARN if self.stats['write_errors'] else diagnostics.OK
         values = {'recording': self.writer.path if self.writer else '',
+                  # lets an orchestrator see that the phase subscription is matched
+                  'last_phase': self.control.last_phase or '',
                   'subscribed_topics': len(self.subscriptions_by_topic), **self.stats}
         msg = 'recording' if self.writer else 'idle'
         status = diagnostics.status('trial_recorder', 'mcap', level, msg, values)

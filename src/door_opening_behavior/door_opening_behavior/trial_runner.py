@@ -8,7 +8,7 @@ import threading
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.executors import SingleThreadedExecutor
@@ -40,12 +40,14 @@ class TrialRunner:
         self.result_stamp = 0.0
         self.recording: str | None = None
         self.recording_history: list[str] = []
+        self.recorder_phase: str | None = None   # the phase the recorder last received
         n = self.node
         n.create_subscription(String, '/door_opening/phase', self._on_phase, _LATCHED)
         n.create_subscription(Float64, '/door_opening/door_angle', self._on_angle, 10)
         n.create_subscription(DiagnosticStatus, '/door_opening/result', self._on_result,
                               _LATCHED)
         n.create_subscription(String, '/trial_recorder/recording', self._on_recording, _LATCHED)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self._running = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
@@ -80,6 +82,19 @@ class TrialRunner:
         with self.lock:
             self.result = msg
             self.result_stamp = time.monotonic()
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == 'trial_recorder':
+                values = {kv.key: kv.value for kv in status.values}
+                with self.lock:
+                    self.recorder_phase = values.get('last_phase') or None
+
+    def recorder_follows_phases(self) -> bool:
+        """True once the recorder reports the same phase we see: its subscription is matched,
+        so it cannot miss the start of the next trial."""
+        with self.lock:
+            return self.phase is not None and self.recorder_phase == self.phase
 
     def _on_recording(self, msg: String) -> None:
         with self.lock:

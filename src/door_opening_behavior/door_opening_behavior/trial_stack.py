@@ -47,8 +47,10 @@ PARTS: tuple[Part, ...] = (
     Part('sim_world', 'atrv_sim', 'sim_world', '/sim_world'),
     Part('arm_driver', 'clutch_arm_driver', 'arm_driver', '/arm_driver', lifecycle=True),
     Part('base_bridge', 'atrv_base_bridge', 'base_bridge', '/base_bridge', lifecycle=True),
-    Part('door_opener', 'door_opening_behavior', 'door_opener', '/door_opener'),
+    # The recorder before the behaviour: DDS matching of its phase subscription can take a few
+    # seconds on a loaded machine, and it must be matched before the first phase change.
     Part('trial_recorder', 'door_opening_behavior', 'trial_recorder', '/trial_recorder'),
+    Part('door_opener', 'door_opening_behavior', 'door_opener', '/door_opener'),
 )
 
 
