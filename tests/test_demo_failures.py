@@ -11,12 +11,14 @@ from __future__ import annotations
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
 from rosharness import INSTALL, REPO_ROOT, wait_until
 
@@ -125,7 +127,8 @@ phase_pub = node.create_publisher(String, '/door_opening/phase', latched)
 result_pub = node.create_publisher(DiagnosticStatus, '/door_opening/result', latched)
 angle_pub = node.create_publisher(Float64, '/door_opening/door_angle', 10)
 phase_pub.publish(String(data='idle'))
-script = (['approach', 'position_arm', 'grasp', 'disengage'] + ['drive_away'] * 10
+drive_ticks = int(os.environ.get('FAKE_DRIVE_TICKS', '10'))
+script = (['approach', 'position_arm', 'grasp', 'disengage'] + ['drive_away'] * drive_ticks
           + ['release', 'reengage', 'done' if outcome == 'success' else 'aborted'])
 state = {{'i': None}}
 def start(req, resp):
@@ -153,22 +156,30 @@ except BaseException:
 """
 
 
-@pytest.mark.parametrize('outcome, status', [('success', 0), ('failure', 1)])
-def test_demo_runs_a_trial_through_the_contract(tmp_path, outcome, status):
-    """Whole demo path on stand-ins: progress, the real recorder's bag, analysis, exit code."""
-    pid_dir = tmp_path / 'pids'
-    pid_dir.mkdir()
-    install = make_install(tmp_path, STUB_NODE)
+LIB = 'door_opening_behavior/lib/door_opening_behavior'
+
+
+def make_contract_install(root: Path) -> Path:
+    """Stand-ins for sim_world, the drivers and door_opener; the real trial_recorder."""
+    install = make_install(root, STUB_NODE)
     for pkg, exe, text in (('atrv_base_bridge', 'base_bridge', STUB_NODE),
                            ('door_opening_behavior', 'door_opener', FAKE_BEHAVIOR)):
         d = install / pkg / 'lib' / pkg
         d.mkdir(parents=True, exist_ok=True)
         (d / exe).write_text(text)
         (d / exe).chmod(0o755)
-    lib = 'door_opening_behavior/lib/door_opening_behavior'
-    (install / lib / 'trial_recorder').symlink_to(INSTALL / lib / 'trial_recorder')
+    (install / LIB / 'trial_recorder').symlink_to(INSTALL / LIB / 'trial_recorder')
+    return install
+
+
+@pytest.mark.parametrize('outcome, status', [('success', 0), ('failure', 1)])
+def test_demo_runs_a_trial_through_the_contract(tmp_path, outcome, status):
+    """Whole demo path on stand-ins: progress, the real recorder's bag, analysis, exit code."""
+    pid_dir = tmp_path / 'pids'
+    pid_dir.mkdir()
+    install = make_contract_install(tmp_path)
     result = subprocess.run(
-        [str(INSTALL / lib / 'door_trials'), 'demo', '--install', str(install),
+        [str(INSTALL / LIB / 'door_trials'), 'demo', '--install', str(install),
          '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15',
          '--trial-timeout-s', '30'],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=180,
@@ -187,3 +198,51 @@ def test_demo_runs_a_trial_through_the_contract(tmp_path, outcome, status):
     for pid_file in pid_dir.iterdir():
         pid = int(pid_file.read_text())
         wait_until(lambda pid=pid: not _alive(pid), 10.0, f'{pid_file.name} (pid {pid}) ended')
+
+
+def _children(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        out |= {int(c) for c in (task / 'children').read_text().split()}
+    return out
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_signal_mid_trial_stops_every_part(tmp_path, sig):
+    """Ctrl-C (or a SIGTERM from a supervisor) to a running demo ends the stack it started,
+    not just the CLI, and exits 130; the recorder closes the interrupted trial's bag."""
+    pid_dir = tmp_path / 'pids'
+    pid_dir.mkdir()
+    install = make_contract_install(tmp_path)
+    log = tmp_path / 'demo.out'
+    with open(log, 'wb') as out:
+        demo = subprocess.Popen(
+            [str(INSTALL / LIB / 'door_trials'), 'demo', '--install', str(install),
+             '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15'],
+            cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            env={**os.environ, 'STUB_PID_DIR': str(pid_dir), 'FAKE_OUTCOME': 'success',
+                 'FAKE_DRIVE_TICKS': '100000'})
+    parts: set[int] = set()
+    leaked: list[int] = []
+    try:
+        wait_until(lambda: 'phase drive_away' in log.read_text(), 90.0, 'the trial driving')
+        parts = _children(demo.pid)
+        assert len(parts) == 5, log.read_text()
+        demo.send_signal(sig)
+        status = demo.wait(timeout=60)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+            demo.wait(timeout=10)
+        leaked = [pid for pid in parts if _alive(pid)]
+        for pid in leaked:   # the test started them (through the demo): end them by PID
+            os.kill(pid, signal.SIGKILL)
+    text = log.read_text()
+    assert not leaked, f'pids {leaked} outlived the demo:\n{text}'
+    assert status == 130, text
+    assert 'interrupted' in text and 'the stack was stopped' in text, text
+    bags = list((tmp_path / 'out').glob('*.mcap'))
+    assert len(bags) == 1, text
+    with open(bags[0], 'rb') as f:   # a finished file: summary and footer, no recovery needed
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics.message_count > 0

@@ -5,6 +5,8 @@
 - `ProcessGroup` starts executables from `<workspace>/install/<pkg>/lib/<pkg>/` with
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and that domain, captures each one's output to a log
   file, and ends every process by its PID (SIGINT, then SIGTERM, then SIGKILL).
+- `interrupts_raise()` / `interrupts_held()` make SIGINT and SIGTERM end a launcher through its
+  `finally` blocks, and keep a second signal from cutting the clean-up short.
 - `wait_until()` is the one bounded wait; running out raises `WaitTimeout`, an AssertionError,
   so in a test it is a failure (never an error, never a hang).
 
@@ -19,7 +21,8 @@ import signal
 import subprocess
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,6 +61,39 @@ def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str,
         if time.monotonic() >= deadline:
             raise WaitTimeout(f'timed out after {timeout_s:.1f} s waiting for {what}')
         time.sleep(poll_s)
+
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+@contextmanager
+def interrupts_raise() -> Iterator[None]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread while inside, so whoever
+    started processes reaches the `finally` that ends them (SIGTERM's default would not)."""
+    previous = {sig: signal.signal(sig, _raise_interrupt) for sig in _STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+@contextmanager
+def interrupts_held() -> Iterator[list[int]]:
+    """Record SIGINT/SIGTERM instead of acting on them while inside (the clean-up itself must
+    not be interrupted); the yielded list holds the signals that arrived."""
+    arrived: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: arrived.append(signum))
+                for sig in _STOP_SIGNALS}
+    try:
+        yield arrived
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 class DomainLease:

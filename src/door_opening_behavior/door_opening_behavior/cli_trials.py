@@ -1,11 +1,13 @@
 """door_trials demo | sweep | analyze: run trials on the simulated stack and read their bags.
 
 Exit status: 0 only when every trial succeeded (analyze: when every bag was read); 1 when a
-trial ran but did not succeed; 2 when a part of the stack failed (the message names it).
+trial ran but did not succeed; 2 when a part of the stack failed (the message names it); 130
+when SIGINT or SIGTERM ended the run (the stack's processes are stopped first).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -14,6 +16,7 @@ from pathlib import Path
 
 import yaml
 
+from atrv_common.launch import interrupts_held, interrupts_raise
 from door_opening_behavior import analysis
 from door_opening_behavior.opener_params import (
     COURSE_CORRECTION,
@@ -29,7 +32,7 @@ from door_opening_behavior.trial_stack import (
     stack_parameters,
 )
 
-EXIT_OK, EXIT_TRIAL_FAILED, EXIT_STACK_FAILED = 0, 1, 2
+EXIT_OK, EXIT_TRIAL_FAILED, EXIT_STACK_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 130
 SWEEP_ANGLES_DEG = (0.0, 30.0, 60.0, 90.0)
 
 
@@ -139,9 +142,12 @@ def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str,
         return _follow_trial(stack, runner, args.trial_timeout_s, label,
                              ready_timeout_s=args.startup_timeout_s)
     finally:
-        if runner is not None:
-            runner.close()
-        stack.stop()
+        with interrupts_held():
+            try:
+                if runner is not None:
+                    runner.close()
+            finally:
+                stack.stop()
 
 
 def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
@@ -215,6 +221,20 @@ def _stack_failed(exc: StackError) -> int:
     return EXIT_STACK_FAILED
 
 
+def _stops_stack_on_signal(command):
+    """SIGINT/SIGTERM end the command through run_trial_on_fresh_stack's clean-up."""
+    @functools.wraps(command)
+    def run(args) -> int:
+        try:
+            with interrupts_raise():
+                return command(args)
+        except KeyboardInterrupt as exc:
+            print(f'\ninterrupted ({exc or "SIGINT"}): the stack was stopped', file=sys.stderr)
+            return EXIT_INTERRUPTED
+    return run
+
+
+@_stops_stack_on_signal
 def cmd_demo(args) -> int:
     out = args.out or find_repo_root() / 'trials' / f'demo-{_stamp()}'
     overrides: dict[str, dict[str, object]] = parse_overrides(args.param)
@@ -234,6 +254,7 @@ def cmd_demo(args) -> int:
     return EXIT_OK if run.outcome == 'success' else EXIT_TRIAL_FAILED
 
 
+@_stops_stack_on_signal
 def cmd_sweep(args) -> int:
     out = args.out or find_repo_root() / 'trials' / f'sweep-{args.door}-{_stamp()}'
     base = parse_overrides(args.param)
