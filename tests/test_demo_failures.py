@@ -1,9 +1,9 @@
-"""`door_trials demo` on a broken stack exits non-zero and names the part that failed.
+"""`door_trials demo` on a broken or interrupted stack: the exit status names what happened.
 
 The demo runs for real (its own domain, real processes, real graph checks); the install space it
-is pointed at (--install) holds, for the parts this test is not about, a minimal rclpy node that
-stands in for them (sim_world is built on another branch), and a broken arm_driver: one that
-exits at start-up, one that never joins the graph, or none at all.
+is pointed at (--install) holds, for the parts a test is not about, a minimal rclpy node that
+stands in for them (these tests are about the demo, not the physics), and a broken arm_driver:
+one that exits at start-up, one that never joins the graph, or none at all.
 """
 
 from __future__ import annotations
@@ -27,9 +27,12 @@ pytestmark = pytest.mark.system
 STUB_NODE = f"""#!{sys.executable}
 import os, sys, rclpy
 open(os.environ['STUB_PID_DIR'] + '/' + os.path.basename(sys.argv[0]), 'w').write(str(os.getpid()))
+from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 rclpy.init(args=sys.argv)
-node = rclpy.create_node('stub')
+node = LifecycleNode('stub')  # a lifecycle node that autostarts, as sim.yaml has the drivers do
+node.trigger_configure()
+node.trigger_activate()
 truth = node.create_publisher(JointState, '/sim/ground_truth', 1)  # sim_world's "world is up"
 try:
     rclpy.spin(node)

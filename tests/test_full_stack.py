@@ -52,11 +52,18 @@ def _stop_by_pid(proc: subprocess.Popen) -> None:
             continue
 
 
-def test_demo_opens_the_human_door_end_to_end(tmp_path):
+@pytest.mark.parametrize('lifecycle_args', [
+    [],
+    ['-p', 'arm_driver:autostart:=false', '-p', 'base_bridge:autostart:=false'],
+], ids=['drivers-autostart', 'demo-drives-lifecycle'])
+def test_demo_opens_the_human_door_end_to_end(tmp_path, lifecycle_args):
+    """The README's first command. With the drivers' autostart off, the demo itself must
+    configure and activate them."""
     door_trials = INSTALL / 'door_opening_behavior' / 'lib' / 'door_opening_behavior' / \
         'door_trials'
     out = tmp_path / 'demo'
-    proc = subprocess.Popen([str(door_trials), 'demo', '--out', str(out)], cwd=REPO_ROOT,
+    proc = subprocess.Popen([str(door_trials), 'demo', '--out', str(out), *lifecycle_args],
+                            cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         stdout, _ = proc.communicate(timeout=240)

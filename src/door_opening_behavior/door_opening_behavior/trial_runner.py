@@ -19,8 +19,6 @@ from std_srvs.srv import Trigger
 
 from door_opening_behavior.trial_stack import Part
 
-_TRANSITION_STATES = ('configuring', 'activating', 'deactivating', 'cleaningup',
-                      'shuttingdown', 'errorprocessing')
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
 
@@ -31,7 +29,8 @@ class TrialRunner:
         self.context = rclpy.Context()
         # The CLI owns SIGINT/SIGTERM: rclpy's handler would only shut this context down and
         # swallow the signal, so the stack's processes would be left running.
-        rclpy.init(context=self.context, domain_id=domain_id,
+        # args: not sys.argv, whose `-p part:name:=value` rcl would read as remap rules
+        rclpy.init(args=[name], context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -144,46 +143,44 @@ class TrialRunner:
         finally:
             self.node.destroy_client(client)
 
-    def activate(self, part: Part, timeout_s: float = 30.0) -> str | None:
-        """Configure and activate a lifecycle node unless it already is active; None = ok."""
-        state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
-        if state is None:
-            return None  # not a lifecycle node (or it manages itself): nothing to do
+    def _lifecycle_state(self, part: Part) -> str | None:
+        reply = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
+        return None if reply is None else reply.current_state.label
+
+    def activate(self, part: Part, autostarts: bool = False,
+                 timeout_s: float = 30.0) -> str | None:
+        """Bring a lifecycle part to 'active'; None = ok, else what went wrong.
+
+        A part that autostarts owns its own transitions, so it is only watched until it is
+        active (sending transitions too would race its own). Otherwise this configures and
+        activates it; ChangeState answers once the transition (the arm's homing) is done.
+        """
         deadline = time.monotonic() + timeout_s
-        refused = ''
-        for _ in range(4):
-            # A node that starts itself (autostart) may be mid-transition: the arm driver homes
-            # while 'activating'. Wait for it to settle, bounded.
-            while (state.current_state.label in _TRANSITION_STATES
-                   and time.monotonic() < deadline):
+        label = self._lifecycle_state(part)
+        if label is None:
+            return 'get_state did not answer: not a lifecycle node?'
+        if autostarts:
+            while label != 'active':
+                if label in ('finalized', 'errorprocessing') or time.monotonic() >= deadline:
+                    return f'autostart did not reach active (state {label!r})'
                 time.sleep(0.1)
-                state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
-                if state is None:
+                label = self._lifecycle_state(part)
+                if label is None:
                     return 'get_state stopped answering'
-            label = state.current_state.label
-            if label == 'active':
-                return None
-            if label == 'unconfigured':
-                transition = Transition.TRANSITION_CONFIGURE
-            elif label == 'inactive':
-                transition = Transition.TRANSITION_ACTIVATE
-            else:
-                return f'in lifecycle state {label!r}'
+            return None
+        for transition, start_label in ((Transition.TRANSITION_CONFIGURE, 'unconfigured'),
+                                        (Transition.TRANSITION_ACTIVATE, 'inactive')):
+            if label != start_label:
+                continue
             reply = self._call(ChangeState, f'{part.node}/change_state',
                                ChangeState.Request(transition=Transition(id=transition)),
                                max(0.1, deadline - time.monotonic()))
             if reply is None or not reply.success:
-                # Refused also when the node's own autostart began the same transition a moment
-                # earlier: look again rather than fail on the race.
-                refused = f'transition {transition} from {label!r} refused or timed out'
-            state = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
-            if state is None:
+                return f'transition {transition} from {label!r} refused or timed out'
+            label = self._lifecycle_state(part)
+            if label is None:
                 return 'get_state stopped answering'
-            if time.monotonic() >= deadline:
-                break
-        if state.current_state.label == 'active':
-            return None
-        return refused or 'did not reach active'
+        return None if label == 'active' else f'in lifecycle state {label!r}'
 
     def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
         reply = self._call(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)

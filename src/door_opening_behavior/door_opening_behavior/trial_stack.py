@@ -40,7 +40,7 @@ class Part:
     package: str
     executable: str
     node: str                       # fully qualified node name that shows it is up
-    lifecycle: bool = False         # configure + activate it after it appears
+    lifecycle: bool = False         # brought to 'active' after it appears
 
 
 PARTS: tuple[Part, ...] = (
@@ -174,17 +174,28 @@ class SimStack:
                                       install=self.install or find_install_dir(), cwd=self.cwd)
         return self.lease.domain_id
 
+    def autostarts(self, part: Part) -> bool:
+        """Whether the part's own `autostart` parameter (params file, then overrides) has it
+        configure and activate itself."""
+        node = part.node.rsplit('/', 1)[-1]
+        values = {**read_sections(self.params_file).get(node, {}),
+                  **self.overrides.get(part.label, {})}
+        return bool(values.get('autostart', False))
+
     def start(self, is_up: Callable[[Part], bool],
-              activate: Callable[[Part], str | None] = lambda part: None,
+              activate: Callable[[Part, bool], str | None] = lambda part, autostarts: None,
               progress: Callable[[str], None] = lambda text: None) -> None:
-        """Start every part in order; raise StackError naming the first that fails."""
+        """Start every part in order; raise StackError naming the first that fails.
+
+        `activate(part, autostarts)` brings a lifecycle part to active (or, when it autostarts,
+        waits for it to get there) and returns an error text or None."""
         self.allocate()
         for part in self.parts:
             progress(f'starting {part.label}')
             self.start_part(part)
             self.wait_up(part, is_up)
             if part.lifecycle:
-                error = activate(part)
+                error = activate(part, self.autostarts(part))
                 if error:
                     raise StackError(part.label, f'lifecycle activation failed: {error}',
                                      log_tail(self.procs[part.label]))
