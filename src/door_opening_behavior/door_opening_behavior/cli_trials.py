@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import shlex
 import sys
 import time
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from door_opening_behavior.opener_params import (
     OBJECT_PROFILE,
     THETA3_0,
 )
+from door_opening_behavior.planner import PAPER_ANGLES_RAD
 from door_opening_behavior.recording import TERMINAL_PHASES
 from door_opening_behavior.trial_stack import (
     SimStack,
@@ -33,7 +35,6 @@ from door_opening_behavior.trial_stack import (
 )
 
 EXIT_OK, EXIT_TRIAL_FAILED, EXIT_STACK_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 130
-SWEEP_ANGLES_DEG = (0.0, 30.0, 60.0, 90.0)
 
 
 def register(subparsers) -> None:
@@ -254,20 +255,50 @@ def cmd_demo(args) -> int:
     return EXIT_OK if run.outcome == 'success' else EXIT_TRIAL_FAILED
 
 
+def sweep_command(args) -> str:
+    """The command line that regenerates this sweep's table (without run-local paths)."""
+    words = ['door_trials', 'sweep', '--door', args.door]
+    if args.params_file:
+        words += ['--params-file', str(args.params_file)]
+    for item in args.param:
+        words += ['-p', item]
+    if args.course_corrected:
+        words.append('--course-corrected')
+    return ' '.join(shlex.quote(w) for w in words)
+
+
+def model_verdicts(door: str, opener: dict[str, object], repo: Path) -> analysis.ModelVerdicts:
+    """The kinematic model's straight and course-corrected verdicts on the paper's 16 poses,
+    for the object and robot files door_opener is given."""
+    from door_opening_behavior import corrected, kinematics
+
+    objects_file = Path(str(opener.get('objects_file', 'config/doors.yaml')))
+    robot_file = Path(str(opener.get('robot_file', 'config/robot.yaml')))
+    profile = kinematics.load_objects(repo / objects_file)[door]
+    model = profile.model(kinematics.load_robot(repo / robot_file).arm)
+    rows = corrected.compare_paper_poses(model)
+    return analysis.ModelVerdicts(
+        kinematics.success_threshold(profile),
+        {analysis.pose_key(r.theta3_0_rad, r.gamma_rad): bool(r.straight.success) for r in rows},
+        {analysis.pose_key(r.theta3_0_rad, r.gamma_rad): bool(r.corrected.success)
+         for r in rows})
+
+
 @_stops_stack_on_signal
 def cmd_sweep(args) -> int:
-    out = args.out or find_repo_root() / 'trials' / f'sweep-{args.door}-{_stamp()}'
+    repo = find_repo_root()
+    out = args.out or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
     base = parse_overrides(args.param)
     bags: list[Path] = []
     for course in ((False, True) if args.course_corrected else (False,)):
-        for theta3_deg in SWEEP_ANGLES_DEG:
-            for gamma_deg in SWEEP_ANGLES_DEG:
-                label = (f'{"cc" if course else "straight"}-t{theta3_deg:.0f}-'
-                         f'g{gamma_deg:.0f}')
+        for theta3 in PAPER_ANGLES_RAD:
+            for gamma in PAPER_ANGLES_RAD:
+                label = (f'{"cc" if course else "straight"}-t{math.degrees(theta3):.0f}-'
+                         f'g{math.degrees(gamma):.0f}')
                 overrides = {k: dict(v) for k, v in base.items()}
                 overrides.setdefault('door_opener', {}).update({
-                    OBJECT_PROFILE: args.door, THETA3_0: str(math.radians(theta3_deg)),
-                    GAMMA: str(math.radians(gamma_deg)), COURSE_CORRECTION: course})
+                    OBJECT_PROFILE: args.door, THETA3_0: str(theta3), GAMMA: str(gamma),
+                    COURSE_CORRECTION: course})
                 try:
                     run = run_trial_on_fresh_stack(args, out, overrides, label)
                 except StackError as exc:
@@ -275,9 +306,11 @@ def cmd_sweep(args) -> int:
                 print(f'[{label}] outcome {run.outcome}: {run.bag}', flush=True)
                 bags.append(run.bag)
     trials = [analysis.load_trial(b) for b in bags]
-    table = analysis.sweep_markdown(args.door, trials)
+    model = model_verdicts(args.door, base.get('door_opener', {}), repo)
+    table = analysis.sweep_markdown(args.door, trials, command=sweep_command(args), model=model)
     (out / f'sweep-{args.door}.md').write_text(table)
-    (out / f'sweep-{args.door}.csv').write_text(analysis.csv_text(analysis.sweep_rows(trials)))
+    (out / f'sweep-{args.door}.csv').write_text(
+        analysis.csv_text(analysis.sweep_rows(trials, model)))
     if args.table:
         args.table.parent.mkdir(parents=True, exist_ok=True)
         args.table.write_text(table)
