@@ -27,6 +27,7 @@ from atrv_common.launch import (  # noqa: E402
     ProcessGroup,
     allocate_domain,
     find_install_dir,
+    start_emulated_arm,
     wait_until,
 )
 from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
@@ -77,12 +78,7 @@ def main() -> None:
         return seen() - after
 
     try:
-        procs.start('atrv_sim', 'arm_emulator', params_file=REPO / 'config/sim.yaml',
-                    ros_args=['-p', f'device_dir:={tmp}'])
-        wait_until(lambda: (tmp / 'can0').exists() and (tmp / 'firmata').exists(), 20, 'ptys')
-        procs.start('clutch_arm_driver', 'arm_driver', params_file=REPO / 'config/sim.yaml',
-                    ros_args=['-p', f'can_channel:={tmp}/can0',
-                              '-p', f'firmata_port:={tmp}/firmata'])
+        start_emulated_arm(procs, tmp, REPO / 'config/sim.yaml')
         wait_until(lambda: status.get('arm_driver: controller') == 'active', 40, 'driver active')
         t_on, reply = call('/arm/gripper/set_attached', True)
         assert reply.success, reply.message

@@ -24,6 +24,7 @@ from atrv_common.launch import (  # noqa: F401  (re-exported for tests)
     allocate_domain,
     executable,
     ros_env,
+    start_emulated_arm,
     wait_until,
 )
 
@@ -129,17 +130,26 @@ class Inbox:
             return self.messages[-1][1] if self.messages else None
 
     def since(self, t: float) -> list[Any]:
+        return [m for _, m in self.stamped_since(t)]
+
+    def stamped_since(self, t: float) -> list[tuple[float, Any]]:
+        """(arrival time, message) pairs that arrived at or after t."""
         with self._cond:
-            return [m for ts, m in self.messages if ts >= t]
+            return [(ts, m) for ts, m in self.messages if ts >= t]
 
     def wait_for(self, predicate: Callable[[Any], bool], timeout_s: float,
                  what: str = 'message', after: float = -math.inf) -> Any:
+        return self.wait_for_stamped(predicate, timeout_s, what, after)[1]
+
+    def wait_for_stamped(self, predicate: Callable[[Any], bool], timeout_s: float,
+                         what: str = 'message', after: float = -math.inf) -> tuple[float, Any]:
+        """The first (arrival time, message) at or after `after` that satisfies `predicate`."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while True:
                 for ts, msg in self.messages:
                     if ts >= after and predicate(msg):
-                        return msg
+                        return ts, msg
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     raise WaitTimeout(f'timed out after {timeout_s:.1f} s waiting for {what} '

@@ -93,11 +93,8 @@ class FullStack:
 
     def wait_phase(self, phase: str, timeout_s: float) -> float:
         """Monotonic time the phase was first seen since the trial started."""
-        self.phases.wait_for(lambda m: m.data == phase, timeout_s, f'phase {phase}',
-                             after=self.trial_started)
-        with self.phases._cond:
-            return next(ts for ts, m in self.phases.messages
-                        if ts >= self.trial_started and m.data == phase)
+        return self.phases.wait_for_stamped(lambda m: m.data == phase, timeout_s,
+                                            f'phase {phase}', after=self.trial_started)[0]
 
     def wait_result(self, timeout_s: float) -> dict[str, str]:
         msg = self.results.wait_for(lambda m: True, timeout_s, 'trial result',
@@ -111,10 +108,8 @@ class FullStack:
     # -- ground truth --------------------------------------------------------------------------
     def truth_since(self, t: float) -> list[tuple[float, dict[str, float], dict[str, float]]]:
         """(arrival time, positions, velocities) of /sim/ground_truth since t."""
-        with self.truth._cond:
-            msgs = [(ts, m) for ts, m in self.truth.messages if ts >= t]
         return [(ts, dict(zip(m.name, m.position)), dict(zip(m.name, m.velocity)))
-                for ts, m in msgs]
+                for ts, m in self.truth.stamped_since(t)]
 
     def truth_max(self, joint: str, since: float | None = None) -> float:
         rows = self.truth_since(self.trial_started if since is None else since)

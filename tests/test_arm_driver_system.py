@@ -28,6 +28,7 @@ from rosharness import (
     RosProbe,
     allocate_domain,
     latched_qos,
+    start_emulated_arm,
     wait_until,
 )
 
@@ -40,14 +41,7 @@ TOL_RAD = math.radians(0.5)
 class ArmRig:
     def __init__(self, procs: ProcessGroup, probe: RosProbe, device_dir) -> None:
         self.procs, self.probe = procs, probe
-        self.emulator = procs.start('atrv_sim', 'arm_emulator', params_file=CONFIG / 'sim.yaml',
-                                    ros_args=['-p', f'device_dir:={device_dir}'])
-        wait_until(lambda: (device_dir / 'can0').exists() and (device_dir / 'firmata').exists(),
-                   20, 'emulator device links')
-        self.driver = procs.start('clutch_arm_driver', 'arm_driver',
-                                  params_file=CONFIG / 'sim.yaml',
-                                  ros_args=['-p', f'can_channel:={device_dir}/can0',
-                                            '-p', f'firmata_port:={device_dir}/firmata'])
+        self.emulator, self.driver = start_emulated_arm(procs, device_dir, CONFIG / 'sim.yaml')
         self.joint_states = probe.subscribe('/joint_states', JointState, keep=2000)
         self.truth = probe.subscribe('/sim/ground_truth', JointState, keep=500)
         self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
@@ -131,7 +125,7 @@ def test_startup_homes_and_publishes_joint_states_at_100hz(rig):
 
     start = time.monotonic()
     wait_until(lambda: len(rig.joint_states.since(start)) >= 200, 10, '200 joint states')
-    stamps = [ts for ts, _ in rig.joint_states.messages if ts >= start]
+    stamps = [ts for ts, _ in rig.joint_states.stamped_since(start)]
     rate_hz = (len(stamps) - 1) / (stamps[-1] - stamps[0])
     assert rate_hz >= 100.0, f'/joint_states at {rate_hz:.1f} Hz'
     msg = rig.joint_states.latest()
@@ -154,6 +148,29 @@ def test_trajectory_moves_each_joint_within_half_a_degree(rig):
     assert 'base_yaw_joint' in rig.values(status)['last_refusal']
     rig.command({j: 0.0 for j in JOINTS})
     rig.wait_truth({j: 0.0 for j in JOINTS}, timeout_s=10)
+
+
+def test_multi_point_trajectory_passes_through_its_middle_point(rig):
+    """The arm goes out to the middle point and comes back to the last one, in that order,
+    rather than straight to the last point (where it already is)."""
+    rig.wait_truth({j: 0.0 for j in JOINTS}, timeout_s=10)
+    msg = JointTrajectory(joint_names=['base_yaw_joint'])
+    for t, angle in ((1.0, 0.35), (2.5, 0.0)):
+        msg.points.append(JointTrajectoryPoint(
+            positions=[angle], time_from_start=Duration(sec=int(t), nanosec=int(t % 1 * 1e9))))
+    sent = time.monotonic()
+    rig.command_pub.publish(msg)
+    t_out, _ = rig.truth.wait_for_stamped(
+        lambda m: abs(dict(zip(m.name, m.position))['base_yaw_joint'] - 0.35) <= TOL_RAD,
+        5.0, 'base_yaw at the middle point', after=sent)
+    t_back, _ = rig.truth.wait_for_stamped(
+        lambda m: abs(dict(zip(m.name, m.position))['base_yaw_joint']) <= TOL_RAD,
+        6.0, 'base_yaw back at the last point', after=t_out)
+    assert t_back - sent >= 2.0, f'back after {t_back - sent:.2f} s: too early for 2.5 s'
+    status = rig.status('arm_driver: controller',
+                        lambda s: rig.values(s).get('trajectory_points_pending') == '0',
+                        after=t_back)
+    assert rig.values(status)['trajectories_cut'] == '0'
 
 
 def test_disengage_refuses_motion_and_reengage_waits_for_the_spring(rig):
@@ -247,7 +264,7 @@ def test_silent_module_is_error_within_half_a_second_and_halts_the_others(rig):
     assert reply.success
     status = rig.status('arm_driver: wrist_yaw_joint module', lambda s: s.level == bytes([2]),
                         timeout_s=3, after=t0)
-    arrival = next(ts for ts, m in rig.diag.messages if ts >= t0 and any(
+    arrival = next(ts for ts, m in rig.diag.stamped_since(t0) if any(
         s.name == status.name and s.level == bytes([2]) for s in m.status))
     assert arrival - t0 <= 0.5, f'ERROR reported after {arrival - t0:.2f} s'
     assert 'not responding' in status.message

@@ -112,10 +112,8 @@ class Rig:
 
     def wait_source(self, name: str, timeout_s: float, after: float = -math.inf) -> float:
         """Arrival time (monotonic) of the first /base/active_source == name after `after`."""
-        self.source.wait_for(lambda m: m.data == name, timeout_s, f'active source {name}',
-                             after=after)
-        with self.source._cond:
-            return next(t for t, m in self.source.messages if t >= after and m.data == name)
+        return self.source.wait_for_stamped(lambda m: m.data == name, timeout_s,
+                                            f'active source {name}', after=after)[0]
 
     def drive(self, v: float, w: float, duration_s: float) -> float:
         rep = Repeater(self.cmd, v, w)
@@ -234,7 +232,7 @@ def test_teleop_lockout_keeps_the_base_stopped(rig):
     autonomy = Repeater(rig.cmd, 0.25, 0.0)
     try:
         rig.wait_source('autonomy', HOLD_S + 3.0, after=t_stop)
-        during_hold = [m for t, m in list(rig.setpoint.messages)
+        during_hold = [m for t, m in rig.setpoint.stamped_since(t_stop)
                        if t_stop < t < t_stop + HOLD_S - 0.1]
         assert during_hold, 'the bridge kept resending during the hold'
         assert all(m.velocity[0] == 0.0 for m in during_hold)

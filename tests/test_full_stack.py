@@ -231,14 +231,12 @@ def test_e_stop_during_drive_away_stops_base_and_arm_within_0p3_s(procs, probe, 
             pos, vel = dict(zip(m.name, m.position)), dict(zip(m.name, m.velocity))
             return (abs(base_speed_mps(pos, vel)) < 0.02 and abs(vel['base_yaw']) < 0.02
                     and all(abs(vel[j]) < 0.05 for j in ARM_JOINTS))
-        rest = stack.truth.wait_for(at_rest, 2.0, 'base and arm at rest', after=t_stop)
-        with stack.truth._cond:
-            t_rest = next(ts for ts, m in stack.truth.messages if m is rest)
+        t_rest, _ = stack.truth.wait_for_stamped(at_rest, 2.0, 'base and arm at rest',
+                                                 after=t_stop)
         assert t_rest - t_stop <= 0.3, f'at rest {t_rest - t_stop:.3f} s after the e-stop'
         # ...and they stay at rest while the e-stop latches.
         stack.truth.wait_for(lambda m: True, 2.0, 'ground truth', after=t_rest + 1.0)
-        with stack.truth._cond:
-            later = [m for ts, m in stack.truth.messages if ts >= t_rest]
+        later = stack.truth.since(t_rest)
         assert all(at_rest(m) for m in later)
         result = stack.wait_result(20.0)
         assert result['outcome'] == 'aborted' and 'e-stop' in result['reason'], result

@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
-from rosharness import CONFIG, latched_qos, wait_until
+from rosharness import CONFIG, latched_qos, start_emulated_arm, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -23,14 +23,8 @@ pytestmark = pytest.mark.system
 class Rig:
     def __init__(self, procs, probe, device_dir, driver_args=()) -> None:
         self.probe = probe
-        procs.start('atrv_sim', 'arm_emulator', params_file=CONFIG / 'sim.yaml',
-                    ros_args=['-p', f'device_dir:={device_dir}'])
-        wait_until(lambda: (device_dir / 'can0').exists() and (device_dir / 'firmata').exists(),
-                   20, 'emulator device links')
-        self.driver = procs.start(
-            'clutch_arm_driver', 'arm_driver', params_file=CONFIG / 'sim.yaml',
-            ros_args=['-p', f'can_channel:={device_dir}/can0',
-                      '-p', f'firmata_port:={device_dir}/firmata', *driver_args])
+        _, self.driver = start_emulated_arm(procs, device_dir, CONFIG / 'sim.yaml',
+                                            driver_args=driver_args)
         self.attached = probe.subscribe('/arm/gripper/attached', Bool, qos=latched_qos())
         self.engaged = probe.subscribe('/arm/clutch/engaged', Bool, qos=latched_qos())
         self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
@@ -74,9 +68,8 @@ def test_attached_follows_the_magnet_and_a_weak_magnet_breakaway(procs, probe, t
 
     t_fault = time.monotonic()
     assert rig.call('/sim/fault/weak_magnet', True).success
-    rig.attached.wait_for(lambda m: m.data is False, 1.0, 'attached false after the fault',
-                          after=t_fault)
-    lost_at = next(ts for ts, m in rig.attached.messages if ts >= t_fault and not m.data)
+    lost_at, _ = rig.attached.wait_for_stamped(lambda m: m.data is False, 1.0,
+                                               'attached false after the fault', after=t_fault)
     assert lost_at - t_fault < 0.5, f'grasp loss published {lost_at - t_fault:.2f} s late'
     gripper = rig.status('arm_driver: gripper', lambda s: s.level == bytes([1]), after=t_fault)
     assert gripper.message == 'magnet on, no contact'

@@ -235,3 +235,22 @@ class ProcessGroup:
         return '\n'.join(parts)
 
 
+
+
+def start_emulated_arm(group: ProcessGroup, device_dir: Path, params_file: Path, *,
+                       driver_args: Iterable[str] = (),
+                       timeout_s: float = 20.0) -> tuple[ManagedProcess, ManagedProcess]:
+    """The arm rig the arm tests and benches share: atrv_sim's arm_emulator making its ptys in
+    `device_dir`, then clutch_arm_driver's arm_driver on them. Returns (emulator, driver); the
+    caller waits for the driver's controller to go active in its own way. `driver_args` are
+    more `--ros-args` items for the driver."""
+    device_dir = Path(device_dir)
+    emulator = group.start('atrv_sim', 'arm_emulator', params_file=params_file,
+                           ros_args=['-p', f'device_dir:={device_dir}'])
+    wait_until(lambda: (device_dir / 'can0').exists() and (device_dir / 'firmata').exists(),
+               timeout_s, 'arm emulator ptys')
+    driver = group.start('clutch_arm_driver', 'arm_driver', params_file=params_file,
+                         ros_args=['-p', f'can_channel:={device_dir}/can0',
+                                   '-p', f'firmata_port:={device_dir}/firmata',
+                                   *driver_args])
+    return emulator, driver

@@ -105,6 +105,7 @@ class ControllerStats:
     commands_accepted: int = 0
     commands_refused: int = 0
     last_refusal: str = ''
+    trajectories_cut: int = 0      # trajectories whose later points were dropped (see follow)
     faults: int = 0
     clutch_transitions: int = 0
     grasp_losses: int = 0          # contact lost while the magnet was on (breakaway)
@@ -149,6 +150,8 @@ class ArmController:
         self._stop = threading.Event()
         self._last_watchdog = -math.inf
         self.on_fault: Callable[[str, str], None] | None = None
+        # the rest of a multi-point trajectory: (monotonic start, targets, segment duration)
+        self._segments: list[tuple[float, dict[str, float], float]] = []
 
     # -- start-up ------------------------------------------------------------------------------
     def start_up(self) -> None:
@@ -274,6 +277,7 @@ class ArmController:
                     self.health[name].state = s
                     if s.faulted and not self.health[name].fault:
                         self._fault(name, f'module {mid} reports ' + '|'.join(s.names()))
+        self._advance_trajectory(now)   # after the fault checks: a fault drops the rest
         if self.config.watchdog_period_s > 0:
             now = self.clock()
             if now - self._last_watchdog >= self.config.watchdog_period_s:
@@ -296,6 +300,7 @@ class ArmController:
             self.on_fault(name, reason)
 
     def _halt_all(self) -> list[str]:
+        self._drop_segments('halted')
         errors = []
         try:
             self.bus.broadcast(Command.HALT)
@@ -383,12 +388,7 @@ class ArmController:
             if not self.pin_locked(name):
                 self._refuse(f'{name}: pin sensor does not read locked')
 
-    def move(self, targets: Mapping[str, float], duration_s: float | None = None) -> None:
-        """Ramp each named joint to its target (rad); all-or-nothing checks first.
-
-        `duration_s` > 0 slows the moves so they take about that long (never faster than the
-        velocity limit allows).
-        """
+    def _check_targets(self, targets: Mapping[str, float]) -> None:
         if not targets:
             self._refuse('no joints in the command')
         for name, target in targets.items():
@@ -401,6 +401,66 @@ class ArmController:
             h = self.health[name]
             if h.state is not None and not h.state.homed:
                 self._refuse(f'{name}: module not homed')
+
+    def follow(self, points: Sequence[tuple[float, Mapping[str, float]]]) -> None:
+        """Ramp through the points of a trajectory: (time_from_start_s, {joint: target_rad}).
+
+        Every point is checked before anything moves. The first ramp starts now and reaches
+        its point at about its time; each later ramp starts when the one before is due, so
+        the arm passes through (near) every point. A new command, a refusal on the way (a
+        clutch opened, e-stop, fault) or a halt drops the points not yet started.
+        """
+        if not points:
+            self._refuse('trajectory has no points')
+        previous_t = 0.0
+        for i, (t, targets) in enumerate(points):
+            if not math.isfinite(t) or t < 0:
+                self._refuse(f'point {i}: time_from_start {t!r} is not finite and >= 0')
+            if i and t <= previous_t:
+                self._refuse(f'point {i}: time_from_start {t:.3f} s does not increase')
+            previous_t = t
+            self._check_targets(targets)
+        now = self.clock()
+        with self._lock:
+            self._segments = []
+        t_first, first = points[0]
+        self.move(first, t_first or None)
+        segments = [(now + t_prev, dict(targets), t - t_prev)
+                    for (t_prev, _), (t, targets) in zip(points, points[1:])]
+        with self._lock:
+            self._segments = segments
+
+    def _drop_segments(self, why: str) -> None:
+        with self._lock:
+            dropped, self._segments = self._segments, []
+        if dropped:
+            self.stats.trajectories_cut += 1
+            self.log(f'trajectory cut, {len(dropped)} point(s) dropped: {why}')
+
+    def _advance_trajectory(self, now: float) -> None:
+        with self._lock:
+            if not self._segments or self._segments[0][0] > now:
+                return
+            _, targets, duration_s = self._segments.pop(0)
+        try:
+            self.move(targets, duration_s, keep_trajectory=True)
+        except CommandRefused as exc:
+            self._drop_segments(str(exc))
+
+    @property
+    def trajectory_points_pending(self) -> int:
+        return len(self._segments)
+
+    def move(self, targets: Mapping[str, float], duration_s: float | None = None, *,
+             keep_trajectory: bool = False) -> None:
+        """Ramp each named joint to its target (rad); all-or-nothing checks first.
+
+        `duration_s` > 0 slows the moves so they take about that long (never faster than the
+        velocity limit allows). A move replaces what is left of a trajectory (see `follow`).
+        """
+        if not keep_trajectory:
+            self._drop_segments('replaced by a new command')
+        self._check_targets(targets)
         if duration_s is not None and (not math.isfinite(duration_s) or duration_s < 0):
             self._refuse(f'duration {duration_s!r} is not a finite, non-negative number')
         plan = []
@@ -540,6 +600,7 @@ class ArmController:
         names = [n for n, s in self.clutch.items() if s is not ClutchState.COMPLIANT]
         if not names:
             return True, 'already compliant'
+        self._drop_segments('clutches disengaging')
         deadline = self.clock() + self.config.motion_settle_timeout_s
         while (moving := self._any_moving(names)) and self.clock() < deadline:
             self.sleep(0.01)  # a ramp that is just finishing is worth waiting for

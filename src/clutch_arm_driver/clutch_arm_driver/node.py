@@ -45,12 +45,10 @@ def latched_qos() -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE)
 
 
-def trajectory_targets(msg: JointTrajectory) -> tuple[dict[str, float], float | None]:
-    """The final point of a JointTrajectory as {joint: target_rad} and its duration.
-
-    Ramp moves: the modules ramp straight to the last point (intermediate points are not
-    interpolated). Raises CommandRefused for a malformed message.
-    """
+def trajectory_points(msg: JointTrajectory) -> list[tuple[float, dict[str, float]]]:
+    """A JointTrajectory as [(time_from_start_s, {joint: target_rad})], for
+    `ArmController.follow` (ramp moves through the points; velocities and accelerations in
+    the message are not used). Raises CommandRefused for a malformed message."""
     names = list(msg.joint_names)
     if not names:
         raise CommandRefused('trajectory has no joint names')
@@ -58,12 +56,14 @@ def trajectory_targets(msg: JointTrajectory) -> tuple[dict[str, float], float | 
         raise CommandRefused('trajectory names a joint twice')
     if not msg.points:
         raise CommandRefused('trajectory has no points')
-    last = msg.points[-1]
-    if len(last.positions) != len(names):
-        raise CommandRefused(f'last point has {len(last.positions)} positions for '
-                             f'{len(names)} joints')
-    t = last.time_from_start.sec + last.time_from_start.nanosec * 1e-9
-    return dict(zip(names, (float(p) for p in last.positions))), (t if t > 0 else None)
+    points = []
+    for i, point in enumerate(msg.points):
+        if len(point.positions) != len(names):
+            raise CommandRefused(f'point {i} has {len(point.positions)} positions for '
+                                 f'{len(names)} joints')
+        t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+        points.append((t, dict(zip(names, (float(p) for p in point.positions)))))
+    return points
 
 
 class ArmDriverNode(LifecycleNode):
@@ -272,8 +272,7 @@ class ArmDriverNode(LifecycleNode):
         if ctl is None:
             return
         try:
-            targets, duration = trajectory_targets(msg)
-            ctl.move(targets, duration)
+            ctl.follow(trajectory_points(msg))
         except CommandRefused as exc:
             ctl.stats.last_refusal = str(exc)
             self.get_logger().warn(f'/arm/command refused: {exc}')
@@ -355,7 +354,8 @@ class ArmDriverNode(LifecycleNode):
             ctl_values.update(active=ctl.active, e_stopped=ctl.e_stopped,
                               clutch_engaged=ctl.clutch_engaged(),
                               grasp_attached=ctl.grasp_attached(),
-                              fault=ctl.fault_reason() or 'none')
+                              fault=ctl.fault_reason() or 'none',
+                              trajectory_points_pending=ctl.trajectory_points_pending)
             fault = ctl.fault_reason()
             level = diagnostics.ERROR if fault else (
                 diagnostics.WARN if ctl.e_stopped or not ctl.active else diagnostics.OK)

@@ -349,3 +349,68 @@ def test_grasp_unknown_without_a_sensor_and_false_when_the_bridge_is_gone(rig):
     assert ctl2.set_magnet(True)[0]
     board2.connected = False
     assert ctl2.grasp_attached() is False
+
+
+# -- multi-point trajectories ----------------------------------------------------------------
+def _ramps(bus):
+    return [e for e in bus.log if e[0] == 'ramp']
+
+
+def test_trajectory_ramps_through_every_point_at_its_time(rig):
+    ctl, bus, _, clock = rig
+    ctl.follow([(1.0, {'base_yaw_joint': 0.5}), (2.0, {'base_yaw_joint': 1.0}),
+                (4.0, {'base_yaw_joint': 0.2, 'wrist_yaw_joint': -0.3})])
+    assert [e[2] for e in _ramps(bus)] == [0.5]          # the first point at once
+    assert ctl.trajectory_points_pending == 2
+    clock.t += 0.99
+    ctl.poll_once()
+    assert len(_ramps(bus)) == 1                         # not due yet
+    clock.t += 0.02
+    ctl.poll_once()
+    assert [(e[1], e[2]) for e in _ramps(bus)] == [(13, 0.5), (13, 1.0)]
+    clock.t += 2.0
+    ctl.poll_once()
+    assert [(e[1], e[2]) for e in _ramps(bus)[2:]] == [(13, 0.2), (12, -0.3)]
+    assert ctl.trajectory_points_pending == 0
+    # the 0.8 rad of the last segment spread over its 2 s: slower than the 1 rad/s limit
+    assert _ramps(bus)[2][3] < 1.0
+
+
+@pytest.mark.parametrize('points, reason', [
+    ([(1.0, {'base_yaw_joint': 0.5}), (1.0, {'base_yaw_joint': 0.6})], 'does not increase'),
+    ([(1.0, {'base_yaw_joint': 0.5}), (2.0, {'base_yaw_joint': 9.0})], 'outside'),
+    ([(1.0, {'base_yaw_joint': 0.5}), (2.0, {'base_yaw_joint': math.nan})], 'finite'),
+    ([(math.inf, {'base_yaw_joint': 0.5})], 'time_from_start'),
+    ([], 'no points'),
+], ids=['times-not-increasing', 'late-point-out-of-range', 'late-point-nan', 'inf-time',
+        'empty'])
+def test_a_bad_point_anywhere_refuses_the_whole_trajectory(rig, points, reason):
+    ctl, bus, _, _ = rig
+    with pytest.raises(CommandRefused, match=reason):
+        ctl.follow(points)
+    assert _ramps(bus) == [] and ctl.trajectory_points_pending == 0
+
+
+@pytest.mark.parametrize('interrupt', ['e_stop', 'new_command', 'disengage', 'fault'])
+def test_the_rest_of_a_trajectory_is_dropped_when_interrupted(rig, interrupt):
+    ctl, bus, _, clock = rig
+    ctl.follow([(1.0, {'base_yaw_joint': 0.5}), (2.0, {'base_yaw_joint': 1.0}),
+                (3.0, {'base_yaw_joint': 1.5})])
+    if interrupt == 'e_stop':
+        ctl.set_e_stop(True)
+    elif interrupt == 'new_command':
+        ctl.move({'wrist_yaw_joint': 0.1})
+    elif interrupt == 'disengage':
+        assert ctl.set_engaged(False)[0]
+    else:
+        bus.silent.add(13)
+        for _ in range(10):
+            clock.t += 0.3
+            ctl.poll_once()
+    assert ctl.trajectory_points_pending == 0
+    assert ctl.stats.trajectories_cut == 1
+    before = len(_ramps(bus))
+    clock.t += 5.0
+    ctl.poll_once()
+    assert len(_ramps(bus)) == before     # nothing more of the old trajectory is sent
+    assert not any(e[2] in (1.0, 1.5) for e in _ramps(bus))

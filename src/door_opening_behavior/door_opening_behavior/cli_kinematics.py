@@ -220,7 +220,38 @@ def cmd_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plan_as_door_opener(args: argparse.Namespace) -> int:
+    """The pose door_opener itself picks (door_estimator.choose_start: braking-aware time to
+    success, wall and leaf clearance), which the paper-objective planner can differ from."""
+    from door_opening_behavior.door_estimator import choose_start
+
+    name, model, robot = resolve_object(args)
+    for value, flag in ((args.speed, '--speed'), (args.accel, '--accel')):
+        _finite_positive(value, flag)
+    choice = choose_start(model, robot, None, None, args.speed, args.accel,
+                          leaf_width_m=_leaf_width(args, model), step_rad=math.radians(args.step))
+    pred = model.predict_straight(choice.theta3_0_rad, choice.gamma_rad)
+    out = {**_header(name, model), 'objective': 'door_opener', 'found': True,
+           'theta3_deg': round(math.degrees(choice.theta3_0_rad), 4),
+           'gamma_deg': round(math.degrees(choice.gamma_rad), 4),
+           _opening_key(model): _opening_value(model, pred.max_opening),
+           'success': pred.success, 'limit': pred.limit,
+           'predicted_time_s': _num(choice.predicted_time_s, 3), 'how': choice.how,
+           'speed_mps': choice.speed_mps, 'accel_mps2': args.accel}
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print(f'{name} (as door_opener picks at {args.speed} m/s, {args.accel} m/s^2): '
+              f'theta3(0) = {out["theta3_deg"]:.1f} deg, gamma = {out["gamma_deg"]:.1f} deg -> '
+              f'{_format_opening(model, pred.max_opening)} ({pred.limit}), success '
+              f'{"yes" if pred.success else "no"}; {choice.how}, predicted '
+              f'{choice.predicted_time_s:.2f} s at {choice.speed_mps:.2f} m/s')
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
+    if args.as_door_opener:
+        return cmd_plan_as_door_opener(args)
     name, model, robot = resolve_object(args)
     free = _free_space(args)
     margin = None
@@ -348,6 +379,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "m for drawers; default 5 deg / 0.03 m)")
     q.add_argument('--allow-door-hits', action='store_true',
                    help='also consider start poses whose door leaf sweeps through the base')
+    q.add_argument('--as-door-opener', action='store_true',
+                   help="the pose door_opener picks when theta3_0 and gamma are 'auto' "
+                        '(fastest to success with its braking, wall and leaf clearance; '
+                        'uses --speed, --accel, --step; ignores --objective)')
     q.add_argument('--json', action='store_true')
     _add_free_space_args(q)
     q.set_defaults(func=_guard(cmd_plan))

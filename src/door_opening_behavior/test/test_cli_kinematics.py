@@ -116,6 +116,24 @@ def test_plan_json_and_corridor(capsys):
     assert code == 1 and json.loads(out)['found'] is False
 
 
+def test_plan_as_door_opener_matches_the_behaviours_own_choice(capsys):
+    """`plan --as-door-opener` prints the pose door_opener's plan_trial picks with 'auto'."""
+    from door_opening_behavior.approach import Pose2D
+    from door_opening_behavior.door_estimator import plan_trial
+
+    code, out, _ = run(capsys, 'plan', '--door', 'human', '--as-door-opener', '--speed', '1.0',
+                       '--accel', '1.0', '--json')
+    assert code == 0
+    doc = json.loads(out)
+    plan = plan_trial(K.load_objects()['human'], K.load_robot(), Pose2D(2.0, 0.0, 0.0),
+                      None, None, speed_mps=1.0, accel_mps2=1.0)
+    assert doc['theta3_deg'] == pytest.approx(math.degrees(plan.theta3_0_rad), abs=1e-6)
+    assert doc['gamma_deg'] == pytest.approx(math.degrees(plan.gamma_rad), abs=1e-6)
+    assert doc['success'] and doc['how'].startswith('fastest to success')
+    code, _, err = run(capsys, 'plan', '--door', 'human', '--as-door-opener', '--speed', 'nan')
+    assert code == 2 and '--speed' in err
+
+
 def test_correct_counts_the_sixteen_poses(capsys, tmp_path):
     code, out, _ = run(capsys, 'correct', '--door', 'human', '--json', '--plot-dir',
                        str(tmp_path))
