@@ -135,6 +135,9 @@ script = (['approach', 'position_arm', 'grasp', 'disengage'] + ['drive_away'] * 
           + ['release', 'reengage', 'done' if outcome == 'success' else 'aborted'])
 state = {{'i': None}}
 def start(req, resp):
+    if outcome == 'refuse':
+        resp.success, resp.message = False, 'no plan: start pose cannot be reached: fake'
+        return resp
     state['i'] = 0
     resp.success, resp.message = True, 'trial started: fake'
     return resp
@@ -249,3 +252,22 @@ def test_signal_mid_trial_stops_every_part(tmp_path, sig):
     with open(bags[0], 'rb') as f:   # a finished file: summary and footer, no recovery needed
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics.message_count > 0
+
+
+def test_a_refused_trial_exits_1_and_says_why(tmp_path):
+    """door_opener refusing the start (here: no plan) is a trial that did not run, not a
+    broken stack: exit 1 with door_opener's reason, and every part stopped."""
+    pid_dir = tmp_path / 'pids'
+    pid_dir.mkdir()
+    install = make_contract_install(tmp_path)
+    result = subprocess.run(
+        [str(INSTALL / LIB / 'door_trials'), 'demo', '--install', str(install),
+         '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15'],
+        cwd=REPO_ROOT, capture_output=True, text=True, timeout=180,
+        env={**os.environ, 'STUB_PID_DIR': str(pid_dir), 'FAKE_OUTCOME': 'refuse'})
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert 'not run: door_opener refused the trial: no plan: start pose cannot be reached' \
+        in result.stderr, result.stderr
+    for pid_file in pid_dir.iterdir():
+        pid = int(pid_file.read_text())
+        wait_until(lambda pid=pid: not _alive(pid), 10.0, f'{pid_file.name} (pid {pid}) ended')

@@ -9,11 +9,12 @@ Angles are radians inside; degrees only in the table columns named *_deg and on 
 
 from __future__ import annotations
 
+import bisect
 import csv
 import io
 import math
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from door_opening_behavior.mcap_writer import is_complete, read_metadata, recove
 
 DOOR_JOINTS = ('door_hinge', 'drawer_slide')
 ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')  # theta4, theta3 in the paper
+BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')     # the simulator's base pose in the door frame
 ANGLE_TOPICS = ('/door_opening/door_angle', '/sim/ground_truth', '/joint_states',
                 '/door_opening/phase', '/sim/events')
 
@@ -54,6 +56,7 @@ class Trial:
     phases: list[tuple[float, str]]
     door_joint: str = 'door_hinge'
     events: list[tuple[float, str]] = field(default_factory=list)   # /sim/events
+    base: dict[str, Series] = field(default_factory=dict)  # ground truth base_x/_y (m), _yaw
 
     def event_count(self, kind: str) -> int:
         return sum(1 for _, e in self.events if e.split(':', 1)[0].strip() == kind)
@@ -115,8 +118,9 @@ def load_trial(path: Path | str) -> Trial:
         arm_gt = {k: v for k, v in gt.items() if k in ARM_JOINTS}
         joints, source = (arm_gt, '/sim/ground_truth') if arm_gt else (
             {k: v for k, v in js.items() if k in ARM_JOINTS}, '/joint_states')
+        base = {k: v for k, v in gt.items() if k in BASE_JOINTS}
         return Trial(path, metadata, complete, duration_s, door_true, door_est, joints, source,
-                     phases, door_joint, events)
+                     phases, door_joint, events, base)
     finally:
         if tmp is not None:
             tmp.cleanup()
@@ -163,6 +167,33 @@ def time_to_success_s(trial: Trial, threshold: float | None) -> float | None:
         if math.isfinite(v) and v >= threshold:
             return max(0.0, t - start)
     return None
+
+
+def _value_at(series: Series, t_s: float) -> float | None:
+    """The last sample at or before t_s (the first one if t_s precedes them all)."""
+    if not series.t_s:
+        return None
+    i = max(0, bisect.bisect_right(series.t_s, t_s) - 1)
+    return series.value[i]
+
+
+def drive_travel_m(trial: Trial) -> float | None:
+    """Ground-truth distance the base covered from the start of drive_away to the moment of
+    the largest opening: the drive length at which the straight-line model is compared."""
+    start = next((t for t, p in trial.phases if p == 'drive_away'), None)
+    bx, by, door = trial.base.get('base_x'), trial.base.get('base_y'), trial.door_true
+    if start is None or bx is None or by is None or not door.value:
+        return None
+    i_max = max(range(len(door.value)), key=lambda i: door.value[i]
+                if math.isfinite(door.value[i]) else -math.inf)
+    t_max = door.t_s[i_max]
+    if t_max < start:
+        return 0.0
+    x0, y0, x1, y1 = (_value_at(bx, start), _value_at(by, start), _value_at(bx, t_max),
+                      _value_at(by, t_max))
+    if None in (x0, y0, x1, y1):
+        return None
+    return math.hypot(x1 - x0, y1 - y0)
 
 
 def metrics(trial: Trial, threshold: float | None = None) -> dict[str, object]:
@@ -320,17 +351,30 @@ PoseKey = tuple[int, int]   # (theta3(0), gamma) rounded to whole degrees
 
 
 @dataclass(frozen=True)
-class ModelVerdicts:
-    """What the kinematic model says of each start pose, set beside the simulated trials.
+class ModelReference:
+    """What the kinematic model says, set beside the simulated trials of a sweep.
 
     `success_opening` is the object's own success opening (eq. 9, a fixed angle or a drawer's
-    travel fraction; rad or m), which a sweep may have put out of the behaviour's reach to
-    measure the maximum opening; `straight` and `corrected` are the model's success per pose.
+    travel fraction; rad or m), which a sweep may put out of the behaviour's reach to measure
+    the largest opening; `straight` / `corrected` are the model's success per start pose;
+    `opening_after(theta3_0, gamma, travel_m)` is the model's opening after a straight drive
+    of that length (None once the chain has failed).
     """
 
     success_opening: float
     straight: dict[PoseKey, bool]
     corrected: dict[PoseKey, bool]
+    opening_after: Callable[[float, float, float], float | None] | None = None
+
+
+@dataclass(frozen=True)
+class NotRun:
+    """A sweep pose the behaviour refused to start (e.g. the robot cannot reach its grasp)."""
+
+    theta3_0_rad: float
+    gamma_rad: float
+    reason: str
+    course_corrected: bool = False
 
 
 def pose_key(theta3_0_rad: float, gamma_rad: float) -> PoseKey:
@@ -341,66 +385,126 @@ def _yes_no(value: bool | None) -> str:
     return '' if value is None else ('yes' if value else 'no')
 
 
-def sweep_rows(trials: Sequence[Trial],
-               model: ModelVerdicts | None = None) -> list[dict[str, object]]:
-    """Predicted vs simulated maximum opening per (theta3(0), gamma), with events marked; with
-    `model`, whether the simulated door reached the success opening and the model's verdicts."""
+def _pose_of(trial: Trial) -> tuple[float, float] | None:
+    outcome = trial.metadata.get('outcome', {})
+    t3, g = _float(outcome.get('theta3_0_rad')), _float(outcome.get('gamma_rad'))
+    return None if t3 is None or g is None else (t3, g)
+
+
+def sweep_rows(entries: Sequence[Trial | NotRun],
+               model: ModelReference | None = None) -> list[dict[str, object]]:
+    """One row per pose: the model's largest opening for the straight drive (predicted) and
+    its opening after the drive length the base really covered (at_travel) against the
+    simulated largest opening; deviation = simulated - at_travel, the model's error, while
+    short_of_limit = predicted - at_travel is how early the behaviour stopped (its braking
+    margin). Collisions (C) and breakaways (B) are marked; a pose that was not run says why."""
     rows = []
-    for trial in trials:
-        m = metrics(trial)
-        is_drawer = trial.door_joint == 'drawer_slide'
-        unit = 'm' if is_drawer else 'deg'
-        predicted = _float(str(m.get(f'predicted_max_opening_{unit}', '')))
-        simulated = _float(str(m.get(f'max_opening_{unit}', '')))
-        deviation = None if predicted is None or simulated is None else simulated - predicted
-        marks = ''.join(('C' * bool(m['collisions']), 'B' * bool(m['breakaways'])))
-        row: dict[str, object] = {
-            'theta3_0_deg': m['theta3_0_deg'], 'gamma_deg': m['gamma_deg'],
-            'course_corrected': trial.metadata.get('outcome', {}).get('course_correction', ''),
-            f'predicted_{unit}': _fmt(predicted), f'simulated_{unit}': _fmt(simulated),
-            f'deviation_{unit}': _fmt(deviation), 'events': marks, 'outcome': m['outcome'],
-        }
+    for entry in entries:
+        if isinstance(entry, NotRun):
+            is_drawer, unit = False, 'deg'
+            pose: tuple[float, float] | None = (entry.theta3_0_rad, entry.gamma_rad)
+            row: dict[str, object] = {
+                'theta3_0_deg': _fmt(math.degrees(entry.theta3_0_rad), 1),
+                'gamma_deg': _fmt(math.degrees(entry.gamma_rad), 1),
+                'course_corrected': str(entry.course_corrected).lower(),
+                'outcome': 'not run', 'note': entry.reason}
+        else:
+            m = metrics(entry)
+            is_drawer = entry.door_joint == 'drawer_slide'
+            unit = 'm' if is_drawer else 'deg'
+            pose = _pose_of(entry)
+            predicted = _float(str(m.get(f'predicted_max_opening_{unit}', '')))
+            simulated = _float(str(m.get(f'max_opening_{unit}', '')))
+            drove = any(p == 'drive_away' for _, p in entry.phases)
+            travel = drive_travel_m(entry) if drove else None
+            at_travel = None
+            if model is not None and model.opening_after is not None and pose is not None \
+                    and travel is not None:
+                value = model.opening_after(pose[0], pose[1], travel)
+                at_travel = None if value is None else (value if is_drawer
+                                                        else math.degrees(value))
+            deviation = None if at_travel is None or simulated is None else simulated - at_travel
+            short = None if at_travel is None or predicted is None else predicted - at_travel
+            outcome = entry.metadata.get('outcome', {})
+            row = {
+                'theta3_0_deg': m['theta3_0_deg'], 'gamma_deg': m['gamma_deg'],
+                'course_corrected': outcome.get('course_correction', ''),
+                f'predicted_{unit}': _fmt(predicted), 'travel_m': _fmt(travel, 3),
+                f'at_travel_{unit}': _fmt(at_travel), f'simulated_{unit}': _fmt(simulated),
+                f'deviation_{unit}': _fmt(deviation), f'short_of_limit_{unit}': _fmt(short),
+                'events': ''.join(('C' * bool(m['collisions']), 'B' * bool(m['breakaways']))),
+                'outcome': m['outcome'],
+                'note': '' if drove else str(outcome.get('reason', '') or
+                                             outcome.get('message', '')),
+            }
         if model is not None:
             target = model.success_opening if is_drawer else math.degrees(model.success_opening)
-            key = None
-            if m['theta3_0_deg'] != '' and m['gamma_deg'] != '':
-                key = round(float(str(m['theta3_0_deg']))), round(float(str(m['gamma_deg'])))
+            simulated = _float(str(row.get(f'simulated_{unit}', '')))
+            key = pose_key(*pose) if pose is not None else None
             row['reached_success'] = _yes_no(None if simulated is None else simulated >= target)
             row['model_straight'] = _yes_no(model.straight.get(key))
             row['model_corrected'] = _yes_no(model.corrected.get(key))
-        row['bag'] = trial.path.name
+        row['bag'] = '' if isinstance(entry, NotRun) else entry.path.name
         rows.append(row)
     return rows
 
 
-def sweep_markdown(object_name: str, trials: Sequence[Trial], *, command: str | None = None,
-                   model: ModelVerdicts | None = None) -> str:
-    rows = sweep_rows(trials, model)
-    is_drawer = bool(trials) and trials[0].door_joint == 'drawer_slide'
-    unit = 'm' if is_drawer else 'deg'
-    devs = [d for r in rows if (d := _float(str(r[f'deviation_{unit}']))) is not None]
+_SWEEP_LEGEND = (
+    "- predicted: the kinematic model's largest opening for the straight drive",
+    '- travel_m: the ground-truth distance the base drove, up to the largest opening',
+    "- at_travel: the model's opening after that distance",
+    '- simulated: the ground-truth largest opening',
+    "- deviation = simulated - at_travel: the model's error",
+    '- short_of_limit = predicted - at_travel: how far short of the kinematic limit the '
+    'behaviour stopped (it brakes to stay inside the arm workspace)',
+    '- events: C = contact of the robot with the door or the wall, B = grasp breakaway',
+    '- not run: door_opener refused the pose; the note says why',
+)
+
+
+def _spread(values: Sequence[float]) -> tuple[float, float]:
+    mean = sum(values) / len(values)
+    return max(abs(v) for v in values), math.sqrt(sum((v - mean) ** 2 for v in values)
+                                                   / len(values))
+
+
+def sweep_markdown(object_name: str, entries: Sequence[Trial | NotRun], *,
+                   command: str | None = None, model: ModelReference | None = None) -> str:
+    rows = sweep_rows(entries, model)
+    trials = [e for e in entries if isinstance(e, Trial)]
+    unit = 'm' if trials and trials[0].door_joint == 'drawer_slide' else 'deg'
     command = command or f'door_trials sweep --door {object_name}'
     lines = [f'# Sweep: {object_name}', '',
              f'Generated by `{command}`.', '',
-             'predicted: the kinematic model\'s maximum opening for a straight drive; '
-             'simulated: the ground-truth maximum in the full simulated stack; events: '
-             'C = robot-door collision, B = grasp breakaway.', '',
+             *_SWEEP_LEGEND, '',
              markdown_table(rows)]
-    if devs:
-        mean = sum(devs) / len(devs)
-        std = math.sqrt(sum((d - mean) ** 2 for d in devs) / len(devs))
-        lines.append(f'- max |deviation|: {max(abs(d) for d in devs):.2f} {unit}; '
-                     f'std deviation: {std:.2f} {unit} over {len(devs)} trials')
+
+    def values(column: str, with_contact: bool) -> list[float]:
+        return [v for r in rows if (v := _float(str(r.get(column, '')))) is not None
+                and ('C' in str(r.get('events', ''))) == with_contact]
+
+    for label, contact in (('without contact', False), ('with contact (C)', True)):
+        devs = values(f'deviation_{unit}', contact)
+        if devs:
+            worst, std = _spread(devs)
+            lines.append(f'- deviation, {len(devs)} driven trials {label}: max |deviation| '
+                         f'{worst:.2f} {unit}, std {std:.2f} {unit}')
+    shorts = values(f'short_of_limit_{unit}', False) + values(f'short_of_limit_{unit}', True)
+    if shorts:
+        lines.append(f'- short of the kinematic limit: {min(shorts):.2f} to {max(shorts):.2f} '
+                     f'{unit} (the behaviour brakes to stop inside the arm workspace)')
+    not_run = [r for r in rows if r['outcome'] == 'not run']
+    if not_run:
+        lines.append(f'- not run: {len(not_run)} of {len(rows)} poses (the base cannot reach '
+                     f'their grasp)')
     if model is not None:
-        target = (f'{model.success_opening:.3f} m' if is_drawer
+        target = (f'{model.success_opening:.3f} m' if unit == 'm'
                   else f'{math.degrees(model.success_opening):.1f} deg')
         reached = sum(1 for r in rows if r['reached_success'] == 'yes')
-        straight = sum(model.straight.values())
-        corrected = sum(model.corrected.values())
         lines.append(f'- reached the success opening ({target}): simulated {reached} of '
-                     f'{len(rows)}; kinematic model: straight {straight} of '
-                     f'{len(model.straight)}, course-corrected {corrected} of '
-                     f'{len(model.corrected)}')
+                     f'{len(rows)}; kinematic model: straight {sum(model.straight.values())} of '
+                     f'{len(model.straight)}, course-corrected {sum(model.corrected.values())} '
+                     f'of {len(model.corrected)}')
     by_mode: dict[str, list[dict[str, object]]] = {}
     for r in rows:
         by_mode.setdefault('course-corrected' if str(r['course_corrected']).lower() == 'true'

@@ -1,7 +1,8 @@
 """door_trials demo | sweep | analyze: run trials on the simulated stack and read their bags.
 
 Exit status: 0 only when every trial succeeded (analyze: when every bag was read); 1 when a
-trial ran but did not succeed; 2 when a part of the stack failed (the message names it); 130
+trial ran but did not succeed, or door_opener refused to start it (the sweep records such a
+pose as not run and goes on); 2 when a part of the stack failed (the message names it); 130
 when SIGINT or SIGTERM ended the run (the stack's processes are stopped first).
 """
 
@@ -89,6 +90,15 @@ def cmd_analyze(args) -> int:
 
 
 # ---- running trials -------------------------------------------------------------------------
+class TrialRefused(StackError):
+    """door_opener answered /door_opening/start with a refusal other than 'not ready' (e.g.
+    no plan: the start pose cannot be reached): the stack works, the trial did not run."""
+
+    def __init__(self, refusal: str) -> None:
+        super().__init__('door_opener', f'refused to start the trial: {refusal}')
+        self.refusal = refusal
+
+
 @dataclass
 class TrialRun:
     outcome: str
@@ -175,7 +185,7 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
             said = message
         time.sleep(0.2)
     if not ok:
-        raise StackError('door_opener', f'refused to start the trial: {message}')
+        raise TrialRefused(message)
     t0 = time.monotonic()
     print(f'[{label}] trial started: {message}', flush=True)
     last_line, last_print = '', 0.0
@@ -243,6 +253,9 @@ def cmd_demo(args) -> int:
         overrides.setdefault('door_opener', {}).setdefault(OBJECT_PROFILE, args.door)
     try:
         run = run_trial_on_fresh_stack(args, out, overrides, 'demo')
+    except TrialRefused as exc:
+        print(f'\nnot run: door_opener refused the trial: {exc.refusal}', file=sys.stderr)
+        return EXIT_TRIAL_FAILED
     except StackError as exc:
         return _stack_failed(exc)
     report = analysis.analyze([run.bag], out)
@@ -267,9 +280,9 @@ def sweep_command(args) -> str:
     return ' '.join(shlex.quote(w) for w in words)
 
 
-def model_verdicts(door: str, opener: dict[str, object], repo: Path) -> analysis.ModelVerdicts:
-    """The kinematic model's straight and course-corrected verdicts on the paper's 16 poses,
-    for the object and robot files door_opener is given."""
+def model_reference(door: str, opener: dict[str, object], repo: Path) -> analysis.ModelReference:
+    """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
+    and its straight-drive opening, for the object and robot files door_opener is given."""
     from door_opening_behavior import corrected, kinematics
 
     objects_file = Path(str(opener.get('objects_file', 'config/doors.yaml')))
@@ -277,11 +290,16 @@ def model_verdicts(door: str, opener: dict[str, object], repo: Path) -> analysis
     profile = kinematics.load_objects(repo / objects_file)[door]
     model = profile.model(kinematics.load_robot(repo / robot_file).arm)
     rows = corrected.compare_paper_poses(model)
-    return analysis.ModelVerdicts(
+
+    def opening_after(theta3_0: float, gamma: float, travel_m: float) -> float | None:
+        joints = model.opening_after(theta3_0, gamma, travel_m)
+        return None if joints is None else joints[0]
+    return analysis.ModelReference(
         kinematics.success_threshold(profile),
         {analysis.pose_key(r.theta3_0_rad, r.gamma_rad): bool(r.straight.success) for r in rows},
         {analysis.pose_key(r.theta3_0_rad, r.gamma_rad): bool(r.corrected.success)
-         for r in rows})
+         for r in rows},
+        opening_after)
 
 
 @_stops_stack_on_signal
@@ -289,7 +307,7 @@ def cmd_sweep(args) -> int:
     repo = find_repo_root()
     out = args.out or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
     base = parse_overrides(args.param)
-    bags: list[Path] = []
+    entries: list[analysis.Trial | analysis.NotRun] = []
     for course in ((False, True) if args.course_corrected else (False,)):
         for theta3 in PAPER_ANGLES_RAD:
             for gamma in PAPER_ANGLES_RAD:
@@ -301,16 +319,20 @@ def cmd_sweep(args) -> int:
                     COURSE_CORRECTION: course})
                 try:
                     run = run_trial_on_fresh_stack(args, out, overrides, label)
+                except TrialRefused as exc:
+                    print(f'[{label}] not run: {exc.reason}', flush=True)
+                    entries.append(analysis.NotRun(theta3, gamma, exc.refusal, course))
+                    continue
                 except StackError as exc:
                     return _stack_failed(exc)
                 print(f'[{label}] outcome {run.outcome}: {run.bag}', flush=True)
-                bags.append(run.bag)
-    trials = [analysis.load_trial(b) for b in bags]
-    model = model_verdicts(args.door, base.get('door_opener', {}), repo)
-    table = analysis.sweep_markdown(args.door, trials, command=sweep_command(args), model=model)
+                entries.append(analysis.load_trial(run.bag))
+    model = model_reference(args.door, base.get('door_opener', {}), repo)
+    table = analysis.sweep_markdown(args.door, entries, command=sweep_command(args),
+                                    model=model)
     (out / f'sweep-{args.door}.md').write_text(table)
     (out / f'sweep-{args.door}.csv').write_text(
-        analysis.csv_text(analysis.sweep_rows(trials, model)))
+        analysis.csv_text(analysis.sweep_rows(entries, model)))
     if args.table:
         args.table.parent.mkdir(parents=True, exist_ok=True)
         args.table.write_text(table)

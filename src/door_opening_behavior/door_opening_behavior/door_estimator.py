@@ -181,6 +181,23 @@ def approachable(model: DoorModel | DrawerModel, robot: RobotProfile, theta3_0: 
     return centre_y + max_standoff_m * np.cos(g) >= _turn_radius_m(robot)
 
 
+def unreachable_reason(model: DoorModel | DrawerModel, robot: RobotProfile,
+                       theta3_0_rad: float, gamma_rad: float) -> str | None:
+    """Why the robot cannot get to the grasp of this start pose at all, or None: the base
+    there would overlap the wall, or there is no room in front of the wall to turn onto the
+    grasp line (the approach's own rule). Such a trial could only end in an approach timeout
+    against the wall."""
+    from door_opening_behavior import planner
+
+    t3, g = np.array([theta3_0_rad]), np.array([gamma_rad])
+    wall = np.array([[-50.0, 0.0], [50.0, 0.0], [50.0, 50.0], [-50.0, 50.0]])
+    if not planner.swept_footprint_fits(model, robot, t3, g, np.zeros(1), wall)[0]:
+        return 'the base at the grasp pose would overlap the wall'
+    if not approachable(model, robot, t3, g)[0]:
+        return 'no room in front of the wall to turn onto the grasp line'
+    return None
+
+
 def _turn_radius_m(robot: RobotProfile, clearance_m: float = 0.15) -> float:
     """Radius the robot sweeps turning in place with the arm at home (straight back)."""
     a = robot.arm.arm_m + robot.arm.hand_m
@@ -286,6 +303,10 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         theta3_0_rad, gamma_rad, drive_speed = (choice.theta3_0_rad, choice.gamma_rad,
                                                 choice.speed_mps)
         planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
+    unreachable = unreachable_reason(model, robot, theta3_0_rad, gamma_rad)
+    if unreachable:
+        raise ValueError(f'start pose theta3_0 {math.degrees(theta3_0_rad):.1f} deg, gamma '
+                         f'{math.degrees(gamma_rad):.1f} deg cannot be reached: {unreachable}')
     target = model.success_rad if success_target is None else float(success_target)
     pred = model.predict_straight(theta3_0_rad, gamma_rad)
     estimator = DoorEstimator(model, robot, theta3_0_rad, gamma_rad)

@@ -224,8 +224,10 @@ class TrialResult:
             kv['max_opening_deg'] = f'{math.degrees(self.max_opening):.2f}'
         if self.plan is not None:
             p = self.plan
-            kv.update({'object': p.object_name, 'theta3_0_rad': f'{p.theta3_0_rad:.4f}',
-                       'gamma_rad': f'{p.gamma_rad:.4f}', 'planned_by': p.planned_by,
+            # the start pose in full: theta3_0 = 90 deg is the edge where the door starts to
+            # close, and a rounded value read back falls on the wrong side of it
+            kv.update({'object': p.object_name, 'theta3_0_rad': repr(float(p.theta3_0_rad)),
+                       'gamma_rad': repr(float(p.gamma_rad)), 'planned_by': p.planned_by,
                        'predicted_success': '' if p.predicted_success is None
                        else str(p.predicted_success).lower(),
                        f'predicted_max_opening_{unit}': '' if p.predicted_max_opening is None

@@ -45,8 +45,12 @@ def write_bag(path: Path, *, max_rad: float, outcome: dict | None, events=(), cl
             header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=0,
                                                                                   nanosec=0),
                                             frame_id=''),
-            name=['door_hinge', 'base_yaw_joint', 'wrist_yaw_joint'],
-            position=np.array([angle, -angle / 2, angle / 3]), velocity=np.zeros(0),
+            name=['door_hinge', 'base_yaw_joint', 'wrist_yaw_joint', 'base_x', 'base_y',
+                  'base_yaw'],
+            # the base drives 0.6 m along +y while the door opens (samples 10 to 70)
+            position=np.array([angle, -angle / 2, angle / 3, 0.5,
+                               1.0 + 0.01 * (min(max(i, 10), 70) - 10), 1.5708]),
+            velocity=np.zeros(0),
             effort=np.zeros(0))
         w.write('/sim/ground_truth', _cdr(js, 'sensor_msgs/msg/JointState'), t)
         w.write('/door_opening/door_angle', _cdr(T['std_msgs/msg/Float64'](data=angle * 0.9),
@@ -110,50 +114,72 @@ def test_analyze_cli_writes_table_csv_and_one_png_per_figure(tmp_path, capsys):
     assert all((out / p).read_bytes()[:4] == b'\x89PNG' for p in pngs)
 
 
-def test_sweep_table_has_deviation_events_and_success_counts(tmp_path):
-    trials = []
-    for k, (sim_deg, pred_deg, outcome, events) in enumerate([
-            (80.0, 78.0, 'success', []), (40.0, 45.0, 'failure', ['collision: door base']),
-            (60.0, 60.0, 'success', ['breakaway: 50 N'])]):
+def test_sweep_table_compares_the_model_at_the_driven_travel(tmp_path):
+    """deviation = simulated - the model's opening after the distance the base really drove;
+    short_of_limit = predicted largest - that; collisions and breakaways are marked, and the
+    spread is given apart for trials with and without contact."""
+    trials, at_travel_deg = [], {}
+    for k, (sim_deg, pred_deg, at_deg, outcome, events) in enumerate([
+            (80.0, 90.0, 78.0, 'success', []), (40.0, 50.0, 45.0, 'failure',
+                                                ['collision: door base']),
+            (60.0, 70.0, 60.0, 'success', ['breakaway: 50 N'])]):
         bag = write_bag(tmp_path / f's{k}.mcap', max_rad=math.radians(sim_deg),
                         outcome={'outcome': outcome}, events=events,
                         gamma_rad=math.radians(30 * k), predicted_rad=math.radians(pred_deg))
         trials.append(analysis.load_trial(bag))
-    rows = analysis.sweep_rows(trials)
+        at_travel_deg[30 * k] = at_deg
+    travels = []
+
+    def opening_after(theta3_0, gamma, travel_m):
+        travels.append(travel_m)
+        return math.radians(at_travel_deg[round(math.degrees(gamma))])
+    model = analysis.ModelReference(math.radians(75.5), {}, {}, opening_after)
+    rows = analysis.sweep_rows(trials, model)
+    assert travels == [pytest.approx(0.6, abs=1e-6)] * 3    # base_y 1.0 -> 1.6 m in the bag
+    assert [r['travel_m'] for r in rows] == ['0.600'] * 3
     assert [r['deviation_deg'] for r in rows] == ['2.00', '-5.00', '0.00']
+    assert [r['short_of_limit_deg'] for r in rows] == ['12.00', '5.00', '10.00']
     assert [r['events'] for r in rows] == ['', 'C', 'B']
-    text = analysis.sweep_markdown('human_door', trials)
+    text = analysis.sweep_markdown('human_door', trials, model=model)
     assert 'door_trials sweep --door human_door' in text
-    assert 'max |deviation|: 5.00 deg' in text
-    std = math.sqrt(sum((d - (-1.0)) ** 2 for d in (2.0, -5.0, 0.0)) / 3)
-    assert f'std deviation: {std:.2f} deg' in text
+    assert 'deviation, 2 driven trials without contact: max |deviation| 2.00 deg, std 1.00 deg' \
+        in text
+    assert 'deviation, 1 driven trials with contact (C): max |deviation| 5.00 deg' in text
+    assert 'short of the kinematic limit: 5.00 to 12.00 deg' in text
     assert 'behaviour outcome, straight: 2 of 3 trials succeeded' in text
+    # without the model there is nothing to compare against: no deviation, no made-up figure
+    assert all(r['deviation_deg'] == '' for r in analysis.sweep_rows(trials))
 
 
 def test_sweep_table_sets_the_model_verdicts_beside_the_simulated_opening(tmp_path):
     """With the success opening out of the behaviour's reach, `reached_success` is judged on
-    the simulated maximum against the object's own success opening, pose by pose."""
+    the simulated largest opening against the object's own success opening; a refused pose is
+    a row that says why."""
     trials = []
     for k, sim_deg in enumerate((80.0, 70.0)):
         bag = write_bag(tmp_path / f'm{k}.mcap', max_rad=math.radians(sim_deg),
                         outcome={'outcome': 'failure'}, gamma_rad=math.radians(30 * k),
                         predicted_rad=math.radians(sim_deg + 1.0))
         trials.append(analysis.load_trial(bag))
-    theta3 = round(float(analysis.metrics(trials[0])['theta3_0_deg']))
-    model = analysis.ModelVerdicts(math.radians(75.5),
-                                   straight={(theta3, 0): True, (theta3, 30): False},
-                                   corrected={(theta3, 0): True, (theta3, 30): True})
-    rows = analysis.sweep_rows(trials, model)
-    assert [r['reached_success'] for r in rows] == ['yes', 'no']
-    assert [r['model_straight'] for r in rows] == ['yes', 'no']
-    assert [r['model_corrected'] for r in rows] == ['yes', 'yes']
-    text = analysis.sweep_markdown('human', trials, command='door_trials sweep --door human '
+    refused = analysis.NotRun(0.0, math.radians(90.0), 'cannot be reached: no room to turn')
+    model = analysis.ModelReference(
+        math.radians(75.5), straight={(0, 0): True, (0, 30): False, (0, 90): True},
+        corrected={(0, 0): True, (0, 30): True, (0, 90): True})
+    rows = analysis.sweep_rows([*trials, refused], model)
+    assert [r['reached_success'] for r in rows] == ['yes', 'no', '']
+    assert [r['model_straight'] for r in rows] == ['yes', 'no', 'yes']
+    assert [r['model_corrected'] for r in rows] == ['yes', 'yes', 'yes']
+    assert rows[2]['outcome'] == 'not run' and 'no room to turn' in rows[2]['note']
+    assert (rows[2]['theta3_0_deg'], rows[2]['gamma_deg'], rows[2]['bag']) == ('0.0', '90.0', '')
+    text = analysis.sweep_markdown('human', [*trials, refused],
+                                   command='door_trials sweep --door human '
                                    '-p door_opener:success_target:=2.2', model=model)
     assert 'Generated by `door_trials sweep --door human -p door_opener:success_target:=2.2`' \
         in text
-    assert ('reached the success opening (75.5 deg): simulated 1 of 2; kinematic model: '
-            'straight 1 of 2, course-corrected 2 of 2') in text
-    assert 'behaviour outcome, straight: 0 of 2 trials succeeded' in text
+    assert ('reached the success opening (75.5 deg): simulated 1 of 3; kinematic model: '
+            'straight 2 of 3, course-corrected 3 of 3') in text
+    assert 'not run: 1 of 3 poses' in text
+    assert 'behaviour outcome, straight: 0 of 3 trials succeeded' in text
 
 
 def test_trial_control_follows_phases_with_a_tail():
@@ -218,16 +244,23 @@ def test_trial_control_ignores_a_finished_trial_seen_on_joining():
     assert control.poll(5.0) == []
 
 
-def test_sweep_model_verdicts_cover_the_paper_grid_and_match_the_documented_counts():
-    from door_opening_behavior.cli_trials import model_verdicts
+def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_counts():
+    from door_opening_behavior import kinematics
+    from door_opening_behavior.cli_trials import model_reference
 
     repo = Path(__file__).resolve().parents[3]
-    verdicts = model_verdicts('human', {}, repo)
+    ref = model_reference('human', {}, repo)
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
-    assert set(verdicts.straight) == grid and set(verdicts.corrected) == grid
-    assert math.degrees(verdicts.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
+    assert set(ref.straight) == grid and set(ref.corrected) == grid
+    assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
     # docs/kinematics.md and the issue-5 table: human door, straight 7, corrected 14
-    assert sum(verdicts.straight.values()) == 7 and sum(verdicts.corrected.values()) == 14
+    assert sum(ref.straight.values()) == 7 and sum(ref.corrected.values()) == 14
+    # the straight-drive opening: closed at the grasp, the predicted largest at the limit
+    model = kinematics.model_for('human')
+    pred = model.predict_straight(math.radians(30), math.radians(60))
+    assert ref.opening_after(math.radians(30), math.radians(60), 0.0) == pytest.approx(0.0)
+    assert ref.opening_after(math.radians(30), math.radians(60), pred.travel_m) == \
+        pytest.approx(pred.max_opening, abs=1e-6)
 
 
 def test_sweep_command_regenerates_without_run_local_paths():

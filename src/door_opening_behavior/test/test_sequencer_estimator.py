@@ -92,3 +92,24 @@ def test_predicted_failure_is_reported_as_failure():
     _, result = run(seq, robot)
     assert result.outcome == 'failure' and not result.success
     assert result.max_opening < plan.success_target
+
+
+@pytest.mark.parametrize('theta3_deg, gamma_deg, why', [
+    (0, 90, 'no room in front of the wall'),       # driving along the wall: cannot turn in
+    (90, 30, 'overlap the wall'),                  # the base at the grasp is inside the wall
+])
+def test_plan_refuses_a_start_pose_the_robot_cannot_reach(theta3_deg, gamma_deg, why):
+    """Rather than an approach that can only time out against the wall (60 s in the sweep)."""
+    with pytest.raises(ValueError, match=why) as info:
+        plan_trial(load_objects()['human'], load_robot(), Pose2D(2.0, 0.0, 0.0),
+                   math.radians(theta3_deg), math.radians(gamma_deg), speed_mps=1.0,
+                   accel_mps2=1.0)
+    assert f'theta3_0 {theta3_deg:.1f} deg, gamma {gamma_deg:.1f} deg cannot be reached' in \
+        str(info.value)
+
+
+def test_plan_accepts_the_reachable_edge_pose():
+    """theta3_0 90 deg, gamma 0 is tight against the wall but reachable (it ran in the sweep)."""
+    plan = plan_trial(load_objects()['human'], load_robot(), Pose2D(2.0, 0.0, 0.0),
+                      math.pi / 2, 0.0, speed_mps=1.0, accel_mps2=1.0)
+    assert plan.theta3_0_rad == math.pi / 2
