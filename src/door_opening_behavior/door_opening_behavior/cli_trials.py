@@ -280,15 +280,24 @@ def sweep_command(args) -> str:
     return ' '.join(shlex.quote(w) for w in words)
 
 
-def model_reference(door: str, opener: dict[str, object], repo: Path) -> analysis.ModelReference:
-    """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
-    and its straight-drive opening, for the object and robot files door_opener is given."""
-    from door_opening_behavior import corrected, kinematics
+def sweep_object(door: str, opener: dict[str, object], repo: Path):
+    """(object profile, robot profile) from the files door_opener is given."""
+    from door_opening_behavior import kinematics
 
     objects_file = Path(str(opener.get('objects_file', 'config/doors.yaml')))
     robot_file = Path(str(opener.get('robot_file', 'config/robot.yaml')))
-    profile = kinematics.load_objects(repo / objects_file)[door]
-    model = profile.model(kinematics.load_robot(repo / robot_file).arm)
+    objects = kinematics.load_objects(repo / objects_file)
+    if door not in objects:
+        raise ValueError(f'unknown object {door!r}; known: {", ".join(objects)}')
+    return objects[door], kinematics.load_robot(repo / robot_file)
+
+
+def model_reference(profile, robot) -> analysis.ModelReference:
+    """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
+    and its straight-drive opening."""
+    from door_opening_behavior import corrected, kinematics
+
+    model = profile.model(robot.arm)
     rows = corrected.compare_paper_poses(model)
 
     def opening_after(theta3_0: float, gamma: float, travel_m: float) -> float | None:
@@ -306,7 +315,14 @@ def model_reference(door: str, opener: dict[str, object], repo: Path) -> analysi
 def cmd_sweep(args) -> int:
     repo = find_repo_root()
     out = args.out or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
+    from door_opening_behavior.door_estimator import unreachable_reason
+
     base = parse_overrides(args.param)
+    try:
+        profile, robot = sweep_object(args.door, base.get('door_opener', {}), repo)
+    except (ValueError, OSError) as exc:
+        return _stack_failed(StackError('configuration', str(exc)))
+    model = profile.model(robot.arm)
     entries: list[analysis.Trial | analysis.NotRun] = []
     for course in ((False, True) if args.course_corrected else (False,)):
         for theta3 in PAPER_ANGLES_RAD:
@@ -317,6 +333,13 @@ def cmd_sweep(args) -> int:
                 overrides.setdefault('door_opener', {}).update({
                     OBJECT_PROFILE: args.door, THETA3_0: str(theta3), GAMMA: str(gamma),
                     COURSE_CORRECTION: course})
+                # door_opener would refuse it at start-up (a configuration error): no stack
+                unreachable = unreachable_reason(model, robot, theta3, gamma)
+                if unreachable:
+                    print(f'[{label}] not run: cannot be reached: {unreachable}', flush=True)
+                    entries.append(analysis.NotRun(theta3, gamma,
+                                                   f'cannot be reached: {unreachable}', course))
+                    continue
                 try:
                     run = run_trial_on_fresh_stack(args, out, overrides, label)
                 except TrialRefused as exc:
@@ -327,12 +350,13 @@ def cmd_sweep(args) -> int:
                     return _stack_failed(exc)
                 print(f'[{label}] outcome {run.outcome}: {run.bag}', flush=True)
                 entries.append(analysis.load_trial(run.bag))
-    model = model_reference(args.door, base.get('door_opener', {}), repo)
+    reference = model_reference(profile, robot)
     table = analysis.sweep_markdown(args.door, entries, command=sweep_command(args),
-                                    model=model)
+                                    model=reference)
+    out.mkdir(parents=True, exist_ok=True)
     (out / f'sweep-{args.door}.md').write_text(table)
     (out / f'sweep-{args.door}.csv').write_text(
-        analysis.csv_text(analysis.sweep_rows(entries, model)))
+        analysis.csv_text(analysis.sweep_rows(entries, reference)))
     if args.table:
         args.table.parent.mkdir(parents=True, exist_ok=True)
         args.table.write_text(table)

@@ -246,10 +246,10 @@ def test_trial_control_ignores_a_finished_trial_seen_on_joining():
 
 def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_counts():
     from door_opening_behavior import kinematics
-    from door_opening_behavior.cli_trials import model_reference
+    from door_opening_behavior.cli_trials import model_reference, sweep_object
 
     repo = Path(__file__).resolve().parents[3]
-    ref = model_reference('human', {}, repo)
+    ref = model_reference(*sweep_object('human', {}, repo))
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
