@@ -82,6 +82,7 @@ trial_recorder:
     chunk_size_bytes: 262144
     flush_interval_s: 1.0
     tail_s: 1.0
+    result_wait_s: 30.0
 
 # ---- door_opener (door_opening_behavior) ----
 # The door's hinge in the odom frame: measure it per trial and pass it with -p on the command

@@ -177,20 +177,36 @@ def _value_at(series: Series, t_s: float) -> float | None:
     return series.value[i]
 
 
-def drive_travel_m(trial: Trial) -> float | None:
-    """Ground-truth distance the base covered from the start of drive_away to the moment of
-    the largest opening: the drive length at which the straight-line model is compared."""
-    start = next((t for t, p in trial.phases if p == 'drive_away'), None)
-    bx, by, door = trial.base.get('base_x'), trial.base.get('base_y'), trial.door_true
-    if start is None or bx is None or by is None or not door.value:
+def drive_window(trial: Trial) -> tuple[float, float] | None:
+    """From the start of drive_away to the next phase (release, or an abort): while the base
+    pulls the door. After it the released door swings on by its own momentum."""
+    for i, (t, phase) in enumerate(trial.phases):
+        if phase == 'drive_away':
+            end = trial.phases[i + 1][0] if i + 1 < len(trial.phases) else math.inf
+            return t, end
+    return None
+
+
+def drive_peak(trial: Trial) -> tuple[float, float] | None:
+    """(time, value) of the largest ground-truth opening within the drive window."""
+    window = drive_window(trial)
+    door = trial.door_true
+    if window is None:
         return None
-    i_max = max(range(len(door.value)), key=lambda i: door.value[i]
-                if math.isfinite(door.value[i]) else -math.inf)
-    t_max = door.t_s[i_max]
-    if t_max < start:
-        return 0.0
-    x0, y0, x1, y1 = (_value_at(bx, start), _value_at(by, start), _value_at(bx, t_max),
-                      _value_at(by, t_max))
+    inside = [(t, v) for t, v in zip(door.t_s, door.value)
+              if window[0] <= t <= window[1] and math.isfinite(v)]
+    return max(inside, key=lambda tv: tv[1]) if inside else None
+
+
+def drive_travel_m(trial: Trial) -> float | None:
+    """Ground-truth distance the base covered from the start of drive_away to the largest
+    opening of the drive: the drive length at which the straight-line model is compared."""
+    window, peak = drive_window(trial), drive_peak(trial)
+    bx, by = trial.base.get('base_x'), trial.base.get('base_y')
+    if window is None or peak is None or bx is None or by is None:
+        return None
+    x0, y0, x1, y1 = (_value_at(bx, window[0]), _value_at(by, window[0]),
+                      _value_at(bx, peak[0]), _value_at(by, peak[0]))
     if None in (x0, y0, x1, y1):
         return None
     return math.hypot(x1 - x0, y1 - y0)
@@ -414,8 +430,10 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             unit = 'm' if is_drawer else 'deg'
             pose = _pose_of(entry)
             predicted = _float(str(m.get(f'predicted_max_opening_{unit}', '')))
-            simulated = _float(str(m.get(f'max_opening_{unit}', '')))
-            drove = any(p == 'drive_away' for _, p in entry.phases)
+            peak, window = drive_peak(entry), drive_window(entry)
+            simulated = None if peak is None else (peak[1] if is_drawer
+                                                   else math.degrees(peak[1]))
+            drove = window is not None
             travel = drive_travel_m(entry) if drove else None
             at_travel = None
             if model is not None and model.opening_after is not None and pose is not None \
@@ -426,13 +444,18 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             deviation = None if at_travel is None or simulated is None else simulated - at_travel
             short = None if at_travel is None or predicted is None else predicted - at_travel
             outcome = entry.metadata.get('outcome', {})
+            params = entry.metadata.get('parameters:/door_opener', {})
+            during = [e for t, e in entry.events if window is not None
+                      and window[0] <= t <= window[1]]
+            kinds = {e.split(':', 1)[0].strip() for e in during}
             row = {
                 'theta3_0_deg': m['theta3_0_deg'], 'gamma_deg': m['gamma_deg'],
-                'course_corrected': outcome.get('course_correction', ''),
+                'course_corrected': str(outcome.get('course_correction',
+                                                    params.get('course_correction', ''))).lower(),
                 f'predicted_{unit}': _fmt(predicted), 'travel_m': _fmt(travel, 3),
                 f'at_travel_{unit}': _fmt(at_travel), f'simulated_{unit}': _fmt(simulated),
                 f'deviation_{unit}': _fmt(deviation), f'short_of_limit_{unit}': _fmt(short),
-                'events': ''.join(('C' * bool(m['collisions']), 'B' * bool(m['breakaways']))),
+                'events': ''.join(('C' * ('collision' in kinds), 'B' * ('breakaway' in kinds))),
                 'outcome': m['outcome'],
                 'note': '' if drove else str(outcome.get('reason', '') or
                                              outcome.get('message', '')),
@@ -451,13 +474,15 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
 
 _SWEEP_LEGEND = (
     "- predicted: the kinematic model's largest opening for the straight drive",
-    '- travel_m: the ground-truth distance the base drove, up to the largest opening',
+    '- simulated: the ground-truth largest opening while driving (drive_away; the released '
+    'door swings on afterwards)',
+    '- travel_m: the ground-truth distance the base drove up to that largest opening',
     "- at_travel: the model's opening after that distance",
-    '- simulated: the ground-truth largest opening',
     "- deviation = simulated - at_travel: the model's error",
     '- short_of_limit = predicted - at_travel: how far short of the kinematic limit the '
     'behaviour stopped (it brakes to stay inside the arm workspace)',
-    '- events: C = contact of the robot with the door or the wall, B = grasp breakaway',
+    '- events while driving: C = contact of the robot with the door or the wall, B = grasp '
+    'breakaway',
     '- not run: door_opener refused the pose; the note says why',
 )
 

@@ -36,6 +36,8 @@ from door_opening_behavior.trial_stack import (
 )
 
 EXIT_OK, EXIT_TRIAL_FAILED, EXIT_STACK_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 130
+# door_opener's abort clean-up (10 s) + the recorder's tail, with room to spare
+RECORDER_CLOSE_TIMEOUT_S = 45.0
 
 
 def register(subparsers) -> None:
@@ -206,8 +208,9 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
             raise StackError('door_opener', f'trial did not finish within {timeout_s:.0f} s '
                                             f'(last phase {phase!r})')
         time.sleep(0.1)
-    # the result is latched by the behavior; the recorder closes its file after a short tail
-    deadline = time.monotonic() + 15.0
+    # the result is latched by the behavior (an abort's comes after its clean-up); the
+    # recorder closes its file a short tail after it
+    deadline = time.monotonic() + RECORDER_CLOSE_TIMEOUT_S
     bag = None
     while time.monotonic() < deadline:
         stack.check_alive()
@@ -218,7 +221,8 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
             break
         time.sleep(0.1)
     if bag is None:
-        raise StackError('trial_recorder', 'did not close a trial file within 15 s of the end')
+        raise StackError('trial_recorder', 'did not close a trial file within '
+                                           f'{RECORDER_CLOSE_TIMEOUT_S:.0f} s of the end')
     result = runner.result
     values = {kv.key: kv.value for kv in result.values} if result is not None else {}
     return TrialRun(values.get('outcome', phase or 'unknown'), bag, result.message

@@ -73,8 +73,12 @@ PARAMS = [
     ParamSpec('flush_interval_s', 'double', 1.0,
               'close and flush the open chunk at least this often (bounds crash loss)',
               min=0.05, max=60.0),
-    ParamSpec('tail_s', 'double', 1.0, 'keep recording this long after done/aborted',
-              min=0.0, max=60.0),
+    ParamSpec('tail_s', 'double', 1.0,
+              'keep recording this long after done/aborted and the result', min=0.0, max=60.0),
+    ParamSpec('result_wait_s', 'double', 30.0,
+              'after done/aborted, wait at most this long for /door_opening/result (an abort '
+              "publishes it after its clean-up; above door_opener's abort_cleanup_timeout_s)",
+              min=0.0, max=600.0),
     ParamSpec('follow_phases', 'bool', True, 'start/stop with /door_opening/phase'),
     ParamSpec('discovery_period_s', 'double', 0.25, 'how often to look for new publishers',
               min=0.05, max=10.0),
@@ -122,7 +126,8 @@ class TrialRecorder(Node):
         self.trial_parameters = parse_key_values(self.cfg['trial_parameters'])
         self.output_dir = Path(self.cfg['output_dir']).expanduser().resolve()
         self.control = TrialControl(tail_s=self.cfg['tail_s'],
-                                    follow_phases=self.cfg['follow_phases'])
+                                    follow_phases=self.cfg['follow_phases'],
+                                    result_wait_s=self.cfg['result_wait_s'])
         self.writer: TrialWriter | None = None
         self.trial_index = 0
         self.subscriptions_by_topic: dict[str, Any] = {}
@@ -202,6 +207,7 @@ class TrialRecorder(Node):
             self._apply(self.control.on_phase(phase, time.monotonic()), received_ns)
         elif topic == RESULT_TOPIC and self.writer is not None:
             self.result = deserialize_message(data, DiagnosticStatus)
+            self._apply(self.control.on_result(time.monotonic()))
         if self.writer is not None and topic in self.writer.channels:
             try:
                 self.writer.write(topic, data, received_ns, source_ns)

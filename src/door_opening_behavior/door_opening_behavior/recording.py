@@ -2,7 +2,9 @@
 
 The recorder node feeds phases, service calls and the time in; `TrialControl` answers with
 actions ('start', 'stop'). A trial starts when the phase leaves `idle` and ends `tail_s` after
-`done`/`aborted` (the tail keeps the spring-return and the final result in the bag). A manual
+`done`/`aborted` and its result, whichever comes later (the tail keeps the spring-return in the
+bag). An abort publishes its result only after its clean-up (release, re-engage: seconds), so
+after the terminal phase the file stays open for the result up to `result_wait_s`. A manual
 recording (service) ignores phases until it is stopped by the service.
 """
 
@@ -21,10 +23,12 @@ START, STOP = 'start', 'stop'
 class TrialControl:
     tail_s: float = 1.0
     follow_phases: bool = True
+    result_wait_s: float = 30.0
     recording: bool = False
     manual: bool = False
     stop_due_s: float | None = None
     last_phase: str | None = None
+    result_seen: bool = False
 
     def on_phase(self, phase: str, now_s: float) -> list[str]:
         if not self.follow_phases or self.manual:
@@ -38,7 +42,8 @@ class TrialControl:
                 # history (a trial faster than our callbacks): still record the outcome and tail.
                 actions.append(self._start())
             if self.recording and self.stop_due_s is None:
-                self.stop_due_s = now_s + self.tail_s
+                self.stop_due_s = now_s + (self.tail_s if self.result_seen
+                                           else max(self.tail_s, self.result_wait_s))
         elif phase == IDLE:
             # back to idle without done/aborted (e.g. the behavior restarted): end the trial
             if self.recording and self.stop_due_s is None:
@@ -49,6 +54,14 @@ class TrialControl:
             # a new trial began during the previous one's tail: close that file, open a new one
             actions += [self._stop(), self._start()]
         return actions
+
+    def on_result(self, now_s: float) -> list[str]:
+        """The behaviour's result arrived: once the trial has ended, keep only the tail."""
+        if self.recording and not self.manual:
+            self.result_seen = True
+            if self.stop_due_s is not None:
+                self.stop_due_s = min(self.stop_due_s, now_s + self.tail_s)
+        return []
 
     def on_manual_start(self) -> list[str]:
         actions = [self._stop()] if self.recording else []
@@ -68,6 +81,7 @@ class TrialControl:
         self.recording = True
         self.manual = False
         self.stop_due_s = None
+        self.result_seen = False
         return START
 
     def _stop(self) -> str:

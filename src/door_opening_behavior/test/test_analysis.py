@@ -25,7 +25,8 @@ def _cdr(msg, type_name: str) -> bytes:
 
 
 def write_bag(path: Path, *, max_rad: float, outcome: dict | None, events=(), close=True,
-              theta3_rad=0.0, gamma_rad=0.0, predicted_rad=None) -> Path:
+              theta3_rad=0.0, gamma_rad=0.0, predicted_rad=None,
+              swing_after_release_rad=None) -> Path:
     w = TrialWriter(path, chunk_size_bytes=2048, flush_interval_s=0.0)
     for topic, t in (('/sim/ground_truth', 'sensor_msgs/msg/JointState'),
                      ('/door_opening/door_angle', 'std_msgs/msg/Float64'),
@@ -41,6 +42,8 @@ def write_bag(path: Path, *, max_rad: float, outcome: dict | None, events=(), cl
             w.write('/door_opening/phase', _cdr(T['std_msgs/msg/String'](data=phases[i]),
                                                 'std_msgs/msg/String'), t)
         angle = max_rad * min(1.0, max(0.0, (i - 10) / 60))
+        if swing_after_release_rad is not None and i >= 92:   # released at 90: swings on
+            angle = swing_after_release_rad
         js = T['sensor_msgs/msg/JointState'](
             header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=0,
                                                                                   nanosec=0),
@@ -55,9 +58,9 @@ def write_bag(path: Path, *, max_rad: float, outcome: dict | None, events=(), cl
         w.write('/sim/ground_truth', _cdr(js, 'sensor_msgs/msg/JointState'), t)
         w.write('/door_opening/door_angle', _cdr(T['std_msgs/msg/Float64'](data=angle * 0.9),
                                                  'std_msgs/msg/Float64'), t)
-    for k, text in enumerate(events):
+    for k, text in enumerate(events):   # during the drive (drive_away is 0.5 s to 4.5 s)
         w.write('/sim/events', _cdr(T['std_msgs/msg/String'](data=text), 'std_msgs/msg/String'),
-                t0 + k)
+                t0 + 1_000_000_000 + k)
     if outcome is not None:
         w.add_metadata('outcome', {'theta3_0_rad': theta3_rad, 'gamma_rad': gamma_rad,
                                    **({'predicted_max_opening_rad': predicted_rad}
@@ -151,6 +154,15 @@ def test_sweep_table_compares_the_model_at_the_driven_travel(tmp_path):
     assert all(r['deviation_deg'] == '' for r in analysis.sweep_rows(trials))
 
 
+def test_sweep_takes_the_largest_opening_while_driving_not_the_free_swing_after(tmp_path):
+    bag = write_bag(tmp_path / 'swing.mcap', max_rad=math.radians(60.0),
+                    outcome={'outcome': 'failure'}, swing_after_release_rad=math.radians(100.0))
+    trial = analysis.load_trial(bag)
+    assert analysis.metrics(trial)['max_opening_deg'] == '100.00'   # the door's own maximum
+    row = analysis.sweep_rows([trial])[0]
+    assert row['simulated_deg'] == '60.00' and row['travel_m'] == '0.600'
+
+
 def test_sweep_table_sets_the_model_verdicts_beside_the_simulated_opening(tmp_path):
     """With the success opening out of the behaviour's reach, `reached_success` is judged on
     the simulated largest opening against the object's own success opening; a refused pose is
@@ -188,6 +200,7 @@ def test_trial_control_follows_phases_with_a_tail():
     assert c.on_phase('approach', 1.0) == [START]
     assert c.on_phase('grasp', 2.0) == []
     assert c.on_phase('done', 3.0) == []
+    c.on_result(3.0)
     assert c.poll(3.5) == [] and c.poll(4.0) == [STOP]
     assert c.on_phase('approach', 5.0) == [START]
     assert c.on_phase('aborted', 6.0) == []
@@ -232,6 +245,7 @@ def test_trial_control_records_a_trial_whose_middle_phases_were_overwritten():
     control = TrialControl(tail_s=1.0)
     assert control.on_phase('idle', 0.0) == []
     assert control.on_phase('aborted', 1.0) == [START]
+    control.on_result(1.0)
     assert control.poll(1.5) == []
     assert control.poll(2.0) == [STOP]
 
@@ -272,3 +286,22 @@ def test_sweep_command_regenerates_without_run_local_paths():
          '-p', 'door_opener:success_target:=2.2'])
     assert sweep_command(args) == ('door_trials sweep --door human '
                                    '-p door_opener:success_target:=2.2')
+
+
+def test_trial_control_keeps_the_file_open_for_an_abort_result_after_its_clean_up():
+    """An abort publishes its phase first and its result after the clean-up (seconds later):
+    the file must not close in between, or the outcome metadata is lost."""
+    c = TrialControl(tail_s=1.0, result_wait_s=30.0)
+    assert c.on_phase('approach', 0.0) == [START]
+    assert c.on_phase('aborted', 10.0) == []
+    assert c.poll(11.5) == [] and c.poll(17.9) == []     # still waiting for the result
+    c.on_result(18.0)
+    assert c.poll(18.5) == [] and c.poll(19.0) == [STOP]
+    # a result that never comes: closed after result_wait_s, nothing recorded forever
+    assert c.on_phase('approach', 30.0) == [START]
+    assert c.on_phase('aborted', 31.0) == []
+    assert c.poll(60.9) == [] and c.poll(61.0) == [STOP]
+    # done with its result first (same tick, either order): only the tail
+    assert c.on_phase('approach', 70.0) == [START]
+    c.on_result(75.0)
+    assert c.on_phase('done', 75.0) == [] and c.poll(76.0) == [STOP]
