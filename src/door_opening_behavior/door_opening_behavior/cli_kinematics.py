@@ -238,15 +238,21 @@ def cmd_plan_as_door_opener(args: argparse.Namespace) -> int:
            'success': pred.success, 'limit': pred.limit,
            'predicted_time_s': _num(choice.predicted_time_s, 3), 'how': choice.how,
            'speed_mps': choice.speed_mps, 'accel_mps2': args.accel}
+    _print_plan(args, out, f'{name} (as door_opener picks at {args.speed} m/s, {args.accel} '
+                           'm/s^2)', _format_opening(model, pred.max_opening), pred,
+                f'; {choice.how}, predicted {choice.predicted_time_s:.2f} s at '
+                f'{choice.speed_mps:.2f} m/s')
+    return 0
+
+
+def _print_plan(args: argparse.Namespace, out: dict, head: str, opening: str, pred,
+                tail: str) -> None:
+    """A chosen start pose: the JSON document, or one line for a person."""
     if args.json:
         print(json.dumps(out, indent=1))
-    else:
-        print(f'{name} (as door_opener picks at {args.speed} m/s, {args.accel} m/s^2): '
-              f'theta3(0) = {out["theta3_deg"]:.1f} deg, gamma = {out["gamma_deg"]:.1f} deg -> '
-              f'{_format_opening(model, pred.max_opening)} ({pred.limit}), success '
-              f'{"yes" if pred.success else "no"}; {choice.how}, predicted '
-              f'{choice.predicted_time_s:.2f} s at {choice.speed_mps:.2f} m/s')
-    return 0
+        return
+    print(f'{head}: theta3(0) = {out["theta3_deg"]:.1f} deg, gamma = {out["gamma_deg"]:.1f} '
+          f'deg -> {opening} ({pred.limit}), success {"yes" if pred.success else "no"}{tail}')
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -283,14 +289,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         out['corrected'] = {_opening_key(model): _opening_value(model, cor.max_opening),
                             'success': cor.success, 'limit': cor.limit,
                             'travel_m': _num(cor.travel_m)}
-    if args.json:
-        print(json.dumps(out, indent=1))
-    else:
-        print(f'{name} ({args.objective}): theta3(0) = {out["theta3_deg"]:.1f} deg, '
-              f'gamma = {out["gamma_deg"]:.1f} deg -> {_format_opening(model, pred.max_opening)}'
-              f' ({pred.limit}), success {"yes" if pred.success else "no"}, drive '
-              f'{result.drive_m:.3f} m (~{time_s:.2f} s at {args.speed} m/s, '
-              f'{args.accel} m/s^2); {result.feasible} of {result.candidates} poses succeed')
+    _print_plan(args, out, f'{name} ({args.objective})', _format_opening(model, pred.max_opening),
+                pred, f', drive {result.drive_m:.3f} m (~{time_s:.2f} s at {args.speed} m/s, '
+                f'{args.accel} m/s^2); {result.feasible} of {result.candidates} poses succeed')
     return 0
 
 
