@@ -457,8 +457,8 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
                 f'deviation_{unit}': _fmt(deviation), f'short_of_limit_{unit}': _fmt(short),
                 'events': ''.join(('C' * ('collision' in kinds), 'B' * ('breakaway' in kinds))),
                 'outcome': m['outcome'],
-                'note': '' if drove else str(outcome.get('reason', '') or
-                                             outcome.get('message', '')),
+                'note': '' if drove and m['outcome'] != 'aborted' else str(
+                    outcome.get('reason', '') or outcome.get('message', '')),
             }
         if model is not None:
             target = model.success_opening if is_drawer else math.degrees(model.success_opening)
@@ -504,17 +504,24 @@ def sweep_markdown(object_name: str, entries: Sequence[Trial | NotRun], *,
              *_SWEEP_LEGEND, '',
              markdown_table(rows)]
 
-    def values(column: str, with_contact: bool) -> list[float]:
+    def values(column: str, events: str | None) -> list[float]:
+        """The column's numbers over the rows whose events are exactly `events` (None: all
+        rows without a breakaway, whose door ran free of the hand before the drive ended)."""
         return [v for r in rows if (v := _float(str(r.get(column, '')))) is not None
-                and ('C' in str(r.get('events', ''))) == with_contact]
+                and (str(r.get('events', '')) == events if events is not None
+                     else 'B' not in str(r.get('events', '')))]
 
-    for label, contact in (('without contact', False), ('with contact (C)', True)):
-        devs = values(f'deviation_{unit}', contact)
+    for label, events in (('without contact', ''), ('with contact (C)', 'C')):
+        devs = values(f'deviation_{unit}', events)
         if devs:
             worst, std = _spread(devs)
             lines.append(f'- deviation, {len(devs)} driven trials {label}: max |deviation| '
                          f'{worst:.2f} {unit}, std {std:.2f} {unit}')
-    shorts = values(f'short_of_limit_{unit}', False) + values(f'short_of_limit_{unit}', True)
+    broke = [r for r in rows if 'B' in str(r.get('events', ''))]
+    if broke:
+        lines.append(f'- {len(broke)} trial(s) with a breakaway (B) left out of the deviation: '
+                     'the door ran free of the hand before the drive ended')
+    shorts = values(f'short_of_limit_{unit}', None)
     if shorts:
         lines.append(f'- short of the kinematic limit: {min(shorts):.2f} to {max(shorts):.2f} '
                      f'{unit} (the behaviour brakes to stop inside the arm workspace)')

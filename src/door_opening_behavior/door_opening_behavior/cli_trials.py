@@ -72,6 +72,9 @@ def register(subparsers) -> None:
                            help='run the grid a second time with course correction on')
             p.add_argument('--table', type=Path, default=None,
                            help='also write the markdown table here (e.g. docs/sweep-human.md)')
+            p.add_argument('--tabulate', type=Path, default=None, metavar='DIR',
+                           help='run nothing: make the tables from the bags of an earlier '
+                                'sweep in DIR (give the same --door and -p as that sweep)')
         p.set_defaults(func=func)
 
 
@@ -316,11 +319,29 @@ def model_reference(profile, robot) -> analysis.ModelReference:
 
 
 @_stops_stack_on_signal
+def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analysis.Trial]:
+    """The bags of an earlier sweep by (pose, course correction); the newest one wins."""
+    found = {}
+    for bag in sorted(folder.glob('*.mcap')):
+        trial = analysis.load_trial(bag)
+        outcome = trial.metadata.get('outcome', {})
+        params = trial.metadata.get('parameters:/door_opener', {})
+        try:
+            key = analysis.pose_key(float(outcome['theta3_0_rad']), float(outcome['gamma_rad']))
+        except (KeyError, ValueError):
+            print(f'{bag}: no start pose in its metadata, left out', file=sys.stderr)
+            continue
+        course = str(params.get('course_correction', 'false')).lower() == 'true'
+        found[(key, course)] = trial
+    return found
+
+
 def cmd_sweep(args) -> int:
     repo = find_repo_root()
-    out = args.out or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
+    out = args.out or args.tabulate or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
     from door_opening_behavior.door_estimator import unreachable_reason
 
+    finished = _finished_trials(args.tabulate) if args.tabulate else None
     base = parse_overrides(args.param)
     try:
         profile, robot = sweep_object(args.door, base.get('door_opener', {}), repo)
@@ -343,6 +364,11 @@ def cmd_sweep(args) -> int:
                     print(f'[{label}] not run: cannot be reached: {unreachable}', flush=True)
                     entries.append(analysis.NotRun(theta3, gamma,
                                                    f'cannot be reached: {unreachable}', course))
+                    continue
+                if finished is not None:
+                    trial = finished.get((analysis.pose_key(theta3, gamma), course))
+                    entries.append(trial if trial is not None else analysis.NotRun(
+                        theta3, gamma, f'no bag for this pose in {args.tabulate}', course))
                     continue
                 try:
                     run = run_trial_on_fresh_stack(args, out, overrides, label)

@@ -145,9 +145,10 @@ def test_sweep_table_compares_the_model_at_the_driven_travel(tmp_path):
     assert [r['events'] for r in rows] == ['', 'C', 'B']
     text = analysis.sweep_markdown('human_door', trials, model=model)
     assert 'door_trials sweep --door human_door' in text
-    assert 'deviation, 2 driven trials without contact: max |deviation| 2.00 deg, std 1.00 deg' \
+    assert 'deviation, 1 driven trials without contact: max |deviation| 2.00 deg, std 0.00 deg' \
         in text
     assert 'deviation, 1 driven trials with contact (C): max |deviation| 5.00 deg' in text
+    assert '1 trial(s) with a breakaway (B) left out of the deviation' in text
     assert 'short of the kinematic limit: 5.00 to 12.00 deg' in text
     assert 'behaviour outcome, straight: 2 of 3 trials succeeded' in text
     # without the model there is nothing to compare against: no deviation, no made-up figure
@@ -305,3 +306,18 @@ def test_trial_control_keeps_the_file_open_for_an_abort_result_after_its_clean_u
     assert c.on_phase('approach', 70.0) == [START]
     c.on_result(75.0)
     assert c.on_phase('done', 75.0) == [] and c.poll(76.0) == [STOP]
+
+
+def test_sweep_tabulate_rebuilds_the_table_from_earlier_bags_without_running(tmp_path, capsys):
+    bags = tmp_path / 'sweep'
+    bags.mkdir()
+    write_bag(bags / 'a.mcap', max_rad=math.radians(26.0), outcome={'outcome': 'failure'},
+              predicted_rad=math.radians(38.2))     # theta3 0, gamma 0
+    table = tmp_path / 'table.md'
+    assert door_trials(['sweep', '--door', 'human', '--tabulate', str(bags),
+                        '--table', str(table)]) == 0
+    text = table.read_text()
+    assert '| 0.0 | 0.0 |  | 38.20 |' in text and 'a.mcap' in text
+    assert text.count('no bag for this pose') == 8            # reachable, not in the folder
+    assert text.count('cannot be reached') == 7               # as a real sweep would say
+    assert (bags / 'sweep-human.csv').is_file()
