@@ -157,8 +157,9 @@ def test_mujoco_breakaway_under_a_weak_magnet_reaches_the_driver(procs, probe, t
     pull(3.0)
     rig.attached.wait_for(lambda m: not m.data, 1, 'attached false after the pull', after=t_pull)
     rig.events.wait_for(lambda m: m.data.startswith('breakaway'), 2, 'breakaway event')
+    # the report and its loss counter come from one sample; one loss, counted once
     gripper = rig.status('arm_driver: gripper', lambda s: s.level == bytes([1]), after=t_pull)
-    assert rig.values(gripper)['grasp_losses'] == '1'
+    assert rig.values(gripper)['grasp_losses'] == '1', rig.values(gripper)
 
     # Clean end: magnet off, the spring returns the joint, the pins drop in.
     assert rig.call('/arm/gripper/set_attached', False).success

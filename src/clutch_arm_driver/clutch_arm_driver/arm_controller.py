@@ -731,7 +731,8 @@ class ArmController:
 
     def grasp_report(self) -> tuple[str, str, dict[str, str]]:
         """(level, message, values) for the gripper's diagnostic status."""
-        attached = self.grasp_attached()
+        # sampled through the tracker, so a loss seen here is already in grasp_losses
+        attached = self.track_grasp()
         pin = self.config.grasp_sensor_pin
         values = {'magnet_on': str(self.magnet_on),
                   'grasp_sensor_pin': str(pin) if pin is not None else 'none',
