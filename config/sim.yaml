@@ -26,6 +26,7 @@ base_bridge:
     report_period_s: 0.1
     dio_report_period_s: 0.1
     status_period_s: 1.0
+    joystick_poll_period_s: 0.2
     tx_stuffing: true
     zero_speed_workaround: false
     write_gap_s: 0.001

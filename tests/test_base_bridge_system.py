@@ -222,6 +222,32 @@ def test_teleop_overrides_at_once_and_holds_autonomy_off(rig):
     rig.wait_still()
 
 
+def test_rflex_joystick_override_takes_the_base_and_holds_autonomy_off(rig):
+    """Someone holds the rFLEX joystick's button (stick centred): the controller ignores the
+    host, the bridge says so on /base/active_source and keeps autonomy out for the hold."""
+    def hold(held: bool):
+        return rig.probe.call('/sim/fault/rflex_joystick', SetBool, SetBool.Request(data=held))
+
+    autonomy = Repeater(rig.cmd, 0.2, 0.0)
+    try:
+        rig.wait_source('autonomy', 3.0)
+        t_hold = time.monotonic()
+        assert hold(True).success
+        t_js = rig.wait_source('joystick', 2.0, after=t_hold)
+        assert t_js - t_hold < 0.6, t_js - t_hold     # one 0.2 s poll, a resend, DDS
+        rig.wait_still(timeout_s=5.0)                  # although autonomy keeps publishing
+        t_release = time.monotonic()
+        assert hold(False).success
+        t_back = rig.wait_source('autonomy', HOLD_S + 3.0, after=t_release)
+        assert t_back - t_release > HOLD_S - 0.1, t_back - t_release
+        rig.setpoint.wait_for(lambda m: m.velocity[0] > 0.05, 2.0, 'autonomy driving again',
+                              after=t_back)
+    finally:
+        hold(False)
+        autonomy.stop()
+    rig.wait_still()
+
+
 def test_teleop_lockout_keeps_the_base_stopped(rig):
     """During the hold the controller sees zero even though autonomy keeps publishing."""
     rig.wait_still()

@@ -357,6 +357,10 @@ def sys_status_poll() -> Packet:
     return Packet(SYS, SYS_STATUS)
 
 
+def joystick_poll() -> Packet:
+    return Packet(JSTK, JSTK_GET_STATE)
+
+
 def set_defaults() -> Packet:
     return Packet(MOT, MOT_SET_DEFAULTS)
 

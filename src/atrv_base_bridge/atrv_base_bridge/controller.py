@@ -10,7 +10,10 @@ Safety rules that live here:
 - no fresh command within the source's timeout -> zero (the mux decides);
 - e-stop sends zero immediately and sets the brake (released with it); deactivate sends zero
   and sets the brake; shutdown runs the
-  reference's full stop sequence.
+  reference's full stop sequence;
+- joystick override (JSTK_GET_STATE polled, button bit 0): the rFLEX then ignores the host, so
+  the bridge sends zero and reports the source 'joystick' until `teleop_hold_s` after the
+  button is let go; autonomy cannot take the base back before that.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from atrv_base_bridge.codec import (
     AXIS_ROTATION,
     AXIS_TRANSLATION,
     DioReport,
+    JoystickState,
     MotorReport,
     Packet,
     RflexPayloadError,
@@ -53,6 +57,7 @@ class ControllerConfig:
     report_period_s: float = 0.1
     dio_report_period_s: float = 0.1
     status_period_s: float = 1.0
+    joystick_poll_period_s: float = 0.2   # 0: the base has no joystick, never poll
     trans_torque_raw: int = 30000
     rot_torque_raw: int = 35000
     zero_speed_workaround: bool = False
@@ -71,9 +76,13 @@ class BaseState:
     status_rx: int = 0
     payload_errors: int = 0
     ignored_packets: int = 0
+    joystick_override: bool | None = None   # None until the base answered a JSTK poll
+    joystick_released_s: float | None = None
+    joystick_rx: int = 0
 
 
 _BURST = 5.0
+JOYSTICK = 'joystick'   # the active source while the rFLEX's own joystick drives
 
 
 class BaseController:
@@ -93,6 +102,7 @@ class BaseController:
         self._lock = threading.Lock()  # state + odometry (reader thread vs node thread)
         self._last_send_s = -1e9
         self._last_status_poll_s = -1e9
+        self._last_joystick_poll_s = -1e9
         self._tokens = _BURST
         self._tokens_s = clock()
 
@@ -181,9 +191,19 @@ class BaseController:
         """
         now = self.clock()
         accepted = self.mux.offer(source, v_mps, w_radps, now)
-        if accepted and self.active and self.mux.select(now)[0] == source and self._take(now):
+        if accepted and self.active and not self.joystick_holds(now) \
+                and self.mux.select(now)[0] == source and self._take(now):
             self._send_setpoint(self.mux.output(now), now)
         return accepted
+
+    def joystick_holds(self, now_s: float) -> bool:
+        """The joystick drives (button held), or was let go less than teleop_hold_s ago."""
+        with self._lock:
+            st = self.state
+            if st.joystick_override:
+                return True
+            released = st.joystick_released_s
+        return released is not None and now_s - released < self.config.mux.teleop_hold_s
 
     def _take(self, now_s: float) -> bool:
         rate = self.config.max_immediate_rate_hz
@@ -209,10 +229,21 @@ class BaseController:
     def tick(self) -> MuxOutput:
         """Resend the current set point (zero when nothing valid is fresh) and poll status."""
         now = self.clock()
+        cfg = self.config
         if not self.active:
             return self.mux.stop(now)
-        self._send_setpoint(self.mux.output(now), now)
-        if now - self._last_status_poll_s >= self.config.status_period_s:
+        if cfg.joystick_poll_period_s > 0 and \
+                now - self._last_joystick_poll_s >= cfg.joystick_poll_period_s:
+            self._send(codec.joystick_poll())
+            self._last_joystick_poll_s = now
+        if self.joystick_holds(now):
+            # the controller ignores us meanwhile; zero keeps the base from jumping to an old
+            # autonomy command when the joystick lets go
+            self.mux.stop(now)
+            self._send_setpoint(MuxOutput(JOYSTICK, 0.0, 0.0), now)
+        else:
+            self._send_setpoint(self.mux.output(now), now)
+        if now - self._last_status_poll_s >= cfg.status_period_s:
             self._send(codec.sys_status_poll())
             self._last_status_poll_s = now
         return self.last_output
@@ -238,6 +269,13 @@ class BaseController:
                 self.state.brake_on = message.brake_on
             elif isinstance(message, DioReport):
                 self.state.dio[message.address] = message.state
+            elif isinstance(message, JoystickState):
+                st = self.state
+                override = bool(message.buttons & 1)
+                if st.joystick_override and not override:
+                    st.joystick_released_s = self.clock()
+                st.joystick_override = override
+                st.joystick_rx += 1
             else:
                 self.state.ignored_packets += 1
         if estimate is not None and self._on_odometry is not None:
@@ -261,6 +299,9 @@ class BaseController:
                 'status_rx': st.status_rx,
                 'payload_errors': st.payload_errors,
                 'odom_jumps_rejected': self.odometry.stats.jumps_rejected,
+                'joystick_override': 'unknown' if st.joystick_override is None
+                else st.joystick_override,
+                'joystick_replies': st.joystick_rx,
             }
         values.update({
             'active_source': self.last_output.source,

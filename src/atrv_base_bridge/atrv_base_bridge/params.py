@@ -58,6 +58,10 @@ SPECS: tuple[ParamSpec, ...] = (
               'minimum gap between writes (flooding breaks the rFLEX)', min=0.0, max=0.02),
     ParamSpec('reconnect_max_s', 'double', 1.0, 'longest reconnect backoff', min=0.05,
               max=30.0),
+    ParamSpec('joystick_poll_period_s', 'double', 0.2,
+              'poll the rFLEX joystick (JSTK_GET_STATE) this often; while its button 0 is held '
+              'the joystick drives and autonomy is locked out (0: no joystick, never poll)',
+              min=0.0, max=10.0),
     ParamSpec('odom_frame', 'string', 'odom', 'odometry frame id'),
     ParamSpec('base_frame', 'string', 'base_link', 'robot body frame id'),
     ParamSpec('odom_max_jump_m', 'double', 0.5,
@@ -89,6 +93,7 @@ def controller_config(values: dict[str, Any]) -> ControllerConfig:
         report_period_s=values['report_period_s'],
         dio_report_period_s=values['dio_report_period_s'],
         status_period_s=values['status_period_s'],
+        joystick_poll_period_s=values['joystick_poll_period_s'],
         trans_torque_raw=values['trans_torque'],
         rot_torque_raw=values['rot_torque'],
         zero_speed_workaround=values['zero_speed_workaround'],

@@ -1,6 +1,7 @@
 """BaseController with a recording transport and a hand-driven clock (no ports, no ROS)."""
 
 import math
+import struct
 
 import pytest
 
@@ -212,3 +213,44 @@ def test_immediate_sends_only_for_the_winning_source_and_rate_limited():
     link.sent.clear()
     ctl.command(TELEOP, 0.2, 0.0)
     assert len(link.axis_commands()) == 2
+
+
+def _joystick(ctl, buttons, x=0, y=0):
+    ctl.on_packet(codec.Packet(codec.JSTK, codec.JSTK_GET_STATE,
+                               struct.pack('>IiiB', 0, x, y, buttons)))
+
+
+def test_joystick_override_locks_autonomy_out_until_the_hold_passes():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    clock.t += 0.25
+    ctl.tick()
+    assert (codec.JSTK, codec.JSTK_GET_STATE) in link.opcodes()     # polled while active
+    assert ctl.status()['joystick_override'] == 'unknown'
+    _joystick(ctl, buttons=1, y=500)
+    link.sent.clear()
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert link.axis_commands() == []                 # not even the immediate send
+    clock.t += 0.05
+    assert ctl.tick().source == 'joystick'
+    assert all(velocity(a) == 0.0 for a in link.axis_commands())
+    assert ctl.status()['joystick_override'] is True
+    _joystick(ctl, buttons=0)                         # let go: held for teleop_hold_s (1 s)
+    released = clock.t
+    while clock.t < released + 0.95:
+        clock.t += 0.05
+        ctl.command(AUTONOMY, 0.3, 0.0)
+        assert ctl.tick().source == 'joystick'
+    clock.t = released + 1.05
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == AUTONOMY and velocity(link.axis_commands()[-2]) > 0.0
+
+
+def test_no_joystick_polls_when_disabled():
+    ctl, link, clock, _ = make(ControllerConfig(mux=CFG.mux, joystick_poll_period_s=0.0))
+    ctl.activate()
+    for _ in range(10):
+        clock.t += 0.05
+        ctl.tick()
+    assert (codec.JSTK, codec.JSTK_GET_STATE) not in link.opcodes()

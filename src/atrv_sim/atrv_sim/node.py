@@ -42,6 +42,7 @@ class SimWorldNode(Node):
                     '/sim/fault/firmata_garbage': self._firmata_garbage}
         switches = {'/sim/fault/rflex_port': self.rig.rflex_port,
                     '/sim/fault/rflex_drop_replies': self.rig.rflex_drop_replies,
+                    '/sim/fault/rflex_joystick': self.rig.rflex_joystick,
                     '/sim/fault/stuck_pin': self.rig.stuck_pin,
                     '/sim/fault/silent_module': self._silent_module,
                     '/sim/fault/weak_magnet': self.rig.weak_magnet}

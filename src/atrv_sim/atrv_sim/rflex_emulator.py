@@ -10,7 +10,10 @@ What the firmware does, as far as the host can tell (shared/reference/rflex-prot
 - brake: set/release by command (on at power-up); while on, the plant gets zero;
 - MOT_SYSTEM_REPORT_REQ: one report per requested axis every period, translation first,
   positions from `plant.wheel_odometry()`; DIO_REPORTS_REQ: bumper reports; SYS_STATUS poll:
-  timestamp, battery, brake.
+  timestamp, battery, brake; JSTK_GET_STATE: the joystick (x, y in thousandths of full
+  deflection, buttons).
+- joystick override (`set_joystick`): while its button 0 is held the joystick drives and host
+  move commands are ignored, as the reference says of the real controller.
 Faults: garbage bytes, dropped replies, the port closing and coming back.
 
 It never steps the plant: its owner does (rflex_emulator_main steps a KinematicBase, the MuJoCo
@@ -36,8 +39,9 @@ _ESC, _STX, _ETX = 0x1B, 0x02, 0x03
 class _Op:
     """The reference's port and opcode numbers."""
 
-    SYS, MOT, SONAR, DIO = 1, 2, 4, 5
+    SYS, MOT, JSTK, SONAR, DIO = 1, 2, 3, 4, 5
     SYS_STATUS = 1
+    JSTK_GET_STATE = 0
     MOT_AXIS_SET_DIR, MOT_SET_DEFAULTS, MOT_BRAKE_SET, MOT_BRAKE_RELEASE = 7, 10, 11, 12
     MOT_SYSTEM_REPORT, MOT_SYSTEM_REPORT_REQ = 33, 34
     SONAR_RUN = 0
@@ -56,6 +60,9 @@ class RflexEmulatorConfig:
     # used when a command carries accel 0 (the controller's defaults)
     default_accel_mps2: float = 0.7
     default_accel_radps2: float = 2.6
+    # the joystick's full deflection (x turns, y drives)
+    joystick_full_speed_mps: float = 0.5
+    joystick_full_turn_radps: float = 1.0
 
 
 @dataclass
@@ -66,7 +73,10 @@ class RflexEmulatorStats:
     framing_errors: int = 0
     unknown_packets: int = 0
     axis_commands: int = 0
+    axis_commands_ignored: int = 0      # host move commands while the joystick drives
     zero_commands: int = 0
+    joystick_polls: int = 0
+    joystick_override: bool = False
     reports_tx: int = 0
     status_replies: int = 0
     replies_dropped: int = 0
@@ -186,6 +196,7 @@ class RflexEmulator:
         self._next_dio_s = 0.0
         self._drop_replies = False
         self._seq = 0
+        self._joystick = (0.0, 0.0)   # (forward, turn) deflection in [-1, 1]
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
@@ -204,6 +215,15 @@ class RflexEmulator:
     def set_drop_replies(self, drop: bool) -> None:
         with self._lock:
             self._drop_replies = drop
+
+    def set_joystick(self, override: bool, forward: float = 0.0, turn: float = 0.0) -> None:
+        """Someone holds the joystick's button 0 (override) with this deflection ([-1, 1])."""
+        with self._lock:
+            self.stats.joystick_override = bool(override)
+            self._joystick = (max(-1.0, min(1.0, forward)), max(-1.0, min(1.0, turn)))
+            if not override:
+                for axis in self._axes:
+                    axis.target = 0.0
 
     def close_port(self) -> None:
         with self._lock:
@@ -243,7 +263,12 @@ class RflexEmulator:
                     self._stop.wait(remaining)
 
     def _step(self, dt: float, now: float) -> None:
-        if now - self._last_move_s > self.config.command_timeout_s and not self._failsafe_tripped:
+        if self.stats.joystick_override:
+            forward, turn = self._joystick
+            self._axes[0].target = forward * self.config.joystick_full_speed_mps
+            self._axes[1].target = turn * self.config.joystick_full_turn_radps
+        elif now - self._last_move_s > self.config.command_timeout_s \
+                and not self._failsafe_tripped:
             self._failsafe_tripped = True
             self.stats.failsafe_stops += 1
             for axis in self._axes:
@@ -298,6 +323,9 @@ class RflexEmulator:
             if axis not in (0, 1):
                 self.stats.unknown_packets += 1
                 return
+            if self.stats.joystick_override:
+                self.stats.axis_commands_ignored += 1
+                return
             units = (self.config.distance_units_per_m, self.config.angle_units_per_rad)[axis]
             sign = 1.0 if direction else -1.0
             state = self._axes[axis]
@@ -328,6 +356,12 @@ class RflexEmulator:
                            struct.pack('>IIB', self._timestamp_ms(), volts_raw,
                                        int(self.stats.brake_on))):
                 self.stats.status_replies += 1
+        elif key == (_Op.JSTK, _Op.JSTK_GET_STATE) and not data:
+            forward, turn = self._joystick
+            self.stats.joystick_polls += 1
+            self._reply(_Op.JSTK, _Op.JSTK_GET_STATE, struct.pack(
+                '>IiiB', self._timestamp_ms(), round(turn * 1000), round(forward * 1000),
+                int(self.stats.joystick_override)))
         elif key == (_Op.MOT, _Op.MOT_BRAKE_SET) and not data:
             self.stats.brake_on = True
         elif key == (_Op.MOT, _Op.MOT_BRAKE_RELEASE) and not data:

@@ -5,8 +5,9 @@ Publishes /sim/ground_truth (JointState base_x, base_y, base_yaw), /sim/events, 
 (the emulator's counters) and /sim/rflex/setpoint: every move command pair the emulator
 received, as a JointState with names (translation, rotation), velocity (m/s, rad/s) and the
 receive time in the stamp, so tests can check from ROS what actually reached the "hardware".
-Fault services: /sim/fault/rflex_garbage (Trigger), /sim/fault/rflex_port and
-/sim/fault/rflex_drop_replies (SetBool).
+Fault services: /sim/fault/rflex_garbage (Trigger), /sim/fault/rflex_port,
+/sim/fault/rflex_drop_replies and /sim/fault/rflex_joystick (SetBool; the override button held,
+stick centred).
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class RflexEmulatorNode(Node):
         self.create_service(Trigger, '/sim/fault/rflex_garbage', self._garbage)
         self.create_service(SetBool, '/sim/fault/rflex_port', self._port)
         self.create_service(SetBool, '/sim/fault/rflex_drop_replies', self._drop)
+        self.create_service(SetBool, '/sim/fault/rflex_joystick', self._joystick)
         self.create_timer(1.0 / p['ground_truth_rate_hz'], self._publish_truth)
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
         self._stop = threading.Event()
@@ -122,6 +124,12 @@ class RflexEmulatorNode(Node):
             self.emulator.close_port()
             self._event('fault: rflex port closed')
         resp.success, resp.message = True, 'open' if req.data else 'closed'
+        return resp
+
+    def _joystick(self, req, resp):
+        self.emulator.set_joystick(bool(req.data))
+        self._event(f"fault: rflex joystick {'held' if req.data else 'let go'}")
+        resp.success, resp.message = True, 'held' if req.data else 'let go'
         return resp
 
     def _drop(self, req, resp):

@@ -172,6 +172,12 @@ class SimRig:
             self.rflex.close_port()
         self.world.emit('fault', f"rflex port {'reopened' if open_ else 'closed'}")
 
+    def rflex_joystick(self, held: bool) -> None:
+        """Someone holds the joystick's override button, stick centred: the base stops and
+        ignores the host."""
+        self.rflex.set_joystick(held)
+        self.world.emit('fault', f"rflex joystick {'held' if held else 'let go'}")
+
     def rflex_drop_replies(self, drop: bool) -> None:
         self.rflex.set_drop_replies(drop)
         self.world.emit('fault', f"rflex replies {'dropped' if drop else 'restored'}")

@@ -11,7 +11,13 @@ import time
 import pytest
 
 from atrv_base_bridge import codec
-from atrv_base_bridge.codec import AxisCommand, MotorReport, StreamDecoder, SysStatus
+from atrv_base_bridge.codec import (
+    AxisCommand,
+    JoystickState,
+    MotorReport,
+    StreamDecoder,
+    SysStatus,
+)
 from atrv_common.launch import wait_until
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
@@ -187,3 +193,23 @@ def test_faults_garbage_drop_replies_close_reopen(rig, tmp_path):
         host2.wait_for(lambda m: isinstance(m, SysStatus), 2.0, 'status on the new port')
     finally:
         host2.close()
+
+
+def test_joystick_override_drives_and_host_moves_are_ignored(rig):
+    """The reference: button bit 0 set -> the joystick drives, host commands ignored."""
+    emu, plant, host, _ = rig
+    host.send(codec.brake(False))
+    host.send(codec.joystick_poll())
+    host.wait_for(lambda m: isinstance(m, JoystickState) and m.buttons == 0, 2.0,
+                  'joystick at rest')
+    emu.set_joystick(True, forward=0.4)
+    host.send(codec.joystick_poll())
+    state = host.wait_for(lambda m: isinstance(m, JoystickState) and m.buttons & 1, 2.0,
+                          'override button')[-1]
+    assert (state.x, state.y) == (0, 400)
+    wait_until(lambda: plant.v > 0.15, 2.0, 'the joystick driving')    # 0.4 x 0.5 m/s
+    host.send(REFERENCE_EXAMPLE)                                       # the host says 0.5
+    wait_until(lambda: emu.snapshot()['axis_commands_ignored'] == 1, 2.0, 'ignored')
+    assert emu.snapshot()['target_v_mps'] == pytest.approx(0.2)
+    emu.set_joystick(False)
+    wait_until(lambda: plant.v == 0.0, 2.0, 'stopped when let go')

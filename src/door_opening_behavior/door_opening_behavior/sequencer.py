@@ -36,6 +36,9 @@ from typing import Protocol
 
 from door_opening_behavior.approach import ApproachConfig, ApproachPath, Pose2D, Stage
 
+# /base/active_source values that mean someone else holds the base
+HELD_BY_OTHERS = ('teleop', 'joystick', 'e_stop')
+
 
 class Phase(StrEnum):
     IDLE = 'idle'
@@ -345,7 +348,7 @@ class Sequencer:
             return False, f'a trial is running (phase {self.phase.value})'
         if obs.e_stop:
             return False, 'e-stop is active'
-        if obs.active_source in ('teleop', 'e_stop'):
+        if obs.active_source in HELD_BY_OTHERS:
             return False, f'base is held by {obs.active_source}'
         self._starting = plan
         try:
@@ -406,7 +409,7 @@ class Sequencer:
             if src == 'autonomy':
                 self._seen_autonomy = True
                 self._source_lost_s = None
-            elif src in ('teleop', 'e_stop'):
+            elif src in HELD_BY_OTHERS:
                 return f'{src} took over the base (active source {src!r})'
             elif self._seen_autonomy:
                 # 'none': the bridge saw no fresh command from us for its timeout (a stalled

@@ -127,15 +127,17 @@ def _assert_safe_end(robot, result, reason_part):
     assert robot.cmd_log[-1][1:] == (0.0, 0.0)
 
 
-def test_teleop_during_drive_away_stops_commands_at_once_and_aborts():
+@pytest.mark.parametrize('taker', ['teleop', 'joystick'])
+def test_teleop_during_drive_away_stops_commands_at_once_and_aborts(taker):
+    """/teleop/cmd_vel, or the rFLEX's own joystick (base bridge source 'joystick')."""
     seq, robot = started()
     run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
     run(seq, robot, max_s=0.5)
     assert seq.phase is Phase.DRIVE_AWAY and robot.cmd[0] > 0.2
-    robot.active_source = 'teleop'
+    robot.active_source = taker
     t_switch = robot.now_s
     outputs, result = run(seq, robot)
-    _assert_safe_end(robot, result, 'teleop')
+    _assert_safe_end(robot, result, taker)
     assert robot.nonzero_commands_after(t_switch - 1e-9) == []
     assert result.aborted_in == 'drive_away'
     assert robot.clutch_engaged and not robot.magnet   # released, then re-engaged
