@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from rosharness import CONFIG
+from rosharness import CONFIG, latched_qos
 
 pytestmark = pytest.mark.system
 
@@ -54,6 +54,13 @@ def test_bridge_drives_the_mujoco_base_and_faults_and_reset_work(procs, probe, t
     reply = probe.call('/sim/fault/rflex_garbage', Trigger, timeout_s=10)
     assert reply.success
     events.wait_for(lambda m: m.data.startswith('fault: garbage rflex'), 10.0, 'fault event')
+    # the rFLEX's joystick held: the bridge reports it (and stops obeying autonomy)
+    source = probe.subscribe('/base/active_source', String, latched_qos())
+    reply = probe.call('/sim/fault/rflex_joystick', SetBool, SetBool.Request(data=True))
+    assert reply.success
+    events.wait_for(lambda m: m.data == 'fault: rflex joystick held', 10.0, 'joystick event')
+    source.wait_for(lambda m: m.data == 'joystick', 5.0, 'the bridge sees the joystick')
+    assert probe.call('/sim/fault/rflex_joystick', SetBool, SetBool.Request(data=False)).success
     reply = probe.call('/sim/fault/weak_magnet', SetBool, SetBool.Request(data=True))
     assert reply.success
     reply = probe.call('/sim/fault/stuck_pin', SetBool, SetBool.Request(data=True))
