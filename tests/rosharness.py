@@ -81,11 +81,31 @@ class RosProbe:
         wait_until(client.service_is_ready, timeout_s, f'service {name}')
         return client
 
-    def call(self, name: str, srv_type: Any, request: Any = None, timeout_s: float = 10.0):
+    def call(self, name: str, srv_type: Any, request: Any = None, timeout_s: float = 10.0,
+             resend_s: float | None = None):
+        """Call a service and wait for its response.
+
+        `resend_s`, for requests that are safe to repeat: send again when no response came in
+        that long. Right after a server starts, Fast DDS can drop its first response ('failed
+        to send response (timeout): client will not receive response') because it has not yet
+        matched this client's response reader; the request itself was served.
+        """
         client = self.wait_for_service(name, srv_type, timeout_s)
-        future = client.call_async(request if request is not None else srv_type.Request())
-        wait_until(future.done, timeout_s, f'response from {name}')
-        return future.result()
+        request = request if request is not None else srv_type.Request()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            future = client.call_async(request)
+            attempt_end = deadline if resend_s is None else min(
+                deadline, time.monotonic() + resend_s)
+            try:
+                wait_until(future.done, max(0.0, attempt_end - time.monotonic()),
+                           f'response from {name}')
+                return future.result()
+            except WaitTimeout:
+                client.remove_pending_request(future)
+                if time.monotonic() >= deadline:
+                    raise WaitTimeout(f'timed out after {timeout_s:.1f} s waiting for '
+                                      f'response from {name}') from None
 
     # -- topics --------------------------------------------------------------------------------
     def subscribe(self, topic: str, msg_type: Any, qos: Any = 10, keep: int = 10000) -> Inbox:

@@ -42,7 +42,7 @@ def _truth(msg) -> dict[str, tuple[float, float]]:
 
 def weak_magnet_on(probe) -> None:
     reply = probe.call('/sim/fault/weak_magnet', SetBool, SetBool.Request(data=True),
-                       timeout_s=30)
+                       timeout_s=30, resend_s=3.0)   # called right after sim_world starts
     assert reply.success, reply.message
 
 
