@@ -213,17 +213,20 @@ def _children(pid: int) -> set[int]:
     return out
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_mid_trial_stops_every_part(tmp_path, sig):
-    """Ctrl-C (or a SIGTERM from a supervisor) to a running demo ends the stack it started,
-    not just the CLI, and exits 130; the recorder closes the interrupted trial's bag."""
+@pytest.mark.parametrize('command, sig', [
+    (['demo'], signal.SIGINT), (['demo'], signal.SIGTERM),
+    (['sweep', '--door', 'human'], signal.SIGINT),
+], ids=['demo-SIGINT', 'demo-SIGTERM', 'sweep-SIGINT'])
+def test_signal_mid_trial_stops_every_part(tmp_path, command, sig):
+    """Ctrl-C (or a SIGTERM from a supervisor) to a running demo or sweep ends the stack it
+    started, not just the CLI, and exits 130; the recorder closes the interrupted trial's bag."""
     pid_dir = tmp_path / 'pids'
     pid_dir.mkdir()
     install = make_contract_install(tmp_path)
     log = tmp_path / 'demo.out'
     with open(log, 'wb') as out:
         demo = subprocess.Popen(
-            [str(INSTALL / LIB / 'door_trials'), 'demo', '--install', str(install),
+            [str(INSTALL / LIB / 'door_trials'), *command, '--install', str(install),
              '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15'],
             cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             env={**os.environ, 'STUB_PID_DIR': str(pid_dir), 'FAKE_OUTCOME': 'success',

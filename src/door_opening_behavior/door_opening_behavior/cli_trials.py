@@ -318,7 +318,6 @@ def model_reference(profile, robot) -> analysis.ModelReference:
         opening_after)
 
 
-@_stops_stack_on_signal
 def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analysis.Trial]:
     """The bags of an earlier sweep by (pose, course correction); the newest one wins."""
     found = {}
@@ -336,6 +335,7 @@ def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analys
     return found
 
 
+@_stops_stack_on_signal
 def cmd_sweep(args) -> int:
     repo = find_repo_root()
     out = args.out or args.tabulate or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
