@@ -401,10 +401,20 @@ def _yes_no(value: bool | None) -> str:
     return '' if value is None else ('yes' if value else 'no')
 
 
-def _pose_of(trial: Trial) -> tuple[float, float] | None:
+def trial_pose(trial: Trial) -> tuple[float, float] | None:
+    """(theta3_0, gamma) in rad from the trial's result metadata, if it has them."""
     outcome = trial.metadata.get('outcome', {})
     t3, g = _float(outcome.get('theta3_0_rad')), _float(outcome.get('gamma_rad'))
     return None if t3 is None or g is None else (t3, g)
+
+
+def trial_course_correction(trial: Trial) -> bool | None:
+    """Whether the trial ran with course correction (result, else door_opener's recorded
+    parameters); None when the bag does not say."""
+    value = trial.metadata.get('outcome', {}).get(
+        'course_correction', trial.metadata.get('parameters:/door_opener', {}).get(
+            'course_correction'))
+    return None if value in (None, '') else str(value).lower() == 'true'
 
 
 def sweep_rows(entries: Sequence[Trial | NotRun],
@@ -428,7 +438,7 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             m = metrics(entry)
             is_drawer = entry.door_joint == 'drawer_slide'
             unit = 'm' if is_drawer else 'deg'
-            pose = _pose_of(entry)
+            pose = trial_pose(entry)
             predicted = _float(str(m.get(f'predicted_max_opening_{unit}', '')))
             peak, window = drive_peak(entry), drive_window(entry)
             simulated = None if peak is None else (peak[1] if is_drawer
@@ -444,14 +454,13 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             deviation = None if at_travel is None or simulated is None else simulated - at_travel
             short = None if at_travel is None or predicted is None else predicted - at_travel
             outcome = entry.metadata.get('outcome', {})
-            params = entry.metadata.get('parameters:/door_opener', {})
+            course = trial_course_correction(entry)
             during = [e for t, e in entry.events if window is not None
                       and window[0] <= t <= window[1]]
             kinds = {e.split(':', 1)[0].strip() for e in during}
             row = {
                 'theta3_0_deg': m['theta3_0_deg'], 'gamma_deg': m['gamma_deg'],
-                'course_corrected': str(outcome.get('course_correction',
-                                                    params.get('course_correction', ''))).lower(),
+                'course_corrected': '' if course is None else str(course).lower(),
                 f'predicted_{unit}': _fmt(predicted), 'travel_m': _fmt(travel, 3),
                 f'at_travel_{unit}': _fmt(at_travel), f'simulated_{unit}': _fmt(simulated),
                 f'deviation_{unit}': _fmt(deviation), f'short_of_limit_{unit}': _fmt(short),

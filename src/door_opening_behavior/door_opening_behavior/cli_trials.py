@@ -299,12 +299,11 @@ def sweep_object(door: str, opener: dict[str, object], repo: Path):
     return objects[door], kinematics.load_robot(repo / robot_file)
 
 
-def model_reference(profile, robot) -> analysis.ModelReference:
+def model_reference(profile, model) -> analysis.ModelReference:
     """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
-    and its straight-drive opening."""
+    and its straight-drive opening; `model` is `profile`'s."""
     from door_opening_behavior import corrected, kinematics
 
-    model = profile.model(robot.arm)
     rows = corrected.compare_paper_poses(model)
 
     def opening_after(theta3_0: float, gamma: float, travel_m: float) -> float | None:
@@ -323,24 +322,20 @@ def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analys
     found = {}
     for bag in sorted(folder.glob('*.mcap')):
         trial = analysis.load_trial(bag)
-        outcome = trial.metadata.get('outcome', {})
-        params = trial.metadata.get('parameters:/door_opener', {})
-        try:
-            key = analysis.pose_key(float(outcome['theta3_0_rad']), float(outcome['gamma_rad']))
-        except (KeyError, ValueError):
+        pose = analysis.trial_pose(trial)
+        if pose is None:
             print(f'{bag}: no start pose in its metadata, left out', file=sys.stderr)
             continue
-        course = str(params.get('course_correction', 'false')).lower() == 'true'
-        found[(key, course)] = trial
+        found[(analysis.pose_key(*pose), bool(analysis.trial_course_correction(trial)))] = trial
     return found
 
 
 @_stops_stack_on_signal
 def cmd_sweep(args) -> int:
-    repo = find_repo_root()
-    out = args.out or args.tabulate or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
     from door_opening_behavior.door_estimator import unreachable_reason
 
+    repo = find_repo_root()
+    out = args.out or args.tabulate or repo / 'trials' / f'sweep-{args.door}-{_stamp()}'
     finished = _finished_trials(args.tabulate) if args.tabulate else None
     base = parse_overrides(args.param)
     try:
@@ -380,7 +375,7 @@ def cmd_sweep(args) -> int:
                     return _stack_failed(exc)
                 print(f'[{label}] outcome {run.outcome}: {run.bag}', flush=True)
                 entries.append(analysis.load_trial(run.bag))
-    reference = model_reference(profile, robot)
+    reference = model_reference(profile, model)
     table = analysis.sweep_markdown(args.door, entries, command=sweep_command(args),
                                     model=reference)
     out.mkdir(parents=True, exist_ok=True)

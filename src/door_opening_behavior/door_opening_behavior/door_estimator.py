@@ -181,6 +181,12 @@ def approachable(model: DoorModel | DrawerModel, robot: RobotProfile, theta3_0: 
     return centre_y + max_standoff_m * np.cos(g) >= _turn_radius_m(robot)
 
 
+def _in_front_of_wall(clearance_m: float) -> np.ndarray:
+    """The free space in the door frame: everything `clearance_m` or more in front of the
+    wall (the door frame's x axis), as a polygon for planner.swept_footprint_fits."""
+    return np.array([[-50.0, clearance_m], [50.0, clearance_m], [50.0, 50.0], [-50.0, 50.0]])
+
+
 def unreachable_reason(model: DoorModel | DrawerModel, robot: RobotProfile,
                        theta3_0_rad: float, gamma_rad: float) -> str | None:
     """Why the robot cannot get to the grasp of this start pose at all, or None: the base
@@ -190,7 +196,7 @@ def unreachable_reason(model: DoorModel | DrawerModel, robot: RobotProfile,
     from door_opening_behavior import planner
 
     t3, g = np.array([theta3_0_rad]), np.array([gamma_rad])
-    wall = np.array([[-50.0, 0.0], [50.0, 0.0], [50.0, 50.0], [-50.0, 50.0]])
+    wall = _in_front_of_wall(0.0)
     if not planner.swept_footprint_fits(model, robot, t3, g, np.zeros(1), wall)[0]:
         return 'the base at the grasp pose would overlap the wall'
     if not approachable(model, robot, t3, g)[0]:
@@ -231,8 +237,7 @@ def choose_start(model: DoorModel | DrawerModel, robot: RobotProfile,
     full = (0.0, math.pi / 2)
     t3r = (theta3_0_rad, theta3_0_rad) if theta3_0_rad is not None else full
     gr = (gamma_rad, gamma_rad) if gamma_rad is not None else full
-    free = np.array([[-50.0, wall_clearance_m], [50.0, wall_clearance_m], [50.0, 50.0],
-                     [-50.0, 50.0]])
+    free = _in_front_of_wall(wall_clearance_m)
     smap = planner.success_map(model, step_rad, t3r, gr)
     arr = smap.result
     tt, gg = np.meshgrid(smap.theta3_rad, smap.gamma_rad, indexing='ij')

@@ -264,7 +264,8 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
     from door_opening_behavior.cli_trials import model_reference, sweep_object
 
     repo = Path(__file__).resolve().parents[3]
-    ref = model_reference(*sweep_object('human', {}, repo))
+    profile, robot = sweep_object('human', {}, repo)
+    ref = model_reference(profile, profile.model(robot.arm))
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
