@@ -421,10 +421,8 @@ class ArmController:
             previous_t = t
             self._check_targets(targets)
         now = self.clock()
-        with self._lock:
-            self._segments = []
         t_first, first = points[0]
-        self.move(first, t_first or None)
+        self.move(first, t_first or None)   # drops (and counts) what is left of the last one
         segments = [(now + t_prev, dict(targets), t - t_prev)
                     for (t_prev, _), (t, targets) in zip(points, points[1:])]
         with self._lock:

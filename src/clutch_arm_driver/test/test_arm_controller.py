@@ -391,7 +391,8 @@ def test_a_bad_point_anywhere_refuses_the_whole_trajectory(rig, points, reason):
     assert _ramps(bus) == [] and ctl.trajectory_points_pending == 0
 
 
-@pytest.mark.parametrize('interrupt', ['e_stop', 'new_command', 'disengage', 'fault'])
+@pytest.mark.parametrize('interrupt', ['e_stop', 'new_command', 'new_trajectory', 'disengage',
+                                       'fault'])
 def test_the_rest_of_a_trajectory_is_dropped_when_interrupted(rig, interrupt):
     ctl, bus, _, clock = rig
     ctl.follow([(1.0, {'base_yaw_joint': 0.5}), (2.0, {'base_yaw_joint': 1.0}),
@@ -400,6 +401,8 @@ def test_the_rest_of_a_trajectory_is_dropped_when_interrupted(rig, interrupt):
         ctl.set_e_stop(True)
     elif interrupt == 'new_command':
         ctl.move({'wrist_yaw_joint': 0.1})
+    elif interrupt == 'new_trajectory':
+        ctl.follow([(0.5, {'wrist_yaw_joint': 0.1})])
     elif interrupt == 'disengage':
         assert ctl.set_engaged(False)[0]
     else:
