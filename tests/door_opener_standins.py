@@ -23,7 +23,7 @@ from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from rosharness import latched_qos
+from rosharness import latched_qos, wait_until
 
 JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
 
@@ -154,3 +154,17 @@ class StandInDrivers:
     def last_cmd(self) -> tuple[float, float]:
         with self.lock:
             return self.cmd_log[-1][1:] if self.cmd_log else (0.0, 0.0)
+
+
+def start(probe):
+    """Start a trial; the node refuses until it has heard /odom and /arm/clutch/engaged, and
+    while the base is held by teleop (the stand-in's source update may still be in flight)."""
+    replies = []
+
+    def accepted():
+        replies.append(probe.call('/door_opening/start', Trigger, timeout_s=10))
+        msg = replies[-1].message
+        return replies[-1].success or ('not ready' not in msg and 'held by' not in msg)
+    wait_until(accepted, 10.0, 'door_opener ready to start', poll_s=0.1)
+    assert replies[-1].success, replies[-1].message
+    return replies[-1]

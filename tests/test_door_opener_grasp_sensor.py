@@ -14,9 +14,8 @@ import time
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
-from door_opener_standins import StandInDrivers
+from door_opener_standins import StandInDrivers, start
 from std_msgs.msg import Bool, String
-from std_srvs.srv import Trigger
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
@@ -63,17 +62,6 @@ def bring_up(procs, probe, tmp_path, **overrides):
     results = probe.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
     phases.wait_for(lambda m: m.data == 'idle', 20.0, 'phase idle')
     return drivers, sensor, pose, phases, results
-
-
-def start(probe):
-    replies = []
-
-    def accepted():
-        replies.append(probe.call('/door_opening/start', Trigger, timeout_s=10))
-        msg = replies[-1].message
-        return replies[-1].success or ('not ready' not in msg and 'held by' not in msg)
-    wait_until(accepted, 10.0, 'door_opener ready to start', poll_s=0.1)
-    assert replies[-1].success, replies[-1].message
 
 
 def test_grasp_lost_in_drive_away_aborts_after_a_successful_trial(procs, probe, tmp_path):

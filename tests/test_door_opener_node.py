@@ -12,7 +12,7 @@ import time
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
-from door_opener_standins import StandInDrivers
+from door_opener_standins import StandInDrivers, start
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
@@ -20,7 +20,7 @@ from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.kinematics import load_objects, load_robot
-from rosharness import CONFIG, latched_qos, wait_until
+from rosharness import CONFIG, latched_qos
 
 pytestmark = pytest.mark.system
 
@@ -56,20 +56,6 @@ def bring_up(procs, probe, tmp_path, start_pose, **overrides):
     angles = probe.subscribe('/door_opening/door_angle', Float64)
     phases.wait_for(lambda m: m.data == 'idle', 20.0, 'phase idle')
     return drivers, phases, results, angles
-
-
-def start(probe):
-    """Start a trial; the node refuses until it has heard /odom and /arm/clutch/engaged, and
-    while the base is held by teleop (the stand-in's source update may still be in flight)."""
-    replies = []
-
-    def accepted():
-        replies.append(probe.call('/door_opening/start', Trigger, timeout_s=10))
-        msg = replies[-1].message
-        return replies[-1].success or ('not ready' not in msg and 'held by' not in msg)
-    wait_until(accepted, 10.0, 'door_opener ready to start', poll_s=0.1)
-    assert replies[-1].success, replies[-1].message
-    return replies[-1]
 
 
 def test_human_door_auto_succeeds_and_leaves_robot_safe(procs, probe, tmp_path):
