@@ -122,6 +122,16 @@ class RosProbe:
         return self.node.create_publisher(msg_type, topic, qos)
 
 
+def wait_status(diag: Inbox, name: str, predicate: Callable[[Any], bool] = lambda s: True,
+                timeout_s: float = 5.0, after: float = -math.inf) -> Any:
+    """The first DiagnosticStatus called `name` (satisfying `predicate`) in a /diagnostics
+    inbox at or after `after`."""
+    def match(msg):
+        return any(s.name == name and predicate(s) for s in msg.status)
+    msg = diag.wait_for(match, timeout_s, f'diagnostics {name}', after=after)
+    return next(s for s in msg.status if s.name == name and predicate(s))
+
+
 def latched_qos():
     """Transient-local, reliable, depth 1: the contract's latched topics."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

@@ -22,15 +22,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
+from door_opening_behavior.conversions import status_values
 from door_opening_behavior.kinematics import load_objects, success_threshold
 from door_opening_behavior.trial_stack import ros_param_args, stack_parameters
 from rosharness import CONFIG, REPO_ROOT, latched_qos, wait_until
 
 PARAMS_FILE = CONFIG / 'sim.yaml'
-
-
-def values(msg) -> dict[str, str]:
-    return {kv.key: kv.value for kv in msg.values}
 
 
 class FullStack:
@@ -99,7 +96,7 @@ class FullStack:
     def wait_result(self, timeout_s: float) -> dict[str, str]:
         msg = self.results.wait_for(lambda m: True, timeout_s, 'trial result',
                                     after=self.trial_started)
-        return values(msg)
+        return status_values(msg)
 
     def run_trial(self, timeout_s: float = 90.0) -> dict[str, str]:
         self.start_trial()

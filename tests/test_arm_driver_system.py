@@ -20,6 +20,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from door_opening_behavior.conversions import status_values
 from rosharness import (
     CONFIG,
     INSTALL,
@@ -29,6 +30,7 @@ from rosharness import (
     allocate_domain,
     latched_qos,
     start_emulated_arm,
+    wait_status,
     wait_until,
 )
 
@@ -53,14 +55,9 @@ class ArmRig:
     # -- helpers -------------------------------------------------------------------------------
     def status(self, name: str, predicate=lambda s: True, timeout_s: float = 5.0,
                after: float = -math.inf):
-        def match(msg):
-            return any(s.name == name and predicate(s) for s in msg.status)
-        msg = self.diag.wait_for(match, timeout_s, f'diagnostics {name}', after=after)
-        return next(s for s in msg.status if s.name == name and predicate(s))
+        return wait_status(self.diag, name, predicate, timeout_s, after)
 
-    @staticmethod
-    def values(status) -> dict[str, str]:
-        return {kv.key: kv.value for kv in status.values}
+    values = staticmethod(status_values)
 
     def truth_now(self) -> dict[str, float]:
         msg = self.truth.wait_for(lambda m: True, 5.0, 'ground truth', after=time.monotonic())

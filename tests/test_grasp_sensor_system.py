@@ -15,7 +15,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
-from rosharness import CONFIG, latched_qos, start_emulated_arm, wait_until
+from door_opening_behavior.conversions import status_values
+from rosharness import CONFIG, latched_qos, start_emulated_arm, wait_status, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -30,15 +31,11 @@ class Rig:
         self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
         self.events = probe.subscribe('/sim/events', String)
 
-    def status(self, name, predicate=lambda s: True, timeout_s=5.0, after=-math.inf):
-        def match(msg):
-            return any(s.name == name and predicate(s) for s in msg.status)
-        msg = self.diag.wait_for(match, timeout_s, f'diagnostics {name}', after=after)
-        return next(s for s in msg.status if s.name == name and predicate(s))
+    def status(self, name: str, predicate=lambda s: True, timeout_s: float = 5.0,
+               after: float = -math.inf):
+        return wait_status(self.diag, name, predicate, timeout_s, after)
 
-    @staticmethod
-    def values(status) -> dict[str, str]:
-        return {kv.key: kv.value for kv in status.values}
+    values = staticmethod(status_values)
 
     def wait_active(self) -> None:
         self.status('arm_driver: controller', lambda s: s.message == 'active', timeout_s=40)
