@@ -23,11 +23,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'src' / 'atrv_sim'), str(ROOT / 'src' / 'door_opening_behavior')]
 
-from atrv_sim.validation import straight_pull, straight_pull_rflex  # noqa: E402
+from atrv_sim.validation import (  # noqa: E402
+    PAPER_SIM_DEVIATION_DEG,
+    straight_pull,
+    straight_pull_rflex,
+)
 from atrv_sim.world import World, load_object_profile, load_robot_geometry  # noqa: E402
 from door_opening_behavior.kinematics import ArmGeometry, load_objects  # noqa: E402
 
-PAPER = {'cabinet': (5.5, 1.3), 'human': (4.2, 0.9), 'cage': (1.6, 0.5)}
 GRID_DEG = (0, 30, 60, 90)
 
 
@@ -86,7 +89,7 @@ def main() -> None:
     for name, devs, collided in summary:
         worst = max((abs(d) for d in devs), default=float('nan'))
         std = statistics.pstdev(devs) if len(devs) > 1 else float('nan')
-        pmax, pstd = PAPER.get(name, (float('nan'), float('nan')))
+        pmax, pstd = PAPER_SIM_DEVIATION_DEG.get(name, (float('nan'), float('nan')))
         print(f'{name:>8} {len(devs):3d} {collided:4d} {worst:9.2f} {std:6.2f} {pmax:10.1f} '
               f'{pstd:10.1f}')
     print(f'(wall time {time.monotonic() - t0:.0f} s; * = robot-door collision, excluded)')

@@ -36,6 +36,9 @@ from atrv_sim.world import (
     grasp_start_pose,
 )
 
+# The paper's Table 2: simulated vs predicted maximum opening, (max |deviation|, std) in degrees
+PAPER_SIM_DEVIATION_DEG = {'cabinet': (5.5, 1.3), 'human': (4.2, 0.9), 'cage': (1.6, 0.5)}
+
 
 @dataclass
 class PullResult:

@@ -7,25 +7,18 @@ is test_world_validation_rflex.py. The full 48-case grid with the table and max/
 bench/bench_sim_validation.py (--drive rflex for the wire path)."""
 
 import math
-from pathlib import Path
 
 import pytest
 
-from atrv_sim.validation import straight_pull
-from atrv_sim.world import World, grasp_start_pose, load_object_profile, load_robot_geometry
-from door_opening_behavior.kinematics import ArmGeometry, load_objects
+from atrv_sim.validation import PAPER_SIM_DEVIATION_DEG, straight_pull
+from atrv_sim.world import World, grasp_start_pose
 
-CONFIG = Path(__file__).resolve().parents[3] / 'config'
-PAPER_MAX_DEVIATION_RAD = {'cabinet': math.radians(5.5), 'human': math.radians(4.2),
-                           'cage': math.radians(1.6)}
+PAPER_MAX_DEVIATION_RAD = math.radians(PAPER_SIM_DEVIATION_DEG['human'][0])
 
 
 @pytest.fixture(scope='module')
-def human():
-    robot = load_robot_geometry(str(CONFIG / 'robot.yaml'))
-    obj = load_object_profile(str(CONFIG / 'doors.yaml'), 'human')
-    model = load_objects(CONFIG / 'doors.yaml')['human'].model(ArmGeometry(robot.arm_m,
-                                                                           robot.hand_m))
+def human(human_case):
+    robot, obj, model = human_case
     return robot, obj, model, World(robot, obj)
 
 
@@ -38,7 +31,7 @@ def test_straight_pull_matches_the_kinematics(human, theta3_deg, gamma_deg):
     assert not result.door_collision, result.collisions
     assert result.end_reason in ('breakaway', 'stall')
     deviation = result.max_opening_attached - predicted.max_opening
-    assert abs(deviation) <= PAPER_MAX_DEVIATION_RAD['human'], math.degrees(deviation)
+    assert abs(deviation) <= PAPER_MAX_DEVIATION_RAD, math.degrees(deviation)
     # momentum: after the release the door swings on at least a little
     assert result.max_opening >= result.max_opening_attached
 

@@ -7,31 +7,18 @@ the paper's simulation deviation (4.2 deg). Full grid: bench/bench_sim_validatio
 """
 
 import math
-from pathlib import Path
 
 import pytest
 
-from atrv_sim.validation import straight_pull_rflex
-from atrv_sim.world import load_object_profile, load_robot_geometry
-from door_opening_behavior.kinematics import ArmGeometry, load_objects
+from atrv_sim.validation import PAPER_SIM_DEVIATION_DEG, straight_pull_rflex
 
-CONFIG = Path(__file__).resolve().parents[3] / 'config'
-PAPER_MAX_DEVIATION_RAD = math.radians(4.2)
-
-
-@pytest.fixture(scope='module')
-def human():
-    robot = load_robot_geometry(str(CONFIG / 'robot.yaml'))
-    obj = load_object_profile(str(CONFIG / 'doors.yaml'), 'human')
-    model = load_objects(CONFIG / 'doors.yaml')['human'].model(ArmGeometry(robot.arm_m,
-                                                                           robot.hand_m))
-    return robot, obj, model
+PAPER_MAX_DEVIATION_RAD = math.radians(PAPER_SIM_DEVIATION_DEG['human'][0])
 
 
 @pytest.mark.parametrize('theta3_deg,gamma_deg', [(0, 0), (30, 30)])
-def test_straight_pull_through_rflex_matches_the_kinematics(human, tmp_path, theta3_deg,
+def test_straight_pull_through_rflex_matches_the_kinematics(human_case, tmp_path, theta3_deg,
                                                             gamma_deg):
-    robot, obj, model = human
+    robot, obj, model = human_case
     theta3, gamma = math.radians(theta3_deg), math.radians(gamma_deg)
     predicted = model.predict_straight(theta3, gamma)
     result = straight_pull_rflex(robot, obj, theta3, gamma, speed_mps=0.05, rate=4.0,
