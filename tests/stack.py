@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -112,9 +113,30 @@ class FullStack:
         rows = self.truth_since(self.trial_started if since is None else since)
         return max((pos[joint] for _, pos, _ in rows), default=-math.inf)
 
-    def truth_latest(self) -> tuple[dict[str, float], dict[str, float]]:
-        msg = self.truth.wait_for(lambda m: True, 5.0, 'ground truth', after=time.monotonic())
-        return dict(zip(msg.name, msg.position)), dict(zip(msg.name, msg.velocity))
+    def wait_at_rest(self, timeout_s: float, after: float | None = None,
+                     **tolerances: float) -> float:
+        """Arrival time of the first ground-truth sample at or after `after` (default: now)
+        that is `at_rest` (same tolerances)."""
+        t, _ = self.truth.wait_for_stamped(lambda m: at_rest(m, **tolerances), timeout_s,
+                                           'base and arm at rest (ground truth)',
+                                           after=time.monotonic() if after is None else after)
+        return t
+
+
+CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
+
+
+def sample_speed_mps(msg: JointState) -> float:
+    """base_speed_mps of one ground-truth sample."""
+    return base_speed_mps(dict(zip(msg.name, msg.position)), dict(zip(msg.name, msg.velocity)))
+
+
+def at_rest(msg: JointState, base_tolerance: float = 0.02, joint_tolerance: float = 0.05,
+            joints: Sequence[str] = CLUTCHED_JOINTS) -> bool:
+    """A ground-truth sample with the base (m/s, rad/s) and `joints` (rad/s) still."""
+    vel = dict(zip(msg.name, msg.velocity))
+    return (abs(sample_speed_mps(msg)) < base_tolerance and abs(vel['base_yaw']) < base_tolerance
+            and all(abs(vel[j]) < joint_tolerance for j in joints))
 
 
 def base_speed_mps(pos: dict[str, float], vel: dict[str, float]) -> float:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import Twist
-from stack import FullStack, base_speed_mps, magnet_error_m
+from stack import FullStack, at_rest, base_speed_mps, magnet_error_m, sample_speed_mps
 from std_msgs.msg import Bool
 from trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 
@@ -37,7 +37,6 @@ from rosharness import CONFIG, INSTALL, REPO_ROOT, latched_qos
 pytestmark = pytest.mark.system
 
 TRIAL_TIMEOUT_S = 120.0
-ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
 
 
 def _stop_by_pid(proc: subprocess.Popen) -> None:
@@ -156,9 +155,9 @@ def test_start_pose_predicted_to_fail_reports_failure_and_ends_safe(procs, probe
     peak = stack.truth_max('door_hinge')
     assert 0.3 < peak < stack.target, f'ground truth peak {math.degrees(peak):.1f} deg'
     # Ends stopped (ground truth) with the pins locked (the driver's sensors).
-    pos, vel = stack.truth_latest()
-    assert abs(base_speed_mps(pos, vel)) < 0.01 and abs(vel['base_yaw']) < 0.01, vel
-    assert all(abs(vel[j]) < 0.02 for j in ARM_JOINTS), vel
+    # The pins report locked as soon as they seat, while a joint may still be catching its
+    # spring's return swing: allow it a moment to stop.
+    stack.wait_at_rest(1.0, base_tolerance=0.01, joint_tolerance=0.02)
     assert stack.engaged.latest() is not None and stack.engaged.latest().data is True
 
 
@@ -187,8 +186,7 @@ def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_pa
     stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
     stack.start_trial()
     t_drive = stack.wait_phase('drive_away', 90.0)
-    stack.truth.wait_for(lambda m: base_speed_mps(dict(zip(m.name, m.position)),
-                                                  dict(zip(m.name, m.velocity))) > 0.3,
+    stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.3,
                          3.0, 'the base pulling the door', after=t_drive)
     teleop_mps = 0.2
     twist = Twist()
@@ -200,8 +198,7 @@ def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_pa
         t0 = joystick.first_s
         # The bridge ramps at max_accel (1 m/s^2) from the drive-away speed to the teleop one.
         follow = stack.truth.wait_for(
-            lambda m: abs(base_speed_mps(dict(zip(m.name, m.position)),
-                                         dict(zip(m.name, m.velocity))) - teleop_mps) < 0.05,
+            lambda m: abs(sample_speed_mps(m) - teleop_mps) < 0.05,
             2.0, 'the base at the teleop speed', after=t0)
         assert follow is not None
         result = stack.wait_result(15.0)
@@ -221,18 +218,12 @@ def test_e_stop_during_drive_away_stops_base_and_arm_within_0p3_s(procs, probe, 
     e_stop = probe.publisher('/e_stop', Bool, qos=latched_qos())
     stack.start_trial()
     t_drive = stack.wait_phase('drive_away', 90.0)
-    stack.truth.wait_for(lambda m: base_speed_mps(dict(zip(m.name, m.position)),
-                                                  dict(zip(m.name, m.velocity))) > 0.4,
+    stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.4,
                          3.0, 'the base pulling the door', after=t_drive)
     t_stop = time.monotonic()
     e_stop.publish(Bool(data=True))
     try:
-        def at_rest(m) -> bool:
-            pos, vel = dict(zip(m.name, m.position)), dict(zip(m.name, m.velocity))
-            return (abs(base_speed_mps(pos, vel)) < 0.02 and abs(vel['base_yaw']) < 0.02
-                    and all(abs(vel[j]) < 0.05 for j in ARM_JOINTS))
-        t_rest, _ = stack.truth.wait_for_stamped(at_rest, 2.0, 'base and arm at rest',
-                                                 after=t_stop)
+        t_rest = stack.wait_at_rest(2.0, after=t_stop)
         assert t_rest - t_stop <= 0.3, f'at rest {t_rest - t_stop:.3f} s after the e-stop'
         # ...and they stay at rest while the e-stop latches.
         stack.truth.wait_for(lambda m: True, 2.0, 'ground truth', after=t_rest + 1.0)
