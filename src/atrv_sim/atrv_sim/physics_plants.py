@@ -86,8 +86,9 @@ class MujocoArmPlant(StepHook):
     Magnet: while on and the magnet site lies within `magnet_touch_m` of the handle plate, a weld
     fixes the hand to the door at the current relative pose (theta2 = 0). Its constraint force is
     low-passed; above the breakaway force or torque (times `weak_magnet_factor` while
-    `magnet_weak`) the weld lets go and a `breakaway` event is emitted. After a breakaway it grasps
-    again only once the magnet has left the plate or been switched off.
+    `magnet_weak`) the weld lets go and a `breakaway` event is emitted. Switching it off emits
+    `released` with the grasp's peak filtered force and torque: the margin to breakaway. After a
+    breakaway it grasps again only once the magnet has left the plate or been switched off.
 
     Faults, as on KinematicArm: `stuck_pins` (joints whose pin does not move), `magnet_works`.
     """
@@ -127,6 +128,7 @@ class MujocoArmPlant(StepHook):
         self._rearmed = True
         self._force_n = 0.0
         self._torque_nm = 0.0
+        self._grasp_peak = (0.0, 0.0)     # this grasp's filtered force, torque
         # snapshot for readers
         self._joint = {j: 0.0 for j in self.joint_names}
         self._locked = {j: True for j in self.joint_names}
@@ -232,8 +234,9 @@ class MujocoArmPlant(StepHook):
         if not magnet_on:
             self._rearmed = True
             if self._attached:
+                peak = f'peak {self._grasp_peak[0]:.1f} N {self._grasp_peak[1]:.2f} Nm'
                 self._detach(world)
-                world.emit('grasp', 'released')
+                world.emit('grasp', f'released ({peak})')
             return
         if self._attached:
             return
@@ -263,6 +266,7 @@ class MujocoArmPlant(StepHook):
         d.eq_active[self._grasp_eq] = 1
         self._attached = True
         self._force_n = self._torque_nm = 0.0
+        self._grasp_peak = (0.0, 0.0)
 
     def _detach(self, world: World) -> None:
         world.data.eq_active[self._grasp_eq] = 0
@@ -282,6 +286,8 @@ class MujocoArmPlant(StepHook):
                 self._force_n += alpha * (force - self._force_n)
                 self._torque_nm += alpha * (torque - self._torque_nm)
                 self.peak_grasp_force_n = max(self.peak_grasp_force_n, self._force_n)
+                self._grasp_peak = (max(self._grasp_peak[0], self._force_n),
+                                    max(self._grasp_peak[1], self._torque_nm))
                 strength = self._cfg.weak_magnet_factor if self.magnet_weak else 1.0
                 if (self._force_n > self._cfg.breakaway_force_n * strength
                         or self._torque_nm > self._cfg.breakaway_torque_nm * strength):
