@@ -44,6 +44,7 @@ class TrialRunner:
         self.recording: str | None = None
         self.recording_history: list[str] = []
         self.recorder_phase: str | None = None   # the phase the recorder last received
+        self._clients: dict[str, object] = {}
         n = self.node
         n.create_subscription(String, '/door_opening/phase', self._on_phase, _LATCHED)
         n.create_subscription(Float64, '/door_opening/door_angle', self._on_angle, 10)
@@ -54,6 +55,7 @@ class TrialRunner:
         self._running = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+        self._client(Trigger, '/door_opening/start')   # discovered while the stack comes up
 
     def _spin(self) -> None:
         while self._running and self.context.ok():
@@ -126,22 +128,30 @@ class TrialRunner:
             return recording_seen and any(i.node_name == name for i in subscribers)
         return True
 
+    def _client(self, srv_type, name: str):
+        """One client per service, kept for the runner's life. Fast DDS can drop a response to
+        a client whose response reader the server has not discovered yet ('failed to send
+        response'); a fresh client per call would take that chance on every call."""
+        with self.lock:
+            client = self._clients.get(name)
+            if client is None:
+                client = self._clients[name] = self.node.create_client(srv_type, name)
+            return client
+
     def _call(self, srv_type, name: str, request, timeout_s: float):
-        client = self.node.create_client(srv_type, name)
-        try:
-            deadline = time.monotonic() + timeout_s
-            while not client.service_is_ready():
-                if time.monotonic() > deadline:
-                    return None
-                time.sleep(0.05)
-            future = client.call_async(request)
-            while not future.done():
-                if time.monotonic() > deadline:
-                    return None
-                time.sleep(0.02)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        client = self._client(srv_type, name)
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.05)
+        future = client.call_async(request)
+        while not future.done():
+            if time.monotonic() > deadline:
+                client.remove_pending_request(future)
+                return None
+            time.sleep(0.02)
+        return future.result()
 
     def _lifecycle_state(self, part: Part) -> str | None:
         reply = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
@@ -183,10 +193,18 @@ class TrialRunner:
         return None if label == 'active' else f'in lifecycle state {label!r}'
 
     def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
+        """Call /door_opening/start. A start is not safe to repeat, so a lost reply is judged
+        by the phase: door_opener leaves 'idle' only for a trial it accepted."""
+        with self.lock:
+            seen = len(self.phase_history)
         reply = self._call(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
-        if reply is None:
-            return False, '/door_opening/start did not answer'
-        return bool(reply.success), reply.message
+        if reply is not None:
+            return bool(reply.success), reply.message
+        with self.lock:
+            began = [p for p in self.phase_history[seen:] if p != 'idle']
+        if began:
+            return True, f'(reply lost; door_opener went to {began[0]!r})'
+        return False, '/door_opening/start did not answer'
 
     def snapshot(self) -> tuple[str | None, float | None]:
         with self.lock:
