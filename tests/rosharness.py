@@ -47,6 +47,7 @@ class RosProbe:
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._lock = threading.Lock()
+        self._clients: dict[tuple[str, Any], Any] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._running = True
         self._thread.start()
@@ -77,7 +78,13 @@ class RosProbe:
         wait_until(lambda: fq_name in self.node_names(), timeout_s, f'node {fq_name} on the graph')
 
     def wait_for_service(self, name: str, srv_type: Any, timeout_s: float = 10.0):
-        client = self.node.create_client(srv_type, name)
+        """This probe's client for `name`, once a server is ready. One client per service,
+        kept: a new client's response reader must be discovered by the server again, and a
+        response sent before that is lost (see `call`)."""
+        with self._lock:
+            client = self._clients.get((name, srv_type))
+            if client is None:
+                client = self._clients[(name, srv_type)] = self.node.create_client(srv_type, name)
         wait_until(client.service_is_ready, timeout_s, f'service {name}')
         return client
 

@@ -26,7 +26,7 @@ from std_srvs.srv import Trigger
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.kinematics import load_objects, success_threshold
 from door_opening_behavior.trial_stack import ros_param_args, stack_parameters
-from rosharness import CONFIG, REPO_ROOT, latched_qos, wait_until
+from rosharness import CONFIG, REPO_ROOT, WaitTimeout, latched_qos, wait_until
 
 PARAMS_FILE = CONFIG / 'sim.yaml'
 
@@ -76,17 +76,28 @@ class FullStack:
     def start_trial(self, ready_timeout_s: float = 60.0) -> str:
         """/door_opening/start, retried (bounded) while door_opener says it is not ready yet
         (odometry not flowing, arm still homing); returns its message."""
-        replies = []
+        replies, calls = [], []
 
         def accepted():
-            replies.append(self.probe.call('/door_opening/start', Trigger, timeout_s=10))
+            t_call = time.monotonic()
+            calls.append(t_call)
+            try:
+                replies.append(self.probe.call('/door_opening/start', Trigger, timeout_s=10))
+            except WaitTimeout:
+                # not safe to resend: judge a lost reply by door_opener leaving 'idle'
+                began = [m.data for _, m in self.phases.stamped_since(t_call)
+                         if m.data != 'idle']
+                if not began:
+                    raise
+                replies.append(Trigger.Response(success=True, message=f'(reply lost; {began[0]})'))
             return replies[-1].success or not replies[-1].message.startswith('not ready')
         try:
             wait_until(accepted, ready_timeout_s, 'door_opener ready to start', poll_s=0.2)
         except AssertionError as exc:
-            raise AssertionError(f'{exc}; last refusal: {replies[-1].message}') from None
+            last = replies[-1].message if replies else 'none'
+            raise AssertionError(f'{exc}; last refusal: {last}') from None
         assert replies[-1].success, replies[-1].message
-        self.trial_started = time.monotonic()
+        self.trial_started = calls[-1]
         return replies[-1].message
 
     def wait_phase(self, phase: str, timeout_s: float) -> float:
