@@ -13,7 +13,6 @@ import argparse
 import statistics
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -32,16 +31,16 @@ from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
 
 
 def ros_part(seconds: float) -> None:
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
+
+    from atrv_common.spun_node import SpunNode
 
     lease = allocate_domain()
     tmp = Path(tempfile.mkdtemp(prefix='bench_arm_'))
     procs = ProcessGroup(lease.domain_id, tmp, install=find_install_dir(REPO), cwd=REPO)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=lease.domain_id)
-    node = rclpy.create_node('bench_arm', context=ctx)
+    ros = SpunNode(lease.domain_id, 'bench_arm')
+    node = ros.node
     arrivals: list[float] = []
     diags: dict[str, dict[str, str]] = {}
     node.create_subscription(JointState, '/joint_states',
@@ -51,11 +50,7 @@ def ros_part(seconds: float) -> None:
         for s in msg.status:
             diags[s.name] = {kv.key: kv.value for kv in s.values} | {'_msg': s.message}
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    spin = threading.Thread(target=lambda: executor.spin(), daemon=True)
     try:
-        spin.start()
         start_emulated_arm(procs, tmp, REPO / 'config/sim.yaml')
         wait_until(lambda: diags.get('arm_driver: controller', {}).get('_msg') == 'active',
                    40, 'driver active')
@@ -77,9 +72,7 @@ def ros_part(seconds: float) -> None:
         ctl = diags.get('arm_driver: controller', {})
         print(f'  driver polls {ctl.get("polls")}  poll overruns {ctl.get("poll_overruns")}')
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        ctx.try_shutdown()
+        ros.close()
         procs.stop_all()
         lease.release()
 

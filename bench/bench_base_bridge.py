@@ -33,11 +33,11 @@ def main() -> int:
     parser.add_argument('--rate-hz', type=float, default=20.0)
     args = parser.parse_args()
 
-    import rclpy
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
 
     from atrv_common.launch import ProcessGroup, allocate_domain, wait_until
+    from atrv_common.spun_node import SpunNode
     from atrv_sim.plant import KinematicBase
     from atrv_sim.pty_device import PtyDevice
     from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
@@ -70,25 +70,14 @@ def main() -> int:
     stepper = threading.Thread(target=step, daemon=True)
     stepper.start()
     group = ProcessGroup(lease.domain_id, tmp, cwd=REPO)
-    context = rclpy.Context()
-    node = executor = None
+    ros = None
     try:
         # accel limit high so each new speed is reached in one step and is recognisable
         group.start('atrv_base_bridge', 'base_bridge', params_file=REPO / 'config' / 'sim.yaml',
                     ros_args=['-p', f'port:={tmp / "rflex"}', '-p', 'max_accel_mps2:=10.0',
                               '-p', 'max_speed_mps:=1.0'])
-        rclpy.init(context=context, domain_id=lease.domain_id)
-        node = rclpy.create_node('bench_base_bridge', context=context)
-        executor = rclpy.executors.SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        def spin() -> None:
-            try:
-                executor.spin()
-            except rclpy.executors.ExternalShutdownException:
-                pass
-
-        spinner = threading.Thread(target=spin, daemon=True)
-        spinner.start()
+        ros = SpunNode(lease.domain_id, 'bench_base_bridge')
+        node = ros.node
         odom_times: list[float] = []
         node.create_subscription(Odometry, '/odom', lambda _m: odom_times.append(time.monotonic()),
                                  50)
@@ -132,11 +121,8 @@ def main() -> int:
                   f'max {max(gaps) * 1000:.1f} ms')
         return 0 if latencies_ms else 1
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        context.try_shutdown()
+        if ros is not None:
+            ros.close()
         group.stop_all()
         stop.set()
         emulator.stop()

@@ -15,7 +15,6 @@ import argparse
 import statistics
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -38,18 +37,18 @@ def main() -> None:
     parser.add_argument('--cycles', type=int, default=30)
     args = parser.parse_args()
 
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool
     from std_srvs.srv import SetBool
 
+    from atrv_common.spun_node import SpunNode
+
     lease = allocate_domain()
     tmp = Path(tempfile.mkdtemp(prefix='bench_grasp_'))
     procs = ProcessGroup(lease.domain_id, tmp, install=find_install_dir(REPO), cwd=REPO)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=lease.domain_id)
-    node = rclpy.create_node('bench_grasp', context=ctx)
+    ros = SpunNode(lease.domain_id, 'bench_grasp', threads=2)
+    node = ros.node
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          reliability=ReliabilityPolicy.RELIABLE)
     attached: list[tuple[float, bool]] = []
@@ -58,17 +57,14 @@ def main() -> None:
     status: dict[str, str] = {}
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: status.update(
         {s.name: s.message for s in m.status}), 10)
-    executor = rclpy.executors.MultiThreadedExecutor(num_threads=2, context=ctx)
-    executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    clients = {}   # one per service: a new client's first reply can be lost to discovery
 
     def call(name: str, data: bool):
-        client = node.create_client(SetBool, name)
+        client = clients.get(name) or clients.setdefault(name, node.create_client(SetBool, name))
         wait_until(client.service_is_ready, 20, name)
         sent = time.monotonic()   # the change may be published before the reply arrives
         future = client.call_async(SetBool.Request(data=data))
         wait_until(future.done, 10, f'{name} reply')
-        node.destroy_client(client)
         return sent, future.result()
 
     def wait_value(value: bool, after: float) -> float:
@@ -95,9 +91,7 @@ def main() -> None:
                   f'max {max(xs):.1f} ms')
         print(f'set_attached(true) with contact confirmed: reply "{reply.message}"')
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        ctx.try_shutdown()
+        ros.close()
         procs.stop_all()
         lease.release()
 

@@ -9,7 +9,6 @@ timeout, call services, publish).
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 from collections.abc import Callable
@@ -27,46 +26,20 @@ from atrv_common.launch import (  # noqa: F401  (re-exported for tests)
     start_emulated_arm,
     wait_until,
 )
+from atrv_common.spun_node import SpunNode
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 INSTALL = REPO_ROOT / 'ros2_ws' / 'install'
 CONFIG = REPO_ROOT / 'config'
 
 
-class RosProbe:
+class RosProbe(SpunNode):
     """The test's own rclpy node, spun on a background thread, in the run's domain."""
 
     def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.node)
+        super().__init__(domain_id, name)
         self._lock = threading.Lock()
         self._clients: dict[tuple[str, Any], Any] = {}
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._running = True
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self._executor.spin_once(timeout_sec=0.05)
-            except Exception:  # shutdown races end the loop
-                if not self._running:
-                    return
-                raise
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(timeout=2.0)
-        self._executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
     # -- graph ---------------------------------------------------------------------------------
     def node_names(self) -> set[str]:

@@ -3,38 +3,26 @@ follow its phase and door angle, wait for the result and the recorder's file."""
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
+from atrv_common.spun_node import SpunNode
 from door_opening_behavior.trial_stack import Part
 
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
 
 
-class TrialRunner:
+class TrialRunner(SpunNode):
     def __init__(self, domain_id: int, name: str = 'door_trials') -> None:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.context = rclpy.Context()
-        # The CLI owns SIGINT/SIGTERM: rclpy's handler would only shut this context down and
-        # swallow the signal, so the stack's processes would be left running.
-        # args: not sys.argv, whose `-p part:name:=value` rcl would read as remap rules
-        rclpy.init(args=[name], context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, name)
         self.lock = threading.Lock()
         self.phase: str | None = None
         self.phase_history: list[str] = []
@@ -52,26 +40,7 @@ class TrialRunner:
                               _LATCHED)
         n.create_subscription(String, '/trial_recorder/recording', self._on_recording, _LATCHED)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self._running = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
         self._client(Trigger, '/door_opening/start')   # discovered while the stack comes up
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - shutdown races end the loop
-                if not self._running:
-                    return
-                raise
-
-    def close(self) -> None:
-        self._running = False
-        self.thread.join(timeout=2.0)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
     # -- callbacks -----------------------------------------------------------------------------
     def _on_phase(self, msg: String) -> None:
