@@ -61,6 +61,13 @@ def test_bridge_drives_the_mujoco_base_and_faults_and_reset_work(procs, probe, t
     events.wait_for(lambda m: m.data == 'fault: rflex joystick held', 10.0, 'joystick event')
     source.wait_for(lambda m: m.data == 'joystick', 5.0, 'the bridge sees the joystick')
     assert probe.call('/sim/fault/rflex_joystick', SetBool, SetBool.Request(data=False)).success
+    # the USB-CAN adapter unplugged (its device node goes) and a fresh one plugged in
+    assert probe.call('/sim/fault/can_port', SetBool, SetBool.Request(data=False)).success
+    events.wait_for(lambda m: m.data == 'fault: can adapter unplugged', 10.0, 'unplug event')
+    assert not (tmp_path / 'can0').exists()
+    assert probe.call('/sim/fault/can_port', SetBool, SetBool.Request(data=True)).success
+    events.wait_for(lambda m: m.data == 'fault: can adapter plugged in', 10.0, 'plug-in event')
+    assert (tmp_path / 'can0').exists()
     reply = probe.call('/sim/fault/weak_magnet', SetBool, SetBool.Request(data=True))
     assert reply.success
     reply = probe.call('/sim/fault/stuck_pin', SetBool, SetBool.Request(data=True))

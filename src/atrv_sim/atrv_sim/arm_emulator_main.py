@@ -3,7 +3,8 @@
 It owns the kinematic plant and steps it; the emulators only talk to it through the ArmPlant
 interface. Publishes the true joint angles on /sim/ground_truth, accepts /sim/push_joint
 (hold free joints; NaN releases) and offers the CAN/Firmata fault services of CONTRACTS.md,
-plus /sim/fault/weak_magnet (the magnet holds nothing while on).
+plus /sim/fault/weak_magnet (the magnet holds nothing while on) and /sim/fault/can_port (false
+unplugs the USB-CAN adapter, true plugs a fresh one in).
 """
 
 from __future__ import annotations
@@ -98,6 +99,7 @@ class ArmEmulatorNode(Node):
         self.create_subscription(JointState, '/sim/push_joint', self._on_push, 10)
         self.create_service(Trigger, '/sim/fault/can_garbage', self._can_garbage)
         self.create_service(Trigger, '/sim/fault/firmata_garbage', self._firmata_garbage)
+        self.create_service(SetBool, '/sim/fault/can_port', self._can_port)
         self.create_service(SetBool, '/sim/fault/stuck_pin', self._stuck_pin)
         self.create_service(SetBool, '/sim/fault/silent_module', self._silent_module)
         self.create_service(SetBool, '/sim/fault/weak_magnet', self._weak_magnet)
@@ -138,6 +140,16 @@ class ArmEmulatorNode(Node):
         n = self.cubes.inject_garbage()
         response.success, response.message = True, f'{n} bytes'
         self._event(f'fault: garbage can {n} bytes')
+        return response
+
+    def _can_port(self, request, response):
+        if request.data:
+            self.adapter.plug_in()
+        else:
+            self.adapter.unplug()
+        state = 'plugged in' if request.data else 'unplugged'
+        response.success, response.message = True, f'can adapter {state}'
+        self._event(f'fault: can adapter {state}')
         return response
 
     def _firmata_garbage(self, request, response):

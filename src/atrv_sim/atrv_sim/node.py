@@ -41,6 +41,7 @@ class SimWorldNode(Node):
                     '/sim/fault/can_garbage': self._can_garbage,
                     '/sim/fault/firmata_garbage': self._firmata_garbage}
         switches = {'/sim/fault/rflex_port': self.rig.rflex_port,
+                    '/sim/fault/can_port': self.rig.can_port,
                     '/sim/fault/rflex_drop_replies': self.rig.rflex_drop_replies,
                     '/sim/fault/rflex_joystick': self.rig.rflex_joystick,
                     '/sim/fault/stuck_pin': self.rig.stuck_pin,

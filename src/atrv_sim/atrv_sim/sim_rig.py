@@ -187,6 +187,13 @@ class SimRig:
         self.world.emit('fault', f'garbage can {n} bytes')
         return n
 
+    def can_port(self, open_: bool) -> None:
+        if open_:
+            self.adapter.plug_in()
+        else:
+            self.adapter.unplug()
+        self.world.emit('fault', f"can adapter {'plugged in' if open_ else 'unplugged'}")
+
     def firmata_garbage(self) -> int:
         n = self.board.inject_garbage()
         self.world.emit('fault', f'garbage firmata {n} bytes')

@@ -43,6 +43,7 @@ class SlcanStats:
     frames_to_host: int = 0
     errors: int = 0
     garbage_injected: int = 0
+    unplugs: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -71,9 +72,27 @@ class SlcanAdapter:
     def stop(self) -> None:
         self._workers.stop()
 
+    # -- unplug --------------------------------------------------------------------------------
+    def unplug(self) -> None:
+        """The USB adapter vanishes: its device node goes, the host's reads fail (EIO)."""
+        with self._write_lock:
+            self.device.close()
+            self.stats.unplugs += 1
+
+    def plug_in(self) -> None:
+        """A fresh adapter behind the same path: powered up closed, no bit rate set, so the
+        host must run its open sequence again."""
+        with self._write_lock:
+            self.is_channel_open, self.listen_only, self.bitrate = False, False, None
+            self._buf = bytearray()
+            self.device.reopen()
+
     # -- host side -----------------------------------------------------------------------------
     def _run(self) -> None:
         while not self._stop.is_set():
+            if not self.device.is_open:
+                self._stop.wait(0.05)   # read() returns at once while unplugged
+                continue
             data = self.device.read(timeout_s=0.05)
             if not data:
                 continue

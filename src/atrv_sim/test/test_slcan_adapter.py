@@ -72,6 +72,29 @@ def test_python_can_slcan_talks_to_it(adapter):
     assert not ad.is_channel_open
 
 
+def test_unplug_and_a_fresh_adapter_needs_the_open_sequence_again(adapter):
+    ad, frames, path = adapter
+    bus = can.Bus(interface='slcan', channel=str(path), bitrate=500000, sleep_after_open=0)
+    ad.unplug()
+    assert not path.exists() and ad.stats.unplugs == 1
+    with pytest.raises(can.CanOperationError):   # the host's reads fail, as on USB
+        bus.recv(timeout=0.5)
+    with pytest.raises(can.CanOperationError):   # ... and so does its closing 'C'
+        bus.shutdown()
+    bus.serialPortOrig.close()                    # python-can skipped this after the error
+    ad.plug_in()
+    assert path.exists() and not ad.is_channel_open and ad.bitrate is None
+    bus = can.Bus(interface='slcan', channel=str(path), bitrate=500000, sleep_after_open=0)
+    try:
+        bus.send(can.Message(arbitration_id=0x0ED, data=b'\x01', is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while (0x0ED, b'\x01', False) not in frames and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert (0x0ED, b'\x01', False) in frames and ad.is_channel_open
+    finally:
+        bus.shutdown()
+
+
 @settings(max_examples=40)
 @given(st.binary(max_size=40))
 def test_fuzz_adapter_lines_never_kill_it(tmp_path_factory, junk):
