@@ -46,6 +46,7 @@ arm_driver:
     can_channel: can0
     can_bitrate: 500000
     slcan_sleep_after_open_s: 2.0
+    can_reconnect_max_s: 1.0
     reply_timeout_s: 0.02
     request_retries: 2
     poll_rate_hz: 100.0

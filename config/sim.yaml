@@ -62,6 +62,7 @@ arm_driver:
     can_channel: /tmp/atrv_sim/default/can0
     can_bitrate: 500000
     slcan_sleep_after_open_s: 0.0
+    can_reconnect_max_s: 1.0
     reply_timeout_s: 0.03
     request_retries: 2
     poll_rate_hz: 100.0

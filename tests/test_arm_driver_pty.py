@@ -4,6 +4,7 @@ No ROS here: PowerCubeBus and FirmataLink from clutch_arm_driver talk to the atr
 emulators exactly as they would to the hardware, through the device paths only.
 """
 
+import os
 import threading
 import time
 
@@ -19,7 +20,7 @@ from atrv_sim.powercube_emulator import (
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.slcan_adapter import SlcanAdapter
 from clutch_arm_driver.firmata_link import FirmataLink
-from clutch_arm_driver.powercube_bus import BusConfig, PowerCubeBus
+from clutch_arm_driver.powercube_bus import BusConfig, PowerCubeBus, PowerCubeBusError
 from clutch_arm_driver.powercube_codec import Param, PowerCubeTimeout, StateFlag
 from rosharness import wait_until
 
@@ -43,7 +44,8 @@ def sim(tmp_path):
     for part in (adapter, cubes, board):
         part.start()
     threads[0].start()
-    yield {'plant': plant, 'cubes': cubes, 'board': board, 'io_dev': io_dev, 'dir': tmp_path}
+    yield {'plant': plant, 'cubes': cubes, 'board': board, 'io_dev': io_dev, 'dir': tmp_path,
+           'adapter': adapter}
     stop.set()
     threads[0].join(timeout=1)
     for part in (board, cubes, adapter):
@@ -60,6 +62,22 @@ def bus(sim):
     yield b
     b.close()
     b.close()  # idempotent
+
+
+def test_an_unplugged_adapter_is_reopened_when_it_is_back(sim, bus):
+    assert bus.get(13, Param.ACT_POS) == pytest.approx(0.1)
+    fds = len(os.listdir('/proc/self/fd'))
+    sim['adapter'].unplug()
+    wait_until(lambda: not bus.link_up, 2, 'the bus dropping the vanished interface')
+    with pytest.raises(PowerCubeBusError, match='reopening'):
+        bus.get(13, Param.ACT_POS)
+    assert bus.is_open and bus.stats.link_losses == 1 and bus.stats.reconnects == 0
+    sim['adapter'].plug_in()        # a fresh adapter: powered up closed, no bit rate
+    wait_until(lambda: bus.link_up, 5, 'the bus reopening the interface')
+    assert bus.get(13, Param.ACT_POS) == pytest.approx(0.1)
+    assert bus.stats.reconnects == 1 and bus.stats.link_losses == 1
+    assert sim['adapter'].bitrate == 500000 and sim['adapter'].is_channel_open
+    assert len(os.listdir('/proc/self/fd')) <= fds   # the dead port was closed, not leaked
 
 
 def test_discovery_start_up_and_homing(sim, bus):

@@ -281,6 +281,33 @@ def test_silent_module_is_error_within_half_a_second_and_halts_the_others(rig):
     rig.wait_truth({'wrist_pitch_joint': 0.3}, timeout_s=8)
 
 
+def test_unplugged_can_adapter_faults_the_arm_and_recover_works_once_it_is_back(rig):
+    t0 = time.monotonic()
+    assert rig.probe.call('/sim/fault/can_port', SetBool, SetBool.Request(data=False)).success
+    try:
+        bus = rig.status('arm_driver: CAN bus',
+                         lambda s: s.message == 'interface lost, reopening', timeout_s=5, after=t0)
+        assert bus.level == bytes([2]) and int(rig.values(bus)['link_losses']) >= 1
+        rig.status('arm_driver: wrist_pitch_joint module',
+                   lambda s: 'not responding' in s.message, timeout_s=5, after=t0)
+        assert rig.driver.alive()
+        rig.command({'wrist_pitch_joint': 0.3})
+        rig.status('arm_driver: controller',
+                   lambda s: 'fault latched' in rig.values(s)['last_refusal'], after=t0)
+        assert not rig.trigger('/arm/recover').success     # no adapter, no modules
+    finally:
+        t1 = time.monotonic()
+        assert rig.probe.call('/sim/fault/can_port', SetBool, SetBool.Request(data=True)).success
+    bus = rig.status('arm_driver: CAN bus', lambda s: s.message == 'open', timeout_s=10, after=t1)
+    assert bus.level == bytes([0]) and int(rig.values(bus)['reconnects']) >= 1
+    reply = rig.trigger('/arm/recover')
+    assert reply.success, reply.message
+    rig.command({'wrist_pitch_joint': 0.3})
+    rig.wait_truth({'wrist_pitch_joint': 0.3}, timeout_s=8)
+    rig.command({'wrist_pitch_joint': 0.0})
+    rig.wait_truth({'wrist_pitch_joint': 0.0}, timeout_s=8)
+
+
 def test_missing_devices_fail_configure_with_a_reason(procs, probe, tmp_path):
     """No emulator: configure fails cleanly, the node stays up and unconfigured."""
     driver = procs.start('clutch_arm_driver', 'arm_driver', params_file=CONFIG / 'sim.yaml',

@@ -23,6 +23,9 @@ PARAM_SPECS: list[ParamSpec] = [
               choices=(125000, 250000, 500000, 1000000)),
     ParamSpec('slcan_sleep_after_open_s', 'double', 2.0,
               'slcan only: settle time after opening the adapter', min=0.0, max=10.0),
+    ParamSpec('can_reconnect_max_s', 'double', 1.0,
+              'longest backoff between attempts to reopen a lost CAN interface',
+              min=0.05, max=60.0),
     ParamSpec('reply_timeout_s', 'double', 0.02, 'ACK timeout per attempt', min=0.001, max=1.0),
     ParamSpec('request_retries', 'int', 2, 'extra attempts after a timeout', min=0, max=10),
     ParamSpec('poll_rate_hz', 'double', 100.0, 'module position/state poll rate',
@@ -133,7 +136,8 @@ def build_config(values: Mapping[str, Any]) -> DriverConfig:
     bus = BusConfig(interface=values['can_interface'], channel=values['can_channel'],
                     bitrate=values['can_bitrate'], reply_timeout_s=values['reply_timeout_s'],
                     retries=values['request_retries'],
-                    slcan_sleep_after_open_s=values['slcan_sleep_after_open_s'])
+                    slcan_sleep_after_open_s=values['slcan_sleep_after_open_s'],
+                    reconnect_max_s=values['can_reconnect_max_s'])
     controller = ControllerConfig(
         joints=tuple(joints), magnet_pin=values['magnet_pin'],
         grasp_sensor_pin=grasp_pin if grasp_pin >= 0 else None,

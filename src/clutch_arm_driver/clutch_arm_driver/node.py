@@ -330,10 +330,12 @@ class ArmDriverNode(LifecycleNode):
             bus_values = bus.stats.as_dict()
             bus_values.update(interface=self.cfg.bus.interface, channel=self.cfg.bus.channel,
                               bitrate=self.cfg.bus.bitrate)
-            bus_level = diagnostics.OK if bus.is_open else diagnostics.ERROR
+            bus_state = ('closed' if not bus.is_open else
+                         'open' if bus.link_up else 'interface lost, reopening')
             statuses.append(diagnostics.status('arm_driver: CAN bus',
-                                               f'can:{self.cfg.bus.channel}', bus_level,
-                                               'open' if bus.is_open else 'closed', bus_values))
+                                               f'can:{self.cfg.bus.channel}',
+                                               diagnostics.OK if bus_state == 'open'
+                                               else diagnostics.ERROR, bus_state, bus_values))
             io_values = io.link_stats()
             for j in ctl.config.joints:
                 if j.clutched:

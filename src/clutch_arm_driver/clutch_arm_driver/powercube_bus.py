@@ -6,7 +6,9 @@ frame; a request waits for the ACK with its (id, command, parameter) key, retryi
 number of times. Requests with different keys may be in flight at once (one poll cycle sends a
 GET to every module before waiting), requests with the same key are serialised. Garbage from
 the bus (malformed SLCAN lines, frames that are not ACKs, ACKs nobody waits for) is counted,
-never raised into the caller.
+never raised into the caller. If the interface itself fails (a USB-CAN adapter unplugged, a
+socketcan device gone), the receiver drops it and reopens it with backoff; requests fail fast
+with PowerCubeBusError meanwhile.
 """
 
 from __future__ import annotations
@@ -61,6 +63,8 @@ class BusConfig:
     retries: int = 2
     slcan_sleep_after_open_s: float = 0.0
     send_timeout_s: float = 0.1
+    reconnect_min_s: float = 0.05
+    reconnect_max_s: float = 1.0
 
 
 def percentile(samples: Sequence[float], q: float) -> float:
@@ -101,6 +105,8 @@ class BusStats:
     foreign_frames: int = 0  # valid CAN frames that are not PowerCube ACKs
     unmatched_acks: int = 0  # ACKs that arrived when no request waited for them
     rx_errors: int = 0
+    link_losses: int = 0  # the interface failed and was dropped
+    reconnects: int = 0  # ... and was reopened
     last_error: str = ''
 
     def as_dict(self) -> dict[str, str]:
@@ -172,6 +178,7 @@ class PowerCubeBus:
         self._key_locks: dict[Key, threading.RLock] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._opened = False
         self.stats = BusStats()
         self.module_stats: dict[int, ModuleLinkStats] = collections.defaultdict(ModuleLinkStats)
 
@@ -184,6 +191,7 @@ class PowerCubeBus:
         except (can.CanError, OSError, ValueError) as exc:
             raise PowerCubeBusError(
                 f'cannot open CAN {self.config.interface}:{self.config.channel}: {exc}') from exc
+        self._opened = True
         self._stop.clear()
         self._thread = threading.Thread(target=self._rx_loop, name='powercube-rx', daemon=True)
         self._thread.start()
@@ -191,15 +199,13 @@ class PowerCubeBus:
     def close(self) -> None:
         """Stop the receiver and shut the interface down; safe to call twice."""
         self._stop.set()
+        self._opened = False
         thread, self._thread = self._thread, None
         if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout=2.0)
-        bus, self._bus = self._bus, None
-        if bus is not None:
-            try:
-                bus.shutdown()
-            except (can.CanError, OSError, ValueError):
-                pass
+            thread.join(timeout=2.0 + self.config.slcan_sleep_after_open_s)
+        with self._send_lock:
+            bus, self._bus = self._bus, None
+        _shutdown(bus)
 
     def __enter__(self) -> PowerCubeBus:
         self.open()
@@ -210,17 +216,54 @@ class PowerCubeBus:
 
     @property
     def is_open(self) -> bool:
+        """open() succeeded and close() has not been called (the link may be down)."""
+        return self._opened
+
+    @property
+    def link_up(self) -> bool:
+        """The interface is there now; False while it is being reopened."""
         return self._bus is not None
+
+    # -- link ----------------------------------------------------------------------------------
+    def _drop_link(self, reason: str) -> None:
+        with self._send_lock:
+            bus, self._bus = self._bus, None
+        self.stats.link_losses += 1
+        self.stats.last_error = f'link lost: {reason}'
+        _shutdown(bus)
+
+    def _reopen(self) -> bool:
+        try:
+            bus = self._factory(self.config)
+        except (can.CanError, OSError, ValueError) as exc:
+            self.stats.last_error = f'reopen: {exc}'
+            return False
+        if self._stop.is_set():      # closed while the interface was coming up
+            _shutdown(bus)
+            return False
+        with self._send_lock:
+            self._bus = bus
+        self.stats.reconnects += 1
+        return True
 
     # -- receive -------------------------------------------------------------------------------
     def _rx_loop(self) -> None:
+        backoff = self.config.reconnect_min_s
         while not self._stop.is_set():
             bus = self._bus
             if bus is None:
-                return
+                if self._reopen():
+                    backoff = self.config.reconnect_min_s
+                else:
+                    self._stop.wait(backoff)
+                    backoff = min(2.0 * backoff, self.config.reconnect_max_s)
+                continue
             try:
                 msg = bus.recv(timeout=0.05)
             except can.CanOperationError as exc:
+                if isinstance(exc.__cause__, OSError):     # the device went away
+                    self._drop_link(f'recv: {exc.__cause__}')
+                    continue
                 if isinstance(exc.__cause__, UnicodeDecodeError):
                     # python-can's slcan keeps undecodable bytes in its line buffer; drop them.
                     # Clear just that line (a private attribute; flush() would also drop the
@@ -243,7 +286,10 @@ class PowerCubeBus:
                 self.stats.garbage_lines += 1
                 self.stats.last_error = f'garbage: {exc}'
                 continue
-            except (OSError, AttributeError, TypeError) as exc:
+            except OSError as exc:
+                self._drop_link(f'recv: {exc}')
+                continue
+            except (AttributeError, TypeError) as exc:
                 self.stats.rx_errors += 1
                 self.stats.last_error = f'recv: {exc}'
                 self._stop.wait(0.05)
@@ -282,7 +328,8 @@ class PowerCubeBus:
     def _send(self, frame: Frame) -> None:
         bus = self._bus
         if bus is None:
-            raise PowerCubeBusError('CAN bus is not open')
+            raise PowerCubeBusError('CAN interface lost, reopening' if self._opened
+                                    else 'CAN bus is not open')
         msg = can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
                           is_extended_id=False)
         try:
@@ -485,6 +532,22 @@ class PowerCubeBus:
         for s in list(self.module_stats.values()):
             out.extend(s.rtts_s)
         return out
+
+
+def _shutdown(bus: can.BusABC | None) -> None:
+    if bus is None:
+        return
+    try:
+        bus.shutdown()
+    except (can.CanError, OSError, ValueError):
+        # slcan writes 'C' before closing its port; on a vanished adapter that write fails
+        # and the port is left open until the bus object happens to be collected
+        port = getattr(bus, 'serialPortOrig', None)
+        if port is not None:
+            try:
+                port.close()
+            except (OSError, ValueError):
+                pass
 
 
 def _open_python_can(config: BusConfig) -> can.BusABC:
