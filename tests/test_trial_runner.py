@@ -2,7 +2,8 @@
 
 The stand-in is a second rclpy context (its own DDS participant) in this process. A reply that
 DDS drops cannot be provoked on purpose, so the stand-in withholds it instead: its callback
-publishes the phase a real door_opener would and answers only after the runner gave up.
+publishes the phase a real door_opener would (or, for get_state, serves the next request) and
+answers only after the runner gave up.
 """
 
 from __future__ import annotations
@@ -10,10 +11,15 @@ from __future__ import annotations
 import threading
 
 import pytest
+from lifecycle_msgs.msg import State
+from lifecycle_msgs.srv import GetState
+from rclpy.callback_groups import ReentrantCallbackGroup
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from atrv_common.spun_node import SpunNode
 from door_opening_behavior.trial_runner import TrialRunner
+from door_opening_behavior.trial_stack import Part
 from rosharness import RosProbe, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
@@ -86,3 +92,24 @@ def test_no_reply_and_no_phase_change_is_a_failure(ros_domain, runner):
         assert server.calls == 1
     finally:
         server.close()
+
+
+def test_get_state_is_asked_again_when_its_reply_does_not_come(ros_domain, runner):
+    ros = SpunNode(ros_domain, 'arm_driver', threads=2)
+    released, calls = threading.Event(), []
+
+    def on_get_state(request, response):
+        calls.append(1)
+        if len(calls) == 1:
+            released.wait(10.0)     # the first reply comes too late: as if it were lost
+        response.current_state = State(id=State.PRIMARY_STATE_ACTIVE, label='active')
+        return response
+    ros.node.create_service(GetState, '/arm_driver/get_state', on_get_state,
+                            callback_group=ReentrantCallbackGroup())
+    try:
+        part = Part('arm_driver', 'clutch_arm_driver', 'arm_driver', '/arm_driver', lifecycle=True)
+        assert runner.activate(part, autostarts=True, timeout_s=10.0) is None
+        assert len(calls) == 2
+    finally:
+        released.set()
+        ros.close()

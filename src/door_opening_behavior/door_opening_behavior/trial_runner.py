@@ -107,23 +107,33 @@ class TrialRunner(SpunNode):
                 client = self._clients[name] = self.node.create_client(srv_type, name)
             return client
 
-    def _call(self, srv_type, name: str, request, timeout_s: float):
+    def _call(self, srv_type, name: str, request, timeout_s: float,
+              resend_s: float | None = None):
+        """The reply, or None after `timeout_s`. `resend_s`, for a request that is safe to
+        repeat: send it again when no reply came in that long (the reply may have been lost)."""
         client = self._client(srv_type, name)
         deadline = time.monotonic() + timeout_s
         while not client.service_is_ready():
             if time.monotonic() > deadline:
                 return None
             time.sleep(0.05)
-        future = client.call_async(request)
-        while not future.done():
+        while True:
+            future = client.call_async(request)
+            attempt_end = deadline if resend_s is None else min(deadline,
+                                                                time.monotonic() + resend_s)
+            while not future.done():
+                if time.monotonic() > attempt_end:
+                    client.remove_pending_request(future)
+                    break
+                time.sleep(0.02)
+            else:
+                return future.result()
             if time.monotonic() > deadline:
-                client.remove_pending_request(future)
                 return None
-            time.sleep(0.02)
-        return future.result()
 
     def _lifecycle_state(self, part: Part) -> str | None:
-        reply = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 3.0)
+        reply = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 5.0,
+                           resend_s=1.0)
         return None if reply is None else reply.current_state.label
 
     def activate(self, part: Part, autostarts: bool = False,
@@ -154,11 +164,14 @@ class TrialRunner(SpunNode):
             reply = self._call(ChangeState, f'{part.node}/change_state',
                                ChangeState.Request(transition=Transition(id=transition)),
                                max(0.1, deadline - time.monotonic()))
-            if reply is None or not reply.success:
-                return f'transition {transition} from {label!r} refused or timed out'
+            if reply is not None and not reply.success:
+                return f'transition {transition} from {label!r} refused'
+            # Not safe to resend: a lost reply is judged by the state the node is in now.
             label = self._lifecycle_state(part)
             if label is None:
                 return 'get_state stopped answering'
+            if reply is None and label == start_label:
+                return f'transition {transition} from {start_label!r} timed out'
         return None if label == 'active' else f'in lifecycle state {label!r}'
 
     def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
