@@ -10,7 +10,9 @@ there soonest; if none does, the one predicted to open furthest. Holding the cur
 always a candidate, so the predicted result never gets worse than driving straight on.
 
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
-direction); the same re-planning runs live in the door_opener through `CourseCorrector`. ROS-free.
+direction). ROS-free. This is the model's prediction only (`door_trials plan --corrected`,
+`door_trials correct`, the sweep's model columns): the door_opener does not run it yet; its
+`course_correction` parameter only steers the base back onto the planned straight line.
 """
 
 from __future__ import annotations
