@@ -10,9 +10,10 @@ there soonest; if none does, the one predicted to open furthest. Holding the cur
 always a candidate, so the predicted result never gets worse than driving straight on.
 
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
-direction). ROS-free. This is the model's prediction only (`door_trials plan --corrected`,
-`door_trials correct`, the sweep's model columns): the door_opener does not run it yet; its
-`course_correction` parameter only steers the base back onto the planned straight line.
+direction). ROS-free. `corrected_drive` predicts the whole corrected drive (`door_trials plan
+--corrected`, `door_trials correct`, the sweep's model columns); the door_opener, with
+`course_correction` on, asks `CourseCorrector` on every tick from its odometry estimate
+(`door_estimator.plan_trial`'s course model).
 """
 
 from __future__ import annotations
@@ -49,10 +50,15 @@ class CourseCorrector:
 
     def __init__(self, model: DoorModel | DrawerModel, target: float | None = None,
                  replan_step_m: float = 0.02, max_curvature_per_m: float = 2.0,
-                 headings: int = 41) -> None:
+                 headings: int = 41, mount_m: tuple[float, float] = (0.0, 0.0)) -> None:
+        """`mount_m`: the theta4 axis in the base's own frame (x forward, y left) relative to
+        the point the base turns about. (0, 0) is the paper's unicycle at the platform point;
+        otherwise a turn also swings the platform point sideways, and every candidate heading
+        is judged from where that swing leaves it."""
         if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1):
             raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1')
         self.model = model
+        self.mount_m = (float(mount_m[0]), float(mount_m[1]))
         self.target = model.success_rad if target is None else float(target)
         self.replan_step_m = float(replan_step_m)
         self.max_turn_rad = max_curvature_per_m * replan_step_m
@@ -62,9 +68,13 @@ class CourseCorrector:
     def choose(self, opening: float, theta3: float, heading: float) -> Heading:
         """The heading to drive next (curvature-limited), with its straight prediction."""
         headings = heading + self._offsets
-        pred = self.model.straight_from(np.full(headings.shape, opening),
-                                        np.full(headings.shape, theta3), headings)
-        to_target = self._travel_to_target(pred, opening, theta3, headings)
+        openings, theta3s = self._swung_states(opening, theta3, heading)
+        bad = ~np.isfinite(openings)             # the swing alone leaves the workspace
+        openings[bad], theta3s[bad] = opening, theta3
+        pred = self.model.straight_from(openings, theta3s, headings)
+        to_target = self._travel_to_target(pred, openings, theta3s, headings)
+        pred.max_opening[bad] = -np.inf
+        to_target[bad] = np.nan
         reach = np.isfinite(to_target)
         if reach.any():
             k = int(np.argmin(np.where(reach, to_target, np.inf)))
@@ -76,23 +86,54 @@ class CourseCorrector:
         return Heading(float(headings[k]), float(pred.max_opening[k]), float(to_target[k]),
                        float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])])
 
-    def _travel_to_target(self, pred, opening, theta3, headings) -> np.ndarray:
-        if opening >= self.target:
-            return np.zeros(headings.shape)
-        if abs(self.target - self.model.success_rad) < 1e-12:
-            return np.where(pred.success, pred.success_travel_m, np.nan)
+    def _swung_states(self, opening: float, theta3: float,
+                      heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """(opening, theta3) per candidate once the base has turned onto it (NaN: lost)."""
+        n = self._offsets.shape
+        if self.mount_m == (0.0, 0.0):
+            return np.full(n, float(opening)), np.full(n, float(theta3))
+        x, y = _platform_xy(self.model, opening, theta3, heading)
+        openings, theta3s = np.full(n, np.nan), np.full(n, np.nan)
+        for k, delta in enumerate(self._offsets):
+            sx, sy = _swing(heading, float(delta), self.mount_m)
+            sol = self.model.inverse(x + sx, y + sy, heading + float(delta),
+                                     near=(opening, theta3))
+            if sol is not None:
+                openings[k], theta3s[k] = sol[0], sol[1]
+        return openings, theta3s
+
+    def _travel_to_target(self, pred, openings, theta3s, headings) -> np.ndarray:
         out = np.full(headings.shape, np.nan)
-        for k in np.flatnonzero(pred.max_opening >= self.target):
-            out[k] = _travel_from_state(self.model, opening, theta3, headings[k], self.target,
-                                        float(pred.travel_m[k]))
-        return out
+        if abs(self.target - self.model.success_rad) < 1e-12:
+            out = np.where(pred.success, pred.success_travel_m, np.nan)
+        else:
+            for k in np.flatnonzero(pred.max_opening >= self.target):
+                out[k] = _travel_from_state(self.model, float(openings[k]), float(theta3s[k]),
+                                            headings[k], self.target, float(pred.travel_m[k]))
+        return np.where(openings >= self.target, 0.0, out)
+
+
+def _platform_xy(model, opening: float, theta3: float, heading: float) -> tuple[float, float]:
+    theta4 = heading - opening - theta3 if model.kind == 'door' else heading - theta3
+    x, y, _ = model.forward(opening, theta3, theta4)
+    return x, y
+
+
+def _swing(heading: float, delta: float, mount_m: tuple[float, float]) -> tuple[float, float]:
+    """Door-frame shift of the platform point when the base turns by `delta` about its own
+    turning point, the point sitting at `mount_m` in the base frame (x forward, y left)."""
+    mx, my = mount_m
+    a = mx * (math.cos(delta) - 1.0) - my * math.sin(delta)     # base frame, before the turn
+    b = mx * math.sin(delta) + my * (math.cos(delta) - 1.0)
+    # base x (forward) is (-sin h, cos h) in the door frame, base y (left) is (-cos h, -sin h)
+    return (-a * math.sin(heading) - b * math.cos(heading),
+            a * math.cos(heading) - b * math.sin(heading))
 
 
 def _travel_from_state(model, opening: float, theta3: float, heading: float, target: float,
                        end_m: float) -> float:
     """Bisection for the travel to `target` on a straight from a mid-drive state (monotone)."""
-    x0, y0, _ = model.forward(opening, theta3, heading - opening - theta3
-                              if model.kind == 'door' else heading - theta3)
+    x0, y0 = _platform_xy(model, opening, theta3, heading)
     lo, hi = 0.0, end_m
     near = (opening, theta3)
     for _ in range(50):
@@ -126,9 +167,13 @@ class CorrectedResult:
 def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: float,
                     target: float | None = None, replan_step_m: float = 0.02,
                     max_curvature_per_m: float = 2.0, headings: int = 41,
-                    max_travel_m: float = 8.0) -> CorrectedResult:
-    """Simulate the re-planned drive from the grasp at (theta3_0, gamma) to the target opening."""
-    corrector = CourseCorrector(model, target, replan_step_m, max_curvature_per_m, headings)
+                    max_travel_m: float = 8.0,
+                    mount_m: tuple[float, float] = (0.0, 0.0)) -> CorrectedResult:
+    """Simulate the re-planned drive from the grasp at (theta3_0, gamma) to the target opening
+    (each step: turn onto the chosen heading, swinging the platform point by `mount_m`, then
+    drive straight)."""
+    corrector = CourseCorrector(model, target, replan_step_m, max_curvature_per_m, headings,
+                                mount_m)
     target = corrector.target
     opening, theta3, heading = 0.0, float(theta3_0), float(gamma)
     x, y, _ = model.start_pose(theta3_0, gamma)
@@ -152,8 +197,9 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
             step, final = choice.travel_m, True
         else:
             step, final = replan_step_m, False
+        sx, sy = _swing(heading, choice.heading_rad - heading, corrector.mount_m)
         heading = choice.heading_rad
-        nx, ny = x - step * math.sin(heading), y + step * math.cos(heading)
+        nx, ny = x + sx - step * math.sin(heading), y + sy + step * math.cos(heading)
         sol = model.inverse(nx, ny, heading, near=(opening, theta3))
         if sol is None:       # numerically on the boundary: keep the last valid state
             limit = choice.limit

@@ -8,8 +8,9 @@ the drive-away started is composed with the nominal grasp pose in the door frame
 starts at exactly 0 (door shut) whatever error the approach left in the odom frame.
 
 `plan_trial` turns parameters (object, door pose in odom, theta3_0, gamma or auto) into the
-sequencer's `TrialPlan`: the grasp pose, arm targets, the success target, the estimate callable
-and where the straight drive must stop to keep the arm in its workspace.
+sequencer's `TrialPlan`: the grasp pose, arm targets, the success target, the estimate callable,
+where the straight drive must stop to keep the arm in its workspace, and the course model that
+re-plans the heading from the estimate when course correction is on.
 """
 
 from __future__ import annotations
@@ -21,19 +22,22 @@ import numpy as np
 
 from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.conversions import paper_to_joints
+from door_opening_behavior.corrected import CourseCorrector, corrected_drive
 from door_opening_behavior.kinematics import (
     DoorModel,
     DrawerModel,
     ObjectProfile,
     RobotProfile,
 )
-from door_opening_behavior.sequencer import DoorEstimate, TrialPlan
+from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 
 # A jump of the estimate larger than this between ticks means the IK switched branch or the
 # pose went through a singularity: the estimate is no longer trustworthy.
 _MAX_STEP_RAD = 0.35
 # A stretched arm may fall this short of the plate: the magnet pulls in over about a centimetre.
 _REACH_SLACK_M = 0.005
+# Course correction turns no tighter than this (1/m): 0.5 m radius, 1 rad/s at 0.5 m/s.
+COURSE_CURVATURE_PER_M = 2.0
 
 
 class DoorEstimator:
@@ -49,6 +53,11 @@ class DoorEstimator:
         self.grasp_platform = (px, py, phi)
         self.grasp_base = Pose2D(*robot.base_pose(px, py, phi))   # base_link in the door frame
         self._near = (0.0, theta3_0_rad)
+
+    @property
+    def state(self) -> tuple[float, float]:
+        """(opening, theta3) of the last successful estimate."""
+        return self._near
 
     def platform_in_door(self, motion: Pose2D) -> tuple[float, float, float]:
         base = self.grasp_base.compose(motion)
@@ -331,6 +340,26 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         sol = grasp_arm_angles(model, robot, base_in_odom.relative_to(door_in_odom), nominal,
                                max_hand_tilt_rad)
         return None if sol is None else paper_to_joints(sol[0], sol[1])
+
+    # Course correction steers for the largest predicted opening, not the soonest target: the
+    # soonest path runs along the arm's reach, leaving no room to brake; this one keeps the
+    # workspace ahead (the door's stop ends it) and passes the target on the way.
+    # The arm sits behind the point the skid-steer base turns about: a turn swings it sideways.
+    mount = (robot.mount_x_m, robot.mount_y_m)
+    corrector = CourseCorrector(model, math.inf, max_curvature_per_m=COURSE_CURVATURE_PER_M,
+                                mount_m=mount)
+    corrected = corrected_drive(model, theta3_0_rad, gamma_rad, math.inf,
+                                max_curvature_per_m=COURSE_CURVATURE_PER_M, mount_m=mount)
+    corrected_end = (f'{corrected.limit} after {corrected.travel_m:.3f} m of corrected path '
+                     '(model)')
+
+    def course(motion: Pose2D, path_m: float) -> CourseStep:
+        _, _, phi = estimator.platform_in_door(motion)
+        opening, theta3 = estimator.state
+        choice = corrector.choose(opening, theta3, phi)
+        # the corrector turns onto its heading over one re-planning step of travel
+        return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
+                          corrected.travel_m - path_m, corrected_end)
     unit = 'm' if model.kind == 'drawer' else 'rad'
     return TrialPlan(
         object_name=profile.name, opening_unit=unit, theta3_0_rad=theta3_0_rad,
@@ -339,4 +368,5 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
-        arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp, drive_speed_mps=drive_speed)
+        arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp, drive_speed_mps=drive_speed,
+        course=course)

@@ -108,6 +108,15 @@ class DoorEstimate:
 
 
 @dataclass(frozen=True)
+class CourseStep:
+    """Course correction's next move, re-planned from the current estimate."""
+
+    curvature_per_m: float     # turn rate per speed (CCW positive) onto the chosen heading
+    room_m: float              # path left before the corrected drive leaves the workspace
+    limit: str                 # what ends it there
+
+
+@dataclass(frozen=True)
 class TrialPlan:
     """One trial's geometry, already resolved (planner run, door pose applied)."""
 
@@ -135,6 +144,9 @@ class TrialPlan:
     pre_grasp_pose: Pose2D | None = None
     # Drive-away top speed the planner chose (<= config.drive_speed_mps); None = the config's.
     drive_speed_mps: float | None = None
+    # Course correction: (base motion since the grasp, path driven so far) -> the next turn,
+    # called right after `estimate` for the same motion; None = this plan only drives straight.
+    course: Callable[[Pose2D, float], CourseStep] | None = None
 
 
 @dataclass(frozen=True)
@@ -174,9 +186,7 @@ class SequencerConfig:
     breakaway_joint_tolerance_rad: float = math.radians(10.0)
     breakaway_samples: int = 3
     workspace_lookahead_s: float = 0.1
-    course_heading_gain_per_s: float = 2.0
-    course_cross_track_gain_rad_per_m: float = 2.0
-    course_max_turn_rate_radps: float = 0.5
+    course_max_turn_rate_radps: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.drive_speed_mps <= 1.0:
@@ -310,6 +320,8 @@ class Sequencer:
         self._drive_end_s: float | None = None
         self._model_speed = 0.0
         self._expected_travel = 0.0
+        self._path_m = 0.0
+        self._last_motion = Pose2D(0.0, 0.0, 0.0)
         self._opening: float | None = None
         self._max_opening = 0.0
         self._success_s: float | None = None
@@ -350,6 +362,8 @@ class Sequencer:
             return False, 'e-stop is active'
         if obs.active_source in HELD_BY_OTHERS:
             return False, f'base is held by {obs.active_source}'
+        if self.config.course_correction and plan.course is None:
+            return False, 'course correction is on but the plan has no course model'
         self._starting = plan
         try:
             problem = self._precondition_approach(obs)
@@ -532,6 +546,8 @@ class Sequencer:
         self._v = self._w = 0.0
         self._model_speed = 0.0
         self._expected_travel = 0.0
+        self._path_m = 0.0
+        self._last_motion = Pose2D(0.0, 0.0, 0.0)
         self._opening = 0.0
         if obs.grasp_attached is None:
             self._notes.append('no grasp sensor: a breakaway is detected only from progress '
@@ -695,8 +711,14 @@ class Sequencer:
     def _tick_drive_away(self, obs: Observation, dt: float) -> None:
         cfg, plan, robot = self.config, self._plan, self._require_robot()
         motion = obs.odom.pose.relative_to(self._origin)
-        travel = motion.x_m
+        # distance driven along the path (a corrected course curves; x alone would fall short)
+        self._path_m += math.hypot(motion.x_m - self._last_motion.x_m,
+                                   motion.y_m - self._last_motion.y_m)
+        self._last_motion = motion
+        travel = self._path_m
         est = plan.estimate(motion)
+        course = (plan.course(motion, travel) if cfg.course_correction
+                  and plan.course is not None and est is not None else None)
         if est is None:
             self._begin_braking(obs, f'the kinematics has no solution {travel:.3f} m into the '
                                      'drive (the arm cannot still hold the handle there)')
@@ -714,9 +736,13 @@ class Sequencer:
         if self._braking_since is None:
             brake_m = self._v * self._v / (2.0 * cfg.drive_accel_mps2)
             # The base answers a stop only after its response time: count that travel too.
-            ahead = travel + brake_m + self._v * (cfg.workspace_lookahead_s
-                                                  + cfg.base_response_time_s)
-            if not plan.travel_ok(ahead):
+            margin = brake_m + self._v * (cfg.workspace_lookahead_s + cfg.base_response_time_s)
+            if course is not None:
+                if course.room_m < margin:
+                    self._begin_braking(obs, f'kinematic limit ({course.limit}): braking '
+                                             f'{travel:.3f} m into the corrected drive to stay '
+                                             'inside the arm workspace')
+            elif not plan.travel_ok(motion.x_m + margin):
                 why = f' ({plan.limit_reason})' if plan.limit_reason else ''
                 self._begin_braking(obs, f'kinematic limit{why}: braking {travel:.3f} m into '
                                          'the drive to stay inside the arm workspace')
@@ -724,11 +750,9 @@ class Sequencer:
         target = 0.0 if self._braking_since is not None else top
         self._v = max(0.0, _ramp(self._v, target, cfg.drive_accel_mps2 * dt))
         self._w = 0.0
-        if cfg.course_correction and self._v > 0.0:
-            w = -(cfg.course_heading_gain_per_s * motion.yaw_rad
-                  + cfg.course_cross_track_gain_rad_per_m * motion.y_m)
-            self._w = max(-cfg.course_max_turn_rate_radps,
-                          min(cfg.course_max_turn_rate_radps, w))
+        if course is not None and self._v > 0.0:
+            limit = cfg.course_max_turn_rate_radps
+            self._w = max(-limit, min(limit, course.curvature_per_m * self._v))
         robot.drive(self._v, self._w)
         if self._braking_since is None:
             self._waiting_for = 'the success target or the workspace limit'

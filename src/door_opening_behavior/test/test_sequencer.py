@@ -7,6 +7,7 @@ teleop/e-stop yielding and the no-false-success rule.
 """
 
 import ast
+import dataclasses
 import math
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from door_opener_fakes import FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.sequencer import (
+    CourseStep,
     DoorEstimate,
     Observation,
     Phase,
@@ -351,14 +353,42 @@ def test_trial_can_run_again_after_an_abort():
     assert result.outcome == 'success'
 
 
-def test_course_correction_steers_back_onto_the_line():
-    seq, robot = started(course_correction=True)
-    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
-    run(seq, robot, max_s=0.1)
-    robot.pose = Pose2D(robot.pose.x_m, robot.pose.y_m,
-                        robot.pose.yaw_rad + math.radians(5))   # a bump turns the base
-    run(seq, robot, max_s=0.3)
-    assert robot.cmd[1] < 0.0, 'turns back toward the planned heading'
+def _course_plan(heading_rad: float, end_m: float = 1.0, **kwargs) -> TrialPlan:
+    """A fake course model: always wants `heading_rad` (relative to the drive's start), and the
+    arm's workspace ends `end_m` of path from the grasp."""
+    def course(motion: Pose2D, path_m: float) -> CourseStep:
+        return CourseStep(8.0 * (heading_rad - motion.yaw_rad), end_m - path_m, 'fake limit')
+    return dataclasses.replace(make_plan(**kwargs), course=course)
+
+
+def test_course_correction_turns_to_the_re_planned_heading_within_the_turn_limits():
+    plan = _course_plan(math.radians(20), target=1.0)
+    seq, robot = started(plan=plan, course_correction=True)
+    turns = []
+    _, result = run(seq, robot, each_tick=lambda r, out: turns.append(r.cmd[1])
+                    if out.phase == Phase.DRIVE_AWAY else None)
+    assert result.outcome == 'success', result
+    assert max(turns) > 0.0, 'turns toward the wanted heading (CCW)'
+    cfg = SequencerConfig()
+    assert max(abs(w) for w in turns) <= cfg.course_max_turn_rate_radps + 1e-9
+    turned = robot.pose.yaw_rad - plan.grasp_pose.yaw_rad     # the drive starts at the grasp
+    assert turned == pytest.approx(math.radians(20), abs=math.radians(3))
+
+
+def test_course_correction_brakes_before_the_re_planned_limit():
+    # Opening 2 rad/m of x: target 3 rad is out of reach before the 0.8 m workspace end.
+    seq, robot = started(plan=_course_plan(0.0, end_m=0.8, target=3.0), course_correction=True)
+    _, result = run(seq, robot)
+    assert result.outcome == 'failure' and 'fake limit' in result.reason, result
+    assert 'corrected drive' in result.reason, result
+
+
+def test_course_correction_needs_a_plan_with_a_course_model():
+    robot = FakeRobot()
+    seq = Sequencer(SequencerConfig(course_correction=True))
+    seq.setup(robot)
+    ok, msg = seq.start(make_plan(), robot.observe())
+    assert not ok and 'course model' in msg, msg
 
 
 # -- grasp-contact sensor (/arm/gripper/attached) --------------------------------------------------

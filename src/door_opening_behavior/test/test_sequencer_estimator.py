@@ -113,3 +113,32 @@ def test_plan_accepts_the_reachable_edge_pose():
     plan = plan_trial(load_objects()['human'], load_robot(), Pose2D(2.0, 0.0, 0.0),
                       math.pi / 2, 0.0, speed_mps=1.0, accel_mps2=1.0)
     assert plan.theta3_0_rad == math.pi / 2
+
+
+@pytest.mark.parametrize('theta3_deg, gamma_deg', [(30, 30), (0, 30), (60, 0)])
+def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamma_deg):
+    """The paper's future work, in process: from these poses the straight drive stretches the
+    arm short of the target; re-planning the heading from the estimate reaches it (the model's
+    corrected_drive says so too)."""
+    def trial(course_correction: bool):
+        plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0),
+                          math.radians(theta3_deg), math.radians(gamma_deg),
+                          speed_mps=0.5, accel_mps2=1.0)
+        robot = FakeRobot(pose=plan.grasp_pose)
+        robot.joint.update(plan.arm_targets)
+        seq = Sequencer(SequencerConfig(drive_speed_mps=0.5, course_correction=course_correction))
+        seq.setup(robot)
+        assert seq.start(plan, robot.observe())[0]
+        return plan, robot, run(seq, robot)[1]
+
+    plan, _, straight = trial(False)
+    assert straight.outcome == 'failure' and 'kinematic limit' in straight.reason, straight
+    plan, robot, corrected = trial(True)
+    assert corrected.outcome == 'success', corrected.reason
+    assert corrected.max_opening >= plan.success_target
+    turned = abs(math.remainder(robot.pose.yaw_rad - plan.grasp_pose.yaw_rad, math.tau))
+    assert turned > math.radians(5), 'the base curved away from the straight line'
+    print(f'theta3 {theta3_deg} gamma {gamma_deg}: straight '
+          f'{math.degrees(straight.max_opening):.1f} deg, corrected '
+          f'{math.degrees(corrected.max_opening):.1f} deg after '
+          f'{corrected.time_to_success_s:.2f} s, turned {math.degrees(turned):.0f} deg')
