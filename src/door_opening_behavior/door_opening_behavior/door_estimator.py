@@ -301,9 +301,11 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                theta3_0_rad: float | None, gamma_rad: float | None, *,
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
                wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
-               min_standoff_m: float = 0.5) -> TrialPlan:
+               min_standoff_m: float = 0.5, course_correction: bool = False) -> TrialPlan:
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
-    success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel)."""
+    success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
+    `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
+    not on the drive-away's first tick)."""
     if str(profile.extra.get('hinge_side', 'right')) != 'right':
         raise ValueError(f'{profile.name}: only right-hinged objects are modelled '
                          '(mirror the door frame for a left hinge)')
@@ -341,25 +343,6 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                                max_hand_tilt_rad)
         return None if sol is None else paper_to_joints(sol[0], sol[1])
 
-    # Course correction steers for the largest predicted opening, not the soonest target: the
-    # soonest path runs along the arm's reach, leaving no room to brake; this one keeps the
-    # workspace ahead (the door's stop ends it) and passes the target on the way.
-    # The arm sits behind the point the skid-steer base turns about: a turn swings it sideways.
-    mount = (robot.mount_x_m, robot.mount_y_m)
-    corrector = CourseCorrector(model, math.inf, max_curvature_per_m=COURSE_CURVATURE_PER_M,
-                                mount_m=mount)
-    corrected = corrected_drive(model, theta3_0_rad, gamma_rad, math.inf,
-                                max_curvature_per_m=COURSE_CURVATURE_PER_M, mount_m=mount)
-    corrected_end = (f'{corrected.limit} after {corrected.travel_m:.3f} m of corrected path '
-                     '(model)')
-
-    def course(motion: Pose2D, path_m: float) -> CourseStep:
-        _, _, phi = estimator.platform_in_door(motion)
-        opening, theta3 = estimator.state
-        choice = corrector.choose(opening, theta3, phi)
-        # the corrector turns onto its heading over one re-planning step of travel
-        return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
-                          corrected.travel_m - path_m, corrected_end)
     unit = 'm' if model.kind == 'drawer' else 'rad'
     return TrialPlan(
         object_name=profile.name, opening_unit=unit, theta3_0_rad=theta3_0_rad,
@@ -369,4 +352,32 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
         arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp, drive_speed_mps=drive_speed,
-        course=course)
+        course=course_model(model, robot, estimator) if course_correction else None)
+
+
+def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
+                 estimator: DoorEstimator):
+    """The sequencer's course callable for one trial: the corrector's next turn from the
+    estimator's latest state, and the path left before the model's corrected drive (planned
+    now, from the grasp) leaves the workspace.
+
+    It steers for the largest predicted opening, not the soonest target: the soonest path runs
+    along the arm's reach, leaving no room to brake; this one keeps the workspace ahead (the
+    door's stop ends it) and passes the target on the way. The arm sits behind the point the
+    skid-steer base turns about, so a turn also swings it sideways (`mount_m`).
+    """
+    mount = (robot.mount_x_m, robot.mount_y_m)
+    corrector = CourseCorrector(model, math.inf, max_curvature_per_m=COURSE_CURVATURE_PER_M,
+                                mount_m=mount)
+    corrected = corrected_drive(model, estimator.theta3_0_rad, estimator.gamma_rad, math.inf,
+                                max_curvature_per_m=COURSE_CURVATURE_PER_M, mount_m=mount)
+    end = f'{corrected.limit} after {corrected.travel_m:.3f} m of corrected path (model)'
+
+    def course(motion: Pose2D, path_m: float) -> CourseStep:
+        _, _, phi = estimator.platform_in_door(motion)
+        opening, theta3 = estimator.state
+        choice = corrector.choose(opening, theta3, phi)
+        # the corrector turns onto its heading over one re-planning step of travel
+        return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
+                          corrected.travel_m - path_m, end)
+    return course

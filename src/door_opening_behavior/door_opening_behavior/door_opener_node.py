@@ -158,22 +158,19 @@ class DoorOpenerNode(Node):
 
     def _make_plan(self) -> TrialPlan:
         p = self.params
+        kwargs = dict(accel_mps2=p['drive_accel_mps2'], success_target=self._target,
+                      wrist_pitch_rad=p['wrist_pitch_rad'],
+                      max_hand_tilt_rad=p['max_hand_tilt_rad'],
+                      min_standoff_m=p['approach_standoff_m'],
+                      course_correction=p['course_correction'])
         picked = getattr(self, '_picked', None)
         if picked is not None:
             theta3, gamma, speed, planned_by = picked
             plan = plan_trial(self._profile, self._robot_profile, self._door, theta3, gamma,
-                              speed_mps=speed or p['drive_speed_mps'],
-                              accel_mps2=p['drive_accel_mps2'], success_target=self._target,
-                              wrist_pitch_rad=p['wrist_pitch_rad'],
-                              max_hand_tilt_rad=p['max_hand_tilt_rad'],
-                              min_standoff_m=p['approach_standoff_m'])
+                              speed_mps=speed or p['drive_speed_mps'], **kwargs)
             return dataclasses.replace(plan, planned_by=planned_by)
         return plan_trial(self._profile, self._robot_profile, self._door, self._theta3,
-                          self._gamma, speed_mps=p['drive_speed_mps'],
-                          accel_mps2=p['drive_accel_mps2'], success_target=self._target,
-                          wrist_pitch_rad=p['wrist_pitch_rad'],
-                          max_hand_tilt_rad=p['max_hand_tilt_rad'],
-                          min_standoff_m=p['approach_standoff_m'])
+                          self._gamma, speed_mps=p['drive_speed_mps'], **kwargs)
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -123,7 +123,7 @@ def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamm
     def trial(course_correction: bool):
         plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0),
                           math.radians(theta3_deg), math.radians(gamma_deg),
-                          speed_mps=0.5, accel_mps2=1.0)
+                          speed_mps=0.5, accel_mps2=1.0, course_correction=course_correction)
         robot = FakeRobot(pose=plan.grasp_pose)
         robot.joint.update(plan.arm_targets)
         seq = Sequencer(SequencerConfig(drive_speed_mps=0.5, course_correction=course_correction))
