@@ -31,7 +31,8 @@ PARAMS = [
     ParamSpec('drive_speed_mps', D, 1.0, 'drive-away speed', min=0.01, max=1.0),
     ParamSpec('drive_accel_mps2', D, 1.0, 'drive-away acceleration', min=0.01, max=1.0),
     ParamSpec('course_correction', 'bool', False,
-              'steer the drive-away: re-plan the heading from the door estimate (corrected.py)'),
+              'experimental: re-plan the drive-away heading from the door estimate '
+              '(corrected.py; docs/kinematics.md)'),
     ParamSpec('approach_speed_mps', D, 0.3, 'approach top speed', min=0.01, max=1.0),
     ParamSpec('approach_accel_mps2', D, 0.5, 'approach acceleration', min=0.01, max=1.0),
     ParamSpec('approach_turn_rate_radps', D, 0.6, 'approach turn rate', min=0.01, max=2.0),
