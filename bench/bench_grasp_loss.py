@@ -57,10 +57,8 @@ def main() -> None:
     status: dict[str, str] = {}
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: status.update(
         {s.name: s.message for s in m.status}), 10)
-    clients = {}   # one per service: a new client's first reply can be lost to discovery
-
     def call(name: str, data: bool):
-        client = clients.get(name) or clients.setdefault(name, node.create_client(SetBool, name))
+        client = ros.client(SetBool, name)   # kept: a new client's first reply can be lost
         wait_until(client.service_is_ready, 20, name)
         sent = time.monotonic()   # the change may be published before the reply arrives
         future = client.call_async(SetBool.Request(data=data))

@@ -38,8 +38,6 @@ class RosProbe(SpunNode):
 
     def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
         super().__init__(domain_id, name)
-        self._lock = threading.Lock()
-        self._clients: dict[tuple[str, Any], Any] = {}
 
     # -- graph ---------------------------------------------------------------------------------
     def node_names(self) -> set[str]:
@@ -51,41 +49,27 @@ class RosProbe(SpunNode):
         wait_until(lambda: fq_name in self.node_names(), timeout_s, f'node {fq_name} on the graph')
 
     def wait_for_service(self, name: str, srv_type: Any, timeout_s: float = 10.0):
-        """This probe's client for `name`, once a server is ready. One client per service,
-        kept: a new client's response reader must be discovered by the server again, and a
-        response sent before that is lost (see `call`)."""
-        with self._lock:
-            client = self._clients.get((name, srv_type))
-            if client is None:
-                client = self._clients[(name, srv_type)] = self.node.create_client(srv_type, name)
+        """This probe's (kept) client for `name`, once a server is ready."""
+        client = self.client(srv_type, name)
         wait_until(client.service_is_ready, timeout_s, f'service {name}')
         return client
 
     def call(self, name: str, srv_type: Any, request: Any = None, timeout_s: float = 10.0,
              resend_s: float | None = None):
-        """Call a service and wait for its response.
+        """Call a service and wait for its response (`SpunNode.call_service`, raising).
 
-        `resend_s`, for requests that are safe to repeat: send again when no response came in
-        that long. Right after a server starts, Fast DDS can drop its first response ('failed
-        to send response (timeout): client will not receive response') because it has not yet
-        matched this client's response reader; the request itself was served.
+        `resend_s`, for requests that are safe to repeat: right after a server starts, Fast
+        DDS can drop its first response ('failed to send response (timeout): client will not
+        receive response') because it has not yet matched this client's response reader.
         """
-        client = self.wait_for_service(name, srv_type, timeout_s)
-        request = request if request is not None else srv_type.Request()
-        deadline = time.monotonic() + timeout_s
-        while True:
-            future = client.call_async(request)
-            attempt_end = deadline if resend_s is None else min(
-                deadline, time.monotonic() + resend_s)
-            try:
-                wait_until(future.done, max(0.0, attempt_end - time.monotonic()),
-                           f'response from {name}')
-                return future.result()
-            except WaitTimeout:
-                client.remove_pending_request(future)
-                if time.monotonic() >= deadline:
-                    raise WaitTimeout(f'timed out after {timeout_s:.1f} s waiting for '
-                                      f'response from {name}') from None
+        self.wait_for_service(name, srv_type, timeout_s)
+        reply = self.call_service(srv_type, name,
+                                  request if request is not None else srv_type.Request(),
+                                  timeout_s, resend_s)
+        if reply is None:
+            raise WaitTimeout(f'timed out after {timeout_s:.1f} s waiting for response from '
+                              f'{name}')
+        return reply
 
     # -- topics --------------------------------------------------------------------------------
     def subscribe(self, topic: str, msg_type: Any, qos: Any = 10, keep: int = 10000) -> Inbox:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 import threading
+import time
+from typing import Any
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
@@ -30,6 +32,8 @@ class SpunNode:
         self.executor = (SingleThreadedExecutor(context=self.context) if threads <= 1 else
                          MultiThreadedExecutor(num_threads=threads, context=self.context))
         self.executor.add_node(self.node)
+        self._clients: dict[tuple[str, Any], Any] = {}
+        self._clients_lock = threading.Lock()
         self._running = True
         self._spin_thread = threading.Thread(target=self._spin, name=f'{name}-spin', daemon=True)
         self._spin_thread.start()
@@ -42,6 +46,42 @@ class SpunNode:
                 if not self._running:
                     return
                 raise
+
+    def client(self, srv_type: Any, name: str) -> Any:
+        """This node's client for `name`, made once and kept. A new client's response reader
+        must be discovered by the server again, and Fast DDS drops a response sent before that
+        ('failed to send response'), so a client per call would risk that on every call."""
+        with self._clients_lock:
+            client = self._clients.get((name, srv_type))
+            if client is None:
+                client = self._clients[(name, srv_type)] = self.node.create_client(srv_type,
+                                                                                  name)
+            return client
+
+    def call_service(self, srv_type: Any, name: str, request: Any, timeout_s: float,
+                     resend_s: float | None = None) -> Any | None:
+        """The reply, or None after `timeout_s` (waiting for a server included). `resend_s`,
+        for a request that is safe to repeat: send it again when no reply came in that long
+        (the request was served; its reply may have been lost)."""
+        client = self.client(srv_type, name)
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.05)
+        while True:
+            future = client.call_async(request)
+            attempt_end = deadline if resend_s is None else min(deadline,
+                                                                time.monotonic() + resend_s)
+            while not future.done():
+                if time.monotonic() > attempt_end:
+                    client.remove_pending_request(future)
+                    break
+                time.sleep(0.02)
+            else:
+                return future.result()
+            if time.monotonic() > deadline:
+                return None
 
     def close(self) -> None:
         self._running = False

@@ -32,7 +32,6 @@ class TrialRunner(SpunNode):
         self.recording: str | None = None
         self.recording_history: list[str] = []
         self.recorder_phase: str | None = None   # the phase the recorder last received
-        self._clients: dict[str, object] = {}
         n = self.node
         n.create_subscription(String, '/door_opening/phase', self._on_phase, _LATCHED)
         n.create_subscription(Float64, '/door_opening/door_angle', self._on_angle, 10)
@@ -40,7 +39,7 @@ class TrialRunner(SpunNode):
                               _LATCHED)
         n.create_subscription(String, '/trial_recorder/recording', self._on_recording, _LATCHED)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self._client(Trigger, '/door_opening/start')   # discovered while the stack comes up
+        self.client(Trigger, '/door_opening/start')   # discovered while the stack comes up
 
     # -- callbacks -----------------------------------------------------------------------------
     def _on_phase(self, msg: String) -> None:
@@ -97,42 +96,8 @@ class TrialRunner(SpunNode):
             return recording_seen and any(i.node_name == name for i in subscribers)
         return True
 
-    def _client(self, srv_type, name: str):
-        """One client per service, kept for the runner's life. Fast DDS can drop a response to
-        a client whose response reader the server has not discovered yet ('failed to send
-        response'); a fresh client per call would take that chance on every call."""
-        with self.lock:
-            client = self._clients.get(name)
-            if client is None:
-                client = self._clients[name] = self.node.create_client(srv_type, name)
-            return client
-
-    def _call(self, srv_type, name: str, request, timeout_s: float,
-              resend_s: float | None = None):
-        """The reply, or None after `timeout_s`. `resend_s`, for a request that is safe to
-        repeat: send it again when no reply came in that long (the reply may have been lost)."""
-        client = self._client(srv_type, name)
-        deadline = time.monotonic() + timeout_s
-        while not client.service_is_ready():
-            if time.monotonic() > deadline:
-                return None
-            time.sleep(0.05)
-        while True:
-            future = client.call_async(request)
-            attempt_end = deadline if resend_s is None else min(deadline,
-                                                                time.monotonic() + resend_s)
-            while not future.done():
-                if time.monotonic() > attempt_end:
-                    client.remove_pending_request(future)
-                    break
-                time.sleep(0.02)
-            else:
-                return future.result()
-            if time.monotonic() > deadline:
-                return None
-
     def _lifecycle_state(self, part: Part) -> str | None:
-        reply = self._call(GetState, f'{part.node}/get_state', GetState.Request(), 5.0,
+        reply = self.call_service(GetState, f'{part.node}/get_state', GetState.Request(), 5.0,
                            resend_s=1.0)
         return None if reply is None else reply.current_state.label
 
@@ -161,7 +126,7 @@ class TrialRunner(SpunNode):
                                         (Transition.TRANSITION_ACTIVATE, 'inactive')):
             if label != start_label:
                 continue
-            reply = self._call(ChangeState, f'{part.node}/change_state',
+            reply = self.call_service(ChangeState, f'{part.node}/change_state',
                                ChangeState.Request(transition=Transition(id=transition)),
                                max(0.1, deadline - time.monotonic()))
             if reply is not None and not reply.success:
@@ -179,7 +144,7 @@ class TrialRunner(SpunNode):
         by the phase: door_opener leaves 'idle' only for a trial it accepted."""
         with self.lock:
             seen = len(self.phase_history)
-        reply = self._call(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
+        reply = self.call_service(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
         if reply is not None:
             return bool(reply.success), reply.message
         with self.lock:
