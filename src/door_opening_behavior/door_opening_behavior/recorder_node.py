@@ -138,6 +138,13 @@ class TrialRecorder(Node):
         self.stats = {'messages': 0, 'write_errors': 0, 'files': 0, 'bad_topics': 0}
         self._warned: set[str] = set()
         self.last_file = ''
+        # Made once, so they are discovered long before a trial asks (a fresh client is rarely
+        # ready at once, and its first reply can be lost).
+        behavior = self.cfg['behavior_node'].rstrip('/')
+        self._param_clients = (
+            (self.create_client(ListParameters, f'{behavior}/list_parameters'),
+             self.create_client(GetParameters, f'{behavior}/get_parameters'))
+            if behavior else None)
 
         latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -297,14 +304,11 @@ class TrialRecorder(Node):
     def _snapshot_behavior_parameters(self, writer: TrialWriter) -> None:
         """Store the behavior node's parameters (its trial settings) as metadata, when it
         answers; asynchronous so a missing behavior node never blocks a recording."""
-        node = self.cfg['behavior_node'].rstrip('/')
-        if not node:
+        if self._param_clients is None:
             return
-        lister = self.create_client(ListParameters, f'{node}/list_parameters')
-        getter = self.create_client(GetParameters, f'{node}/get_parameters')
+        node = self.cfg['behavior_node'].rstrip('/')
+        lister, getter = self._param_clients
         if not (lister.service_is_ready() and getter.service_is_ready()):
-            self.destroy_client(lister)
-            self.destroy_client(getter)
             return
 
         def got_values(future, names) -> None:
@@ -315,8 +319,6 @@ class TrialRecorder(Node):
                         n: repr(parameter_value_to_python(v)) for n, v in zip(names, values)})
             except Exception as exc:  # noqa: BLE001 - a failed snapshot is only logged
                 self._warn_once('params', f'parameters of {node} not stored: {exc}')
-            self.destroy_client(lister)
-            self.destroy_client(getter)
 
         def got_names(future) -> None:
             try:
