@@ -10,9 +10,11 @@ there soonest; if none does, the one predicted to open furthest. Holding the cur
 always a candidate, so the predicted result never gets worse than driving straight on.
 
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
-direction). ROS-free. `corrected_drive` predicts the whole corrected drive (`door_trials plan
---corrected`, `door_trials correct`, the sweep's model columns); the door_opener, with
-`course_correction` on, asks `CourseCorrector` on every tick from its odometry estimate
+direction), or, with `mount_m`, as a base turning about a point the theta4 axis sits off (a
+turn then also swings the platform point sideways). ROS-free. `corrected_drive` predicts the
+whole corrected drive (`door_trials plan --corrected`, `door_trials correct`, the sweep's model
+columns); the door_opener, with `course_correction` on, asks `CourseCorrector` on every tick
+from its odometry estimate
 (`door_estimator.plan_trial`'s course model).
 """
 
