@@ -14,8 +14,7 @@ direction), or, with `mount_m`, as a base turning about a point the theta4 axis 
 turn then also swings the platform point sideways). ROS-free. `corrected_drive` predicts the
 whole corrected drive (`door_trials plan --corrected`, `door_trials correct`, the sweep's model
 columns); the door_opener, with `course_correction` on, asks `CourseCorrector` on every tick
-from its odometry estimate
-(`door_estimator.plan_trial`'s course model).
+from its odometry estimate (`door_estimator.plan_trial`'s course model).
 """
 
 from __future__ import annotations
