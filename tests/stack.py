@@ -101,9 +101,29 @@ class FullStack:
         return replies[-1].message
 
     def wait_phase(self, phase: str, timeout_s: float) -> float:
-        """Monotonic time the phase was first seen since the trial started."""
-        return self.phases.wait_for_stamped(lambda m: m.data == phase, timeout_s,
-                                            f'phase {phase}', after=self.trial_started)[0]
+        """Monotonic time the phase was first seen since the trial started; an abort on the way
+        fails at once with door_opener's reason and what /odom looked like from here."""
+        ts, msg = self.phases.wait_for_stamped(lambda m: m.data in (phase, 'aborted'),
+                                               timeout_s, f'phase {phase}',
+                                               after=self.trial_started)
+        if msg.data != phase:
+            try:
+                reason = self.wait_result(15.0).get('reason', '?')
+            except WaitTimeout:
+                reason = 'no result within 15 s'
+            raise AssertionError(f'aborted before {phase}: {reason}; {self.odom_gaps(ts)}')
+        return ts
+
+    def odom_gaps(self, until: float, window_s: float = 3.0) -> str:
+        """The longest /odom inter-arrival gaps seen by the test's own probe before `until`:
+        tells a bridge that stopped publishing from a subscriber that stopped reading."""
+        stamps = [t for t, _ in self.odom.stamped_since(until - window_s) if t <= until]
+        if len(stamps) < 2:
+            return f'/odom: {len(stamps)} messages in the {window_s:.0f} s before'
+        gaps = sorted(((b - a, a - until) for a, b in zip(stamps, stamps[1:])), reverse=True)
+        top = ', '.join(f'{g:.2f} s at {at:+.2f} s' for g, at in gaps[:3])
+        return (f'/odom at the test probe: {len(stamps)} messages in the {window_s:.0f} s '
+                f'before, longest gaps {top}, last {stamps[-1] - until:+.2f} s')
 
     def wait_result(self, timeout_s: float) -> dict[str, str]:
         msg = self.results.wait_for(lambda m: True, timeout_s, 'trial result',

@@ -11,7 +11,8 @@ by /sim/ground_truth, never by the behaviour's own estimate.
 - a start pose the kinematics predicts to fail reports failure with its reason, and the robot
   ends stopped with the clutches engaged (never a false success);
 - teleop during drive_away: the base follows teleop at once and the trial aborts;
-- e-stop during drive_away: base and arm at rest within 0.3 s.
+- e-stop during drive_away: base and arm at rest within 0.3 s;
+- door_opener stopped for a second mid-approach (a loaded machine) carries on with the trial.
 """
 
 from __future__ import annotations
@@ -245,6 +246,35 @@ def test_e_stop_during_drive_away_stops_base_and_arm_within_0p3_s(procs, probe, 
     finally:
         e_stop.publish(Bool(data=False))
 
+
+
+def test_door_opener_stalled_in_the_approach_resumes_instead_of_calling_odometry_lost(
+        procs, probe, tmp_path):
+    """A loaded machine can stop door_opener for longer than the odometry timeout; CI saw
+    'odometry lost' 0.85 s into the approach while the bridge published on. Afterwards its
+    executor runs the tick before the queued /odom callbacks: that is our stall, not lost
+    odometry. Stopped here with SIGSTOP for twice the timeout, by its PID."""
+    stall_s = 1.0
+    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
+    opener = next(p for p in procs.procs if p.name == 'door_opener')
+    stack.start_trial()
+    t_approach = stack.wait_phase('approach', 30.0)
+    stack.odom.wait_for(lambda m: abs(m.twist.twist.linear.x) > 0.05
+                        or abs(m.twist.twist.angular.z) > 0.05,
+                        30.0, 'the base moving in the approach', after=t_approach)
+    os.kill(opener.pid, signal.SIGSTOP)
+    try:
+        t_stopped = time.monotonic()
+        time.sleep(stall_s)     # the stimulus itself: how long the process is stopped
+    finally:
+        os.kill(opener.pid, signal.SIGCONT)
+    t_resumed = time.monotonic()
+    result = stack.wait_result(TRIAL_TIMEOUT_S)
+    heard = [t for t, _ in stack.odom.stamped_since(t_stopped) if t <= t_resumed]
+    assert len(heard) >= 5, f'/odom itself paused ({len(heard)} messages in the stall)'
+    assert result['outcome'] == 'success', result
+    assert 'this process stalled 1.0' in result['notes'], result
+    print(f"stalled door_opener {stall_s:.1f} s in the approach: {result['reason']}")
 
 
 def test_course_correction_opens_the_human_door_where_the_straight_drive_stops_short(

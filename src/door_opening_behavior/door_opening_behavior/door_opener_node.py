@@ -259,7 +259,13 @@ class DoorOpenerNode(Node):
             self.get_logger().info(f'phase: {phase.value}')
 
     def _tick(self) -> None:
+        stalls = self.sequencer.stalls
         out = self.sequencer.tick(self._observe())
+        if self.sequencer.stalls != stalls:
+            self.get_logger().warn(
+                f'tick {self.sequencer.stall_gap_s:.2f} s after the previous one: this process '
+                f'was stalled; odometry gets its full timeout again from now '
+                f'({self.sequencer.stalls} stalls so far)')
         self._publish_phase()
         if out.opening is not None and self.sequencer.busy:
             self._angle_pub.publish(Float64(data=float(out.opening)))
@@ -285,7 +291,7 @@ class DoorOpenerNode(Node):
             'last_outcome': seq.last_result.outcome if seq.last_result else '',
             'grasp_attached': 'unknown (no sensor)' if self._attached is None
             else str(self._attached),
-            'rejected_odom': rejected})
+            'rejected_odom': rejected, 'stalls': seq.stalls})
         self._diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [st]))
 
     def shutdown(self) -> None:

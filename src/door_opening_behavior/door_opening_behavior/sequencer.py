@@ -284,6 +284,8 @@ class Sequencer:
         self._robot: RobotInterface | None = None
         self.phase = Phase.IDLE
         self.last_result: TrialResult | None = None
+        self.stalls = 0                  # ticks that came after a stall of this process
+        self.stall_gap_s = 0.0           # the last stall's gap between ticks
         self._starting: TrialPlan | None = None
         self._reset_trial()
 
@@ -296,6 +298,7 @@ class Sequencer:
         self._trial_start_s = 0.0
         self._phase_start_s = 0.0
         self._last_tick_s: float | None = None
+        self._resumed_s = -math.inf     # first tick after a stall of this process
         self._waiting_for = ''
         self._pending: Request | None = None
         self._pending_since_s = 0.0
@@ -393,9 +396,12 @@ class Sequencer:
     def tick(self, obs: Observation) -> TickOutput:
         robot = self._require_robot()
         now = obs.now_s
-        dt = 0.0 if self._last_tick_s is None else min(0.2, max(0.0, now - self._last_tick_s))
+        gap = 0.0 if self._last_tick_s is None else max(0.0, now - self._last_tick_s)
+        dt = min(0.2, gap)
         self._last_tick_s = now
         finished_before = self.last_result
+        if self.phase in ACTIVE and gap > self.config.odom_timeout_s / 2:
+            self._note_stall(gap, now)
         if self.phase is Phase.ABORTED and self._abort_stage != 'finished':
             self._tick_abort(obs)
         elif self.phase in ACTIVE:
@@ -406,6 +412,10 @@ class Sequencer:
                           + (f' waiting for {self._waiting_for}' if self._waiting_for else ''))
             if reason is not None:
                 self._abort(reason, obs)
+            elif not self._odom_fresh(obs) and not self._odom_lost(obs):
+                # stale only because we stalled: act on nothing until the callbacks catch up
+                if self.phase in HOLDS_BASE:
+                    robot.drive(0.0, 0.0)
             else:
                 getattr(self, f'_tick_{self.phase.value}')(obs, dt)
         elif self._finished_s is not None and now - self._finished_s < self.config.stop_hold_s:
@@ -437,13 +447,33 @@ class Sequencer:
                   and obs.now_s - self._hold_start_s > cfg.source_grace_s):
                 return (f'base bridge did not select autonomy within {cfg.source_grace_s:.1f} s '
                         f'(active source {src!r})')
-        if self.phase in MOVES_BASE and not self._odom_fresh(obs):
-            return f'odometry lost (no /odom within {cfg.odom_timeout_s:.2f} s)'
+        if self.phase in MOVES_BASE and self._odom_lost(obs):
+            last = ('none received' if obs.odom is None
+                    else f'last {obs.now_s - obs.odom.received_s:.2f} s ago')
+            return f'odometry lost (no /odom within {cfg.odom_timeout_s:.2f} s; {last})'
         return None
 
     def _odom_fresh(self, obs: Observation) -> bool:
         return (obs.odom is not None
                 and obs.now_s - obs.odom.received_s <= self.config.odom_timeout_s)
+
+    def _odom_lost(self, obs: Observation) -> bool:
+        """Stale, and for longer than the timeout since this process last resumed from a stall.
+
+        While this process is stalled it takes no messages; the node's executor then runs the
+        tick timer before the odometry callbacks queued behind the stall, so the first ticks
+        after it see an old sample that says nothing about the base bridge. Odometry gets the
+        full timeout again from the moment we could listen (the tick holds the base meanwhile).
+        """
+        return (not self._odom_fresh(obs)
+                and obs.now_s - self._resumed_s > self.config.odom_timeout_s)
+
+    def _note_stall(self, gap_s: float, now_s: float) -> None:
+        self.stalls += 1
+        self.stall_gap_s = gap_s
+        self._resumed_s = now_s
+        self._notes.append(f'this process stalled {gap_s:.2f} s between ticks in '
+                           f'{self.phase.value}')
 
     # -- phase entry ---------------------------------------------------------------------------
     def _enter(self, phase: Phase, obs: Observation) -> None:

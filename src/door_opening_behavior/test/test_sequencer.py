@@ -208,6 +208,55 @@ def test_odometry_loss_while_driving_aborts():
     assert 'odometry lost' in result.reason and robot.cmd == (0.0, 0.0)
 
 
+def _stall_own_process(seq, robot, stall_s):
+    """This process takes nothing for `stall_s` (the bridge stops the base on its command
+    timeout meanwhile); the first tick after it sees the sample from before the stall, as the
+    executor runs the tick timer before the callbacks queued behind the stall."""
+    before = robot.observe().odom
+    robot.active_source = 'none'
+    robot.step(stall_s)
+    return seq.tick(dataclasses.replace(robot.observe(), odom=before))
+
+
+@pytest.mark.parametrize('phase', [Phase.APPROACH, Phase.DRIVE_AWAY])
+def test_a_stall_of_this_process_is_not_taken_for_lost_odometry(phase):
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(phase))
+    run(seq, robot, max_s=0.2)
+    out = _stall_own_process(seq, robot, 0.7)
+    assert out.phase is phase and robot.cmd == (0.0, 0.0)    # held, not acted on stale odom
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+    assert seq.stalls == 1 and any('stalled 0.7' in n for n in result.notes), result.notes
+
+
+def test_odometry_that_stays_stale_after_a_stall_aborts_one_timeout_later():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    _stall_own_process(seq, robot, 0.7)
+    t_resumed = robot.now_s
+    robot.odom_alive = False
+    run(seq, robot, until=_until_phase(Phase.ABORTED))
+    assert 0.5 <= robot.now_s - t_resumed <= 0.55
+    _, result = run(seq, robot)
+    assert 'odometry lost' in result.reason and robot.cmd == (0.0, 0.0)
+    assert not robot.nonzero_commands_after(t_resumed)
+
+
+def test_frozen_odometry_without_a_stall_aborts_after_the_timeout():
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    frozen = robot.observe().odom
+    t_frozen = robot.now_s
+    outputs = []
+    while seq.last_result is None and robot.now_s - t_frozen < 2.0:
+        robot.step(0.02)
+        outputs.append(seq.tick(dataclasses.replace(robot.observe(), odom=frozen)))
+    result = seq.last_result
+    assert result is not None and 'odometry lost' in result.reason, result
+    assert 'last 0.5' in result.reason and seq.stalls == 0
+
+
 def test_stall_is_detected_from_progress_mismatch():
     seq, robot = started()
     run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
