@@ -55,7 +55,8 @@ PARAMS = [
     ParamSpec('reengage_timeout_s', D, 10.0, '', min=0.1, max=120.0),
     ParamSpec('abort_cleanup_timeout_s', D, 10.0, '', min=0.1, max=120.0),
     ParamSpec('release_settle_s', D, 0.5, 'springs return the joints', min=0.0, max=10.0),
-    ParamSpec('odom_timeout_s', D, 0.5, 'odometry older than this is lost', min=0.05,
+    ParamSpec('odom_timeout_s', D, 0.5, 'odometry older than this is lost (timed afresh '
+              'after a stall of this process: a tick later than half of it)', min=0.05,
               max=5.0),
     ParamSpec('source_grace_s', D, 1.0, 'time for the base bridge to select autonomy',
               min=0.1, max=10.0),
