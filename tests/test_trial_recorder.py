@@ -243,6 +243,10 @@ def test_bad_parameters_are_refused_by_name(procs, tmp_path):
 def test_missing_publishers_never_block_a_recording(procs, probe, tmp_path):
     """No topic has a publisher: a manual recording still yields a valid (empty) file."""
     start_recorder(procs, tmp_path / 'bags', behavior_node='/nobody')
+    # stop is safe to repeat while idle: it lets the new server match this client before the
+    # start (which is not), whose reply Fast DDS could otherwise drop as a first response
+    reply = probe.call('/trial_recorder/stop', Trigger, resend_s=1.0)
+    assert not reply.success and 'not recording' in reply.message
     reply = probe.call('/trial_recorder/start', Trigger)
     assert reply.success
     reply = probe.call('/trial_recorder/stop', Trigger)
