@@ -273,7 +273,8 @@ def test_door_opener_stalled_in_the_approach_resumes_instead_of_calling_odometry
     heard = [t for t, _ in stack.odom.stamped_since(t_stopped) if t <= t_resumed]
     assert len(heard) >= 5, f'/odom itself paused ({len(heard)} messages in the stall)'
     assert result['outcome'] == 'success', result
-    assert 'this process stalled 1.0' in result['notes'], result
+    stalls = [float(g) for g in re.findall(r'this process stalled ([0-9.]+) s', result['notes'])]
+    assert any(g >= stall_s for g in stalls), result
     print(f"stalled door_opener {stall_s:.1f} s in the approach: {result['reason']}")
 
 
