@@ -33,6 +33,7 @@ from door_opening_behavior.kinematics import (
 from door_opening_behavior.planner import PAPER_ANGLES_RAD
 
 LIMIT_TARGET = 'target_reached'   # the corrected drive reached its target opening
+_SHUT_TOLERANCE = 1e-9            # an opening this far below shut is still shut (rounding)
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,9 @@ class CourseCorrector:
 
     def _swung_states(self, opening: float, theta3: float,
                       heading: float) -> tuple[np.ndarray, np.ndarray]:
-        """(opening, theta3) per candidate once the base has turned onto it (NaN: lost)."""
+        """(opening, theta3) per candidate once the base has turned onto it (NaN: lost, or the
+        swing would push the object past shut: the kinematics solve that, but a door against
+        its frame or a drawer in its carcass cannot follow, and the grasp takes the force)."""
         n = self._offsets.shape
         if self.mount_m == (0.0, 0.0):
             return np.full(n, float(opening)), np.full(n, float(theta3))
@@ -99,7 +102,7 @@ class CourseCorrector:
             sx, sy = _swing(heading, float(delta), self.mount_m)
             sol = self.model.inverse(x + sx, y + sy, heading + float(delta),
                                      near=(opening, theta3))
-            if sol is not None:
+            if sol is not None and sol[0] >= -_SHUT_TOLERANCE:
                 openings[k], theta3s[k] = sol[0], sol[1]
         return openings, theta3s
 

@@ -9,7 +9,12 @@ import pytest
 from door_opener_fakes import FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D
-from door_opening_behavior.door_estimator import DoorEstimator, drive_time_s, plan_trial
+from door_opening_behavior.door_estimator import (
+    DoorEstimator,
+    drive_time_s,
+    plan_trial,
+    unreachable_reason,
+)
 from door_opening_behavior.kinematics import load_objects, load_robot
 from door_opening_behavior.sequencer import Sequencer, SequencerConfig
 
@@ -115,25 +120,28 @@ def test_plan_accepts_the_reachable_edge_pose():
     assert plan.theta3_0_rad == math.pi / 2
 
 
-@pytest.mark.parametrize('theta3_deg, gamma_deg', [(30, 30), (0, 30), (60, 0)])
+def _in_process_trial(theta3_deg: float, gamma_deg: float, course_correction: bool):
+    """(plan, robot, outputs, result) of one human-door trial on the fake robot, 0.5 m/s."""
+    plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0),
+                      math.radians(theta3_deg), math.radians(gamma_deg),
+                      speed_mps=0.5, accel_mps2=1.0, course_correction=course_correction)
+    robot = FakeRobot(pose=plan.grasp_pose)
+    robot.joint.update(plan.arm_targets)
+    seq = Sequencer(SequencerConfig(drive_speed_mps=0.5, course_correction=course_correction))
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    outputs, result = run(seq, robot)
+    return plan, robot, outputs, result
+
+
+@pytest.mark.parametrize('theta3_deg, gamma_deg', [(30, 30), (0, 30), (90, 0)])
 def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamma_deg):
     """The paper's future work, in process: from these poses the straight drive stretches the
     arm short of the target; re-planning the heading from the estimate reaches it (the model's
     corrected_drive says so too)."""
-    def trial(course_correction: bool):
-        plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0),
-                          math.radians(theta3_deg), math.radians(gamma_deg),
-                          speed_mps=0.5, accel_mps2=1.0, course_correction=course_correction)
-        robot = FakeRobot(pose=plan.grasp_pose)
-        robot.joint.update(plan.arm_targets)
-        seq = Sequencer(SequencerConfig(drive_speed_mps=0.5, course_correction=course_correction))
-        seq.setup(robot)
-        assert seq.start(plan, robot.observe())[0]
-        return plan, robot, run(seq, robot)[1]
-
-    plan, _, straight = trial(False)
+    _, _, _, straight = _in_process_trial(theta3_deg, gamma_deg, False)
     assert straight.outcome == 'failure' and 'kinematic limit' in straight.reason, straight
-    plan, robot, corrected = trial(True)
+    plan, robot, _, corrected = _in_process_trial(theta3_deg, gamma_deg, True)
     assert corrected.outcome == 'success', corrected.reason
     assert corrected.max_opening >= plan.success_target
     turned = abs(math.remainder(robot.pose.yaw_rad - plan.grasp_pose.yaw_rad, math.tau))
@@ -142,3 +150,17 @@ def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamm
           f'{math.degrees(straight.max_opening):.1f} deg, corrected '
           f'{math.degrees(corrected.max_opening):.1f} deg after '
           f'{corrected.time_to_success_s:.2f} s, turned {math.degrees(turned):.0f} deg')
+
+
+@pytest.mark.parametrize('theta3_deg, gamma_deg', [
+    (t3, g) for t3 in (0, 30, 60, 90) for g in (0, 30, 60, 90)
+    if unreachable_reason(OBJECTS['human'].model(ROBOT.arm), ROBOT, math.radians(t3),
+                          math.radians(g)) is None])
+def test_course_correction_never_pushes_the_door_past_shut(theta3_deg, gamma_deg):
+    """The base's turn swings the arm mount sideways; from the folded grasps (60/0, 90/0) the
+    first turns the corrector used to pick solved only with the door closing past its frame
+    (estimate -0.5 and -7.9 deg). The real door cannot follow: the full stack broke the magnet
+    away 0.007 m into the drive. So the estimate never goes below shut."""
+    _, _, outputs, result = _in_process_trial(theta3_deg, gamma_deg, True)
+    lowest = min(out.opening for _, out in outputs if out.opening is not None)
+    assert lowest >= -1e-6, f'estimate {math.degrees(lowest):.3f} deg ({result.outcome})'
