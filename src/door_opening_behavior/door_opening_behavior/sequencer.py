@@ -57,6 +57,7 @@ class Phase(StrEnum):
 HOLDS_BASE = (Phase.APPROACH, Phase.POSITION_ARM, Phase.GRASP, Phase.DISENGAGE,
               Phase.DRIVE_AWAY)
 MOVES_BASE = (Phase.APPROACH, Phase.DRIVE_AWAY)
+_STALL_NOTE = 'this process stalled'
 ACTIVE = HOLDS_BASE + (Phase.RELEASE, Phase.REENGAGE)
 
 
@@ -472,8 +473,9 @@ class Sequencer:
         self.stalls += 1
         self.stall_gap_s = gap_s
         self._resumed_s = now_s
-        self._notes.append(f'this process stalled {gap_s:.2f} s between ticks in '
-                           f'{self.phase.value}')
+        if sum(n.startswith(_STALL_NOTE) for n in self._notes) < 3:   # the node logs them all
+            self._notes.append(f'{_STALL_NOTE} {gap_s:.2f} s between ticks in '
+                               f'{self.phase.value}')
 
     # -- phase entry ---------------------------------------------------------------------------
     def _enter(self, phase: Phase, obs: Observation) -> None:
