@@ -150,6 +150,23 @@ def test_abort_service_and_failed_reengage_are_reported(procs, probe, tmp_path):
     assert drivers.last_cmd() == (0.0, 0.0) and not drivers.magnet
 
 
+def test_abort_with_nothing_to_undo_still_publishes_its_result(procs, probe, tmp_path):
+    """Aborted in the approach (nothing grasped, clutches engaged, no request in flight), the
+    clean-up is over inside the abort service's own callback; the result must still go out,
+    or the recorder and door_trials wait for it in vain."""
+    pose, _ = near_grasp(back_m=3.0)      # seconds of approach at 0.5 m/s
+    drivers, phases, results, _ = bring_up(procs, probe, tmp_path, pose)
+    t0 = time.monotonic()
+    start(probe)
+    phases.wait_for(lambda m: m.data == 'approach', 30.0, 'approach', after=t0)
+    t_abort = time.monotonic()
+    assert probe.call('/door_opening/abort', Trigger).success
+    kv = status_values(results.wait_for(lambda m: True, 5.0, 'result', after=t_abort))
+    assert kv['outcome'] == 'aborted' and kv['aborted_in'] == 'approach', kv
+    assert 'abort requested' in kv['reason']
+    assert drivers.last_cmd() == (0.0, 0.0) and drivers.clutch_engaged
+
+
 @pytest.mark.parametrize('override,name', [({'drive_speed_mps': 2.0}, 'drive_speed_mps'),
                                            ({'gamma': 'sideways'}, 'gamma'),
                                            ({'object_profile': 'window'}, 'object_profile'),

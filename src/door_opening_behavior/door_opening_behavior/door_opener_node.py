@@ -149,6 +149,7 @@ class DoorOpenerNode(Node):
         self.sequencer = Sequencer(self.config)
         self.sequencer.setup(self)
         self._last_phase = None
+        self._published_result = None
         self._rejected_odom = 0
         self._publish_phase()
         self.create_timer(1.0 / p['tick_hz'], self._tick)
@@ -227,6 +228,7 @@ class DoorOpenerNode(Node):
         response.success, response.message = self.sequencer.request_abort(
             'abort requested (/door_opening/abort)', self._observe())
         self._publish_phase()
+        self._publish_result()
         return response
 
     # -- RobotInterface for the sequencer -------------------------------------------------------
@@ -269,15 +271,24 @@ class DoorOpenerNode(Node):
         self._publish_phase()
         if out.opening is not None and self.sequencer.busy:
             self._angle_pub.publish(Float64(data=float(out.opening)))
-        if out.result is not None:
-            self._result_pub.publish(conversions.result_status(out.result))
-            text = (f'result: {out.result.outcome}: {out.result.reason}'
-                    + (f' (unresolved: {"; ".join(out.result.unresolved)})'
-                       if out.result.unresolved else ''))
-            if out.result.success:  # one call site per severity: rclpy raises otherwise
-                self.get_logger().info(text)
-            else:
-                self.get_logger().warn(text)
+        self._publish_result()
+
+    def _publish_result(self) -> None:
+        """Publish a result the sequencer has not had published yet, whichever call made it:
+        an abort with nothing to undo (say, in the approach) finishes inside the abort
+        service's callback, not in a tick."""
+        result = self.sequencer.last_result
+        if result is None or result is self._published_result:
+            return
+        self._published_result = result
+        self._result_pub.publish(conversions.result_status(result))
+        text = (f'result: {result.outcome}: {result.reason}'
+                + (f' (unresolved: {"; ".join(result.unresolved)})'
+                   if result.unresolved else ''))
+        if result.success:  # one call site per severity: rclpy raises otherwise
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warn(text)
 
     def _report(self) -> None:
         seq = self.sequencer
