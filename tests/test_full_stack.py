@@ -12,7 +12,8 @@ by /sim/ground_truth, never by the behaviour's own estimate.
   ends stopped with the clutches engaged (never a false success);
 - teleop during drive_away: the base follows teleop at once and the trial aborts;
 - e-stop during drive_away: base and arm at rest within 0.3 s;
-- door_opener stopped for a second mid-approach (a loaded machine) carries on with the trial.
+- door_opener stopped for a second in the approach and in drive_away (a loaded machine)
+  carries on with the trial.
 """
 
 from __future__ import annotations
@@ -248,34 +249,47 @@ def test_e_stop_during_drive_away_stops_base_and_arm_within_0p3_s(procs, probe, 
 
 
 
-def test_door_opener_stalled_in_the_approach_resumes_instead_of_calling_odometry_lost(
-        procs, probe, tmp_path):
+def test_door_opener_stalled_mid_trial_carries_on(procs, probe, tmp_path):
     """A loaded machine can stop door_opener for longer than the odometry timeout; CI saw
     'odometry lost' 0.85 s into the approach while the bridge published on. Afterwards its
     executor runs the tick before the queued /odom callbacks: that is our stall, not lost
-    odometry. Stopped here with SIGSTOP for twice the timeout, by its PID."""
+    odometry. In drive_away the base also runs on unseen until the bridge's command timeout
+    stops it, which the progress check took for a breakaway. Stopped here with SIGSTOP for
+    twice the odometry timeout, by its PID, once in each phase that moves the base."""
     stall_s = 1.0
     stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
     opener = next(p for p in procs.procs if p.name == 'door_opener')
+
+    def stall() -> None:
+        t_stopped = time.monotonic()
+        os.kill(opener.pid, signal.SIGSTOP)
+        try:
+            time.sleep(stall_s)     # the stimulus itself: how long the process is stopped
+        finally:
+            os.kill(opener.pid, signal.SIGCONT)
+        heard = [t for t, _ in stack.odom.stamped_since(t_stopped) if t <= time.monotonic()]
+        assert len(heard) >= 5, f'/odom itself paused ({len(heard)} messages in the stall)'
+
     stack.start_trial()
     t_approach = stack.wait_phase('approach', 30.0)
     stack.odom.wait_for(lambda m: abs(m.twist.twist.linear.x) > 0.05
                         or abs(m.twist.twist.angular.z) > 0.05,
                         30.0, 'the base moving in the approach', after=t_approach)
-    os.kill(opener.pid, signal.SIGSTOP)
-    try:
-        t_stopped = time.monotonic()
-        time.sleep(stall_s)     # the stimulus itself: how long the process is stopped
-    finally:
-        os.kill(opener.pid, signal.SIGCONT)
-    t_resumed = time.monotonic()
+    stall()
+    t_drive = stack.wait_phase('drive_away', TRIAL_TIMEOUT_S)
+    stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.3, 3.0, 'the base pulling the door',
+                         after=t_drive)
+    stall()
     result = stack.wait_result(TRIAL_TIMEOUT_S)
-    heard = [t for t, _ in stack.odom.stamped_since(t_stopped) if t <= t_resumed]
-    assert len(heard) >= 5, f'/odom itself paused ({len(heard)} messages in the stall)'
     assert result['outcome'] == 'success', result
-    stalls = [float(g) for g in re.findall(r'this process stalled ([0-9.]+) s', result['notes'])]
-    assert any(g >= stall_s for g in stalls), result
-    print(f"stalled door_opener {stall_s:.1f} s in the approach: {result['reason']}")
+    stalls = re.findall(r'this process stalled ([0-9.]+) s between ticks in (\w+)',
+                        result['notes'])
+    for phase in ('approach', 'drive_away'):
+        assert any(float(g) >= stall_s and p == phase for g, p in stalls), result
+    peak = stack.truth_max('door_hinge')
+    assert peak >= stack.target, f'ground truth peak {math.degrees(peak):.1f} deg'
+    print(f"stalled door_opener {stall_s:.1f} s in the approach and in drive_away: "
+          f"{result['reason']}; ground truth peak {math.degrees(peak):.1f} deg")
 
 
 def test_course_correction_opens_the_human_door_where_the_straight_drive_stops_short(

@@ -230,6 +230,25 @@ def test_a_stall_of_this_process_is_not_taken_for_lost_odometry(phase):
     assert seq.stalls == 1 and any('stalled 0.7' in n for n in result.notes), result.notes
 
 
+def test_a_stall_mid_drive_takes_up_the_drive_from_odometry():
+    """The base runs on while this process is stalled (here 0.5 s at speed, as the bridge's
+    command timeout plus the controller's ramp-down let it), so the progress model, which
+    counts only what it commanded, would call the uncounted travel a breakaway."""
+    seq, robot = started(robot=FakeRobot(base_lag_s=0.2), plan=make_plan(end_m=3.0, target=4.0),
+                         drive_speed_mps=1.0)
+    run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
+    run(seq, robot, max_s=0.8)
+    before = robot.observe().odom
+    for _ in range(25):                 # 0.5 s on the last command, unseen by the sequencer
+        robot.step(0.02)
+    robot.active_source = 'none'
+    for _ in range(15):
+        robot.step(0.02)
+    seq.tick(dataclasses.replace(robot.observe(), odom=before))
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+
+
 def test_odometry_that_stays_stale_after_a_stall_aborts_one_timeout_later():
     seq, robot = started()
     run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
