@@ -300,7 +300,7 @@ class Sequencer:
         self._phase_start_s = 0.0
         self._last_tick_s: float | None = None
         self._resumed_s = -math.inf     # first tick after a stall of this process
-        self._rebase_after_s: float | None = None   # re-base the progress model on odometry
+        self._rebase_progress = False   # re-base the progress model on odometry since then
         self._waiting_for = ''
         self._pending: Request | None = None
         self._pending_since_s = 0.0
@@ -474,7 +474,7 @@ class Sequencer:
         self.stalls += 1
         self.stall_gap_s = gap_s
         self._resumed_s = now_s
-        self._rebase_after_s = now_s
+        self._rebase_progress = True
         if sum(n.startswith(_STALL_NOTE) for n in self._notes) < 3:   # the node logs them all
             self._notes.append(f'{_STALL_NOTE} {gap_s:.2f} s between ticks in '
                                f'{self.phase.value}')
@@ -811,12 +811,12 @@ class Sequencer:
         if obs.clutch_engaged is True:
             return ('breakaway: clutch pins report locked during drive_away '
                     '(the joints sprang back, so the grasp is lost)')
-        if self._rebase_after_s is not None:
-            if obs.odom.received_s < self._rebase_after_s:
+        if self._rebase_progress:
+            if obs.odom.received_s < self._resumed_s:
                 return None       # no odometry from after our stall yet: nothing to compare
             # While we were stalled the base ran on (the bridge stopped it on its command
             # timeout) with nobody counting: take up the drive from where odometry says it is.
-            self._rebase_after_s = None
+            self._rebase_progress = False
             self._expected_travel = travel
             self._model_speed = self._v = max(0.0, obs.odom.speed_mps)
         # Progress: a first-order model of the base following our commands.
