@@ -98,7 +98,7 @@ class TrialRunner(SpunNode):
 
     def _lifecycle_state(self, part: Part) -> str | None:
         reply = self.call_service(GetState, f'{part.node}/get_state', GetState.Request(), 5.0,
-                           resend_s=1.0)
+                                  resend_s=1.0)
         return None if reply is None else reply.current_state.label
 
     def activate(self, part: Part, autostarts: bool = False,
@@ -127,8 +127,8 @@ class TrialRunner(SpunNode):
             if label != start_label:
                 continue
             reply = self.call_service(ChangeState, f'{part.node}/change_state',
-                               ChangeState.Request(transition=Transition(id=transition)),
-                               max(0.1, deadline - time.monotonic()))
+                                      ChangeState.Request(transition=Transition(id=transition)),
+                                      max(0.1, deadline - time.monotonic()))
             if reply is not None and not reply.success:
                 return f'transition {transition} from {label!r} refused'
             # Not safe to resend: a lost reply is judged by the state the node is in now.
