@@ -17,24 +17,24 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-for sub in ('src/atrv_common', 'src/atrv_sim', 'src/clutch_arm_driver'):
-    sys.path.insert(0, str(REPO / sub))
 
-from atrv_common.launch import (  # noqa: E402
+from atrv_common.waiting import wait_until  # noqa: E402
+
+sys.path.insert(0, str(REPO / 'tests'))
+from atrv_trials.processes import (  # noqa: E402
     ProcessGroup,
     allocate_domain,
     find_install_dir,
-    start_emulated_arm,
-    wait_until,
 )
 from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
+from rosharness import start_emulated_arm  # noqa: E402
 
 
 def ros_part(seconds: float) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
-    from atrv_common.spun_node import SpunNode
+    from atrv_trials.spun_node import SpunNode
 
     lease = allocate_domain()
     tmp = Path(tempfile.mkdtemp(prefix='bench_arm_'))

@@ -36,11 +36,12 @@ def main() -> int:
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
 
-    from atrv_common.launch import ProcessGroup, allocate_domain, wait_until
-    from atrv_common.spun_node import SpunNode
+    from atrv_common.waiting import wait_until
     from atrv_sim.plant import KinematicBase
     from atrv_sim.pty_device import PtyDevice
     from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
+    from atrv_trials.processes import ProcessGroup, allocate_domain
+    from atrv_trials.spun_node import SpunNode
 
     lease = allocate_domain()
     tmp = Path(tempfile.mkdtemp(prefix='bench_base_bridge_'))

@@ -24,26 +24,26 @@ from pathlib import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from door_opening_behavior.kinematics import load_objects, success_threshold
-from door_opening_behavior.trial_runner import _LATCHED, TrialRunner
-from door_opening_behavior.trial_stack import (
+from atrv_common.config_files import config_file
+from atrv_trials.trial_runner import _LATCHED, TrialRunner
+from atrv_trials.trial_stack import (
     PARTS,
     SimStack,
     StackError,
-    find_repo_root,
     stack_parameters,
 )
+from door_opening_behavior.kinematics import load_objects, success_threshold
 
 
 def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
-    repo = find_repo_root()
-    params_file = repo / 'config' / 'sim.yaml'
+    repo = Path.cwd()
+    params_file = config_file('sim.yaml')
     params = stack_parameters(params_file, {'door_opener': {'object_profile': name}},
-                              out / 'dev', repo)
+                              out / 'dev')
     parts = tuple(p for p in PARTS if p.label != 'trial_recorder')
     stack = SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
                      parts=parts, cwd=repo)
-    profile = load_objects(repo / 'config' / 'doors.yaml')[name]
+    profile = load_objects()[name]
     joint = 'drawer_slide' if profile.kind == 'drawer' else 'door_hinge'
     target = success_threshold(profile)
     lock = threading.Lock()

@@ -19,17 +19,17 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-for sub in ('src/atrv_common', 'src/clutch_arm_driver'):
-    sys.path.insert(0, str(REPO / sub))
 
-from atrv_common.launch import (  # noqa: E402
+from atrv_common.waiting import wait_until  # noqa: E402
+
+sys.path.insert(0, str(REPO / 'tests'))
+from atrv_trials.processes import (  # noqa: E402
     ProcessGroup,
     allocate_domain,
     find_install_dir,
-    start_emulated_arm,
-    wait_until,
 )
 from clutch_arm_driver.powercube_bus import percentile  # noqa: E402
+from rosharness import start_emulated_arm  # noqa: E402
 
 
 def main() -> None:
@@ -42,7 +42,7 @@ def main() -> None:
     from std_msgs.msg import Bool
     from std_srvs.srv import SetBool
 
-    from atrv_common.spun_node import SpunNode
+    from atrv_trials.spun_node import SpunNode
 
     lease = allocate_domain()
     tmp = Path(tempfile.mkdtemp(prefix='bench_grasp_'))

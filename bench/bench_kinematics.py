@@ -7,12 +7,10 @@ from __future__ import annotations
 
 import math
 import statistics
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'src' / 'door_opening_behavior'))
 
 from door_opening_behavior import corrected as C  # noqa: E402
 from door_opening_behavior import kinematics as K  # noqa: E402

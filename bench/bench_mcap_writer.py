@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from door_opening_behavior.mcap_writer import TrialWriter, recover
+from atrv_recorder.mcap_writer import TrialWriter, recover
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

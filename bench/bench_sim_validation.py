@@ -16,19 +16,17 @@ world paced by its RealTimeLoop at --rate x real time (slower: use --speed 0.05 
 import argparse
 import math
 import statistics
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT / 'src' / 'atrv_sim'), str(ROOT / 'src' / 'door_opening_behavior')]
 
-from atrv_sim.validation import (  # noqa: E402
+from atrv_sim.world import World, load_object_profile, load_robot_geometry  # noqa: E402
+from atrv_trials.sim_validation import (  # noqa: E402
     PAPER_SIM_DEVIATION_DEG,
     straight_pull,
     straight_pull_rflex,
 )
-from atrv_sim.world import World, load_object_profile, load_robot_geometry  # noqa: E402
 from door_opening_behavior.kinematics import ArmGeometry, load_objects  # noqa: E402
 
 GRID_DEG = (0, 30, 60, 90)

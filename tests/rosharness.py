@@ -1,7 +1,7 @@
 """System-test harness: real node executables, real DDS, bounded waits.
 
 Process management (domain leases, `ProcessGroup`, `wait_until`, `WaitTimeout`) is
-`atrv_common.launch`, shared with `door_trials demo`; this module adds `RosProbe`, the test's
+`atrv_trials.processes`, shared with `door_trials demo`; this module adds `RosProbe`, the test's
 own rclpy node on the run's domain (wait for a node, topic, service or message predicate with a
 timeout, call services, publish).
 """
@@ -11,22 +11,20 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from atrv_common.launch import (  # noqa: F401  (re-exported for tests)
+from atrv_common.waiting import WaitTimeout, wait_until  # noqa: F401
+from atrv_trials.processes import (  # noqa: F401  (re-exported for tests)
     DomainLease,
     ManagedProcess,
     ProcessGroup,
-    WaitTimeout,
     allocate_domain,
     executable,
     ros_env,
-    start_emulated_arm,
-    wait_until,
 )
-from atrv_common.spun_node import SpunNode
+from atrv_trials.spun_node import SpunNode
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 INSTALL = REPO_ROOT / 'ros2_ws' / 'install'
@@ -149,3 +147,22 @@ class Inbox:
                     raise WaitTimeout(f'timed out after {timeout_s:.1f} s waiting for {what} '
                                       f'({len(self.messages)} messages seen)')
                 self._cond.wait(min(remaining, 0.05))
+
+
+def start_emulated_arm(group: ProcessGroup, device_dir: Path, params_file: Path, *,
+                       driver_args: Iterable[str] = (),
+                       timeout_s: float = 20.0) -> tuple[ManagedProcess, ManagedProcess]:
+    """The arm rig the arm tests and benches share: atrv_sim's arm_emulator making its ptys in
+    `device_dir`, then clutch_arm_driver's arm_driver on them. Returns (emulator, driver); the
+    caller waits for the driver's controller to go active in its own way. `driver_args` are
+    more `--ros-args` items for the driver."""
+    device_dir = Path(device_dir)
+    emulator = group.start('atrv_sim', 'arm_emulator', params_file=params_file,
+                           ros_args=['-p', f'device_dir:={device_dir}'])
+    wait_until(lambda: (device_dir / 'can0').exists() and (device_dir / 'firmata').exists(),
+               timeout_s, 'arm emulator ptys')
+    driver = group.start('clutch_arm_driver', 'arm_driver', params_file=params_file,
+                         ros_args=['-p', f'can_channel:={device_dir}/can0',
+                                   '-p', f'firmata_port:={device_dir}/firmata',
+                                   *driver_args])
+    return emulator, driver

@@ -23,10 +23,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
+from atrv_trials.trial_stack import ros_param_args, stack_parameters
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.kinematics import load_objects, success_threshold
-from door_opening_behavior.trial_stack import ros_param_args, stack_parameters
-from rosharness import CONFIG, REPO_ROOT, WaitTimeout, latched_qos, wait_until
+from rosharness import CONFIG, WaitTimeout, latched_qos, wait_until
 
 PARAMS_FILE = CONFIG / 'sim.yaml'
 
@@ -42,10 +42,10 @@ class FullStack:
         overrides.setdefault('door_opener', {}).update(door_opener or {})
         parts = list(self.PARTS)
         if recorder:
-            parts.append(('trial_recorder', 'door_opening_behavior'))
+            parts.append(('trial_recorder', 'atrv_recorder'))
             overrides.setdefault('trial_recorder', {})['output_dir'] = str(self.tmp / 'bags')
         self.parts = parts
-        self.params = stack_parameters(PARAMS_FILE, overrides, self.tmp / 'dev', REPO_ROOT)
+        self.params = stack_parameters(PARAMS_FILE, overrides, self.tmp / 'dev')
         self.object_name = self.params['sim_world']['object']
         profile = load_objects(CONFIG / 'doors.yaml')[self.object_name]
         self.object_joint = 'drawer_slide' if profile.kind == 'drawer' else 'door_hinge'

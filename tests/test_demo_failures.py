@@ -75,7 +75,7 @@ def test_broken_arm_driver_fails_the_demo_naming_it(tmp_path, arm_driver, expect
     pid_dir = tmp_path / 'pids'
     pid_dir.mkdir()
     install = make_install(tmp_path, arm_driver)
-    door_trials = INSTALL / 'door_opening_behavior' / 'lib' / 'door_opening_behavior' / \
+    door_trials = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / \
         'door_trials'
     t0 = time.monotonic()
     result = subprocess.run(
@@ -96,7 +96,7 @@ def test_broken_arm_driver_fails_the_demo_naming_it(tmp_path, arm_driver, expect
 
 
 def test_analyze_missing_bag_is_a_clear_error(tmp_path):
-    door_trials = INSTALL / 'door_opening_behavior' / 'lib' / 'door_opening_behavior' / \
+    door_trials = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / \
         'door_trials'
     result = subprocess.run([str(door_trials), 'analyze', str(tmp_path / 'nope.mcap')],
                             capture_output=True, text=True, timeout=60)
@@ -162,7 +162,8 @@ except BaseException:
 """
 
 
-LIB = 'door_opening_behavior/lib/door_opening_behavior'
+RECORDER_LIB = 'atrv_recorder/lib/atrv_recorder'
+DOOR_TRIALS = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
 
 
 def make_contract_install(root: Path) -> Path:
@@ -174,7 +175,9 @@ def make_contract_install(root: Path) -> Path:
         d.mkdir(parents=True, exist_ok=True)
         (d / exe).write_text(text)
         (d / exe).chmod(0o755)
-    (install / LIB / 'trial_recorder').symlink_to(INSTALL / LIB / 'trial_recorder')
+    (install / RECORDER_LIB).mkdir(parents=True, exist_ok=True)
+    recorder = RECORDER_LIB / 'trial_recorder'
+    (install / recorder).symlink_to(INSTALL / recorder)
     return install
 
 
@@ -185,7 +188,7 @@ def test_demo_runs_a_trial_through_the_contract(tmp_path, outcome, status):
     pid_dir.mkdir()
     install = make_contract_install(tmp_path)
     result = subprocess.run(
-        [str(INSTALL / LIB / 'door_trials'), 'demo', '--install', str(install),
+        [str(DOOR_TRIALS), 'demo', '--install', str(install),
          '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15',
          '--trial-timeout-s', '30'],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=180,
@@ -226,7 +229,7 @@ def test_signal_mid_trial_stops_every_part(tmp_path, command, sig):
     log = tmp_path / 'demo.out'
     with open(log, 'wb') as out:
         demo = subprocess.Popen(
-            [str(INSTALL / LIB / 'door_trials'), *command, '--install', str(install),
+            [str(DOOR_TRIALS), *command, '--install', str(install),
              '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15'],
             cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             env={**os.environ, 'STUB_PID_DIR': str(pid_dir), 'FAKE_OUTCOME': 'success',
@@ -264,7 +267,7 @@ def test_a_refused_trial_exits_1_and_says_why(tmp_path):
     pid_dir.mkdir()
     install = make_contract_install(tmp_path)
     result = subprocess.run(
-        [str(INSTALL / LIB / 'door_trials'), 'demo', '--install', str(install),
+        [str(DOOR_TRIALS), 'demo', '--install', str(install),
          '--out', str(tmp_path / 'out'), '--startup-timeout-s', '15'],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=180,
         env={**os.environ, 'STUB_PID_DIR': str(pid_dir), 'FAKE_OUTCOME': 'refuse'})

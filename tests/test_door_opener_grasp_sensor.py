@@ -52,7 +52,7 @@ def bring_up(procs, probe, tmp_path, **overrides):
     sensor = GraspSensor(probe.node, drivers)
     params = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
     params.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
-                   'objects_file': str(CONFIG / 'doors.yaml'),
+                   'doors_file': str(CONFIG / 'doors.yaml'),
                    'robot_file': str(CONFIG / 'robot.yaml'), 'arm_move_duration_s': 0.5,
                    'release_settle_s': 0.2, 'approach_speed_mps': 0.5, **overrides})
     path = tmp_path / 'door_opener.yaml'

@@ -31,7 +31,7 @@ FAST = {'arm_move_duration_s': 0.5, 'release_settle_s': 0.2, 'approach_speed_mps
 def params_file(tmp_path, **overrides):
     base = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
     base.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
-                 'objects_file': str(CONFIG / 'doors.yaml'),
+                 'doors_file': str(CONFIG / 'doors.yaml'),
                  'robot_file': str(CONFIG / 'robot.yaml'), **FAST, **overrides})
     path = tmp_path / 'door_opener.yaml'
     path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': base}}))

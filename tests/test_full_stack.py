@@ -31,8 +31,8 @@ import pytest
 from geometry_msgs.msg import Twist
 from stack import FullStack, at_rest, base_speed_mps, magnet_error_m, sample_speed_mps
 from std_msgs.msg import Bool
-from trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 
+from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 from door_opening_behavior.kinematics import load_objects, load_robot, success_threshold
 from rosharness import CONFIG, INSTALL, REPO_ROOT, latched_qos
 
@@ -60,7 +60,7 @@ def _stop_by_pid(proc: subprocess.Popen) -> None:
 def test_demo_opens_the_human_door_end_to_end(tmp_path, lifecycle_args):
     """The README's first command. With the drivers' autostart off, the demo itself must
     configure and activate them."""
-    door_trials = INSTALL / 'door_opening_behavior' / 'lib' / 'door_opening_behavior' / \
+    door_trials = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / \
         'door_trials'
     out = tmp_path / 'demo'
     proc = subprocess.Popen([str(door_trials), 'demo', '--out', str(out), *lifecycle_args],

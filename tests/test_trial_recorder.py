@@ -20,9 +20,9 @@ from rosbags.interfaces import QosDurability
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import Trigger
-from trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 
-from door_opening_behavior.mcap_writer import is_complete, read_metadata, recover
+from atrv_recorder.mcap_writer import is_complete, read_metadata, recover
+from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 from rosharness import INSTALL, WaitTimeout, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
@@ -84,7 +84,7 @@ def start_recorder(procs, out_dir: Path, **params):
     ros_args = []
     for k, v in values.items():
         ros_args += ['-p', f'{k}:={v}' if v != '' else f"{k}:=''"]
-    return procs.start('door_opening_behavior', 'trial_recorder', ros_args=ros_args)
+    return procs.start('atrv_recorder', 'trial_recorder', ros_args=ros_args)
 
 
 def recording_inbox(probe):
@@ -158,7 +158,7 @@ def test_phase_driven_trial_reads_back_with_both_readers(procs, probe, tmp_path)
 
     # analyze on the recorded bag: table + CSV + one PNG per figure
     report_dir = tmp_path / 'report'
-    exe = INSTALL / 'door_opening_behavior' / 'lib' / 'door_opening_behavior' / 'door_trials'
+    exe = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
     result = subprocess.run([str(exe), 'analyze', str(path), '--out', str(report_dir)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

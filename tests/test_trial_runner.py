@@ -17,9 +17,9 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from atrv_common.spun_node import SpunNode
-from door_opening_behavior.trial_runner import TrialRunner
-from door_opening_behavior.trial_stack import Part
+from atrv_trials.spun_node import SpunNode
+from atrv_trials.trial_runner import TrialRunner
+from atrv_trials.trial_stack import Part
 from rosharness import RosProbe, latched_qos, wait_until
 
 pytestmark = pytest.mark.system

@@ -100,7 +100,7 @@ def test_weak_magnet_from_the_grasp_pose_aborts_and_the_door_stays_short(procs, 
     doc['door_opener']['ros__parameters'].update(
         object_profile='human', theta3_0=repr(auto.theta3_0_rad), gamma=repr(auto.gamma_rad),
         door_x_m=door.x_m, door_y_m=door.y_m, door_yaw_rad=door.yaw_rad,
-        objects_file=str(CONFIG / 'doors.yaml'), robot_file=str(CONFIG / 'robot.yaml'))
+        doors_file=str(CONFIG / 'doors.yaml'), robot_file=str(CONFIG / 'robot.yaml'))
     params = tmp_path / 'sim.yaml'
     params.write_text(yaml.safe_dump(doc))
 

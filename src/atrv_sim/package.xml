@@ -7,23 +7,23 @@
   <maintainer email="robotics@example.com">ATRV door-opener team</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>atrv_common</exec_depend>
   <!-- validation.py drives the simulated base as the bridge would, with the driver's codec -->
-  <exec_depend>atrv_base_bridge</exec_depend>
+  <!-- no rosdep key: docker/Dockerfile skips it and installs it with pip -->
+
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <!-- no rosdep key: docker/Dockerfile skips it and installs it with pip -->
+  <exec_depend>atrv_common</exec_depend>
   <exec_depend>python3-mujoco</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-serial</exec_depend>
-  <exec_depend>python3-can</exec_depend>
 
-  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-can</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-serial</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

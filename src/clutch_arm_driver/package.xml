@@ -7,20 +7,17 @@
   <maintainer email="robotics@example.com">ATRV door-opener team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>atrv_common</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>atrv_common</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-serial</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
-  <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -14,13 +14,11 @@ setup(
     zip_safe=True,
     maintainer='ATRV door-opener team',
     maintainer_email='robotics@example.com',
-    description='Door kinematics and planner, the door_opener sequencer, the MCAP trial recorder and the door_trials CLI.',
+    description='Runtime door-opening behaviour: kinematics, planner, door estimate, approach, the trial sequencer and the door_opener node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'door_trials = door_opening_behavior.cli:main',
             'door_opener = door_opening_behavior.door_opener_node:main',
-            'trial_recorder = door_opening_behavior.recorder_node:main',
         ],
     },
 )

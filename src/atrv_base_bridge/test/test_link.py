@@ -10,7 +10,7 @@ import pytest
 from atrv_base_bridge import codec
 from atrv_base_bridge.codec import RflexLinkError
 from atrv_base_bridge.link import RflexLink
-from atrv_common.launch import wait_until
+from atrv_common.waiting import wait_until
 
 
 class Pty:

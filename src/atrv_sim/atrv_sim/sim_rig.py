@@ -15,6 +15,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from atrv_common.config_files import config_file
 from atrv_common.params import ParameterError, ParamSpec
 from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
 from atrv_sim.powercube_emulator import (
@@ -220,15 +221,13 @@ class SimRig:
 # ---------------------------------------------------------------------------------------------
 # Parameters of the sim_world node (validated without ROS; see config/sim.yaml)
 
-_REPO = Path(__file__).resolve().parents[3]
-
 PARAM_SPECS = [
     ParamSpec('device_dir', 'string', '/tmp/atrv_sim/default', 'where the device links go'),
     ParamSpec('rflex_device_name', 'string', 'rflex', 'rFLEX pty link name in device_dir'),
     ParamSpec('can_device_name', 'string', 'can0', 'SLCAN pty link name in device_dir'),
     ParamSpec('firmata_device_name', 'string', 'firmata', 'Firmata pty link name'),
-    ParamSpec('robot_config', 'string', '', 'robot.yaml path ("" = the repo config/)'),
-    ParamSpec('doors_config', 'string', '', 'doors.yaml path ("" = the repo config/)'),
+    ParamSpec('robot_file', 'string', '', 'robot.yaml path ("" = atrv_bringup\'s)'),
+    ParamSpec('doors_file', 'string', '', 'doors.yaml path ("" = atrv_bringup\'s)'),
     ParamSpec('object', 'string', 'human', 'profile of doors.yaml to build'),
     ParamSpec('start_mode', 'string', 'grasp', 'grasp: the paper start pose (theta3, gamma) '
               'with the magnet on the plate; pose: base at start_x/y/yaw, arm at 0',
@@ -292,22 +291,18 @@ PARAM_SPECS = [
 ]
 
 
-def _config_file(given: str, name: str) -> str | None:
-    if given:
-        if not Path(given).exists():
-            raise ParameterError('robot_config' if name == 'robot.yaml' else 'doors_config',
-                                 f'no such file {given}')
-        return given
-    for base in (_REPO, Path.cwd()):
-        if (base / 'config' / name).exists():
-            return str(base / 'config' / name)
-    return None
+def _config_file(given: str, name: str) -> str:
+    try:
+        return str(config_file(name, given or None))
+    except FileNotFoundError as exc:
+        raise ParameterError('robot_file' if name == 'robot.yaml' else 'doors_file',
+                             str(exc)) from None
 
 
 def rig_config_from_params(p: dict) -> SimRigConfig:
     """Validated parameters -> SimRigConfig (raises ParameterError naming the parameter)."""
-    robot_file = _config_file(p['robot_config'], 'robot.yaml')
-    doors_file = _config_file(p['doors_config'], 'doors.yaml')
+    robot_file = _config_file(p['robot_file'], 'robot.yaml')
+    doors_file = _config_file(p['doors_file'], 'doors.yaml')
     robot = load_robot_geometry(robot_file) if robot_file else RobotGeometry()
     if doors_file:
         try:

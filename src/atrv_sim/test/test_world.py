@@ -1,6 +1,5 @@
 """Plant-level tests of the MuJoCo world: MuJoCo alone, no ROS, run faster than real time."""
 
-import ast
 import math
 import threading
 from pathlib import Path
@@ -41,16 +40,6 @@ def open_clutches(world: World) -> None:
         world.arm.set_pin_retracted(joint, True)
     world.step(120)
     assert not any(world.arm.pin_locked(j) for j in CLUTCHED_JOINTS)
-
-
-def test_core_modules_never_import_rclpy():
-    for name in ('world.py', 'physics_plants.py', 'validation.py'):
-        tree = ast.parse((PKG / 'atrv_sim' / name).read_text())
-        imported = {a.name.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
-                    for a in n.names}
-        imported |= {n.module.split('.')[0] for n in ast.walk(tree)
-                     if isinstance(n, ast.ImportFrom) and n.module}
-        assert 'rclpy' not in imported, name
 
 
 @pytest.mark.parametrize('name', sorted(DEFAULT_OBJECTS))
@@ -195,30 +184,6 @@ def test_magnet_only_grasps_when_touching_the_plate():
     world.arm.set_magnet(True)
     world.step(20)
     assert not world.arm.grasp_attached()
-
-
-def test_door_base_collision_is_reported():
-    from atrv_sim.validation import straight_pull
-    # theta3(0) = 0, gamma = 90 deg on the human door: the leaf swings into the ATRV
-    result = straight_pull(ROBOT, HUMAN, 0.0, math.radians(90.0), speed_mps=0.1)
-    assert ('door', 'base') in result.collisions
-
-
-def test_drawer_opens_along_its_slide_within_its_travel():
-    from atrv_sim.validation import straight_pull
-    drawer = DEFAULT_OBJECTS['drawer']
-    result = straight_pull(ROBOT, drawer, 0.0, 0.0, speed_mps=0.1)
-    assert 0.25 < result.max_opening_attached <= drawer.travel_m + 1e-3
-
-
-def test_mirrored_door_opens_toward_the_robot_too():
-    from atrv_sim.validation import straight_pull
-    left = ObjectProfile(**{**HUMAN.__dict__, 'hinge_side': 'left'})
-    right = straight_pull(ROBOT, HUMAN, 0.0, math.radians(30.0), speed_mps=0.1)
-    mirrored = straight_pull(ROBOT, left, 0.0, math.radians(30.0), speed_mps=0.1)
-    assert mirrored.max_opening_attached == pytest.approx(right.max_opening_attached,
-                                                          abs=math.radians(0.5))
-    assert mirrored.max_opening_attached > math.radians(30.0)
 
 
 def test_plants_are_safe_to_call_from_emulator_threads_while_stepping():

@@ -1,3 +1,2 @@
-"""Door kinematics and planner, the door_opener sequencer, the MCAP trial recorder and the
-door_trials CLI.
-"""
+"""The runtime door-opening behaviour: kinematics, planner, door estimate, approach, the trial
+sequencer and the door_opener node. Nothing offline lives here (see atrv_trials)."""

@@ -28,13 +28,14 @@ the slide line at the closed drawer front; opening is in metres. All angles in r
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from atrv_common.config_files import config_file
 
 # Why a straight-line prediction ends (Prediction.limit). Documented, stable strings.
 LIMIT_ARM_STRETCHED = 'arm_stretched'  # platform reached r1 + a (or |x| = a for a drawer)
@@ -51,19 +52,6 @@ DEFAULT_CLEARANCE_M = 0.66   # eq. 9: projected opening a robot can drive straig
 _EPS = 1e-12
 _BRANCH_TOL = 1e-9           # |cos(theta3 - beta)| below this: start on the annulus boundary
 _TWO_PI = 2.0 * math.pi
-
-REPO_ROOT = Path(__file__).resolve().parents[3]
-
-
-def _config_path(name: str) -> Path:
-    """config/<name>: $REPO_ROOT's, the checkout's this module lives in, else the CWD's."""
-    env_root = os.environ.get('REPO_ROOT')
-    for base in ([Path(env_root)] if env_root else []) + [REPO_ROOT, Path.cwd()]:
-        path = base / 'config' / name
-        if path.exists():
-            return path
-    return Path('config') / name
-
 
 @dataclass(frozen=True)
 class ArmGeometry:
@@ -761,7 +749,7 @@ def profile_from_mapping(name: str, values: Mapping[str, Any]) -> ObjectProfile:
 
 def load_objects(path: str | Path | None = None) -> dict[str, ObjectProfile]:
     """The object profiles of config/doors.yaml, by name."""
-    params = _read_ros_params(path or _config_path('doors.yaml'))
+    params = _read_ros_params(config_file('doors.yaml', path))
     names = params.get('object_names')
     if not isinstance(names, list) or not names:
         raise ValueError('doors.yaml: object_names must list the profiles')
@@ -776,7 +764,7 @@ def load_objects(path: str | Path | None = None) -> dict[str, ObjectProfile]:
 
 def load_robot(path: str | Path | None = None) -> RobotProfile:
     """config/robot.yaml as a RobotProfile."""
-    params = _read_ros_params(path or _config_path('robot.yaml'))
+    params = _read_ros_params(config_file('robot.yaml', path))
     arm_p, base_p = params.get('arm', {}), params.get('base', {})
     arm = ArmGeometry(float(arm_p.get('arm_length_m', 0.43)),
                       float(arm_p.get('hand_length_m', 0.127)))

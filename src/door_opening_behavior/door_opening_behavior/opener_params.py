@@ -17,9 +17,11 @@ DOOR_POSE = ('door_x_m', 'door_y_m', 'door_yaw_rad')
 
 D = 'double'
 PARAMS = [
-    ParamSpec('object_profile', 'string', 'human', 'door/drawer profile name in objects_file'),
-    ParamSpec('objects_file', 'string', 'config/doors.yaml', 'object profiles (issue-5 format)'),
-    ParamSpec('robot_file', 'string', 'config/robot.yaml', 'arm geometry and mount'),
+    ParamSpec('object_profile', 'string', 'human', 'door/drawer profile name in doors_file'),
+    ParamSpec('doors_file', 'string', '',
+              'door and drawer profiles ("" = atrv_bringup\'s doors.yaml)'),
+    ParamSpec('robot_file', 'string', '',
+              'arm geometry and mount ("" = atrv_bringup\'s robot.yaml)'),
     ParamSpec('door_x_m', D, 1.0, 'door frame origin (hinge axis) in odom, x'),
     ParamSpec('door_y_m', D, 0.0, 'door frame origin (hinge axis) in odom, y'),
     ParamSpec('door_yaw_rad', D, 0.0, 'door frame +X (along the closed door) in odom',

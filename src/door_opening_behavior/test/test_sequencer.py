@@ -6,10 +6,8 @@ pin the state machine itself: order of phases, preconditions, timeouts, every ab
 teleop/e-stop yielding and the no-false-success rule.
 """
 
-import ast
 import dataclasses
 import math
-from pathlib import Path
 
 import pytest
 from door_opener_fakes import FakeRobot, run
@@ -58,17 +56,6 @@ def phases_seen(outputs):
         if not seen or seen[-1] != out.phase:
             seen.append(out.phase)
     return seen
-
-
-def test_core_never_imports_rclpy():
-    pkg = Path(__file__).resolve().parents[1] / 'door_opening_behavior'
-    for name in ('sequencer.py', 'approach.py', 'door_estimator.py', 'conversions.py',
-                 'opener_params.py', 'trial_stack.py'):
-        tree = ast.parse((pkg / name).read_text())
-        for node in ast.walk(tree):
-            mods = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                    else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
-            assert not any(m.split('.')[0] == 'rclpy' for m in mods), f'{name} imports rclpy'
 
 
 def test_happy_path_runs_every_phase_in_order_and_succeeds():

@@ -1,0 +1,1 @@
+"""Bring-up of the ATRV door opener: the params files, installed to share/."""

@@ -1,0 +1,210 @@
+# Parameters for the simulated robot (atrv_sim): the same nodes as on the robot, pointed at the
+# emulators' pseudo-terminals. Only device paths and timing-related values differ from hardware.yaml.
+
+# ---- base_bridge (atrv_base_bridge) ----
+base_bridge:
+  ros__parameters:
+    port: /tmp/atrv_sim/default/rflex
+    baudrate: 115200
+    # no lifecycle manager in simulation: configure + activate at start-up
+    autostart: true
+    hardware_id: atrv-rflex-sim
+    distance_units_per_m: 143214.0
+    angle_units_per_rad: 37781.0
+    # the paper's drive-away runs at 1 m/s, 1 m/s^2 (door_opener drive_speed/accel must not
+    # exceed these; `door_trials` checks)
+    max_speed_mps: 1.0
+    max_turn_radps: 1.0
+    max_accel_mps2: 1.0
+    max_turn_accel_radps2: 2.6
+    trans_torque: 30000
+    rot_torque: 35000
+    cmd_timeout_s: 0.25
+    teleop_timeout_s: 0.25
+    teleop_hold_s: 2.0
+    resend_period_s: 0.05
+    report_period_s: 0.1
+    dio_report_period_s: 0.1
+    status_period_s: 1.0
+    joystick_poll_period_s: 0.2
+    tx_stuffing: true
+    zero_speed_workaround: false
+    write_gap_s: 0.001
+    reconnect_max_s: 1.0
+    odom_frame: odom
+    base_frame: base_link
+    odom_max_jump_m: 0.5
+    odom_max_jump_rad: 0.5
+    odom_stale_s: 0.5
+    diagnostics_period_s: 1.0
+
+# ---- rflex_emulator (atrv_sim) ----
+rflex_emulator:
+  ros__parameters:
+    device_dir: /tmp/atrv_sim/default
+    device_name: rflex
+    distance_units_per_m: 143214.0
+    angle_units_per_rad: 37781.0
+    command_timeout_s: 0.5
+    battery_volts: 26.4
+    brake_on_at_start: true
+    stuff_replies: true
+    plant_rate_hz: 200.0
+    ground_truth_rate_hz: 20.0
+    garbage_bytes: 64
+    diagnostics_period_s: 1.0
+
+# ---- arm_driver (clutch_arm_driver) ----
+arm_driver:
+  ros__parameters:
+    autostart: true
+    can_interface: slcan
+    can_channel: /tmp/atrv_sim/default/can0
+    can_bitrate: 500000
+    slcan_sleep_after_open_s: 0.0
+    can_reconnect_max_s: 1.0
+    reply_timeout_s: 0.03
+    request_retries: 2
+    poll_rate_hz: 100.0
+    state_word_every_n: 10
+    silent_after_failures: 3
+    bus_silent_timeout_s: 1.0
+    watchdog_period_s: 0.0
+    joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
+    module_ids: [13, 12, 11]
+    min_pos_rad: [-2.9, -2.9, -2.0]
+    max_pos_rad: [2.9, 2.9, 2.0]
+    max_vel_radps: [0.8, 0.8, 0.8]
+    max_acc_radps2: [1.3, 1.3, 1.3]
+    home_on_activate: true
+    homing_timeout_s: 15.0
+    encoder_sees_joint_when_free: false
+    clutched_joints: [base_yaw_joint, wrist_yaw_joint]
+    solenoid_pins: [8, 9]
+    lock_sensor_pins: [2, 3]
+    magnet_pin: 10
+    grasp_sensor_pin: 4         # grasp-contact sensor on the magnet face, HIGH = plate held; -1 = none
+    grasp_confirm_timeout_s: 0.5
+    firmata_port: /tmp/atrv_sim/default/firmata
+    firmata_baudrate: 57600
+    pin_confirm_timeout_s: 1.0
+    reengage_timeout_s: 2.0
+    joint_state_rate_hz: 125.0
+    diagnostics_rate_hz: 4.0
+
+# ---- arm_emulator (atrv_sim) ----
+arm_emulator:
+  ros__parameters:
+    device_dir: /tmp/atrv_sim/default
+    can_device_name: can0
+    firmata_device_name: firmata
+    can_bitrate: 500000
+    joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
+    module_ids: [13, 12, 11]
+    start_angles_rad: [0.15, -0.1, 0.05]
+    max_vel_radps: [1.0, 1.2, 1.2]
+    max_acc_radps2: [2.0, 2.5, 2.5]
+    min_pos_rad: [-3.0, -3.0, -2.1]
+    max_pos_rad: [3.0, 3.0, 2.1]
+    homing_vel_radps: 0.6
+    clutched_joints: [base_yaw_joint, wrist_yaw_joint]
+    solenoid_pins: [8, 9]
+    lock_sensor_pins: [2, 3]
+    magnet_pin: 10
+    grasp_sensor_pin: 4         # HIGH while the magnet holds the plate; -1 = no sensor
+    pin_travel_s: 0.08
+    lock_tolerance_rad: 0.0174533
+    spring_time_constant_s: 0.3
+    step_rate_hz: 200.0
+    ground_truth_rate_hz: 50.0
+    silent_module_joint: wrist_yaw_joint
+
+# ---- sim_world (atrv_sim) ----
+# The MuJoCo world (1 kHz, paced to wall-clock time) behind the rFLEX, PowerCube-over-SLCAN and
+# Firmata emulators. Device links appear in device_dir; the drivers above point at them. Frames:
+# the door frame (origin on the hinge axis, X toward the handle, Y toward the robot).
+sim_world:
+  ros__parameters:
+    device_dir: /tmp/atrv_sim/default
+    rflex_device_name: rflex
+    can_device_name: can0
+    firmata_device_name: firmata
+    robot_file: ''              # '' = atrv_bringup's installed robot.yaml
+    doors_file: ''              # '' = atrv_bringup's installed doors.yaml
+    object: human               # cabinet | human | cage | drawer
+    start_mode: grasp           # grasp: paper start pose; pose: start_x/y/yaw, arm at 0
+    start_theta3_rad: 0.0
+    start_gamma_rad: 0.5236     # 30 deg
+    start_x_m: 0.4
+    start_y_m: 1.6
+    start_yaw_rad: 1.5708
+    door_opening: 0.0
+    timestep_s: 0.001
+    real_time_rate: 1.0
+    breakaway_force_n: 150.0
+    breakaway_torque_nm: 50.0
+    weak_magnet_factor: 0.1
+    pin_travel_s: 0.08
+    lock_tolerance_rad: 0.0174533
+    ground_truth_rate_hz: 50.0
+    diagnostics_period_s: 1.0
+    distance_units_per_m: 143214.0
+    angle_units_per_rad: 37781.0
+    command_timeout_s: 0.5
+    battery_volts: 26.4
+    brake_on_at_start: true
+    stuff_replies: true
+    garbage_bytes: 64
+    can_bitrate: 500000
+    joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
+    module_ids: [13, 12, 11]
+    max_vel_radps: [1.0, 1.2, 1.2]
+    max_acc_radps2: [2.0, 2.5, 2.5]
+    min_pos_rad: [-3.0, -3.0, -2.1]
+    max_pos_rad: [3.0, 3.0, 2.1]
+    homing_vel_radps: 0.6
+    homed_at_start: false
+    clutched_joints: [base_yaw_joint, wrist_yaw_joint]
+    solenoid_pins: [8, 9]
+    lock_sensor_pins: [2, 3]
+    magnet_pin: 10
+    grasp_sensor_pin: 4         # HIGH while the magnet holds the plate; -1 = no sensor
+    silent_module_joint: wrist_yaw_joint
+
+# ---- trial_recorder (door_opening_behavior) ----
+trial_recorder:
+  ros__parameters:
+    output_dir: trials
+    compression: zstd
+    chunk_size_bytes: 262144
+    flush_interval_s: 1.0
+    tail_s: 1.0
+    result_wait_s: 30.0
+
+# ---- door_opener (door_opening_behavior) ----
+# The door's hinge in the odom frame (the robot starts at the odom origin facing +x). The full
+# stack (`door_trials demo/sweep`, tests/stack.py) derives sim_world's object and spawn pose
+# (start_mode pose) from these values (trial_stack.stack_parameters): set the door here only.
+door_opener:
+  ros__parameters:
+    object_profile: human
+    doors_file: ''              # '' = atrv_bringup's installed doors.yaml
+    robot_file: ''              # '' = atrv_bringup's installed robot.yaml
+    door_x_m: 1.0
+    door_y_m: -1.5
+    door_yaw_rad: 0.0
+    theta3_0: auto            # rad, or auto (planner)
+    gamma: auto               # rad, or auto (planner)
+    success_target: auto      # rad (m for a drawer), or auto (eq. 9 / 90 deg / 75 %)
+    drive_speed_mps: 1.0
+    drive_accel_mps2: 1.0
+    course_correction: false
+    approach_speed_mps: 0.4
+    approach_accel_mps2: 0.5
+    approach_turn_rate_radps: 0.6
+    # the magnet grasps within about a centimetre: arrive close, the arm re-aims at the handle
+    approach_position_tolerance_m: 0.005
+    approach_heading_tolerance_rad: 0.01
+    approach_standoff_m: 0.5
+    arm_move_duration_s: 2.0
+    tick_hz: 50.0

@@ -1,0 +1,35 @@
+"""Where the params files live: installed with atrv_bringup, found through the ament index.
+
+Every node that reads a file of the bring-up (robot.yaml, doors.yaml) has a parameter naming
+the file; an empty value means the installed copy, so a robot and a laptop read the same files
+without guessing where the checkout is.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+BRINGUP_PACKAGE = 'atrv_bringup'
+
+
+def bringup_config_dir() -> Path:
+    """share/atrv_bringup/config of the sourced workspace."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    try:
+        share = get_package_share_directory(BRINGUP_PACKAGE)
+    except PackageNotFoundError:
+        raise FileNotFoundError(
+            f'package {BRINGUP_PACKAGE!r} is not in the ament index (AMENT_PREFIX_PATH): '
+            'source the workspace (scripts/env.sh or install/setup.bash) or name the file '
+            'explicitly') from None
+    return Path(share) / 'config'
+
+
+def config_file(name: str, override: str | os.PathLike[str] | None = None) -> Path:
+    """`override` when given (a path, relative to the working directory), else the installed
+    config/<name>. A file that does not exist is an error naming the path."""
+    path = Path(override) if override else bringup_config_dir() / name
+    if not path.is_file():
+        raise FileNotFoundError(f'{name}: no such file {path}')
+    return path

@@ -1,0 +1,1 @@
+"""Robot-side trial recorder: one MCAP bag per door-opening trial."""

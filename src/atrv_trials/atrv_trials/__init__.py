@@ -1,0 +1,1 @@
+"""Offline tooling: the door_trials CLI, trial analysis, plots, simulated-stack runs."""

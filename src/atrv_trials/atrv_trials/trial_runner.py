@@ -1,0 +1,158 @@
+"""The demo's and sweep's own rclpy node: is a part up, activate lifecycle parts, start a trial,
+follow its phase and door angle, wait for the result and the recorder's file."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from atrv_trials.spun_node import SpunNode
+from atrv_trials.trial_stack import Part
+
+_LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+class TrialRunner(SpunNode):
+    def __init__(self, domain_id: int, name: str = 'door_trials') -> None:
+        super().__init__(domain_id, name)
+        self.lock = threading.Lock()
+        self.phase: str | None = None
+        self.phase_history: list[str] = []
+        self.door_angle_rad: float | None = None
+        self.result: DiagnosticStatus | None = None
+        self.result_stamp = 0.0
+        self.recording: str | None = None
+        self.recording_history: list[str] = []
+        self.recorder_phase: str | None = None   # the phase the recorder last received
+        n = self.node
+        n.create_subscription(String, '/door_opening/phase', self._on_phase, _LATCHED)
+        n.create_subscription(Float64, '/door_opening/door_angle', self._on_angle, 10)
+        n.create_subscription(DiagnosticStatus, '/door_opening/result', self._on_result,
+                              _LATCHED)
+        n.create_subscription(String, '/trial_recorder/recording', self._on_recording, _LATCHED)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.client(Trigger, '/door_opening/start')   # discovered while the stack comes up
+
+    # -- callbacks -----------------------------------------------------------------------------
+    def _on_phase(self, msg: String) -> None:
+        with self.lock:
+            self.phase = msg.data
+            self.phase_history.append(msg.data)
+
+    def _on_angle(self, msg: Float64) -> None:
+        with self.lock:
+            self.door_angle_rad = msg.data
+
+    def _on_result(self, msg: DiagnosticStatus) -> None:
+        with self.lock:
+            self.result = msg
+            self.result_stamp = time.monotonic()
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == 'trial_recorder':
+                values = {kv.key: kv.value for kv in status.values}
+                with self.lock:
+                    self.recorder_phase = values.get('last_phase') or None
+
+    def recorder_follows_phases(self) -> bool:
+        """True once the recorder reports the same phase we see: its subscription is matched,
+        so it cannot miss the start of the next trial."""
+        with self.lock:
+            return self.phase is not None and self.recorder_phase == self.phase
+
+    def _on_recording(self, msg: String) -> None:
+        with self.lock:
+            self.recording = msg.data
+            self.recording_history.append(msg.data)
+
+    # -- graph and services --------------------------------------------------------------------
+    def is_up(self, part: Part) -> bool:
+        """On the graph, and for the parts a trial depends on, ready: a node is on the graph
+        before its constructor has made its publishers and subscriptions."""
+        names = {(ns.rstrip('/') + '/' + n) for n, ns in
+                 self.node.get_node_names_and_namespaces()}
+        if part.node not in names:
+            return False
+        with self.lock:
+            phase_seen, recording_seen = self.phase is not None, self.recording is not None
+        if part.label == 'sim_world':
+            # its node joins the graph before the world and the device links exist; the ground
+            # truth publisher comes after them, and the drivers open those links at once
+            return self.node.count_publishers('/sim/ground_truth') > 0
+        if part.label == 'door_opener':
+            return phase_seen  # its latched phase reached us
+        if part.label == 'trial_recorder':
+            subscribers = self.node.get_subscriptions_info_by_topic('/door_opening/phase')
+            name = part.node.rsplit('/', 1)[-1]
+            return recording_seen and any(i.node_name == name for i in subscribers)
+        return True
+
+    def _lifecycle_state(self, part: Part) -> str | None:
+        reply = self.call_service(GetState, f'{part.node}/get_state', GetState.Request(), 5.0,
+                                  resend_s=1.0)
+        return None if reply is None else reply.current_state.label
+
+    def activate(self, part: Part, autostarts: bool = False,
+                 timeout_s: float = 30.0) -> str | None:
+        """Bring a lifecycle part to 'active'; None = ok, else what went wrong.
+
+        A part that autostarts owns its own transitions, so it is only watched until it is
+        active (sending transitions too would race its own). Otherwise this configures and
+        activates it; ChangeState answers once the transition (the arm's homing) is done.
+        """
+        deadline = time.monotonic() + timeout_s
+        label = self._lifecycle_state(part)
+        if label is None:
+            return 'get_state did not answer: not a lifecycle node?'
+        if autostarts:
+            while label != 'active':
+                if label in ('finalized', 'errorprocessing') or time.monotonic() >= deadline:
+                    return f'autostart did not reach active (state {label!r})'
+                time.sleep(0.1)
+                label = self._lifecycle_state(part)
+                if label is None:
+                    return 'get_state stopped answering'
+            return None
+        for transition, start_label in ((Transition.TRANSITION_CONFIGURE, 'unconfigured'),
+                                        (Transition.TRANSITION_ACTIVATE, 'inactive')):
+            if label != start_label:
+                continue
+            reply = self.call_service(ChangeState, f'{part.node}/change_state',
+                                      ChangeState.Request(transition=Transition(id=transition)),
+                                      max(0.1, deadline - time.monotonic()))
+            if reply is not None and not reply.success:
+                return f'transition {transition} from {label!r} refused'
+            # Not safe to resend: a lost reply is judged by the state the node is in now.
+            label = self._lifecycle_state(part)
+            if label is None:
+                return 'get_state stopped answering'
+            if reply is None and label == start_label:
+                return f'transition {transition} from {start_label!r} timed out'
+        return None if label == 'active' else f'in lifecycle state {label!r}'
+
+    def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
+        """Call /door_opening/start. A start is not safe to repeat, so a lost reply is judged
+        by the phase: door_opener leaves 'idle' only for a trial it accepted."""
+        with self.lock:
+            seen = len(self.phase_history)
+        reply = self.call_service(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
+        if reply is not None:
+            return bool(reply.success), reply.message
+        with self.lock:
+            began = [p for p in self.phase_history[seen:] if p != 'idle']
+        if began:
+            return True, f'(reply lost; door_opener went to {began[0]!r})'
+        return False, '/door_opening/start did not answer'
+
+    def snapshot(self) -> tuple[str | None, float | None]:
+        with self.lock:
+            return self.phase, self.door_angle_rad

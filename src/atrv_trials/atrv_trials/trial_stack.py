@@ -1,0 +1,256 @@
+"""Bring the simulated stack up part by part, and say which part failed (ROS-free).
+
+Each part is started from the colcon install space with config/sim.yaml in one domain of its
+own (`atrv_trials.processes`), then waited for until its node is on the graph; the check is handed
+in (`is_up`), so this module never imports rclpy. Parts come up in order, so the first one that
+dies or never appears is the one named in the `StackError`.
+
+`stack_parameters` is the one place where the parts' settings that must agree are derived from
+each other (the demo, the sweep and the full-stack tests all use it): sim_world builds the
+object door_opener was told about and spawns the robot where door_opener expects it (the odom
+origin; door_opener has the door's hinge pose in odom), the drivers point at the run's own
+device directory, and door_opener's overrides are checked against its declared parameters.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from atrv_common.config_files import config_file
+from atrv_common.params import validate
+from atrv_trials.processes import (
+    DomainLease,
+    ManagedProcess,
+    ProcessGroup,
+    allocate_domain,
+    find_install_dir,
+)
+from door_opening_behavior import opener_params
+from door_opening_behavior.approach import Pose2D
+
+
+@dataclass(frozen=True)
+class Part:
+    label: str
+    package: str
+    executable: str
+    node: str                       # fully qualified node name that shows it is up
+    lifecycle: bool = False         # brought to 'active' after it appears
+
+
+PARTS: tuple[Part, ...] = (
+    Part('sim_world', 'atrv_sim', 'sim_world', '/sim_world'),
+    Part('arm_driver', 'clutch_arm_driver', 'arm_driver', '/arm_driver', lifecycle=True),
+    Part('base_bridge', 'atrv_base_bridge', 'base_bridge', '/base_bridge', lifecycle=True),
+    # The recorder before the behaviour: DDS matching of its phase subscription can take a few
+    # seconds on a loaded machine, and it must be matched before the first phase change.
+    Part('trial_recorder', 'atrv_recorder', 'trial_recorder', '/trial_recorder'),
+    Part('door_opener', 'door_opening_behavior', 'door_opener', '/door_opener'),
+)
+
+
+class StackError(RuntimeError):
+    """A part of the stack failed; `part` names it, `log_tail` is the end of its output."""
+
+    def __init__(self, part: str, reason: str, log_tail: str = '') -> None:
+        super().__init__(f'{part}: {reason}')
+        self.part = part
+        self.reason = reason
+        self.log_tail = log_tail
+
+
+def log_tail(proc: ManagedProcess, lines: int = 15) -> str:
+    return '\n'.join(proc.log().rstrip().splitlines()[-lines:])
+
+
+def read_sections(params_file: Path) -> dict[str, dict[str, Any]]:
+    """node name -> its ros__parameters in a params file."""
+    doc = yaml.safe_load(Path(params_file).read_text()) or {}
+    return {name: dict(sec.get('ros__parameters') or {}) for name, sec in doc.items()
+            if isinstance(sec, dict)}
+
+
+def _bringup_file(value: str, name: str) -> str:
+    """An absolute path for a node's file parameter ('' = the installed atrv_bringup copy)."""
+    return str(config_file(name, value or None).resolve())
+
+
+def sim_spawn_pose(door_in_odom: Pose2D) -> Pose2D:
+    """base_link's start pose in the door frame (sim_world's frame) for a robot that starts at
+    the odom origin facing +x, given the door's hinge pose in odom (door_opener's parameters)."""
+    return door_in_odom.inverse()
+
+
+def stack_parameters(params_file: Path, overrides: Mapping[str, Mapping[str, Any]],
+                     device_dir: Path) -> dict[str, dict[str, Any]]:
+    """Per-part `-p` overrides that make one consistent simulated stack.
+
+    `overrides` (part label -> name -> value) are the caller's trial settings; door_opener's are
+    validated against its parameter list (ParameterError names a misspelt or bad one). Raises
+    ValueError when the settings contradict each other (e.g. a drive speed the base bridge
+    would clamp).
+    """
+    sections = read_sections(params_file)
+    out: dict[str, dict[str, Any]] = {k: dict(v) for k, v in overrides.items()}
+    opener_over = out.setdefault('door_opener', {})
+    string_params = {p.name for p in opener_params.PARAMS if p.type == 'string'}
+    for name, value in list(opener_over.items()):
+        if name in string_params and isinstance(value, (int, float)) \
+                and not isinstance(value, bool):
+            opener_over[name] = repr(float(value))     # theta3_0/gamma: a number or 'auto'
+    opener = validate(opener_params.PARAMS, {**sections.get('door_opener', {}), **opener_over})
+    doors_file = _bringup_file(opener['doors_file'], 'doors.yaml')
+    robot_file = _bringup_file(opener['robot_file'], 'robot.yaml')
+    opener_over.update(doors_file=doors_file, robot_file=robot_file)
+    door = Pose2D(*(opener[k] for k in opener_params.DOOR_POSE))
+    spawn = sim_spawn_pose(door)
+    sim = {'device_dir': str(device_dir), 'object': opener[opener_params.OBJECT_PROFILE],
+           'doors_file': doors_file, 'robot_file': robot_file, 'start_mode': 'pose',
+           'start_x_m': round(spawn.x_m, 9), 'start_y_m': round(spawn.y_m, 9),
+           'start_yaw_rad': round(spawn.yaw_rad, 9)}
+    out['sim_world'] = {**sim, **out.get('sim_world', {})}
+    world = {**sections.get('sim_world', {}), **out['sim_world']}
+    dev = Path(world['device_dir'])
+    out['base_bridge'] = {'port': str(dev / world.get('rflex_device_name', 'rflex')),
+                          **out.get('base_bridge', {})}
+    out['arm_driver'] = {'can_channel': str(dev / world.get('can_device_name', 'can0')),
+                         'firmata_port': str(dev / world.get('firmata_device_name', 'firmata')),
+                         **out.get('arm_driver', {})}
+    bridge = {**sections.get('base_bridge', {}), **out['base_bridge']}
+    for mine, theirs in (('drive_speed_mps', 'max_speed_mps'),
+                         ('drive_accel_mps2', 'max_accel_mps2')):
+        if theirs in bridge and float(opener[mine]) > float(bridge[theirs]) + 1e-9:
+            raise ValueError(f'door_opener.{mine} {opener[mine]} exceeds base_bridge.{theirs} '
+                             f'{bridge[theirs]}: the bridge would clamp the drive-away')
+    return out
+
+
+@dataclass
+class SimStack:
+    """The processes of one simulated run; `stop()` ends them all by PID."""
+
+    log_dir: Path
+    params_file: Path
+    overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    parts: Sequence[Part] = PARTS
+    install: Path | None = None
+    cwd: Path | None = None
+    startup_timeout_s: float = 30.0
+    lease: DomainLease | None = None
+    group: ProcessGroup | None = None
+    procs: dict[str, ManagedProcess] = field(default_factory=dict)
+
+    @property
+    def domain_id(self) -> int:
+        assert self.lease is not None, 'allocate() first'
+        return self.lease.domain_id
+
+    def allocate(self) -> int:
+        if self.lease is None:
+            self.lease = allocate_domain()
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            self.group = ProcessGroup(self.lease.domain_id, self.log_dir,
+                                      install=self.install or find_install_dir(), cwd=self.cwd)
+        return self.lease.domain_id
+
+    def autostarts(self, part: Part) -> bool:
+        """Whether the part's own `autostart` parameter (params file, then overrides) has it
+        configure and activate itself."""
+        node = part.node.rsplit('/', 1)[-1]
+        values = {**read_sections(self.params_file).get(node, {}),
+                  **self.overrides.get(part.label, {})}
+        return bool(values.get('autostart', False))
+
+    def start(self, is_up: Callable[[Part], bool],
+              activate: Callable[[Part, bool], str | None] = lambda part, autostarts: None,
+              progress: Callable[[str], None] = lambda text: None) -> None:
+        """Start every part in order; raise StackError naming the first that fails.
+
+        `activate(part, autostarts)` brings a lifecycle part to active (or, when it autostarts,
+        waits for it to get there) and returns an error text or None."""
+        self.allocate()
+        for part in self.parts:
+            progress(f'starting {part.label}')
+            self.start_part(part)
+            self.wait_up(part, is_up)
+            if part.lifecycle:
+                error = activate(part, self.autostarts(part))
+                if error:
+                    raise StackError(part.label, f'lifecycle activation failed: {error}',
+                                     log_tail(self.procs[part.label]))
+            progress(f'{part.label} is up')
+
+    def start_part(self, part: Part) -> ManagedProcess:
+        assert self.group is not None
+        ros_args = ros_param_args(self.overrides.get(part.label, {}))
+        try:
+            proc = self.group.start(part.package, part.executable, params_file=self.params_file,
+                                    ros_args=ros_args, node_name=part.node.rsplit('/', 1)[-1])
+        except (FileNotFoundError, PermissionError, OSError) as exc:
+            raise StackError(part.label, f'cannot start {part.package}/{part.executable}: '
+                                         f'{exc}') from exc
+        self.procs[part.label] = proc
+        return proc
+
+    def wait_up(self, part: Part, is_up: Callable[[Part], bool]) -> None:
+        proc = self.procs[part.label]
+        deadline = time.monotonic() + self.startup_timeout_s
+        while True:
+            self.check_alive()
+            if is_up(part):
+                return
+            if time.monotonic() >= deadline:
+                raise StackError(part.label, f'never came up: node {part.node} not on the graph '
+                                             f'after {self.startup_timeout_s:.0f} s',
+                                 log_tail(proc))
+            time.sleep(0.1)
+
+    def check_alive(self) -> None:
+        """Raise StackError for the first started part whose process has ended."""
+        for label, proc in self.procs.items():
+            if not proc.alive():
+                raise StackError(label, f'process exited with status {proc.popen.returncode} '
+                                        f'(log: {proc.log_path})', log_tail(proc))
+
+    def stop(self) -> None:
+        if self.group is not None:
+            self.group.stop_all()
+        if self.lease is not None:
+            self.lease.release()
+            self.lease = None
+
+    def __enter__(self) -> SimStack:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def ros_param_args(values: Mapping[str, object]) -> list[str]:
+    """`--ros-args` items setting these parameters (`-p name:=value` each)."""
+    args: list[str] = []
+    for key, value in values.items():
+        args += ['-p', f'{key}:={_ros_value(value)}']
+    return args
+
+
+def _ros_value(value: object) -> str:
+    """A `-p name:=value` value: rcl reads it as YAML, so a string that YAML would read as
+    something else (a number, a bool, empty) is quoted to stay a string."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_ros_value(v) for v in value) + ']'
+    if isinstance(value, str):
+        try:
+            same = yaml.safe_load(value) == value
+        except yaml.YAMLError:
+            same = False
+        return value if same and value else "'" + value.replace("'", "''") + "'"
+    return str(value)

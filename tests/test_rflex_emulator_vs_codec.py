@@ -1,0 +1,215 @@
+"""RflexEmulator on a real pty, spoken to as a host would: raw bytes on the device path.
+
+The host side uses the driver's codec (atrv_base_bridge.codec) to build and read packets; the
+emulator parses with its own code. Both are pinned to the reference's example packet.
+"""
+
+import os
+import threading
+import time
+
+import pytest
+
+from atrv_base_bridge import codec
+from atrv_base_bridge.codec import (
+    AxisCommand,
+    JoystickState,
+    MotorReport,
+    StreamDecoder,
+    SysStatus,
+)
+from atrv_common.waiting import wait_until
+from atrv_sim.pty_device import PtyDevice
+from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
+
+REFERENCE_EXAMPLE = bytes.fromhex(
+    '1b 02 02 00 07 0e 00 00 00 b1 5d 00 00 f8 4f 00 00 75 30 01 14 1b 03')
+
+
+class RecordingPlant:
+    """A BasePlant whose odometry the test sets and whose drive calls it sees."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.v = self.w = 0.0
+        self.distance_m = self.bearing_rad = 0.0
+
+    def drive(self, v_mps, w_radps):
+        with self.lock:
+            self.v, self.w = v_mps, w_radps
+
+    def wheel_odometry(self):
+        with self.lock:
+            return self.distance_m, self.bearing_rad
+
+
+class Host:
+    """The driver's end of the pty."""
+
+    def __init__(self, path):
+        self.fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        self.decoder = StreamDecoder()
+        self.received = []
+
+    def send(self, packet_or_bytes):
+        data = packet_or_bytes if isinstance(packet_or_bytes, bytes) else codec.encode_packet(
+            packet_or_bytes)
+        os.write(self.fd, data)
+
+    def poll(self):
+        try:
+            while True:
+                chunk = os.read(self.fd, 4096)
+                if not chunk:
+                    break
+                self.received += [(time.monotonic(), codec.parse_from_base(p))
+                                  for p in self.decoder.feed(chunk)]
+        except (BlockingIOError, OSError):
+            pass
+        return self.received
+
+    def wait_for(self, predicate, timeout_s, what):
+        return wait_until(lambda: [m for _, m in self.poll() if predicate(m)], timeout_s, what)
+
+    def close(self):
+        os.close(self.fd)
+
+
+@pytest.fixture
+def rig(tmp_path):
+    device = PtyDevice(tmp_path / 'rflex')
+    plant = RecordingPlant()
+    commands = []
+    config = RflexEmulatorConfig(distance_units_per_m=90810.0, angle_units_per_rad=37000.0,
+                                 command_timeout_s=0.3)
+    emu = RflexEmulator(device, plant, config,
+                        on_command=lambda t, v, w: commands.append((t, v, w)))
+    emu.start()
+    host = Host(tmp_path / 'rflex')
+    yield emu, plant, host, commands
+    host.close()
+    emu.stop()
+    device.close()
+
+
+def test_reference_example_sets_half_a_metre_per_second(rig):
+    emu, plant, host, commands = rig
+    host.send(codec.brake(False))
+    host.send(REFERENCE_EXAMPLE)
+    wait_until(lambda: emu.snapshot()['target_v_mps'] == pytest.approx(0.5), 2.0, 'target')
+    host.send(codec.axis_set_dir(AxisCommand(1, 0, 0, 0, True)))
+    wait_until(lambda: commands, 2.0, 'on_command')
+    t0 = time.monotonic()
+    wait_until(lambda: plant.v > 0.1, 2.0, 'the plant ramps up')
+    with plant.lock:
+        v = plant.v
+    assert v <= 0.7 * (time.monotonic() - t0 + 0.3) + 1e-6  # never faster than the ramp
+    assert commands[-1][1:] == pytest.approx((0.5, 0.0))
+
+
+def test_brake_on_holds_the_base(rig):
+    emu, plant, host, _ = rig
+    host.send(REFERENCE_EXAMPLE)  # brake is on at power-up
+    wait_until(lambda: emu.snapshot()['axis_commands'] == 1, 2.0, 'command parsed')
+    time.sleep(0.1)  # let it run some cycles: the plant must still be told zero
+    assert plant.v == 0.0 and emu.snapshot()['brake_on'] is True
+
+
+def test_reports_at_requested_period_translation_first(rig):
+    emu, plant, host, _ = rig
+    with plant.lock:
+        plant.distance_m, plant.bearing_rad = 1.5, -0.25
+    host.send(codec.report_request(50000, 3))
+    host.wait_for(lambda m: isinstance(m, MotorReport), 2.0, 'reports')
+    time.sleep(0.5)
+    host.send(codec.report_request(0, 0))
+    reports = [(t, m) for t, m in host.poll() if isinstance(m, MotorReport)]
+    assert reports[0][1].axis == 0 and reports[1][1].axis == 1
+    assert reports[0][1].position == round(1.5 * 90810)
+    assert reports[1][1].position == round(-0.25 * 37000)
+    periods = [b[0] - a[0] for a, b in zip(reports[::2], reports[2::2])]
+    assert 0.03 < sum(periods) / len(periods) < 0.08
+    # reports stop after 0/0
+    time.sleep(0.15)
+    count = len(host.poll())
+    time.sleep(0.2)
+    assert len(host.poll()) == count
+
+
+def test_status_reply_has_battery_and_brake(rig):
+    emu, _, host, _ = rig
+    host.send(codec.sys_status_poll())
+    (status,) = host.wait_for(lambda m: isinstance(m, SysStatus), 2.0, 'status')
+    assert status.brake_on is True
+    assert status.volts_raw == round((26.4 - 1.2) * 100)
+    host.send(codec.brake(False))
+    host.send(codec.sys_status_poll())
+    host.wait_for(lambda m: isinstance(m, SysStatus) and not m.brake_on, 2.0, 'brake off')
+
+
+def test_own_failsafe_stops_when_commands_cease(rig):
+    emu, plant, host, _ = rig
+    host.send(codec.brake(False))
+    host.send(REFERENCE_EXAMPLE)
+    stopped_sending = time.monotonic()
+    wait_until(lambda: plant.v > 0.05, 2.0, 'moving')
+    wait_until(lambda: emu.snapshot()['failsafe_stops'] == 1, 2.0, 'failsafe')
+    assert 0.25 < time.monotonic() - stopped_sending < 0.6
+    wait_until(lambda: plant.v == 0.0, 2.0, 'ramped down to zero')
+
+
+def test_garbage_from_host_is_counted_and_sync_recovers(rig):
+    emu, _, host, _ = rig
+    bad = bytearray(REFERENCE_EXAMPLE)
+    bad[-3] ^= 1
+    host.send(b'\x1b\x02\x02\x00\x07' + b'\x1b\x09' + bytes(bad) + b'\xff\x1b' + REFERENCE_EXAMPLE)
+    wait_until(lambda: emu.snapshot()['axis_commands'] == 1, 2.0, 'the good packet')
+    stats = emu.snapshot()
+    assert stats['checksum_errors'] == 1 and stats['framing_errors'] >= 1
+
+
+def test_faults_garbage_drop_replies_close_reopen(rig, tmp_path):
+    emu, _, host, _ = rig
+    emu.inject_garbage(b'\x1b\x02\x00garbage')
+    host.send(codec.sys_status_poll())
+    host.wait_for(lambda m: isinstance(m, SysStatus), 2.0, 'status after garbage')
+    assert host.decoder.stats.framing_errors + host.decoder.stats.bytes_discarded > 0
+
+    emu.set_drop_replies(True)
+    host.poll()
+    n = len(host.received)
+    host.send(codec.sys_status_poll())
+    time.sleep(0.2)
+    assert len(host.poll()) == n and emu.snapshot()['replies_dropped'] >= 1
+    emu.set_drop_replies(False)
+
+    emu.close_port()
+    assert not (tmp_path / 'rflex').exists()
+    assert emu.snapshot()['port_open'] is False
+    emu.reopen_port()
+    host2 = Host(tmp_path / 'rflex')
+    try:
+        host2.send(codec.sys_status_poll())
+        host2.wait_for(lambda m: isinstance(m, SysStatus), 2.0, 'status on the new port')
+    finally:
+        host2.close()
+
+
+def test_joystick_override_drives_and_host_moves_are_ignored(rig):
+    """The reference: button bit 0 set -> the joystick drives, host commands ignored."""
+    emu, plant, host, _ = rig
+    host.send(codec.brake(False))
+    host.send(codec.joystick_poll())
+    host.wait_for(lambda m: isinstance(m, JoystickState) and m.buttons == 0, 2.0,
+                  'joystick at rest')
+    emu.set_joystick(True, forward=0.4)
+    host.send(codec.joystick_poll())
+    state = host.wait_for(lambda m: isinstance(m, JoystickState) and m.buttons & 1, 2.0,
+                          'override button')[-1]
+    assert (state.x, state.y) == (0, 400)
+    wait_until(lambda: plant.v > 0.15, 2.0, 'the joystick driving')    # 0.4 x 0.5 m/s
+    host.send(REFERENCE_EXAMPLE)                                       # the host says 0.5
+    wait_until(lambda: emu.snapshot()['axis_commands_ignored'] == 1, 2.0, 'ignored')
+    assert emu.snapshot()['target_v_mps'] == pytest.approx(0.2)
+    emu.set_joystick(False)
+    wait_until(lambda: plant.v == 0.0, 2.0, 'stopped when let go')
