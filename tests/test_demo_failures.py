@@ -115,7 +115,7 @@ def _alive(pid: int) -> bool:
 
 
 FAKE_BEHAVIOR = f"""#!{sys.executable}
-# A stand-in door_opener speaking the DESIGN §4 contract (the real one is on another branch).
+# A stand-in door_opener speaking the topic contract of docs/architecture.md.
 import os, sys, rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.qos import DurabilityPolicy, QoSProfile

@@ -250,3 +250,17 @@ def test_architecture_document_lists_the_package_xml_dependencies():
     actual = {name: {d.name for d in parse_package(SRC / name / 'package.xml').exec_depends
                      if d.name in EXPECTED} for name in PACKAGES}
     assert listed == actual
+
+
+ROBOT_IMAGE = {'atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening_behavior',
+               'atrv_recorder', 'atrv_bringup'}
+
+
+def test_robot_image_builds_the_robot_packages_and_their_dependencies_only():
+    text = (REPO_ROOT / 'docker' / 'Dockerfile').read_text()
+    listed = set(re.search(r'^ARG ROBOT_PACKAGES="([^"]*)"', text, flags=re.M).group(1).split())
+    assert listed == ROBOT_IMAGE
+    for name in sorted(ROBOT_IMAGE):
+        ours = {d.name for d in parse_package(SRC / name / 'package.xml').exec_depends
+                if d.name in EXPECTED}
+        assert ours <= ROBOT_IMAGE, f'{name} needs {sorted(ours - ROBOT_IMAGE)} on the robot'

@@ -39,7 +39,7 @@ TYPES = {
 
 
 class FakeStack:
-    """Publishers for every recorded topic on the probe, QoS as DESIGN §4 says."""
+    """Publishers for every recorded topic on the probe, QoS as docs/architecture.md says."""
 
     def __init__(self, probe) -> None:
         self.probe = probe

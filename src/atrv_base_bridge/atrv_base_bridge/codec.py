@@ -1,6 +1,6 @@
 """rFLEX packets: pure functions over bytes and frozen dataclasses (no I/O, no clocks).
 
-Wire format (shared/reference/rflex-protocol.md §1): ESC STX, port, id, opcode, len, data,
+Wire format (docs/hardware-protocols.md): ESC STX, port, id, opcode, len, data,
 checksum (XOR of port..data), ESC ETX; big-endian fields; inside the frame 0x1B is stuffed as
 1B 00 and 0x7C as 7C 1B 01. `StreamDecoder` turns an arbitrary byte stream into packets and
 always resynchronises on the next ESC STX, so garbage can cost packets but never sync for good.

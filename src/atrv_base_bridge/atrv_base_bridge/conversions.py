@@ -12,7 +12,7 @@ _I32_SPAN = 1 << 32
 
 @dataclass(frozen=True)
 class RflexScale:
-    """Conversion factors; full-size ATRV defaults (shared/reference, KTH driver)."""
+    """Conversion factors; full-size ATRV defaults (docs/hardware-protocols.md)."""
 
     distance_units_per_m: float = 143214.0
     angle_units_per_rad: float = 37781.0

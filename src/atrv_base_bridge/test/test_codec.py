@@ -23,7 +23,7 @@ from atrv_base_bridge.conversions import (
     wrap_delta_i32,
 )
 
-# shared/reference/rflex-protocol.md §1: translation 0.5 m/s at 90810 units/m, accel 0.7 m/s^2,
+# docs/hardware-protocols.md, rFLEX: translation 0.5 m/s at 90810 units/m, accel 0.7 m/s^2,
 # torque 30000, forward.
 REFERENCE_EXAMPLE = bytes.fromhex(
     '1b 02 02 00 07 0e 00 00 00 b1 5d 00 00 f8 4f 00 00 75 30 01 14 1b 03')

@@ -3,7 +3,7 @@
 # ROS params style under `/**:` so any node can take `--params-file config/doors.yaml`; nested
 # keys become dotted parameter names (e.g. `human.radius_m`). SI units, angles in radians.
 #
-# Kinematic frame of a door (see DESIGN.md §4): origin on the hinge axis, X along the closed door
+# Kinematic frame of a door (docs/architecture.md, Frames): origin on the hinge axis, X along the closed door
 # toward the handle, Y toward the pull side (where the robot stands), Z up; theta1 > 0 opens the
 # door toward the robot. A drawer's frame: origin on the handle's slide line at the closed front,
 # Y = pull direction.

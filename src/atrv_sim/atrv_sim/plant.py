@@ -27,8 +27,9 @@ class BasePlant(Protocol):
 class ArmPlant(Protocol):
     """The arm's joints, clutches and magnet as the PowerCube modules and the I/O board see them.
 
-    Joint names are the URDF names of DESIGN.md §4. The motor side is what a PowerCube module
-    drives and its encoder reads; the joint side follows it only while the clutch pin is in.
+    Joint names are those of /joint_states (docs/architecture.md). The motor side is what a
+    PowerCube module drives and its encoder reads; the joint side follows it only while the
+    clutch pin is in.
     """
 
     joint_names: Sequence[str]

@@ -1,7 +1,7 @@
 """SCHUNK PowerCube modules (several ids on one CAN bus) behind an SLCAN adapter.
 
 Each module keeps its parameters and state word, answers GET/PUT with the ACKs of
-shared/reference/powercube-can-protocol.md, and runs its own trapezoidal ramp (MaxVel/MaxAcc or
+docs/hardware-protocols.md, and runs its own trapezoidal ramp (MaxVel/MaxAcc or
 the TargetVel/TargetAcc profile) on the emulator's thread, commanding the motor side of the
 plant. The encoder is motor-side: the module reports its own motor angle, not the joint. Faults:
 a module can be made silent (no ACKs at all, as if unplugged) or faulty (state bits forced on,

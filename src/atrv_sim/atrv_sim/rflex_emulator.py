@@ -1,6 +1,6 @@
 """An rFLEX motor controller on a pseudo-terminal, driving a `BasePlant`.
 
-What the firmware does, as far as the host can tell (shared/reference/rflex-protocol.md):
+What the firmware does, as far as the host can tell (docs/hardware-protocols.md):
 - parses host packets with its own unstuffing and unpacking, written apart from the driver's
   codec (atrv_base_bridge.codec) so a bug in one cannot hide in the other; both are pinned to
   the reference's example packet bytes in their tests;

@@ -1,7 +1,7 @@
 """SCHUNK PowerCube ("M5") CAN protocol: frames <-> typed messages, no I/O, no clocks.
 
 Frames are (arbitration_id, data) pairs so the codec does not depend on python-can; the bus
-turns them into `can.Message`s. Facts: shared/reference/powercube-can-protocol.md.
+turns them into `can.Message`s. Facts: docs/hardware-protocols.md.
 Every GET/PUT to one module is answered by exactly one ACK on 0x0A0 + id whose bytes 0 and 1
 echo the command and the parameter or motion mode; `Ack.key` is what the bus matches on.
 """

@@ -1,4 +1,4 @@
-"""PowerCube codec: byte vectors from shared/reference/powercube-can-protocol.md, plus fuzz."""
+"""PowerCube codec: byte vectors from docs/hardware-protocols.md, plus fuzz."""
 
 import math
 import struct
