@@ -14,6 +14,12 @@ if [ -f "$_repo/ros2_ws/install/setup.bash" ]; then
   # shellcheck disable=SC1091
   COLCON_CURRENT_PREFIX="$_repo/ros2_ws/install" . "$_repo/ros2_ws/install/setup.bash"
 fi
+# Without ros2cli, `ros2 run PKG EXE` has no stand-in: put every package's executables on PATH.
+for _lib in "$_repo"/ros2_ws/install/*/lib/*/; do
+  case ":$PATH:" in *":${_lib%/}:"*) ;; *) PATH="${_lib%/}:$PATH" ;; esac
+done
+unset _lib
+export PATH
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export REPO_ROOT="$_repo"
 unset _repo
