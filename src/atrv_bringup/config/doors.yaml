@@ -14,8 +14,11 @@
 #   travel_m                  drawer: full slide travel
 #   knob_m                    k, handle standoff from the door/drawer face toward the pull side
 #   hinge_side                right | left: where the hinge is as seen from the pull side (the
-#                             robot's side). The kinematic frame above is a right-hinged door;
-#                             for `left` mirror X -> -X (theta3, theta4, gamma change sign).
+#                             robot's side). The kinematic frame above is a right-hinged door. A
+#                             left-hinged door's own frame keeps Y toward the pull side and is
+#                             right-handed, so its handle is on -X: the mirror image X -> -X, in
+#                             which theta3, theta4 and gamma change sign (door_opening_behavior
+#                             hinge.py). door_opener's door pose is this frame's pose in odom.
 #   opens_toward              pull: the door swings toward the robot (the only case modelled)
 #   stop_angle_rad            hinge stop: the door cannot open further (<= pi)
 #   mass_kg                   door leaf / drawer mass (sim)
@@ -31,7 +34,7 @@
 #   success_travel_fraction   drawer: fraction of travel_m (0.75 -> 43.4 cm of 57.8 cm)
 /**:
   ros__parameters:
-    object_names: [cabinet, human, cage, drawer]
+    object_names: [cabinet, human, human_left, cage, drawer]
     cabinet:
       kind: door
       radius_m: 0.39
@@ -55,6 +58,24 @@
       radius_m: 0.88
       knob_m: 0.03
       hinge_side: right
+      opens_toward: pull
+      stop_angle_rad: 2.094395        # 120 deg
+      mass_kg: 20.0
+      damping: 1.0
+      closer_stiffness: 0.0
+      leaf_width_m: 0.93
+      leaf_height_m: 2.00
+      leaf_thickness_m: 0.04
+      handle_height_m: 0.89
+      success_criterion: clearance    # eq. 9: 75.5 deg
+      success_clearance_m: 0.66
+      success_angle_rad: 1.5708
+      success_travel_fraction: 0.75
+    human_left:                       # the human door hinged on the other side
+      kind: door
+      radius_m: 0.88
+      knob_m: 0.03
+      hinge_side: left
       opens_toward: pull
       stop_angle_rad: 2.094395        # 120 deg
       mass_kg: 20.0

@@ -1,13 +1,16 @@
 """door_trials predict / map / plan / correct: the kinematics at the command line.
 
 Degrees at this edge only; everything inside is SI. Objects come from config/doors.yaml
-(--door NAME) or the command line (--radius for a door, --travel for a drawer, --knob).
+(--door NAME) or the command line (--radius for a door, --travel for a drawer, --knob). For a
+left-hinged door the angles in and out are its own frame's (theta3 and gamma negative where the
+right-hinged door's are positive); the kinematics run on the mirror image (hinge.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -18,6 +21,7 @@ import numpy as np
 
 from door_opening_behavior import kinematics as K
 from door_opening_behavior import planner as P
+from door_opening_behavior.hinge import RIGHT, HingeMirror, hinge_mirror
 
 
 def _add_object_args(parser: argparse.ArgumentParser) -> None:
@@ -73,6 +77,23 @@ def resolve_object(args: argparse.Namespace) -> tuple[str, K.DoorModel | K.Drawe
     return name, K.DrawerModel(travel, knob, robot.arm, fraction * travel), robot
 
 
+def resolve_mirror(args: argparse.Namespace) -> HingeMirror:
+    """The named profile's hinge side (a custom door from --radius alone is right-hinged)."""
+    if args.door is None:
+        return RIGHT
+    return hinge_mirror(K.load_objects(args.doors_file)[args.door])
+
+
+def _mirrored_map(smap: P.SuccessMap, mirror: HingeMirror) -> P.SuccessMap:
+    """A success map over the door's own angles (theta3, gamma negated for a left hinge)."""
+    if not mirror.left:
+        return smap
+    res = dataclasses.replace(smap.result, theta3_0_rad=mirror.angle(smap.result.theta3_0_rad),
+                              gamma_rad=mirror.angle(smap.result.gamma_rad))
+    return dataclasses.replace(smap, theta3_rad=mirror.angle(smap.theta3_rad),
+                               gamma_rad=mirror.angle(smap.gamma_rad), result=res)
+
+
 def _opening_key(model) -> str:
     return 'max_opening_deg' if model.kind == 'door' else 'max_opening_m'
 
@@ -85,11 +106,12 @@ def _num(value: float, digits: int = 5) -> float | None:
     return round(float(value), digits) if math.isfinite(value) else None
 
 
-def _header(name: str, model) -> dict[str, Any]:
+def _header(name: str, model, mirror: HingeMirror) -> dict[str, Any]:
     out: dict[str, Any] = {'door': name, 'kind': model.kind,
                            'radius_m': model.radius_m if model.kind == 'door' else None,
                            'knob_m': model.knob_m}
     if model.kind == 'door':
+        out['hinge_side'] = 'left' if mirror.left else 'right'
         out['success_threshold_deg'] = round(math.degrees(model.success_rad), 4)
     else:
         out['travel_m'] = model.travel_m
@@ -127,6 +149,8 @@ def _leaf_width(args: argparse.Namespace, model) -> float | None:
 
 def cmd_predict(args: argparse.Namespace) -> int:
     name, model, robot = resolve_object(args)
+    mirror = resolve_mirror(args)
+    robot = mirror.robot(robot)
     leaf = _leaf_width(args, model)
     if args.grid is not None:
         step = math.radians(args.grid)
@@ -134,8 +158,9 @@ def cmd_predict(args: argparse.Namespace) -> int:
         tt, gg = np.meshgrid(angles, angles, indexing='ij')
         arr = model.straight_arrays(tt.ravel(), gg.ravel())
         limits = arr.limits()
-        cases = [_case(model, tt.ravel()[i], gg.ravel()[i], arr.max_opening[i],
-                       arr.success[i], limits[i], arr.travel_m[i], arr.success_travel_m[i])
+        cases = [_case(model, mirror.angle(tt.ravel()[i]), mirror.angle(gg.ravel()[i]),
+                       arr.max_opening[i], arr.success[i], limits[i], arr.travel_m[i],
+                       arr.success_travel_m[i])
                  for i in range(tt.size)]
         _add_collisions(cases, model, robot, leaf, tt.ravel(), gg.ravel(), arr.travel_m)
     else:
@@ -144,16 +169,19 @@ def cmd_predict(args: argparse.Namespace) -> int:
         for label, value in (('--theta3', args.theta3), ('--gamma', args.gamma)):
             if not math.isfinite(value):
                 raise ValueError(f'{label} must be finite, got {value}')
-        pred = model.predict_straight(math.radians(args.theta3), math.radians(args.gamma))
-        cases = [_case(model, pred.theta3_0_rad, pred.gamma_rad, pred.max_opening,
-                       pred.success, pred.limit, pred.travel_m, pred.success_travel_m)]
+        pred = model.predict_straight(mirror.angle(math.radians(args.theta3)),
+                                      mirror.angle(math.radians(args.gamma)))
+        cases = [_case(model, mirror.angle(pred.theta3_0_rad), mirror.angle(pred.gamma_rad),
+                       pred.max_opening, pred.success, pred.limit, pred.travel_m,
+                       pred.success_travel_m)]
         _add_collisions(cases, model, robot, leaf, np.array([pred.theta3_0_rad]),
                         np.array([pred.gamma_rad]), np.array([pred.travel_m]))
     if args.json:
-        print(json.dumps({**_header(name, model), 'cases': cases}, indent=1))
+        print(json.dumps({**_header(name, model, mirror), 'cases': cases}, indent=1))
         return 0
     key = _opening_key(model)
-    print(f'{name}: {model!r}')
+    print(f'{name}: {model!r}' + (', hinged on the left (angles mirrored)' if mirror.left
+                                  else ''))
     print(f'{"theta3":>7} {"gamma":>7} {"max opening":>13} {"success":>7} {"travel":>8} limit')
     for c in cases:
         value = c[key]
@@ -198,10 +226,12 @@ def cmd_map(args: argparse.Namespace) -> int:
     from atrv_trials import plots  # matplotlib only when plotting
 
     name, model, robot = resolve_object(args)
+    mirror = resolve_mirror(args)
     if not (math.isfinite(args.step) and args.step > 0):
         raise ValueError(f'--step must be positive, got {args.step}')
-    free = _free_space(args)
-    smap = P.success_map(model, math.radians(args.step), free_space=free, robot=robot)
+    free = mirror.polygon(_free_space(args))
+    smap = _mirrored_map(P.success_map(model, math.radians(args.step), free_space=free,
+                                       robot=mirror.robot(robot)), mirror)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plots.plot_success_map(smap, model, name, out)
@@ -212,7 +242,7 @@ def cmd_map(args: argparse.Namespace) -> int:
         stem = out.with_suffix('')
         for family, path in (('theta3', Path(f'{stem}_vs_theta3.png')),
                              ('gamma', Path(f'{stem}_vs_gamma.png'))):
-            plots.plot_curves(model, name, family, path)
+            plots.plot_curves(model, name, family, path, angle_sign=mirror.sign)
             written.append(path)
     count = int(np.count_nonzero(smap.feasible))
     print(f'{name}: {count} of {smap.feasible.size} start poses succeed; wrote '
@@ -226,14 +256,15 @@ def cmd_plan_as_door_opener(args: argparse.Namespace) -> int:
     from door_opening_behavior.door_estimator import choose_start
 
     name, model, robot = resolve_object(args)
+    mirror = resolve_mirror(args)
     for value, flag in ((args.speed, '--speed'), (args.accel, '--accel')):
         _finite_positive(value, flag)
-    choice = choose_start(model, robot, None, None, args.speed, args.accel,
+    choice = choose_start(model, mirror.robot(robot), None, None, args.speed, args.accel,
                           leaf_width_m=_leaf_width(args, model), step_rad=math.radians(args.step))
     pred = model.predict_straight(choice.theta3_0_rad, choice.gamma_rad)
-    out = {**_header(name, model), 'objective': 'door_opener', 'found': True,
-           'theta3_deg': round(math.degrees(choice.theta3_0_rad), 4),
-           'gamma_deg': round(math.degrees(choice.gamma_rad), 4),
+    out = {**_header(name, model, mirror), 'objective': 'door_opener', 'found': True,
+           'theta3_deg': round(math.degrees(mirror.angle(choice.theta3_0_rad)), 4),
+           'gamma_deg': round(math.degrees(mirror.angle(choice.gamma_rad)), 4),
            _opening_key(model): _opening_value(model, pred.max_opening),
            'success': pred.success, 'limit': pred.limit,
            'predicted_time_s': _num(choice.predicted_time_s, 3), 'how': choice.how,
@@ -259,15 +290,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.as_door_opener:
         return cmd_plan_as_door_opener(args)
     name, model, robot = resolve_object(args)
-    free = _free_space(args)
+    mirror = resolve_mirror(args)
+    free = mirror.polygon(_free_space(args))
     margin = None
     if args.margin is not None:
         if not math.isfinite(args.margin) or args.margin < 0:
             raise ValueError(f'--margin must be >= 0, got {args.margin}')
         margin = math.radians(args.margin) if model.kind == 'door' else args.margin
     leaf = _leaf_width(args, model)
-    result = P.plan(model, args.objective, math.radians(args.step), free_space=free, robot=robot,
-                    avoid_door_hits=not args.allow_door_hits, leaf_width_m=leaf, margin=margin)
+    result = P.plan(model, args.objective, math.radians(args.step), free_space=free,
+                    robot=mirror.robot(robot), avoid_door_hits=not args.allow_door_hits,
+                    leaf_width_m=leaf, margin=margin)
     if result is None:
         msg = {'door': name, 'objective': args.objective, 'found': False,
                'reason': 'no start pose keeps the base inside the free space'}
@@ -275,9 +308,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 1
     pred = result.prediction
     time_s = P.drive_time_s(result.drive_m, args.speed, args.accel)
-    out = {**_header(name, model), 'objective': result.objective, 'found': True,
-           'theta3_deg': round(math.degrees(result.theta3_0_rad), 4),
-           'gamma_deg': round(math.degrees(result.gamma_rad), 4),
+    out = {**_header(name, model, mirror), 'objective': result.objective, 'found': True,
+           'theta3_deg': round(math.degrees(mirror.angle(result.theta3_0_rad)), 4),
+           'gamma_deg': round(math.degrees(mirror.angle(result.gamma_rad)), 4),
            _opening_key(model): _opening_value(model, pred.max_opening),
            'success': pred.success, 'limit': pred.limit, 'travel_m': _num(pred.travel_m),
            'success_travel_m': _num(pred.success_travel_m), 'drive_m': _num(result.drive_m),
@@ -299,7 +332,11 @@ def cmd_correct(args: argparse.Namespace) -> int:
     from door_opening_behavior import corrected as C
 
     name, model, _ = resolve_object(args)
+    mirror = resolve_mirror(args)
     rows = C.compare_paper_poses(model)
+
+    def deg(angle_rad: float) -> float:
+        return math.degrees(mirror.angle(angle_rad))
     if args.plot_dir:
         from atrv_trials import plots
 
@@ -308,13 +345,12 @@ def cmd_correct(args: argparse.Namespace) -> int:
         for r in rows:
             plots.plot_corrected_path(
                 model, r.corrected, name,
-                out_dir / f'{name}_t3_{math.degrees(r.theta3_0_rad):.0f}'
-                          f'_g_{math.degrees(r.gamma_rad):.0f}.png',
-                straight_travel_m=r.straight.travel_m)
+                out_dir / f'{name}_t3_{deg(r.theta3_0_rad):.0f}_g_{deg(r.gamma_rad):.0f}.png',
+                straight_travel_m=r.straight.travel_m, angle_sign=mirror.sign)
     if args.json:
-        print(json.dumps({**_header(name, model), 'cases': [
-            {'theta3_deg': round(math.degrees(r.theta3_0_rad), 4),
-             'gamma_deg': round(math.degrees(r.gamma_rad), 4),
+        print(json.dumps({**_header(name, model, mirror), 'cases': [
+            {'theta3_deg': round(deg(r.theta3_0_rad), 4),
+             'gamma_deg': round(deg(r.gamma_rad), 4),
              'straight': {_opening_key(model): _opening_value(model, r.straight.max_opening),
                           'success': r.straight.success, 'limit': r.straight.limit},
              'corrected': {_opening_key(model): _opening_value(model, r.corrected.max_opening),
@@ -326,7 +362,7 @@ def cmd_correct(args: argparse.Namespace) -> int:
     print(f'{name}: straight vs course-corrected drive from the paper\'s 16 start poses')
     print(f'{"theta3":>7} {"gamma":>7} {"straight":>14} {"corrected":>14}  corrected limit')
     for r in rows:
-        print(f'{math.degrees(r.theta3_0_rad):7.0f} {math.degrees(r.gamma_rad):7.0f} '
+        print(f'{deg(r.theta3_0_rad):7.0f} {deg(r.gamma_rad):7.0f} '
               f'{_format_opening(model, r.straight.max_opening):>11}'
               f'{"*" if r.straight.success else " ":>3}'
               f'{_format_opening(model, r.corrected.max_opening):>11}'

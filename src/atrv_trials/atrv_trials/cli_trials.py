@@ -299,19 +299,24 @@ def sweep_object(door: str, opener: dict[str, object]):
 
 def model_reference(profile, model) -> analysis.ModelReference:
     """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
-    and its straight-drive opening; `model` is `profile`'s."""
+    and its straight-drive opening; `model` is `profile`'s. Poses are the object's own (a
+    left-hinged door's mirrored, as door_opener takes and reports them)."""
     from door_opening_behavior import corrected, kinematics
+    from door_opening_behavior.hinge import hinge_mirror
 
+    mirror = hinge_mirror(profile)
     rows = corrected.compare_paper_poses(model)
 
+    def key(theta3_0: float, gamma: float) -> analysis.PoseKey:
+        return analysis.pose_key(mirror.angle(theta3_0), mirror.angle(gamma))
+
     def opening_after(theta3_0: float, gamma: float, travel_m: float) -> float | None:
-        joints = model.opening_after(theta3_0, gamma, travel_m)
+        joints = model.opening_after(mirror.angle(theta3_0), mirror.angle(gamma), travel_m)
         return None if joints is None else joints[0]
     return analysis.ModelReference(
         kinematics.success_threshold(profile),
-        {analysis.pose_key(r.theta3_0_rad, r.gamma_rad): bool(r.straight.success) for r in rows},
-        {analysis.pose_key(r.theta3_0_rad, r.gamma_rad): bool(r.corrected.success)
-         for r in rows},
+        {key(r.theta3_0_rad, r.gamma_rad): bool(r.straight.success) for r in rows},
+        {key(r.theta3_0_rad, r.gamma_rad): bool(r.corrected.success) for r in rows},
         opening_after)
 
 
@@ -331,19 +336,23 @@ def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analys
 @_stops_stack_on_signal
 def cmd_sweep(args) -> int:
     from door_opening_behavior.door_estimator import unreachable_reason
+    from door_opening_behavior.hinge import hinge_mirror
 
     out = args.out or args.tabulate or Path('trials') / f'sweep-{args.door}-{_stamp()}'
     finished = _finished_trials(args.tabulate) if args.tabulate else None
     base = parse_overrides(args.param)
     try:
         profile, robot = sweep_object(args.door, base.get('door_opener', {}))
+        mirror = hinge_mirror(profile)
     except (ValueError, OSError) as exc:
         return _stack_failed(StackError('configuration', str(exc)))
     model = profile.model(robot.arm)
+    # the paper's poses in the object's own frame (mirrored for a left hinge)
+    angles = [mirror.angle(a) for a in PAPER_ANGLES_RAD]
     entries: list[analysis.Trial | analysis.NotRun] = []
     for course in ((False, True) if args.course_corrected else (False,)):
-        for theta3 in PAPER_ANGLES_RAD:
-            for gamma in PAPER_ANGLES_RAD:
+        for theta3 in angles:
+            for gamma in angles:
                 label = (f'{"cc" if course else "straight"}-t{math.degrees(theta3):.0f}-'
                          f'g{math.degrees(gamma):.0f}')
                 overrides = {k: dict(v) for k, v in base.items()}
@@ -351,7 +360,8 @@ def cmd_sweep(args) -> int:
                     OBJECT_PROFILE: args.door, THETA3_0: str(theta3), GAMMA: str(gamma),
                     COURSE_CORRECTION: course})
                 # door_opener would refuse it at start-up (a configuration error): no stack
-                unreachable = unreachable_reason(model, robot, theta3, gamma)
+                unreachable = unreachable_reason(model, mirror.robot(robot),
+                                                 mirror.angle(theta3), mirror.angle(gamma))
                 if unreachable:
                     print(f'[{label}] not run: cannot be reached: {unreachable}', flush=True)
                     entries.append(analysis.NotRun(theta3, gamma,

@@ -57,9 +57,10 @@ def plot_success_map(smap: SuccessMap, model: DoorModel | DrawerModel, name: str
 def plot_curves(model: DoorModel | DrawerModel, name: str, family: str, path: str | Path,
                 step_rad: float = math.radians(1.0),
                 levels_rad: tuple[float, ...] = tuple(math.radians(v) for v in (0, 30, 60, 90)),
-                ) -> Path:
+                angle_sign: float = 1.0) -> Path:
     """Fig. 3 (family 'theta3': opening vs theta3(0), one line per constant gamma) or Fig. 4
-    (family 'gamma': opening vs gamma, one line per constant theta3(0))."""
+    (family 'gamma': opening vs gamma, one line per constant theta3(0)). `angle_sign` -1
+    labels the angles as a left-hinged door's own (the mirror image of the model's)."""
     if family not in ('theta3', 'gamma'):
         raise ValueError(f"family must be 'theta3' or 'gamma', got {family!r}")
     scale, label = _opening_scale(model)
@@ -68,11 +69,11 @@ def plot_curves(model: DoorModel | DrawerModel, name: str, family: str, path: st
     for level in levels_rad:
         if family == 'theta3':
             res = model.straight_arrays(axis, np.full(axis.shape, level))
-            tag = f'gamma = {math.degrees(level):.0f} deg'
+            tag = f'gamma = {angle_sign * math.degrees(level) + 0.0:.0f} deg'
         else:
             res = model.straight_arrays(np.full(axis.shape, level), axis)
-            tag = f'theta3(0) = {math.degrees(level):.0f} deg'
-        ax.plot(np.degrees(axis), res.max_opening * scale, label=tag)
+            tag = f'theta3(0) = {angle_sign * math.degrees(level) + 0.0:.0f} deg'
+        ax.plot(angle_sign * np.degrees(axis), res.max_opening * scale, label=tag)
     ax.axhline(model.success_rad * scale, color='grey', linestyle='--', linewidth=1,
                label='success threshold')
     ax.set_xlabel('initial theta3 (deg)' if family == 'theta3' else 'path angle gamma (deg)')
@@ -90,28 +91,31 @@ def plot_curves(model: DoorModel | DrawerModel, name: str, family: str, path: st
 
 
 def plot_corrected_path(model: DoorModel | DrawerModel, result, name: str,
-                        path: str | Path, straight_travel_m: float | None = None) -> Path:
-    """Top view of a course-corrected platform path next to the straight one (door frame)."""
+                        path: str | Path, straight_travel_m: float | None = None,
+                        angle_sign: float = 1.0) -> Path:
+    """Top view of a course-corrected platform path next to the straight one (door frame);
+    `angle_sign` -1 draws it in a left-hinged door's own frame (X and the angles mirrored)."""
     fig, ax = plt.subplots(figsize=(5.6, 5.2), dpi=110)
     rows = result.path
-    ax.plot(rows[:, 1], rows[:, 2], label='corrected platform path')
+    ax.plot(angle_sign * rows[:, 1], rows[:, 2], label='corrected platform path')
     x0, y0, _ = model.start_pose(result.theta3_0_rad, result.gamma_rad)
     if straight_travel_m is None:
         straight_travel_m = model.predict_straight(result.theta3_0_rad,
                                                    result.gamma_rad).travel_m
     g = result.gamma_rad
-    ax.plot([x0, x0 - straight_travel_m * math.sin(g)],
+    ax.plot([angle_sign * x0, angle_sign * (x0 - straight_travel_m * math.sin(g))],
             [y0, y0 + straight_travel_m * math.cos(g)], '--', label='straight path')
     if model.kind == 'door':
-        final = result.max_opening
-        ax.plot([0, model.radius_m], [0, 0], color='k', linewidth=3, label='door shut')
-        ax.plot([0, model.radius_m * math.cos(final)], [0, model.radius_m * math.sin(final)],
+        final, d = result.max_opening, angle_sign * model.radius_m
+        ax.plot([0, d], [0, 0], color='k', linewidth=3, label='door shut')
+        ax.plot([0, d * math.cos(final)], [0, model.radius_m * math.sin(final)],
                 color='k', alpha=0.4, linewidth=3, label='door at the end')
     ax.set_aspect('equal')
     ax.set_xlabel('X (m, door frame)')
     ax.set_ylabel('Y (m, pull side)')
-    ax.set_title(f'{name}: theta3(0) = {math.degrees(result.theta3_0_rad):.0f} deg, '
-                 f'gamma = {math.degrees(result.gamma_rad):.0f} deg', fontsize=10)
+    ax.set_title(f'{name}: theta3(0) = {angle_sign * math.degrees(result.theta3_0_rad) + 0.0:.0f} '
+                 f'deg, gamma = {angle_sign * math.degrees(result.gamma_rad) + 0.0:.0f} deg',
+                 fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -23,6 +23,7 @@ import numpy as np
 from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.conversions import paper_to_joints
 from door_opening_behavior.corrected import CourseCorrector, corrected_drive
+from door_opening_behavior.hinge import hinge_mirror
 from door_opening_behavior.kinematics import (
     DoorModel,
     DrawerModel,
@@ -305,11 +306,16 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
-    not on the drive-away's first tick)."""
-    if str(profile.extra.get('hinge_side', 'right')) != 'right':
-        raise ValueError(f'{profile.name}: only right-hinged objects are modelled '
-                         '(mirror the door frame for a left hinge)')
+    not on the drive-away's first tick).
+
+    `door_in_odom`, theta3_0, gamma and everything in the plan are in the object's own frame
+    (hinge.py): for a left hinge the planning and the estimate run on the mirror image, and the
+    mirror is applied here, where poses, base motions, joint angles and turns cross over."""
+    mirror = hinge_mirror(profile)
     model = profile.model(robot.arm)
+    robot = mirror.robot(robot)
+    theta3_0_rad = None if theta3_0_rad is None else mirror.angle(theta3_0_rad)
+    gamma_rad = None if gamma_rad is None else mirror.angle(gamma_rad)
     planned_by = 'parameters'
     drive_speed = speed_mps
     if theta3_0_rad is None or gamma_rad is None:
@@ -321,12 +327,13 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
     unreachable = unreachable_reason(model, robot, theta3_0_rad, gamma_rad)
     if unreachable:
-        raise ValueError(f'start pose theta3_0 {math.degrees(theta3_0_rad):.1f} deg, gamma '
-                         f'{math.degrees(gamma_rad):.1f} deg cannot be reached: {unreachable}')
+        raise ValueError(f'start pose theta3_0 {math.degrees(mirror.angle(theta3_0_rad)):.1f} '
+                         f'deg, gamma {math.degrees(mirror.angle(gamma_rad)):.1f} deg cannot '
+                         f'be reached: {unreachable}')
     target = model.success_rad if success_target is None else float(success_target)
     pred = model.predict_straight(theta3_0_rad, gamma_rad)
     estimator = DoorEstimator(model, robot, theta3_0_rad, gamma_rad)
-    grasp_pose = door_in_odom.compose(estimator.grasp_base)
+    grasp_pose = door_in_odom.compose(mirror.pose(estimator.grasp_base))
     standoff = pre_grasp_standoff_m(robot, estimator.grasp_base, min_m=min_standoff_m)
     pre_grasp = grasp_pose.compose(Pose2D(standoff, 0.0, 0.0))
     end_m = pred.travel_m
@@ -334,25 +341,37 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     def travel_ok(travel_m: float) -> bool:
         return travel_m <= end_m
 
-    arm = paper_to_joints(theta3_0_rad, gamma_rad - theta3_0_rad)
+    arm = mirror.joints(paper_to_joints(theta3_0_rad, gamma_rad - theta3_0_rad))
     arm['wrist_pitch_joint'] = wrist_pitch_rad
     nominal = (theta3_0_rad, gamma_rad - theta3_0_rad)
 
     def arm_targets_at(base_in_odom: Pose2D) -> dict[str, float] | None:
-        sol = grasp_arm_angles(model, robot, base_in_odom.relative_to(door_in_odom), nominal,
-                               max_hand_tilt_rad)
-        return None if sol is None else paper_to_joints(sol[0], sol[1])
+        base_in_door = mirror.pose(base_in_odom.relative_to(door_in_odom))
+        sol = grasp_arm_angles(model, robot, base_in_door, nominal, max_hand_tilt_rad)
+        return None if sol is None else mirror.joints(paper_to_joints(sol[0], sol[1]))
+
+    def estimate(motion: Pose2D) -> DoorEstimate | None:
+        est = estimator.estimate(mirror.motion(motion))
+        return None if est is None else DoorEstimate(est.opening, mirror.joints(est.joints))
+
+    course = None
+    if course_correction:
+        canonical_course = course_model(model, robot, estimator)
+
+        def course(motion: Pose2D, path_m: float) -> CourseStep:
+            step = canonical_course(mirror.motion(motion), path_m)
+            return CourseStep(mirror.angle(step.curvature_per_m), step.room_m, step.limit)
 
     unit = 'm' if model.kind == 'drawer' else 'rad'
     return TrialPlan(
-        object_name=profile.name, opening_unit=unit, theta3_0_rad=theta3_0_rad,
-        gamma_rad=gamma_rad, grasp_pose=grasp_pose, arm_targets=arm, success_target=target,
-        estimate=estimator.estimate, travel_ok=travel_ok,
+        object_name=profile.name, opening_unit=unit, theta3_0_rad=mirror.angle(theta3_0_rad),
+        gamma_rad=mirror.angle(gamma_rad), grasp_pose=grasp_pose, arm_targets=arm,
+        success_target=target, estimate=estimate, travel_ok=travel_ok,
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
         arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp, drive_speed_mps=drive_speed,
-        course=course_model(model, robot, estimator) if course_correction else None)
+        course=course)
 
 
 def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,

@@ -359,8 +359,13 @@ def test_success_thresholds_by_hand():
 
 def test_config_holds_the_paper_objects_and_robot():
     objects = K.load_objects()
-    assert set(objects) == {'cabinet', 'human', 'cage', 'drawer'}
+    assert set(objects) == {'cabinet', 'human', 'human_left', 'cage', 'drawer'}
     assert [objects[n].radius_m for n in ('cabinet', 'human', 'cage')] == [0.39, 0.88, 1.79]
+    # human_left is the human door hinged on the other side, nothing else
+    left, human = objects['human_left'], objects['human']
+    assert left.extra['hinge_side'] == 'left' and human.extra['hinge_side'] == 'right'
+    assert {**left.__dict__, 'name': 'human', 'extra': {**left.extra, 'hinge_side': 'right'}} \
+        == human.__dict__
     assert objects['drawer'].travel_m == 0.578
     assert all(o.knob_m == 0.03 for o in objects.values())
     for o in objects.values():
