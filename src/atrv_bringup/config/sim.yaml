@@ -131,7 +131,7 @@ sim_world:
     firmata_device_name: firmata
     robot_file: ''              # '' = atrv_bringup's installed robot.yaml
     doors_file: ''              # '' = atrv_bringup's installed doors.yaml
-    object: human               # cabinet | human | cage | drawer
+    object: human               # cabinet | human | human_left | cage | drawer
     start_mode: grasp           # grasp: paper start pose; pose: start_x/y/yaw, arm at 0
     start_theta3_rad: 0.0
     start_gamma_rad: 0.5236     # 30 deg

@@ -232,10 +232,11 @@ PARAM_SPECS = [
     ParamSpec('start_mode', 'string', 'grasp', 'grasp: the paper start pose (theta3, gamma) '
               'with the magnet on the plate; pose: base at start_x/y/yaw, arm at 0',
               choices=('grasp', 'pose')),
-    ParamSpec('start_theta3_rad', 'double', 0.0, 'grasp start: theta3(0)', min=-math.pi,
+    ParamSpec('start_theta3_rad', 'double', 0.0, "grasp start: theta3(0), the paper's "
+              '(a left-hinged door is mirrored by the world, angles too)', min=-math.pi,
               max=math.pi),
-    ParamSpec('start_gamma_rad', 'double', 0.0, 'grasp start: path angle gamma', min=-math.pi,
-              max=math.pi),
+    ParamSpec('start_gamma_rad', 'double', 0.0, "grasp start: path angle gamma, the paper's "
+              '(mirrored like start_theta3_rad)', min=-math.pi, max=math.pi),
     ParamSpec('start_x_m', 'double', 0.4, 'pose start: base_link x in the door frame',
               min=-20.0, max=20.0),
     ParamSpec('start_y_m', 'double', 1.6, 'pose start: base_link y in the door frame',

@@ -269,6 +269,22 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
         pytest.approx(pred.max_opening, abs=1e-6)
 
 
+def test_sweep_model_reference_of_the_left_door_is_keyed_by_its_own_angles():
+    """door_opener reports a left door's poses negated; the model's verdicts line up there."""
+    from atrv_trials.cli_trials import model_reference, sweep_object
+
+    refs = {}
+    for name in ('human', 'human_left'):
+        profile, robot = sweep_object(name, {})
+        refs[name] = model_reference(profile, profile.model(robot.arm))
+    right, left = refs['human'], refs['human_left']
+    assert left.straight == {(-t or 0, -g or 0): ok for (t, g), ok in right.straight.items()}
+    assert left.corrected == {(-t or 0, -g or 0): ok for (t, g), ok in right.corrected.items()}
+    t3, g = math.radians(30), math.radians(60)
+    assert left.opening_after(-t3, -g, 0.8) == pytest.approx(right.opening_after(t3, g, 0.8))
+    assert left.opening_after(t3, g, 0.8) != pytest.approx(right.opening_after(t3, g, 0.8))
+
+
 def test_sweep_command_regenerates_without_run_local_paths():
     from atrv_trials.cli import build_parser
     from atrv_trials.cli_trials import sweep_command

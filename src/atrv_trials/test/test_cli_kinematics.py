@@ -144,3 +144,80 @@ def test_correct_counts_the_sixteen_poses(capsys, tmp_path):
     assert len(doc['cases']) == 16
     assert doc['corrected_successes'] >= doc['straight_successes']
     assert doc['straight_successes'] == sum(c['straight']['success'] for c in doc['cases'])
+
+
+# ---- a left-hinged door: its own angles in and out, the right door's results mirrored --------
+
+def _json(capsys, *argv):
+    code, out, err = run(capsys, *argv, '--json')
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_predict_on_the_left_door_is_the_right_door_at_negated_angles(capsys):
+    left = _json(capsys, 'predict', '--door', 'human_left', '--theta3', '-30', '--gamma', '-60')
+    right = _json(capsys, 'predict', '--door', 'human', '--theta3', '30', '--gamma', '60')
+    assert (left['hinge_side'], right['hinge_side']) == ('left', 'right')
+    (lc,), (rc,) = left['cases'], right['cases']
+    assert (lc['theta3_deg'], lc['gamma_deg']) == (-30, -60)
+    assert {k: v for k, v in lc.items() if not k.endswith('_deg') or k.startswith('max')} == \
+        {k: v for k, v in rc.items() if not k.endswith('_deg') or k.startswith('max')}
+    # the right door's numbers on the left door: the drive pushes it shut at once
+    wrong = _json(capsys, 'predict', '--door', 'human_left', '--theta3', '30', '--gamma', '60')
+    assert wrong['cases'][0]['max_opening_deg'] < rc['max_opening_deg']
+    grid = _json(capsys, 'predict', '--door', 'human_left', '--grid', '30')
+    assert {(c['theta3_deg'], c['gamma_deg']) for c in grid['cases']} == \
+        {(t, g) for t in (0, -30, -60, -90) for g in (0, -30, -60, -90)}
+    by_pose = {(c['theta3_deg'], c['gamma_deg']): c for c in grid['cases']}
+    assert by_pose[(-30, -60)]['max_opening_deg'] == rc['max_opening_deg']
+
+
+@pytest.mark.parametrize('extra', [['--objective', 'time', '--step', '2'],
+                                   ['--as-door-opener', '--speed', '1.0', '--accel', '1.0']],
+                         ids=['paper-planner', 'as-door-opener'])
+def test_plan_on_the_left_door_negates_the_right_doors_pick(capsys, extra):
+    left = _json(capsys, 'plan', '--door', 'human_left', *extra)
+    right = _json(capsys, 'plan', '--door', 'human', *extra)
+    assert right['theta3_deg'] > 0 and right['gamma_deg'] > 0
+    assert (left['theta3_deg'], left['gamma_deg']) == (-right['theta3_deg'], -right['gamma_deg'])
+    assert left['max_opening_deg'] == right['max_opening_deg'] and left['success']
+
+
+def test_plan_as_door_opener_on_the_left_door_is_door_openers_auto_pick(capsys):
+    from door_opening_behavior.approach import Pose2D
+    from door_opening_behavior.door_estimator import plan_trial
+
+    doc = _json(capsys, 'plan', '--door', 'human_left', '--as-door-opener', '--speed', '1.0',
+                '--accel', '1.0')
+    plan = plan_trial(K.load_objects()['human_left'], K.load_robot(), Pose2D(1.0, -1.5, 0.0),
+                      None, None, speed_mps=1.0, accel_mps2=1.0)
+    assert doc['theta3_deg'] == pytest.approx(math.degrees(plan.theta3_0_rad), abs=1e-6)
+    assert doc['gamma_deg'] == pytest.approx(math.degrees(plan.gamma_rad), abs=1e-6)
+
+
+def test_free_space_is_given_in_the_left_doors_own_frame(capsys):
+    """A landing on the handle's side of the hinge: +X of a right door, -X of a left one."""
+    right = _json(capsys, 'plan', '--door', 'human', '--step', '5',
+                  '--free-space=-0.3,0;3,0;3,2.5;-0.3,2.5')
+    left = _json(capsys, 'plan', '--door', 'human_left', '--step', '5',
+                 '--free-space=0.3,0;-3,0;-3,2.5;0.3,2.5')
+    assert right['found'] and left['found'] and left['feasible'] == right['feasible']
+    assert (left['theta3_deg'], left['gamma_deg']) == (-right['theta3_deg'], -right['gamma_deg'])
+    # the right door's landing is on the left door's hinge side: no room for the base there
+    code, out, _ = run(capsys, 'plan', '--door', 'human_left', '--step', '5', '--json',
+                       '--free-space=-0.3,0;3,0;3,2.5;-0.3,2.5')
+    assert code == 1 and json.loads(out)['found'] is False
+
+
+def test_map_of_the_left_door_is_over_its_own_angles(capsys, tmp_path):
+    code, text, _ = run(capsys, 'map', '--door', 'human_left', '--out',
+                        str(tmp_path / 'left.png'), '--step', '5')
+    assert code == 0 and (tmp_path / 'left.png').read_bytes()[:4] == b'\x89PNG'
+    rows = list(csv.DictReader(open(tmp_path / 'left.csv')))
+    assert len(rows) == 19 * 19
+    assert {float(r['theta3_deg']) for r in rows} == {-5.0 * i for i in range(19)}
+    row = next(r for r in rows if r['theta3_deg'] == '-30.0' and r['gamma_deg'] == '-60.0')
+    model = K.load_objects()['human'].model(K.load_robot().arm)
+    assert float(row['max_opening_deg']) == pytest.approx(
+        math.degrees(model.predict_straight(math.radians(30), math.radians(60)).max_opening),
+        abs=1e-3)

@@ -24,10 +24,13 @@ PARAMS = [
               'arm geometry and mount ("" = atrv_bringup\'s robot.yaml)'),
     ParamSpec('door_x_m', D, 1.0, 'door frame origin (hinge axis) in odom, x'),
     ParamSpec('door_y_m', D, 0.0, 'door frame origin (hinge axis) in odom, y'),
-    ParamSpec('door_yaw_rad', D, 0.0, 'door frame +X (along the closed door) in odom',
+    ParamSpec('door_yaw_rad', D, 0.0, 'door frame +X in odom: along the wall, +Y toward the '
+              'robot (so toward the handle for a right hinge, away from it for a left one)',
               min=-math.pi, max=math.pi),
-    ParamSpec('theta3_0', 'string', 'auto', "initial theta3 in rad, or 'auto' (planner)"),
-    ParamSpec('gamma', 'string', 'auto', "path angle gamma in rad, or 'auto' (planner)"),
+    ParamSpec('theta3_0', 'string', 'auto', "initial theta3 in rad in the door's own frame "
+              "(negated for a left hinge), or 'auto' (planner)"),
+    ParamSpec('gamma', 'string', 'auto', "path angle gamma in rad in the door's own frame "
+              "(negated for a left hinge), or 'auto' (planner)"),
     ParamSpec('success_target', 'string', 'auto',
               "opening that counts as success (rad; m for a drawer), or 'auto' (profile)"),
     ParamSpec('drive_speed_mps', D, 1.0, 'drive-away speed', min=0.01, max=1.0),
