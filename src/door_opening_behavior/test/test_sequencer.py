@@ -102,7 +102,11 @@ def test_workspace_limit_ends_in_failure_never_success():
     assert result.max_opening < 1.2 and result.time_to_success_s is None
     assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
     # It braked so as to stop near the limit, not a metre beyond it.
-    assert robot.pose.relative_to(seq._origin).x_m < 0.4 + 0.1
+    assert robot.pose.relative_to(seq.trial.drive.origin).x_m < 0.4 + 0.1
+
+
+def _passed_target(seq):
+    return seq.trial.drive is not None and seq.trial.drive.success_s is not None
 
 
 def _until_phase(phase):
@@ -300,7 +304,7 @@ def test_breakaway_from_pins_relocking():
 
 def test_breakaway_after_the_target_is_never_reported_as_success():
     seq, robot = started()
-    run(seq, robot, until=lambda o: seq._success_s is not None)
+    run(seq, robot, until=lambda o: _passed_target(seq))
     robot.clutch_engaged = True       # grasp lost while braking
     _, result = run(seq, robot)
     assert result.outcome == 'aborted' and not result.success
@@ -490,7 +494,7 @@ def test_grasp_lost_during_drive_away_aborts_at_once_and_stops_the_base():
 
 def test_grasp_lost_while_braking_after_the_target_is_never_success():
     seq, robot = started(robot=FakeRobot(grasp_sensor=True))
-    run(seq, robot, until=lambda o: seq._success_s is not None)
+    run(seq, robot, until=lambda o: _passed_target(seq))
     robot.grasp_lost = True
     _, result = run(seq, robot)
     assert result.outcome == 'aborted' and 'grasp lost (breakaway)' in result.reason

@@ -1,0 +1,137 @@
+"""The abort clean-up: undo what the trial did, as far as it can, and list what it could not.
+
+    drain -> release -> releasing -> settle -> reengage -> reengaging -> finish -> finished
+
+Each stage has a handler that returns the stage to run next on the same tick, or None to wait
+for the next tick. The base is commanded to zero on every tick; after `abort_cleanup_timeout_s`
+the stages stop waiting and record what is left undone instead. The table is checked at import:
+every stage has a handler.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from door_opening_behavior.trial_state import AbortStage, PhaseContext
+from door_opening_behavior.trial_types import Observation
+
+StageHandler = Callable[[PhaseContext, Observation, bool], AbortStage | None]
+
+
+def _drain(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    """A request still in flight (say, magnet on) must land before we undo it."""
+    trial = ctx.trial
+    if trial.pending is not None and not trial.pending.done() and not late:
+        return None
+    if trial.pending is not None and not trial.pending.done():
+        trial.unresolved.append('a service call never answered')
+    trial.pending = None
+    return AbortStage.RELEASE
+
+
+def _release(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    trial = ctx.trial
+    if not trial.arm.grasp_on:
+        return AbortStage.REENGAGE
+    if obs.e_stop:
+        # Everything holds still under an e-stop: letting go now would let the springs swing
+        # free joints back and the door swing on.
+        trial.notes.append('grasp held: the e-stop latches the robot in place')
+        trial.unresolved.append('gripper still attached (held during e-stop)')
+        return AbortStage.REENGAGE
+    trial.request(ctx.robot.set_gripper_attached(False))
+    return AbortStage.RELEASING
+
+
+def _releasing(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    trial = ctx.trial
+    res = trial.take_result()
+    if res is None and not late:
+        return None
+    if res is not None and res[0]:
+        trial.arm.grasp_on = False
+    else:
+        trial.unresolved.append('gripper not released: ' + (res[1] if res else 'no answer'))
+    trial.stamp_s = obs.now_s
+    return AbortStage.SETTLE
+
+
+def _settle(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    if obs.now_s - ctx.trial.stamp_s < ctx.config.release_settle_s and not late:
+        return None
+    return AbortStage.REENGAGE
+
+
+def _reengage(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    trial = ctx.trial
+    if obs.clutch_engaged is True and not trial.arm.clutch_opened:
+        return AbortStage.FINISH
+    if obs.e_stop and trial.arm.grasp_on:
+        trial.unresolved.append('clutches left open: the e-stop holds the grasp, and the pins '
+                                'lock only once the joints are back')
+        return AbortStage.FINISH
+    trial.request(ctx.robot.set_clutch_engaged(True))
+    trial.last_failure = ''
+    return AbortStage.REENGAGING
+
+
+def _reengaging(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    trial = ctx.trial
+    res = trial.take_result()
+    if res is not None and not res[0]:
+        trial.last_failure = res[1]
+        trial.stamp_s = obs.now_s
+    if res is not None and res[0]:
+        trial.stamp_s = obs.now_s        # accepted; wait for the pin sensors
+        trial.last_failure = ''
+    if obs.clutch_engaged is True and trial.pending is None:
+        trial.arm.clutch_opened = False
+        return AbortStage.FINISH
+    if late:
+        trial.unresolved.append('clutches not re-engaged: '
+                                + (trial.last_failure or 'pin sensors never reported locked'))
+        trial.pending = None
+        return AbortStage.FINISH
+    if (trial.pending is None and trial.last_failure
+            and obs.now_s - trial.stamp_s >= ctx.config.reengage_retry_s):
+        trial.request(ctx.robot.set_clutch_engaged(True))
+    return None
+
+
+def _finish(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    ctx.stop_base()
+    ctx.finish_trial('aborted', ctx.trial.abort.reason, obs)
+    return AbortStage.FINISHED
+
+
+def _finished(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    return None
+
+
+ABORT_STAGES: dict[AbortStage, StageHandler] = {
+    AbortStage.DRAIN: _drain,
+    AbortStage.RELEASE: _release,
+    AbortStage.RELEASING: _releasing,
+    AbortStage.SETTLE: _settle,
+    AbortStage.REENGAGE: _reengage,
+    AbortStage.REENGAGING: _reengaging,
+    AbortStage.FINISH: _finish,
+    AbortStage.FINISHED: _finished,
+}
+_missing = [s.value for s in AbortStage if s not in ABORT_STAGES]
+if _missing:
+    raise ValueError(f'no abort clean-up handler for stage {", ".join(_missing)}')
+
+
+def tick_abort(ctx: PhaseContext, obs: Observation) -> None:
+    """One tick of the clean-up: runs stages until one waits."""
+    trial, abort = ctx.trial, ctx.trial.abort
+    ctx.stop_base()
+    late = obs.now_s - abort.start_s > ctx.config.abort_cleanup_timeout_s
+    if abort.halt is not None and abort.halt.done():
+        ok, msg = abort.halt.result()
+        if not ok:
+            trial.unresolved.append(f'arm halt refused: {msg}')
+        abort.halt = None
+    while (stage := ABORT_STAGES[abort.stage](ctx, obs, late)) is not None:
+        abort.stage = stage

@@ -1,0 +1,118 @@
+"""How the base drives away from the grasp: the DriveStrategy interface and its registry.
+
+The drive_away phase measures the motion since the grasp, asks the plan's kinematics for the
+estimate, watches for a breakaway and owns the braking; a strategy decides the rest: the top
+speed, the turn rate, and when the drive must begin braking to stop inside the arm's
+workspace. One instance drives one trial. A new strategy is a subclass registered under a
+name (`register_drive_strategy`), chosen with `SequencerConfig.drive_strategy`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.trial_types import CourseStep, DoorEstimate, SequencerConfig, TrialPlan
+
+
+class DriveStrategy(ABC):
+    def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
+        self.plan = plan
+        self.config = config
+
+    @classmethod
+    def refuses(cls, plan: TrialPlan) -> str | None:
+        """Why this strategy cannot drive `plan` (the trial is then not started), or None."""
+        return None
+
+    def top_speed_mps(self) -> float:
+        cfg = self.config
+        return min(cfg.drive_speed_mps, self.plan.drive_speed_mps or cfg.drive_speed_mps)
+
+    @abstractmethod
+    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
+        """Called on every drive_away tick, right after the plan's estimate for `motion` (base
+        motion since the grasp, in the base frame at the grasp; `path_m` driven so far)."""
+
+    @abstractmethod
+    def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
+        """Why the drive must begin braking now, `margin_m` being the travel a stop from the
+        current speed still takes; None while there is room."""
+
+    @abstractmethod
+    def turn_rate_radps(self, speed_mps: float) -> float:
+        """The turn rate (CCW positive) to command with `speed_mps`."""
+
+
+class StraightLine(DriveStrategy):
+    """The paper's drive: straight ahead until the plan's straight-drive workspace ends."""
+
+    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
+        pass
+
+    def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
+        if self.plan.travel_ok(motion.x_m + margin_m):
+            return None
+        why = f' ({self.plan.limit_reason})' if self.plan.limit_reason else ''
+        return (f'kinematic limit{why}: braking {path_m:.3f} m into the drive to stay inside '
+                'the arm workspace')
+
+    def turn_rate_radps(self, speed_mps: float) -> float:
+        return 0.0
+
+
+class CourseCorrection(StraightLine):
+    """Re-plans the heading from the estimate on every tick (the plan's course model); where
+    the kinematics has no solution it falls back to the straight line's rules."""
+
+    def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
+        super().__init__(plan, config)
+        self._step: CourseStep | None = None
+
+    @classmethod
+    def refuses(cls, plan: TrialPlan) -> str | None:
+        if plan.course is None:
+            return 'course correction is on but the plan has no course model'
+        return None
+
+    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
+        self._step = None if estimate is None else self.plan.course(motion, path_m)
+
+    def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
+        step = self._step
+        if step is None:
+            return super().limit_reason(motion, path_m, margin_m)
+        if step.room_m < margin_m:
+            return (f'kinematic limit ({step.limit}): braking {path_m:.3f} m into the corrected '
+                    'drive to stay inside the arm workspace')
+        return None
+
+    def turn_rate_radps(self, speed_mps: float) -> float:
+        if self._step is None or speed_mps <= 0.0:
+            return 0.0
+        limit = self.config.course_max_turn_rate_radps
+        return max(-limit, min(limit, self._step.curvature_per_m * speed_mps))
+
+
+DRIVE_STRATEGIES: dict[str, type[DriveStrategy]] = {}
+
+
+def register_drive_strategy(name: str, strategy: type[DriveStrategy]) -> None:
+    if name in DRIVE_STRATEGIES:
+        raise ValueError(f'drive strategy {name!r} is already registered')
+    DRIVE_STRATEGIES[name] = strategy
+
+
+register_drive_strategy('straight', StraightLine)
+register_drive_strategy('course_correction', CourseCorrection)
+
+
+def drive_strategy_for(config: SequencerConfig) -> type[DriveStrategy]:
+    """The strategy `config` names (`drive_strategy`, else picked by `course_correction`)."""
+    name = config.drive_strategy or ('course_correction' if config.course_correction
+                                     else 'straight')
+    try:
+        return DRIVE_STRATEGIES[name]
+    except KeyError:
+        raise ValueError(f'unknown drive strategy {name!r} (registered: '
+                         f'{", ".join(sorted(DRIVE_STRATEGIES))})') from None

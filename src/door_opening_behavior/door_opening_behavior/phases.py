@@ -1,0 +1,516 @@
+"""The trial's active phases, one handler class each, and the table the sequencer runs them from.
+
+    approach -> position_arm -> grasp -> disengage -> drive_away -> release -> reengage -> done
+
+A handler has a timeout, may have a precondition (checked on entry; a failure aborts) and an
+entry action, and is ticked while its phase lasts. Handlers keep no state of their own: the
+trial's is in `TrialState`, and they act through the `PhaseContext` (the sequencer). The table
+is checked when it is built: every active phase has exactly one handler, and a handler defining
+a public method that is not one of the hooks (a misspelt `tick`, say) is refused at class
+definition rather than never called.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Mapping
+from typing import ClassVar
+
+from door_opening_behavior.approach import ApproachPath, Stage
+from door_opening_behavior.braking import Braking
+from door_opening_behavior.breakaway import (
+    BreakawayDetector,
+    JointAgreement,
+    ProgressModel,
+    grasp_lost,
+)
+from door_opening_behavior.trial_state import DriveState, PhaseContext, TrialState
+from door_opening_behavior.trial_types import (
+    ACTIVE,
+    DoorEstimate,
+    Observation,
+    Phase,
+    SequencerConfig,
+    known,
+)
+
+_HOOKS = frozenset({'timeout_s', 'precondition', 'enter', 'tick'})
+
+
+class PhaseHandler(ABC):
+    phase: ClassVar[Phase]
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        stray = sorted(name for name, value in vars(cls).items()
+                       if callable(value) and not name.startswith('_') and name not in _HOOKS)
+        if stray:
+            raise TypeError(f'{cls.__name__}: {", ".join(stray)} is not a phase hook (hooks: '
+                            f'{", ".join(sorted(_HOOKS))}; helpers start with _)')
+
+    @abstractmethod
+    def timeout_s(self, config: SequencerConfig) -> float:
+        """How long the phase may last before the trial aborts."""
+
+    def precondition(self, trial: TrialState, config: SequencerConfig,
+                     obs: Observation) -> str | None:
+        """Why the phase cannot be entered now, or None."""
+        return None
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        """Runs once the phase is entered (may abort); nothing by default."""
+        return None
+
+    @abstractmethod
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        """One tick of the phase; fresh odometry is guaranteed."""
+
+
+def phase_table(handlers: Iterable[PhaseHandler]) -> dict[Phase, PhaseHandler]:
+    """Phase -> handler, refused unless each active phase has exactly one."""
+    table: dict[Phase, PhaseHandler] = {}
+    for handler in handlers:
+        phase = handler.phase
+        if phase in table:
+            raise ValueError(f'two handlers for phase {phase.value}: '
+                             f'{type(table[phase]).__name__}, {type(handler).__name__}')
+        if phase not in ACTIVE:
+            raise ValueError(f'{type(handler).__name__}: {phase.value} is not an active phase')
+        table[phase] = handler
+    missing = [p.value for p in ACTIVE if p not in table]
+    if missing:
+        raise ValueError(f'no handler for phase {", ".join(missing)}')
+    return table
+
+
+# -- helpers shared by the phases ----------------------------------------------------------------
+def _settled(config: SequencerConfig, obs: Observation) -> bool:
+    return (abs(obs.odom.speed_mps) <= config.settled_speed_mps
+            and abs(obs.odom.turn_rate_radps) <= config.settled_turn_rate_radps)
+
+
+def _grasp_targets(trial: TrialState) -> Mapping[str, float]:
+    return trial.arm.targets or trial.plan.arm_targets
+
+
+def _arm_error(trial: TrialState, config: SequencerConfig, obs: Observation) -> str | None:
+    """None when every commanded joint is at its grasp angle, else what is off."""
+    joints = obs.joints or {}
+    for name, target in _grasp_targets(trial).items():
+        pos = joints.get(name)
+        if not known(pos):
+            return f'{name} position unknown'
+        if abs(pos - target) > config.joint_tolerance_rad:
+            return (f'{name} at {math.degrees(pos):.1f} deg, grasp angle '
+                    f'{math.degrees(target):.1f} deg')
+    return None
+
+
+def _arm_at_rest(trial: TrialState, config: SequencerConfig, obs: Observation) -> bool:
+    """The commanded joints have not moved (beyond `arm_rest_rad`) for `arm_settle_s`: a ramp
+    still finishing inside the tolerance would push the rigid arm against the fresh grasp (and
+    tear the magnet off)."""
+    arm = trial.arm
+    joints = obs.joints or {}
+    now = {n: joints.get(n) for n in _grasp_targets(trial)}
+    last = arm.rest_ref
+    if last is None or any(not known(now[n]) or abs(now[n] - last[n]) > config.arm_rest_rad
+                           for n in now):
+        arm.rest_ref, arm.rest_since_s = now, obs.now_s
+        return False
+    return obs.now_s - arm.rest_since_s >= config.arm_settle_s
+
+
+# -- the phases ----------------------------------------------------------------------------------
+class Approach(PhaseHandler):
+    """Drive to the grasp pose; at the pre-grasp pose on the way, bring the arm out."""
+
+    phase = Phase.APPROACH
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.approach_timeout_s
+
+    def precondition(self, trial: TrialState, config: SequencerConfig,
+                     obs: Observation) -> str | None:
+        if not obs.odom_fresh(config.odom_timeout_s):
+            return 'no fresh /odom'
+        if obs.clutch_engaged is not True:
+            return f'clutches not reported engaged (/arm/clutch/engaged is {obs.clutch_engaged})'
+        # The arm driver reports a joint unknown (NaN) until its module is homed: starting
+        # before then would send position_arm a move the driver refuses.
+        unknown = [n for n in trial.plan.arm_targets if not known((obs.joints or {}).get(n))]
+        if unknown:
+            return f'arm not ready: {", ".join(unknown)} position unknown (homing?)'
+        return None
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        trial = ctx.trial
+        trial.hold.asked_s = obs.now_s
+        trial.approach = ApproachPath(trial.plan.grasp_pose, ctx.config.approach,
+                                      pre_goal=trial.plan.pre_grasp_pose)
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial, approach = ctx.trial, ctx.trial.approach
+        if approach.stage is Stage.WAYPOINT:
+            self._tick_waypoint(ctx, obs)
+            return
+        if approach.stage is not Stage.DONE:
+            cmd = approach.update(obs.odom.pose, dt_s, moving=not _settled(ctx.config, obs))
+            if cmd.stage is Stage.FAILED:
+                ctx.abort_trial(approach.failure, obs)
+                return
+            if cmd.stage is Stage.WAYPOINT:
+                self._tick_waypoint(ctx, obs)
+                return
+            if cmd.stage is not Stage.DONE:
+                trial.waiting_for = f'the grasp pose ({cmd.stage.value})'
+                ctx.robot.drive(cmd.speed_mps, cmd.turn_rate_radps)
+                return
+            trial.stamp_s = obs.now_s
+        ctx.stop_base()
+        trial.waiting_for = 'the base to come to rest at the grasp pose'
+        if _settled(ctx.config, obs):
+            ctx.enter_phase(Phase.POSITION_ARM, obs)
+
+    def _tick_waypoint(self, ctx: PhaseContext, obs: Observation) -> None:
+        """At the pre-grasp pose: bring the arm out to the grasp angles (clear of the door
+        here), then carry on along the line into the grasp pose."""
+        cfg, trial, arm = ctx.config, ctx.trial, ctx.trial.arm
+        ctx.stop_base()
+        if not arm.out:
+            trial.waiting_for = 'the base to come to rest at the pre-grasp pose'
+            if not _settled(cfg, obs):
+                return
+            if obs.clutch_engaged is not True:
+                ctx.abort_trial('the arm must not move with a clutch open (/arm/clutch/engaged '
+                                'is not true)', obs)
+                return
+            ctx.robot.move_arm(dict(trial.plan.arm_targets), cfg.arm_move_duration_s)
+            arm.moving = arm.out = True
+            arm.out_s = obs.now_s
+            return
+        err = _arm_error(trial, cfg, obs)
+        if err is not None:
+            trial.waiting_for = f'the arm out at the grasp angles ({err})'
+            if obs.now_s - arm.out_s > cfg.position_arm_timeout_s:
+                ctx.abort_trial(f'position_arm timed out after {cfg.position_arm_timeout_s:.1f} s '
+                                'at the pre-grasp pose waiting for the arm out at the grasp '
+                                f'angles ({err})', obs)
+            return
+        arm.moving = False
+        trial.approach.proceed()
+
+
+class PositionArm(PhaseHandler):
+    """Aim the arm at the handle from where the base stopped, and let it come to rest."""
+
+    phase = Phase.POSITION_ARM
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.position_arm_timeout_s
+
+    def precondition(self, trial: TrialState, config: SequencerConfig,
+                     obs: Observation) -> str | None:
+        if obs.clutch_engaged is not True:
+            return 'the arm must not move with a clutch open (/arm/clutch/engaged is not true)'
+        return None
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        # The approach stops within its tolerance, the magnet grasps within millimetres: aim the
+        # arm at the handle from the pose the base actually reached.
+        plan = ctx.trial.plan
+        targets = dict(plan.arm_targets)
+        if plan.arm_targets_at is not None:
+            corrected = plan.arm_targets_at(obs.odom.pose)
+            if corrected is None:
+                ctx.abort_trial('the handle is out of the arm\'s reach from where the approach '
+                                f'stopped ({obs.odom.pose.distance_to(plan.grasp_pose):.3f} m '
+                                'from the grasp pose)', obs)
+                return
+            targets.update(corrected)
+        ctx.trial.arm.targets = targets
+        ctx.robot.move_arm(targets, ctx.config.arm_move_duration_s)
+        ctx.trial.arm.moving = True
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial = ctx.trial
+        ctx.stop_base()
+        err = _arm_error(trial, ctx.config, obs)
+        at_rest = _arm_at_rest(trial, ctx.config, obs)
+        if err is None and at_rest:
+            trial.arm.moving = False
+            ctx.enter_phase(Phase.GRASP, obs)
+        elif err is None:
+            trial.waiting_for = 'the arm to come to rest at the grasp angles'
+        else:
+            trial.waiting_for = f'the arm at the grasp angles ({err})'
+
+
+class Grasp(PhaseHandler):
+    """Magnet on; confirmed by the driver, settled, and by the contact sensor if there is one."""
+
+    phase = Phase.GRASP
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.grasp_timeout_s
+
+    def precondition(self, trial: TrialState, config: SequencerConfig,
+                     obs: Observation) -> str | None:
+        err = _arm_error(trial, config, obs)
+        if err:
+            return f'arm not at the grasp angles ({err})'
+        if obs.clutch_engaged is not True:
+            return 'clutches not engaged'
+        return None
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        ctx.trial.arm.grasp_on = True
+        ctx.trial.request(ctx.robot.set_gripper_attached(True))
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial = ctx.trial
+        ctx.stop_base()
+        if trial.pending is not None:
+            trial.waiting_for = 'the gripper to confirm attachment'
+            res = trial.take_result()
+            if res is None:
+                return
+            ok, msg = res
+            if not ok:
+                ctx.abort_trial(f'grasp failed: {msg}', obs)
+                return
+            trial.stamp_s = obs.now_s
+        trial.waiting_for = 'the grasp to settle'
+        if obs.now_s - trial.stamp_s < ctx.config.grasp_settle_s:
+            return
+        if obs.grasp_attached is False:   # the phase timeout ends this if it never comes
+            trial.waiting_for = 'the grasp sensor to confirm contact'
+            return
+        ctx.enter_phase(Phase.DISENGAGE, obs)
+
+
+class Disengage(PhaseHandler):
+    """Retract the clutch pins: the two vertical joints turn passive."""
+
+    phase = Phase.DISENGAGE
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.disengage_timeout_s
+
+    def precondition(self, trial: TrialState, config: SequencerConfig,
+                     obs: Observation) -> str | None:
+        return None if trial.arm.grasp_on else 'grasp not confirmed'
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        ctx.trial.arm.clutch_opened = True
+        ctx.trial.request(ctx.robot.set_clutch_engaged(False))
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial = ctx.trial
+        ctx.stop_base()
+        lost = grasp_lost(obs.grasp_attached, 'while disengaging')
+        if lost:
+            ctx.abort_trial(lost, obs)
+            return
+        if trial.pending is not None:
+            trial.waiting_for = 'the arm driver to retract the clutch pins'
+            res = trial.take_result()
+            if res is None:
+                return
+            ok, msg = res
+            if not ok:
+                ctx.abort_trial(f'disengaging the clutches failed: {msg}', obs)
+                return
+        trial.waiting_for = 'the pin sensors to confirm disengagement'
+        if obs.clutch_engaged is False:
+            ctx.enter_phase(Phase.DRIVE_AWAY, obs)
+
+
+class DriveAway(PhaseHandler):
+    """Drive away from the grasp (the trial's DriveStrategy steers), estimating the opening,
+    until the target is passed or the workspace ends; then brake to rest."""
+
+    phase = Phase.DRIVE_AWAY
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.drive_away_timeout_s
+
+    def precondition(self, trial: TrialState, config: SequencerConfig,
+                     obs: Observation) -> str | None:
+        if obs.clutch_engaged is not False:
+            return 'disengagement not confirmed (/arm/clutch/engaged is not false)'
+        if not trial.arm.grasp_on:
+            return 'grasp not confirmed'
+        if obs.grasp_attached is False:
+            return 'grasp lost (breakaway): the grasp sensor reports no contact'
+        if not obs.odom_fresh(config.odom_timeout_s):
+            return 'no fresh /odom'
+        return None
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        cfg, trial = ctx.config, ctx.trial
+        trial.drive = DriveState(
+            origin=obs.odom.pose, start_s=obs.now_s,
+            braking=Braking(cfg.drive_accel_mps2, cfg.workspace_lookahead_s,
+                            cfg.base_response_time_s, cfg.settled_speed_mps,
+                            cfg.brake_timeout_s),
+            breakaway=BreakawayDetector(
+                ProgressModel(cfg.base_response_time_s, cfg.progress_tolerance_m,
+                              cfg.progress_tolerance_fraction),
+                JointAgreement(cfg.breakaway_joint_tolerance_rad, cfg.breakaway_samples)))
+        trial.opening = 0.0
+        if obs.grasp_attached is None:
+            trial.notes.append('no grasp sensor: a breakaway is detected only from progress '
+                               'mismatch, visible joints or pins re-locking')
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial, drive = ctx.trial, ctx.trial.drive
+        plan, strategy, braking = trial.plan, trial.strategy, drive.braking
+        motion = obs.odom.pose.relative_to(drive.origin)
+        drive.path_m += math.hypot(motion.x_m - drive.last_motion.x_m,
+                                   motion.y_m - drive.last_motion.y_m)
+        drive.last_motion = motion
+        travel = drive.path_m
+        est = plan.estimate(motion)
+        strategy.update(motion, travel, est)
+        if est is None:
+            braking.begin(obs.now_s, f'the kinematics has no solution {travel:.3f} m into the '
+                                     'drive (the arm cannot still hold the handle there)')
+        else:
+            trial.opening = est.opening
+            trial.max_opening = max(trial.max_opening, est.opening)
+            if drive.success_s is None and est.opening >= plan.success_target:
+                drive.success_s = obs.now_s - drive.start_s
+                drive.grasp_held_at_success = obs.grasp_attached is True
+                braking.begin(obs.now_s, 'success target reached')
+        breakaway = self._breakaway(trial, drive, obs, est, travel, dt_s)
+        if breakaway:
+            ctx.abort_trial(breakaway, obs)
+            return
+        if not braking.active:
+            why = strategy.limit_reason(motion, travel,
+                                        braking.stopping_margin_m(drive.speed_mps))
+            if why:
+                braking.begin(obs.now_s, why)
+        drive.speed_mps = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s)
+        ctx.robot.drive(drive.speed_mps, strategy.turn_rate_radps(drive.speed_mps))
+        if not braking.active:
+            trial.waiting_for = 'the success target or the workspace limit'
+            return
+        trial.waiting_for = 'the base to stop'
+        at_rest = braking.at_rest(drive.speed_mps, obs.odom.speed_mps)
+        if at_rest or braking.timed_out(obs.now_s):
+            if not at_rest:
+                trial.notes.append(f'base still moving {obs.odom.speed_mps:.3f} m/s when '
+                                   'braking timed out')
+            drive.end_s = obs.now_s
+            ctx.stop_base()
+            ctx.enter_phase(Phase.RELEASE, obs)
+
+    def _breakaway(self, trial: TrialState, drive: DriveState, obs: Observation,
+                   est: DoorEstimate | None, travel_m: float, dt_s: float) -> str | None:
+        odometry_current = True
+        if trial.rebase_progress:
+            if obs.odom.received_s < trial.resumed_s:
+                odometry_current = False     # no odometry from after our stall yet
+            else:
+                # While we were stalled the base ran on (the bridge stopped it on its command
+                # timeout) with nobody counting: take up the drive from where odometry says.
+                trial.rebase_progress = False
+                drive.speed_mps = max(0.0, obs.odom.speed_mps)
+                drive.breakaway.progress.restart(travel_m, drive.speed_mps)
+        return drive.breakaway.check(
+            grasp_attached=obs.grasp_attached, clutch_engaged=obs.clutch_engaged,
+            travel_m=travel_m, commanded_mps=drive.speed_mps, dt_s=dt_s,
+            measured_joints_rad=obs.joints,
+            expected_joints_rad=None if est is None else est.joints,
+            odometry_current=odometry_current)
+
+
+class Release(PhaseHandler):
+    """Magnet off; the springs return the free joints."""
+
+    phase = Phase.RELEASE
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.release_timeout_s
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        ctx.trial.request(ctx.robot.set_gripper_attached(False))
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial = ctx.trial
+        ctx.stop_base()
+        if trial.pending is not None:
+            trial.waiting_for = 'the gripper to release'
+            res = trial.take_result()
+            if res is None:
+                return
+            ok, msg = res
+            if not ok:
+                ctx.abort_trial(f'release failed: {msg}', obs)
+                return
+            trial.arm.grasp_on = False
+            trial.stamp_s = obs.now_s
+        trial.waiting_for = 'the springs to return the joints'
+        if obs.now_s - trial.stamp_s >= ctx.config.release_settle_s:
+            ctx.enter_phase(Phase.REENGAGE, obs)
+
+
+class Reengage(PhaseHandler):
+    """Pins back in (retried while the driver refuses), confirmed by the pin sensors."""
+
+    phase = Phase.REENGAGE
+
+    def timeout_s(self, config: SequencerConfig) -> float:
+        return config.reengage_timeout_s
+
+    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
+        ctx.trial.request(ctx.robot.set_clutch_engaged(True))
+
+    def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        trial = ctx.trial
+        ctx.stop_base()
+        if trial.pending is not None:
+            trial.waiting_for = 'the clutches to re-engage'
+            res = trial.take_result()
+            if res is None:
+                return
+            ok, msg = res
+            trial.stamp_s = obs.now_s
+            if not ok:
+                trial.last_failure = msg
+                return
+            trial.last_failure = ''        # accepted: now wait for the pin sensors
+        if obs.clutch_engaged is True:
+            trial.arm.clutch_opened = False
+            ctx.finish_trial(*drive_outcome(trial), obs)
+            return
+        trial.waiting_for = ('the pin sensors to report locked'
+                             + (f' (last refusal: {trial.last_failure})'
+                                if trial.last_failure else ''))
+        if trial.last_failure and obs.now_s - trial.stamp_s >= ctx.config.reengage_retry_s:
+            trial.request(ctx.robot.set_clutch_engaged(True))
+
+
+def drive_outcome(trial: TrialState) -> tuple[str, str]:
+    """(outcome, reason) of a trial that ended without an abort."""
+    plan, drive = trial.plan, trial.drive
+    success_s = None if drive is None else drive.success_s
+    if success_s is not None and drive.grasp_held_at_success:
+        return 'success', f'estimate passed the target after {success_s:.2f} s of drive_away'
+    if success_s is not None:
+        # The estimate comes from odometry through the kinematics and assumes the grasp held;
+        # without a contact sensor a breakaway is invisible, so never claim success.
+        return 'unconfirmed', (
+            f'estimate passed the target after {success_s:.2f} s of drive_away, but '
+            'no grasp sensor confirmed the handle was still held: the door may not be open')
+    reason = (drive.braking.reason if drive is not None else '') or 'the target was not reached'
+    reason += (f'; max estimated opening {trial.max_opening:.4f} '
+               f'{plan.opening_unit} < target {plan.success_target:.4f}')
+    return 'failure', reason
+
+
+PHASES: dict[Phase, PhaseHandler] = phase_table(
+    [Approach(), PositionArm(), Grasp(), Disengage(), DriveAway(), Release(), Reengage()])

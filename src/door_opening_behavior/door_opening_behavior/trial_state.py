@@ -1,0 +1,147 @@
+"""One trial's mutable state, created fresh by `Sequencer.start`, and what the phase handlers
+and the abort clean-up may do with the sequencer (`PhaseContext`).
+
+Grouped by what it is about: whether the base bridge gave us the base, what we did to the arm
+and gripper (and so must undo on an abort), the drive_away, the abort. The drive and abort
+parts exist from the moment those begin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Protocol
+
+from door_opening_behavior.approach import ApproachPath, Pose2D
+from door_opening_behavior.braking import Braking
+from door_opening_behavior.breakaway import BreakawayDetector
+from door_opening_behavior.drive_strategy import DriveStrategy
+from door_opening_behavior.trial_types import (
+    Observation,
+    Phase,
+    Request,
+    RobotInterface,
+    SequencerConfig,
+    TrialPlan,
+)
+
+
+@dataclass
+class BaseHold:
+    """The base bridge's answer to our commands: has it selected autonomy, and since when not."""
+
+    asked_s: float | None = None          # the approach began commanding the base
+    seen_autonomy: bool = False
+    source_lost_s: float | None = None    # autonomy seen, then 'none' since this time
+
+
+@dataclass
+class ArmState:
+    """What we did to the arm and gripper."""
+
+    grasp_on: bool = False          # we asked for the magnet and have not released it
+    clutch_opened: bool = False     # we retracted the pins and have not re-engaged them
+    moving: bool = False            # a move is in flight (an abort halts it)
+    targets: dict[str, float] | None = None   # the grasp angles commanded (None: the plan's)
+    out: bool = False               # brought out to the grasp angles at the pre-grasp pose
+    out_s: float = 0.0
+    rest_ref: dict[str, float | None] | None = None   # joints when they last moved
+    rest_since_s: float = 0.0
+
+
+@dataclass
+class DriveState:
+    origin: Pose2D                  # base_link in odom at the grasp
+    start_s: float
+    braking: Braking
+    breakaway: BreakawayDetector
+    speed_mps: float = 0.0          # commanded
+    path_m: float = 0.0             # driven along the path (a corrected course curves)
+    last_motion: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
+    end_s: float | None = None
+    success_s: float | None = None  # drive time when the estimate passed the target
+    grasp_held_at_success: bool = False
+
+
+class AbortStage(Enum):
+    """The abort clean-up, in order (abort_cleanup.py has a handler for each)."""
+
+    DRAIN = 'drain'               # a request still in flight must land before we undo it
+    RELEASE = 'release'
+    RELEASING = 'releasing'
+    SETTLE = 'settle'             # the springs return the joints
+    REENGAGE = 'reengage'
+    REENGAGING = 'reengaging'
+    FINISH = 'finish'
+    FINISHED = 'finished'
+
+
+@dataclass
+class AbortState:
+    reason: str
+    aborted_in: Phase
+    start_s: float
+    stage: AbortStage = AbortStage.DRAIN
+    halt: Request | None = None     # the arm halt in flight
+
+
+@dataclass
+class TrialState:
+    plan: TrialPlan
+    strategy: DriveStrategy
+    start_s: float
+    phase_start_s: float = 0.0
+    stamp_s: float = 0.0            # phase-local timestamp (settling, retries)
+    waiting_for: str = ''           # what the phase waits for (said when it times out)
+    last_failure: str = ''          # the last refusal of a request the phase retries
+    pending: Request | None = None
+    resumed_s: float = -math.inf    # first tick after a stall of this process
+    rebase_progress: bool = False   # re-base the progress model on odometry since then
+    hold: BaseHold = field(default_factory=BaseHold)
+    arm: ArmState = field(default_factory=ArmState)
+    approach: ApproachPath | None = None
+    drive: DriveState | None = None
+    abort: AbortState | None = None
+    opening: float | None = None
+    max_opening: float = 0.0
+    notes: list[str] = field(default_factory=list)
+    unresolved: list[str] = field(default_factory=list)
+    finished_s: float | None = None
+
+    def request(self, request: Request) -> None:
+        self.pending = request
+
+    def take_result(self) -> tuple[bool, str] | None:
+        """The pending request's result once it is done (then forgotten), else None."""
+        if self.pending is None or not self.pending.done():
+            return None
+        try:
+            ok, msg = self.pending.result()
+        except Exception as exc:  # a failed call is an answer too: "no"
+            ok, msg = False, f'{type(exc).__name__}: {exc}'
+        self.pending = None
+        return bool(ok), str(msg)
+
+
+class PhaseContext(Protocol):
+    """The sequencer as the phase handlers and the abort clean-up see it."""
+
+    config: SequencerConfig
+
+    @property
+    def robot(self) -> RobotInterface: ...
+
+    @property
+    def trial(self) -> TrialState: ...
+
+    def stop_base(self) -> None: ...
+
+    def enter_phase(self, phase: Phase, obs: Observation) -> None:
+        """Check the phase's precondition (abort if it fails), then enter it."""
+
+    def abort_trial(self, reason: str, obs: Observation) -> None:
+        """Stop now; the clean-up runs on this and the following ticks."""
+
+    def finish_trial(self, outcome: str, reason: str, obs: Observation) -> None:
+        """Publish the result; the phase becomes DONE unless the trial is aborting."""
