@@ -1,0 +1,66 @@
+"""The drive_away's braking on its own, with plain numbers: the stopping margin, the speed ramp,
+the latched first reason, and the stop condition."""
+
+import pytest
+
+from door_opening_behavior.braking import Braking
+
+
+def make(accel=1.0, lookahead=0.1, response=0.15, settled=0.01, timeout=3.0) -> Braking:
+    return Braking(accel, lookahead, response, settled, timeout)
+
+
+def test_stopping_margin_is_braking_distance_plus_the_travel_before_the_base_answers():
+    b = make()
+    assert b.stopping_margin_m(0.0) == 0.0
+    # v^2 / 2a + v * (look-ahead + response) = 0.5 + 0.25
+    assert b.stopping_margin_m(1.0) == pytest.approx(0.75)
+    assert make(accel=0.5).stopping_margin_m(1.0) == pytest.approx(1.25)
+
+
+def test_speed_ramps_to_the_top_speed_then_down_to_zero_once_braking():
+    b = make()
+    assert b.next_speed_mps(0.0, 1.0, 0.02) == pytest.approx(0.02)
+    assert b.next_speed_mps(0.995, 1.0, 0.02) == 1.0          # capped at the top speed
+    assert b.next_speed_mps(1.0, 0.2, 0.02) == pytest.approx(0.98)   # slows to a lower top
+    b.begin(1.0, 'success target reached')
+    assert b.next_speed_mps(1.0, 1.0, 0.02) == pytest.approx(0.98)
+    assert b.next_speed_mps(0.01, 1.0, 0.02) == 0.0           # never below zero
+
+
+def test_the_first_reason_to_brake_is_kept():
+    b = make()
+    assert not b.active and b.reason == ''
+    b.begin(2.0, 'success target reached')
+    b.begin(2.5, 'kinematic limit')
+    assert b.active and b.since_s == 2.0 and b.reason == 'success target reached'
+
+
+def test_at_rest_needs_a_zero_command_and_a_settled_measured_speed():
+    b = make(settled=0.01)
+    assert b.at_rest(0.0, 0.005) and b.at_rest(0.0, -0.01)
+    assert not b.at_rest(0.0, 0.05)
+    assert not b.at_rest(0.01, 0.0)
+
+
+def test_braking_times_out_after_its_timeout_from_the_start_of_braking():
+    b = make(timeout=3.0)
+    assert not b.timed_out(100.0)                             # not braking: no timeout
+    b.begin(1.0, 'kinematic limit')
+    assert not b.timed_out(3.9)
+    assert b.timed_out(4.1)
+
+
+@pytest.mark.parametrize('top', [1.0, 0.5, 0.2])
+def test_braking_on_the_margin_stops_a_prompt_base_before_the_limit(top):
+    b, end_m, dt = make(), 1.0, 0.02
+    s = v = 0.0
+    for k in range(2000):
+        if not b.active and s + b.stopping_margin_m(v) > end_m:
+            b.begin(k * dt, 'kinematic limit')
+        v = b.next_speed_mps(v, top, dt)
+        s += v * dt
+        if b.active and v == 0.0:
+            break
+    assert b.active and v == 0.0
+    assert end_m - 0.3 < s <= end_m

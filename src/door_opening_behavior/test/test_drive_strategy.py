@@ -1,0 +1,181 @@
+"""The drive_away's DriveStrategy seam: the two built-in strategies with plain numbers, the
+registry, and a third, test-only strategy plugged in by registering it, driving a whole trial on
+the fake robot without any change to the sequencer."""
+
+import dataclasses
+
+import pytest
+from door_opener_fakes import FakeRobot, run
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.drive_strategy import (
+    DRIVE_STRATEGIES,
+    CourseCorrection,
+    DriveStrategy,
+    StraightLine,
+    drive_strategy_for,
+    register_drive_strategy,
+)
+from door_opening_behavior.sequencer import (
+    CourseStep,
+    DoorEstimate,
+    Phase,
+    Sequencer,
+    SequencerConfig,
+    TrialPlan,
+)
+
+TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
+RAD_PER_M = 2.0          # fake door: opening = 2 rad per metre of travel
+AHEAD = Pose2D(0.3, 0.0, 0.0)
+
+
+def fake_plan(*, end_m: float = 1.0, target: float = 1.2, course=None) -> TrialPlan:
+    return TrialPlan(object_name='fake', opening_unit='rad', theta3_0_rad=0.3, gamma_rad=0.7,
+                     grasp_pose=Pose2D(0.5, 0.2, 0.3), arm_targets=TARGETS,
+                     success_target=target,
+                     estimate=lambda m: DoorEstimate(opening=RAD_PER_M * m.x_m),
+                     travel_ok=lambda s: s <= end_m, limit_reason='fake limit', course=course)
+
+
+# -- the built-in strategies ---------------------------------------------------------------------
+def test_straight_line_brakes_once_the_margin_reaches_the_workspace_end():
+    s = StraightLine(fake_plan(end_m=1.0), SequencerConfig())
+    assert s.limit_reason(AHEAD, 0.3, margin_m=0.69) is None
+    why = s.limit_reason(AHEAD, 0.3, margin_m=0.71)
+    assert why == ('kinematic limit (fake limit): braking 0.300 m into the drive to stay '
+                   'inside the arm workspace')
+    assert s.turn_rate_radps(1.0) == 0.0
+
+
+def test_top_speed_is_the_lower_of_the_config_and_the_plan():
+    cfg = SequencerConfig(drive_speed_mps=0.8)
+    assert StraightLine(fake_plan(), cfg).top_speed_mps() == 0.8
+    slower = dataclasses.replace(fake_plan(), drive_speed_mps=0.5)
+    assert StraightLine(slower, cfg).top_speed_mps() == 0.5
+
+
+def test_course_correction_turns_within_its_limit_and_brakes_on_the_course_room():
+    step = CourseStep(curvature_per_m=3.0, room_m=0.4, limit='fake stop')
+    plan = fake_plan(course=lambda motion, path_m: step)
+    s = CourseCorrection(plan, SequencerConfig(course_max_turn_rate_radps=1.0))
+    s.update(AHEAD, 0.3, DoorEstimate(0.6))
+    assert s.turn_rate_radps(0.2) == pytest.approx(0.6)
+    assert s.turn_rate_radps(0.5) == 1.0                      # clamped
+    assert s.turn_rate_radps(0.0) == 0.0
+    assert s.limit_reason(AHEAD, 0.3, margin_m=0.3) is None
+    assert 'kinematic limit (fake stop)' in s.limit_reason(AHEAD, 0.3, margin_m=0.5)
+    s.update(AHEAD, 0.3, None)                                # no solution: straight rules
+    assert s.turn_rate_radps(0.5) == 0.0
+    assert 'fake limit' in s.limit_reason(AHEAD, 0.3, margin_m=0.71)
+
+
+def test_course_correction_refuses_a_plan_without_a_course_model():
+    assert 'no course model' in CourseCorrection.refuses(fake_plan())
+    assert StraightLine.refuses(fake_plan()) is None
+
+
+def test_the_config_picks_the_strategy():
+    assert drive_strategy_for(SequencerConfig()) is StraightLine
+    assert drive_strategy_for(SequencerConfig(course_correction=True)) is CourseCorrection
+    assert drive_strategy_for(SequencerConfig(drive_strategy='course_correction')) \
+        is CourseCorrection
+    with pytest.raises(ValueError, match='unknown drive strategy'):
+        Sequencer(SequencerConfig(drive_strategy='strait'))
+    with pytest.raises(ValueError, match='course_correction is on'):
+        SequencerConfig(course_correction=True, drive_strategy='straight')
+    with pytest.raises(ValueError, match='already registered'):
+        register_drive_strategy('straight', CourseCorrection)
+
+
+# -- a third strategy, plugged in ------------------------------------------------------------------
+class ConstantSlow(DriveStrategy):
+    """Creeps straight ahead at a constant slow speed; brakes at the straight workspace end."""
+
+    SPEED_MPS = 0.2
+
+    def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
+        super().__init__(plan, config)
+        self.updates = 0
+
+    def top_speed_mps(self) -> float:
+        return self.SPEED_MPS
+
+    def update(self, motion, path_m, estimate) -> None:
+        self.updates += 1
+
+    def limit_reason(self, motion, path_m, margin_m):
+        return None if self.plan.travel_ok(motion.x_m + margin_m) else 'slow: workspace ends'
+
+    def turn_rate_radps(self, speed_mps: float) -> float:
+        return 0.0
+
+
+class Refusing(ConstantSlow):
+    @classmethod
+    def refuses(cls, plan):
+        return f'{plan.object_name} is not for this strategy'
+
+
+@pytest.fixture
+def registered(monkeypatch):
+    monkeypatch.setitem(DRIVE_STRATEGIES, 'constant_slow', ConstantSlow)
+    monkeypatch.setitem(DRIVE_STRATEGIES, 'refusing', Refusing)
+
+
+def _trial(plan, **cfg):
+    robot = FakeRobot()
+    seq = Sequencer(SequencerConfig(**cfg))
+    seq.setup(robot)
+    ok, msg = seq.start(plan, robot.observe())
+    assert ok, msg
+    drive_cmds = []
+    outputs, result = run(seq, robot, each_tick=lambda r, out: drive_cmds.append(r.cmd)
+                          if out.phase is Phase.DRIVE_AWAY else None)
+    return seq, robot, outputs, result, drive_cmds
+
+
+def test_a_registered_strategy_drives_the_whole_trial(registered):
+    seq, robot, outputs, result, drive_cmds = _trial(fake_plan(),
+                                                     drive_strategy='constant_slow')
+    phases = [o.phase for i, (_, o) in enumerate(outputs)
+              if i == 0 or outputs[i - 1][1].phase is not o.phase]
+    assert phases == [Phase.APPROACH, Phase.POSITION_ARM, Phase.GRASP, Phase.DISENGAGE,
+                      Phase.DRIVE_AWAY, Phase.RELEASE, Phase.REENGAGE, Phase.DONE]
+    assert result.outcome == 'success', result
+    assert isinstance(seq.trial.strategy, ConstantSlow) and seq.trial.strategy.updates > 50
+    speeds = [v for v, _ in drive_cmds]
+    assert max(speeds) == pytest.approx(ConstantSlow.SPEED_MPS)
+    assert all(w == 0.0 for _, w in drive_cmds)
+    # 0.6 m at 0.2 m/s (after 0.2 s of ramp): about 3.1 s, where the straight drive takes ~1.1
+    assert 3.0 < result.time_to_success_s < 3.4
+    assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
+
+
+def test_a_registered_strategy_brakes_on_its_own_limit(registered):
+    seq, robot, _, result, _ = _trial(fake_plan(end_m=0.4), drive_strategy='constant_slow')
+    assert result.outcome == 'failure' and result.reason.startswith('slow: workspace ends')
+    assert robot.pose.relative_to(seq.trial.drive.origin).x_m <= 0.4
+
+
+def test_a_strategy_that_refuses_the_plan_stops_the_start(registered):
+    robot = FakeRobot()
+    seq = Sequencer(SequencerConfig(drive_strategy='refusing'))
+    seq.setup(robot)
+    ok, msg = seq.start(fake_plan(), robot.observe())
+    assert not ok and msg == 'fake is not for this strategy'
+    assert seq.phase is Phase.IDLE and robot.cmd_log == []
+
+
+def test_each_trial_gets_its_own_strategy_instance(registered):
+    robot = FakeRobot()
+    seq = Sequencer(SequencerConfig(drive_strategy='constant_slow'))
+    seq.setup(robot)
+    strategies = []
+    for _ in range(2):
+        assert seq.start(fake_plan(), robot.observe())[0]
+        strategies.append(seq.trial.strategy)
+        seq.request_abort('abort requested', robot.observe())
+        run(seq, robot)
+    assert strategies[0] is not strategies[1]
+    assert all(isinstance(s, ConstantSlow) for s in strategies)
