@@ -1,7 +1,8 @@
 """door_opener node: maps parameters, topics, services and a timer onto the Sequencer.
 
-All decisions are in `sequencer.py`; callbacks here only store the latest message under a lock
-(or forward a start/abort request), and a timer at `tick_hz` builds an Observation and ticks.
+All decisions are in the ROS-free `Sequencer` (sequencer.py and the parts it names); callbacks
+here only store the latest message under a lock (or forward a start/abort request), and a timer
+at `tick_hz` builds an Observation and ticks.
 Service calls to the arm driver are asynchronous: the sequencer polls the futures on later
 ticks, so nothing here ever blocks the executor.
 """

@@ -68,7 +68,11 @@ _STALL_NOTE = 'this process stalled'
 
 class Sequencer:
     """One trial at a time; see the module docstring. The phase handlers and the abort
-    clean-up act on it as a `trial_state.PhaseContext`."""
+    clean-up act on it as a `trial_state.PhaseContext`.
+
+    `phases`: the phase handlers to run (default `phases.PHASES`), refused unless every active
+    phase has exactly one. The drive strategy is the one `config` names, refused if unknown.
+    """
 
     def __init__(self, config: SequencerConfig | None = None,
                  phases: Iterable[PhaseHandler] | None = None) -> None:
