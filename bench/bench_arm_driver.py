@@ -78,6 +78,8 @@ def ros_part(seconds: float) -> None:
 
 
 def transport_part(requests: int) -> None:
+    from atrv_common.config_files import config_file
+    from atrv_sim.arm_wiring import load_arm_wiring
     from atrv_sim.plant import KinematicArm
     from atrv_sim.powercube_emulator import (
         PowerCubeEmulator,
@@ -89,12 +91,13 @@ def transport_part(requests: int) -> None:
     from clutch_arm_driver.powercube_bus import BusConfig, PowerCubeBus
     from clutch_arm_driver.powercube_codec import Param
 
-    joints = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+    wiring = load_arm_wiring(config_file('sim.yaml'))
+    joints, ids = list(wiring.joint_names), wiring.module_ids
     tmp = Path(tempfile.mkdtemp(prefix='bench_can_'))
     dev = PtyDevice(tmp / 'can0')
     adapter = SlcanAdapter(dev)
     emu = PowerCubeEmulator(adapter, KinematicArm(joints), PowerCubeEmulatorConfig(tuple(
-        PowerCubeModuleConfig(m, j) for m, j in zip((13, 12, 11), joints))))
+        PowerCubeModuleConfig(m, j) for m, j in zip(ids, joints)), bitrate=wiring.can_bitrate))
     adapter.start()
     emu.start()
     bus = PowerCubeBus(BusConfig(interface='slcan', channel=str(tmp / 'can0'),
@@ -104,12 +107,12 @@ def transport_part(requests: int) -> None:
         single = []
         for i in range(requests):
             t0 = time.perf_counter()
-            bus.get((13, 12, 11)[i % 3], Param.ACT_POS)
+            bus.get(ids[i % len(ids)], Param.ACT_POS)
             single.append((time.perf_counter() - t0) * 1e3)
         cycles = []
         for _ in range(requests // 3):
             t0 = time.perf_counter()
-            bus.poll([13, 12, 11])
+            bus.poll(list(ids))
             cycles.append((time.perf_counter() - t0) * 1e3)
         print(f'CAN request round trip (in-process PowerCubeBus -> slcan pty -> emulator), '
               f'{requests} GETs: p50 {percentile(single, 50):.2f} ms  '

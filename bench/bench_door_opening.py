@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from atrv_common.config_files import config_file
+from atrv_common.profiles import load_objects
 from atrv_trials.trial_runner import _LATCHED, TrialRunner
 from atrv_trials.trial_stack import (
     PARTS,
@@ -32,7 +33,7 @@ from atrv_trials.trial_stack import (
     StackError,
     stack_parameters,
 )
-from door_opening_behavior.kinematics import load_objects, success_threshold
+from door_opening_behavior.kinematics import success_threshold
 
 
 def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:

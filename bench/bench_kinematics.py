@@ -12,6 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+from atrv_common.profiles import load_objects  # noqa: E402
 from door_opening_behavior import corrected as C  # noqa: E402
 from door_opening_behavior import kinematics as K  # noqa: E402
 from door_opening_behavior import planner as P  # noqa: E402
@@ -29,7 +30,7 @@ def timed(func, repeat: int) -> tuple[float, float]:
 
 
 def main() -> None:
-    objects = K.load_objects()
+    objects = load_objects()
     robot = K.load_robot()
     print('door_opening_behavior kinematics benchmark (ms; best / median)')
     print(f'{"object":>8} {"1-deg map":>16} {"map+corridor":>16} {"plan(time)":>16} '
@@ -37,7 +38,7 @@ def main() -> None:
     step = math.radians(1.0)
     free = P.corridor(1.6)
     for name, profile in objects.items():
-        model = profile.model(robot.arm)
+        model = K.model_for(profile, robot.arm)
         m_best, m_med = timed(lambda model=model: P.success_map(model, step), 30)
         c_best, c_med = timed(lambda model=model: P.success_map(model, step, free_space=free,
                                                                robot=robot), 10)

@@ -22,12 +22,16 @@ import can  # noqa: E402
 import serial  # noqa: E402
 
 from atrv_base_bridge import codec as rflex  # noqa: E402
-from atrv_sim.sim_rig import SimRig, SimRigConfig  # noqa: E402
-from atrv_sim.world import CLUTCHED_JOINTS, DEFAULT_OBJECTS, RobotGeometry, World, grasp_start_pose  # noqa: E402
+from atrv_common.config_files import config_file  # noqa: E402
+from atrv_common.profiles import load_object, load_robot_geometry  # noqa: E402
+from atrv_sim.arm_wiring import load_arm_wiring  # noqa: E402
+from atrv_sim.sim_rig import ArmBusConfig, SimRig, SimRigConfig  # noqa: E402
+from atrv_sim.world import CLUTCHED_JOINTS, World, grasp_start_pose  # noqa: E402
 from clutch_arm_driver import powercube_codec as pc  # noqa: E402
 
-ROBOT = RobotGeometry()
-HUMAN = DEFAULT_OBJECTS['human']
+ROBOT = load_robot_geometry()
+HUMAN = load_object('human')
+WIRING = load_arm_wiring(config_file('sim.yaml'))
 
 
 def world_alone(seconds: float, pulling: bool) -> float:
@@ -59,10 +63,11 @@ def driver_load(rig: SimRig, stop: threading.Event, counts: dict) -> list[thread
         port.close()
 
     def can_poller():
-        bus = can.Bus(interface='slcan', channel=str(rig.can_dev.link_path), bitrate=500000)
+        bus = can.Bus(interface='slcan', channel=str(rig.can_dev.link_path),
+                      bitrate=WIRING.can_bitrate)
         try:
             while not stop.wait(0.01):
-                for module in (13, 12, 11):
+                for module in WIRING.module_ids:
                     frame = pc.encode_get(module, pc.Param.ACT_POS)
                     bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
                                          is_extended_id=False))
@@ -87,7 +92,8 @@ def driver_load(rig: SimRig, stop: threading.Event, counts: dict) -> list[thread
 
 def rig_paced(seconds: float, rate: float, load: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        rig = SimRig(SimRigConfig(device_dir=tmp, obj=HUMAN, real_time_rate=rate,
+        rig = SimRig(SimRigConfig(ROBOT, HUMAN, ArmBusConfig(WIRING), device_dir=tmp,
+                                  real_time_rate=rate,
                                   start=grasp_start_pose(ROBOT, HUMAN, 0.0, math.radians(30))))
         counts = {'rflex_rx_bytes': 0, 'can_replies': 0, 'firmata_rx_bytes': 0}
         stop = threading.Event()

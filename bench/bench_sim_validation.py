@@ -21,23 +21,23 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from atrv_sim.world import World, load_object_profile, load_robot_geometry  # noqa: E402
+from atrv_common.profiles import load_object, load_robot_geometry  # noqa: E402
+from atrv_sim.world import World  # noqa: E402
 from atrv_trials.sim_validation import (  # noqa: E402
     PAPER_SIM_DEVIATION_DEG,
     straight_pull,
     straight_pull_rflex,
 )
-from door_opening_behavior.kinematics import ArmGeometry, load_objects  # noqa: E402
+from door_opening_behavior.kinematics import load_robot, model_for  # noqa: E402
 
 GRID_DEG = (0, 30, 60, 90)
 
 
 def run(name: str, speed: float, drive: str = 'plant',
         rate: float = 5.0) -> tuple[list[float], int]:
-    robot = load_robot_geometry(str(ROOT / 'config' / 'robot.yaml'))
-    obj = load_object_profile(str(ROOT / 'config' / 'doors.yaml'), name)
-    model = load_objects(ROOT / 'config' / 'doors.yaml')[name].model(
-        ArmGeometry(robot.arm_m, robot.hand_m))
+    robot = load_robot_geometry(ROOT / 'config' / 'robot.yaml')
+    obj = load_object(name, ROOT / 'config' / 'doors.yaml')
+    model = model_for(obj, load_robot(ROOT / 'config' / 'robot.yaml').arm)
     world = World(robot, obj)
     print(f'\n## {name} (d = {obj.radius_m} m), drive {speed} m/s through the {drive}'
           + (f' at {rate}x real time' if drive == 'rflex' else ''))

@@ -23,9 +23,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
+from atrv_common.profiles import load_objects
 from atrv_trials.trial_stack import ros_param_args, stack_parameters
 from door_opening_behavior.conversions import status_values
-from door_opening_behavior.kinematics import load_objects, success_threshold
+from door_opening_behavior.kinematics import success_threshold
 from rosharness import CONFIG, WaitTimeout, latched_qos, wait_until
 
 PARAMS_FILE = CONFIG / 'sim.yaml'

@@ -14,14 +14,18 @@ def section(file, node):
 
 @pytest.mark.parametrize('file', ['sim.yaml', 'hardware.yaml'])
 def test_arm_driver_sections_build(file):
-    cfg = build_config(validate(PARAM_SPECS, section(file, 'arm_driver')))
-    names = [j.name for j in cfg.controller.joints]
-    assert names == ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
-    assert [j.module_id for j in cfg.controller.joints] == [13, 12, 11]
-    assert [j.solenoid_pin for j in cfg.controller.joints] == [8, 9, None]
-    assert [j.lock_sensor_pin for j in cfg.controller.joints] == [2, 3, None]
-    assert cfg.controller.magnet_pin == 10 and not cfg.controller.encoder_sees_joint_when_free
-    assert cfg.controller.grasp_sensor_pin == 4
+    values = section(file, 'arm_driver')
+    cfg = build_config(validate(PARAM_SPECS, values))
+    joints = cfg.controller.joints
+    assert [j.name for j in joints] == values['joint_names']
+    assert [j.module_id for j in joints] == values['module_ids']
+    clutched = [j for j in joints if j.name in values['clutched_joints']]
+    assert [j.solenoid_pin for j in clutched] == values['solenoid_pins']
+    assert [j.lock_sensor_pin for j in clutched] == values['lock_sensor_pins']
+    assert all(j.solenoid_pin is None for j in joints if j not in clutched)
+    assert cfg.controller.magnet_pin == values['magnet_pin']
+    assert cfg.controller.grasp_sensor_pin == values['grasp_sensor_pin']
+    assert not cfg.controller.encoder_sees_joint_when_free
     assert cfg.joint_state_rate_hz >= 100.0
 
 
@@ -32,10 +36,42 @@ def test_sim_and_hardware_differ_only_in_devices_and_timing():
                       'reply_timeout_s', 'firmata_port'}, differ
 
 
-def test_arm_emulator_section_validates():
+def test_the_emulators_are_wired_from_the_drivers_section():
     from atrv_sim.arm_emulator_main import PARAM_SPECS as EMULATOR_SPECS
+    from atrv_sim.arm_wiring import load_arm_wiring, wiring_from_params
+    from atrv_sim.sim_rig import PARAM_SPECS as WORLD_SPECS
+
+    driver = build_config(validate(PARAM_SPECS, section('sim.yaml', 'arm_driver'))).controller
+    wiring = load_arm_wiring(CONFIG / 'sim.yaml')
+    assert wiring.module_ids == tuple(j.module_id for j in driver.joints)
+    board = wiring.firmata_config()
+    assert board.solenoid_pins == tuple((j.name, j.solenoid_pin) for j in driver.joints
+                                        if j.solenoid_pin is not None)
+    assert board.lock_sensor_pins == tuple((j.name, j.lock_sensor_pin) for j in driver.joints
+                                           if j.lock_sensor_pin is not None)
+    assert (board.magnet_pin, board.grasp_sensor_pin) == (driver.magnet_pin,
+                                                          driver.grasp_sensor_pin)
+    argv = ['arm_emulator', '--ros-args', '--params-file', str(CONFIG / 'sim.yaml')]
+    for specs, node in ((EMULATOR_SPECS, 'arm_emulator'), (WORLD_SPECS, 'sim_world')):
+        values = validate(specs, section('sim.yaml', node))
+        assert wiring_from_params(values, argv) == wiring
+        assert not {'module_ids', 'solenoid_pins', 'magnet_pin'} & set(section('sim.yaml', node))
+
+
+def test_a_bad_or_incomplete_wiring_file_names_the_parameter(tmp_path):
+    from atrv_sim.arm_emulator_main import PARAM_SPECS as EMULATOR_SPECS
+    from atrv_sim.arm_wiring import wiring_from_params
+
     values = validate(EMULATOR_SPECS, section('sim.yaml', 'arm_emulator'))
-    assert values['module_ids'] == [13, 12, 11] and values['can_bitrate'] == 500000
+    missing = tmp_path / 'missing.yaml'
+    with pytest.raises(ParameterError) as err:
+        wiring_from_params({**values, 'driver_params_file': str(missing)}, [])
+    assert err.value.name == 'driver_params_file'
+    partial = tmp_path / 'partial.yaml'
+    driver = {k: v for k, v in section('sim.yaml', 'arm_driver').items() if k != 'magnet_pin'}
+    partial.write_text(yaml.safe_dump({'arm_driver': {'ros__parameters': driver}}))
+    with pytest.raises(ParameterError, match='arm_driver.magnet_pin'):
+        wiring_from_params({**values, 'driver_params_file': str(partial)}, [])
 
 
 @pytest.mark.parametrize('override,name', [

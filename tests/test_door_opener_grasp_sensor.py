@@ -17,10 +17,11 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from door_opener_standins import StandInDrivers, start
 from std_msgs.msg import Bool, String
 
+from atrv_common.profiles import load_objects
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.door_estimator import plan_trial
-from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.kinematics import load_robot
 from rosharness import CONFIG, latched_qos, wait_until
 
 pytestmark = pytest.mark.system

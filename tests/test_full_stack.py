@@ -32,8 +32,9 @@ from geometry_msgs.msg import Twist
 from stack import FullStack, at_rest, base_speed_mps, magnet_error_m, sample_speed_mps
 from std_msgs.msg import Bool
 
+from atrv_common.profiles import load_objects
 from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
-from door_opening_behavior.kinematics import load_objects, load_robot, success_threshold
+from door_opening_behavior.kinematics import load_robot, model_for, success_threshold
 from rosharness import CONFIG, INSTALL, REPO_ROOT, latched_qos
 
 pytestmark = pytest.mark.system
@@ -143,7 +144,7 @@ def test_object_opens_with_the_planners_choice(procs, probe, tmp_path, name):
     # Joint conventions (gap 5): sim_world's joints, read as the paper's theta4/theta3, close
     # the chain onto the handle all through the pull.
     robot = load_robot(CONFIG / 'robot.yaml')
-    model = load_objects(CONFIG / 'doors.yaml')[name].model(robot.arm)
+    model = model_for(load_objects(CONFIG / 'doors.yaml')[name], robot.arm)
     rows = [pos for ts, pos, _ in stack.truth_since(t_drive) if ts <= t_release]
     assert len(rows) > 10
     worst = max(magnet_error_m(pos, robot, model, stack.object_joint) for pos in rows)

@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='ATRV door-opener team',
     maintainer_email='robotics@example.com',
-    description='Plumbing shared by the drivers: serial link base, typed parameter specs, diagnostics helpers.',
+    description='Plumbing shared by the packages: serial link base, typed parameter specs, diagnostics helpers, the reader of the robot and object profiles.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

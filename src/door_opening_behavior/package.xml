@@ -19,7 +19,6 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>atrv_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>

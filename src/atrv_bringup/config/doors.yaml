@@ -1,5 +1,5 @@
-# Door and drawer profiles: the paper's test objects (Section III), read by the kinematics and
-# planner (door_opening_behavior.kinematics.load_objects), the door_opener node and sim_world.
+# Door and drawer profiles: the paper's test objects (Section III), read by one loader
+# (atrv_common.profiles.load_objects) for the kinematics, the planner, door_opener and sim_world.
 # ROS params style under `/**:` so any node can take `--params-file config/doors.yaml`; nested
 # keys become dotted parameter names (e.g. `human.radius_m`). SI units, angles in radians.
 #
@@ -8,7 +8,7 @@
 # door toward the robot. A drawer's frame: origin on the handle's slide line at the closed front,
 # Y = pull direction.
 #
-# Fields of a profile:
+# Fields of a profile (every one required; a door has no drawer fields and the other way round):
 #   kind                      door (revolute hinge) | drawer (prismatic slide)
 #   radius_m                  door: d, hinge axis to the handle root, along the closed door
 #   travel_m                  drawer: full slide travel
@@ -20,10 +20,10 @@
 #   stop_angle_rad            hinge stop: the door cannot open further (<= pi)
 #   mass_kg                   door leaf / drawer mass (sim)
 #   damping                   door: hinge damping N m s/rad; drawer: slide damping N s/m (sim)
-#   closer_stiffness          door: closer spring N m/rad toward shut (0 = none) (sim)
+#   closer_stiffness          door: closer spring N m/rad toward shut; drawer: N/m (0 = none) (sim)
 #   leaf_width_m              door leaf, hinge to free edge (>= radius_m) (sim)
 #   leaf_height_m, leaf_thickness_m   door leaf box (sim)
-#   front_width_m, front_height_m     drawer front box (sim)
+#   front_width_m, front_height_m, front_thickness_m   drawer front box (sim)
 #   handle_height_m           height of the handle plate the magnet grasps (the paper: 0.89 m)
 #   success_criterion         clearance (eq. 9) | angle | travel_fraction (drawers)
 #   success_clearance_m       eq. 9 projected opening (default 0.66 m)
@@ -94,8 +94,10 @@
       opens_toward: pull
       mass_kg: 5.0
       damping: 5.0
+      closer_stiffness: 0.0
       front_width_m: 0.50
       front_height_m: 0.25
+      front_thickness_m: 0.02
       handle_height_m: 0.89
       success_criterion: travel_fraction
       success_clearance_m: 0.66

@@ -1,7 +1,7 @@
 # The robot's geometry: iRobot ATRV base + 2-joint arm on its rear (the paper's Section II.C).
-# Read by the kinematics/planner (door_opening_behavior.kinematics.load_robot), the door_opener
-# node and sim_world. ROS params style under `/**:`; nested keys become dotted names
-# (e.g. `arm.arm_length_m`). SI units, angles in radians.
+# Read by one loader (atrv_common.profiles.load_robot_geometry) for the kinematics, the planner,
+# door_opener and sim_world; every field is required. ROS params style under `/**:`; nested keys
+# become dotted names (e.g. `arm.arm_length_m`). SI units, angles in radians.
 #
 # The paper's "platform point" is the theta4 axis (PR 90) on the base. base_link is the centre of
 # the footprint on the ground, x forward (the drive-away direction), y left, z up (REP-103).

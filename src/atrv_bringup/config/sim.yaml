@@ -93,25 +93,22 @@ arm_driver:
     diagnostics_rate_hz: 4.0
 
 # ---- arm_emulator (atrv_sim) ----
+# Joints, module ids, CAN bit rate and Firmata pins are arm_driver's above (driver_params_file
+# '' = the params file this node was started with, section driver_section); below, the emulated
+# modules' own settings.
 arm_emulator:
   ros__parameters:
     device_dir: /tmp/atrv_sim/default
     can_device_name: can0
     firmata_device_name: firmata
-    can_bitrate: 500000
-    joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
-    module_ids: [13, 12, 11]
+    driver_params_file: ''
+    driver_section: arm_driver
     start_angles_rad: [0.15, -0.1, 0.05]
     max_vel_radps: [1.0, 1.2, 1.2]
     max_acc_radps2: [2.0, 2.5, 2.5]
     min_pos_rad: [-3.0, -3.0, -2.1]
     max_pos_rad: [3.0, 3.0, 2.1]
     homing_vel_radps: 0.6
-    clutched_joints: [base_yaw_joint, wrist_yaw_joint]
-    solenoid_pins: [8, 9]
-    lock_sensor_pins: [2, 3]
-    magnet_pin: 10
-    grasp_sensor_pin: 4         # HIGH while the magnet holds the plate; -1 = no sensor
     pin_travel_s: 0.08
     lock_tolerance_rad: 0.0174533
     spring_time_constant_s: 0.3
@@ -122,7 +119,8 @@ arm_emulator:
 # ---- sim_world (atrv_sim) ----
 # The MuJoCo world (1 kHz, paced to wall-clock time) behind the rFLEX, PowerCube-over-SLCAN and
 # Firmata emulators. Device links appear in device_dir; the drivers above point at them. Frames:
-# the door frame (origin on the hinge axis, X toward the handle, Y toward the robot).
+# the door frame (origin on the hinge axis, X toward the handle, Y toward the robot). The PowerCube
+# modules and the Firmata board are wired as arm_driver's section says (see arm_emulator).
 sim_world:
   ros__parameters:
     device_dir: /tmp/atrv_sim/default
@@ -131,7 +129,9 @@ sim_world:
     firmata_device_name: firmata
     robot_file: ''              # '' = atrv_bringup's installed robot.yaml
     doors_file: ''              # '' = atrv_bringup's installed doors.yaml
-    object: human               # cabinet | human | cage | drawer
+    driver_params_file: ''      # '' = this file (its arm_driver section)
+    driver_section: arm_driver
+    object: human               # a profile of doors.yaml
     start_mode: grasp           # grasp: paper start pose; pose: start_x/y/yaw, arm at 0
     start_theta3_rad: 0.0
     start_gamma_rad: 0.5236     # 30 deg
@@ -155,20 +155,12 @@ sim_world:
     brake_on_at_start: true
     stuff_replies: true
     garbage_bytes: 64
-    can_bitrate: 500000
-    joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
-    module_ids: [13, 12, 11]
     max_vel_radps: [1.0, 1.2, 1.2]
     max_acc_radps2: [2.0, 2.5, 2.5]
     min_pos_rad: [-3.0, -3.0, -2.1]
     max_pos_rad: [3.0, 3.0, 2.1]
     homing_vel_radps: 0.6
     homed_at_start: false
-    clutched_joints: [base_yaw_joint, wrist_yaw_joint]
-    solenoid_pins: [8, 9]
-    lock_sensor_pins: [2, 3]
-    magnet_pin: 10
-    grasp_sensor_pin: 4         # HIGH while the magnet holds the plate; -1 = no sensor
     silent_module_joint: wrist_yaw_joint
 
 # ---- trial_recorder (door_opening_behavior) ----

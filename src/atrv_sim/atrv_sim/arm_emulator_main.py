@@ -4,12 +4,14 @@ It owns the kinematic plant and steps it; the emulators only talk to it through 
 interface. Publishes the true joint angles on /sim/ground_truth, accepts /sim/push_joint
 (hold free joints; NaN releases) and offers the CAN/Firmata fault services of CONTRACTS.md,
 plus /sim/fault/weak_magnet (the magnet holds nothing while on) and /sim/fault/can_port (false
-unplugs the USB-CAN adapter, true plugs a fresh one in).
+unplugs the USB-CAN adapter, true plugs a fresh one in). Joints, module ids, bit rate and pins are
+the arm driver's (atrv_sim.arm_wiring); the parameters here are the modules' own.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import threading
 from pathlib import Path
 
@@ -19,9 +21,10 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from atrv_common.node_main import run_node
-from atrv_common.params import ParamSpec
+from atrv_common.params import ParameterError, ParamSpec
 from atrv_common.ros_params import declare_params
-from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
+from atrv_sim.arm_wiring import WIRING_PARAM_SPECS, wiring_from_params
+from atrv_sim.firmata_emulator import FirmataEmulator
 from atrv_sim.plant import KinematicArm
 from atrv_sim.powercube_emulator import (
     PowerCubeEmulator,
@@ -31,15 +34,11 @@ from atrv_sim.powercube_emulator import (
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.slcan_adapter import SlcanAdapter
 
-JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
-
 PARAM_SPECS = [
     ParamSpec('device_dir', 'string', '/tmp/atrv_sim/default', 'where the device links go'),
     ParamSpec('can_device_name', 'string', 'can0', 'SLCAN pty link name in device_dir'),
     ParamSpec('firmata_device_name', 'string', 'firmata', 'Firmata pty link name'),
-    ParamSpec('can_bitrate', 'int', 500000, 'bus bit rate the modules run at'),
-    ParamSpec('joint_names', 'string_array', JOINTS, 'one module per joint'),
-    ParamSpec('module_ids', 'int_array', [13, 12, 11], 'module id per joint', min=1, max=31),
+    *WIRING_PARAM_SPECS,
     ParamSpec('start_angles_rad', 'double_array', [0.15, -0.1, 0.05],
               'motor angles at power-on (homing drives them to 0)'),
     ParamSpec('max_vel_radps', 'double_array', [1.0, 1.2, 1.2], 'module MaxVel'),
@@ -47,13 +46,6 @@ PARAM_SPECS = [
     ParamSpec('min_pos_rad', 'double_array', [-3.0, -3.0, -2.1], 'module soft limit'),
     ParamSpec('max_pos_rad', 'double_array', [3.0, 3.0, 2.1], 'module soft limit'),
     ParamSpec('homing_vel_radps', 'double', 0.6, 'homing speed', min=0.01),
-    ParamSpec('clutched_joints', 'string_array', ['base_yaw_joint', 'wrist_yaw_joint'],
-              'joints with a pin clutch'),
-    ParamSpec('solenoid_pins', 'int_array', [8, 9], 'Firmata output per clutched joint'),
-    ParamSpec('lock_sensor_pins', 'int_array', [2, 3], 'Firmata input per clutched joint'),
-    ParamSpec('magnet_pin', 'int', 10, 'Firmata output of the electromagnet'),
-    ParamSpec('grasp_sensor_pin', 'int', 4, 'Firmata input of the grasp-contact sensor '
-              '(HIGH = plate held; -1 = none)', min=-1, max=127),
     ParamSpec('pin_travel_s', 'double', 0.08, 'pin travel time', min=0.001),
     ParamSpec('lock_tolerance_rad', 'double', math.radians(1.0), 'pin enters within', min=0.0),
     ParamSpec('spring_time_constant_s', 'double', 0.3, 'torsion spring return lag', min=0.01),
@@ -64,34 +56,44 @@ PARAM_SPECS = [
 ]
 
 
+PER_JOINT = ('start_angles_rad', 'max_vel_radps', 'max_acc_radps2', 'min_pos_rad', 'max_pos_rad')
+
+
+def check_per_joint(p: dict, joint_names: list[str]) -> None:
+    """The modules' own per-joint values match the driver's joints (ParameterError if not)."""
+    for key in PER_JOINT:
+        if len(p[key]) != len(joint_names):
+            raise ParameterError(key, f'needs one value per joint ({len(joint_names)})')
+    if p['silent_module_joint'] not in joint_names:
+        raise ParameterError('silent_module_joint', "not one of the driver's joint_names")
+
+
 class ArmEmulatorNode(Node):
     def __init__(self) -> None:
         super().__init__('arm_emulator')
         p = declare_params(self, PARAM_SPECS)
         self.p = p
-        names = list(p['joint_names'])
+        wiring = wiring_from_params(p, sys.argv)
+        names = list(wiring.joint_names)
+        check_per_joint(p, names)
         device_dir = Path(p['device_dir'])
         self.plant = KinematicArm(names, pin_travel_s=p['pin_travel_s'],
                                   lock_tolerance_rad=p['lock_tolerance_rad'],
                                   spring_time_constant_s=p['spring_time_constant_s'],
-                                  clutched_joints=list(p['clutched_joints']))
+                                  clutched_joints=list(wiring.clutched_joints))
         self.can_dev = PtyDevice(device_dir / p['can_device_name'])
         self.firmata_dev = PtyDevice(device_dir / p['firmata_device_name'])
         self.adapter = SlcanAdapter(self.can_dev)
         modules = tuple(PowerCubeModuleConfig(
-            module_id=p['module_ids'][i], joint=name, min_pos_rad=p['min_pos_rad'][i],
+            module_id=wiring.module_ids[i], joint=name, min_pos_rad=p['min_pos_rad'][i],
             max_pos_rad=p['max_pos_rad'][i], max_vel_radps=p['max_vel_radps'][i],
             max_acc_radps2=p['max_acc_radps2'][i], start_angle_rad=p['start_angles_rad'][i],
             serial_no=20000 + i, homing_vel_radps=p['homing_vel_radps'])
             for i, name in enumerate(names))
         self.cubes = PowerCubeEmulator(self.adapter, self.plant,
-                                       PowerCubeEmulatorConfig(modules, bitrate=p['can_bitrate']))
-        clutched = list(p['clutched_joints'])
-        self.board = FirmataEmulator(self.firmata_dev, self.plant, FirmataEmulatorConfig(
-            solenoid_pins=tuple(zip(clutched, p['solenoid_pins'])),
-            lock_sensor_pins=tuple(zip(clutched, p['lock_sensor_pins'])),
-            magnet_pin=p['magnet_pin'],
-            grasp_sensor_pin=p['grasp_sensor_pin'] if p['grasp_sensor_pin'] >= 0 else None))
+                                       PowerCubeEmulatorConfig(modules,
+                                                               bitrate=wiring.can_bitrate))
+        self.board = FirmataEmulator(self.firmata_dev, self.plant, wiring.firmata_config())
         # settle the plant at the modules' power-on angles before anyone looks
         self.plant.step(0.0)
         self.truth_pub = self.create_publisher(JointState, '/sim/ground_truth', 10)

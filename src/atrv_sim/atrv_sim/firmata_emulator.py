@@ -28,11 +28,12 @@ INPUT, OUTPUT = 0x00, 0x01
 
 @dataclass(frozen=True)
 class FirmataEmulatorConfig:
-    solenoid_pins: tuple[tuple[str, int], ...] = (('base_yaw_joint', 8), ('wrist_yaw_joint', 9))
-    lock_sensor_pins: tuple[tuple[str, int], ...] = (('base_yaw_joint', 2),
-                                                     ('wrist_yaw_joint', 3))
-    magnet_pin: int = 10
-    grasp_sensor_pin: int | None = 4      # None: the gripper has no contact sensor
+    """The board's wiring (see atrv_sim.arm_wiring for where it comes from) and firmware."""
+
+    solenoid_pins: tuple[tuple[str, int], ...]      # (joint, output pin) per clutched joint
+    lock_sensor_pins: tuple[tuple[str, int], ...]   # (joint, input pin) per clutched joint
+    magnet_pin: int
+    grasp_sensor_pin: int | None          # None: the gripper has no contact sensor
     firmware_name: str = 'StandardFirmata.ino'
     firmware_version: tuple[int, int] = (2, 5)
     protocol_version: tuple[int, int] = (2, 5)
@@ -50,10 +51,10 @@ def _two_byte(text: str) -> bytes:
 
 class FirmataEmulator:
     def __init__(self, device: PtyDevice, plant: ArmPlant,
-                 config: FirmataEmulatorConfig | None = None) -> None:
+                 config: FirmataEmulatorConfig) -> None:
         self.device = device
         self.plant = plant
-        self.config = config or FirmataEmulatorConfig()
+        self.config = config
         self._solenoids = dict((pin, joint) for joint, pin in self.config.solenoid_pins)
         self._sensors = dict((pin, joint) for joint, pin in self.config.lock_sensor_pins)
         self._lock = threading.Lock()

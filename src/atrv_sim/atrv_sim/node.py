@@ -10,6 +10,7 @@ thread through a queue), /diagnostics (real-time factor, overruns, emulator coun
 from __future__ import annotations
 
 import collections
+import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -28,11 +29,11 @@ class SimWorldNode(Node):
     def __init__(self) -> None:
         super().__init__('sim_world')
         self.p = declare_params(self, PARAM_SPECS)
-        self.rig = SimRig(rig_config_from_params(self.p))
+        self.rig = SimRig(rig_config_from_params(self.p, sys.argv))
         world = self.rig.world
         self._events: collections.deque = collections.deque(maxlen=1000)
         world.add_listener(self._events.append)
-        self._names = [*BASE_JOINTS, *self.rig.config.arm.joint_names, world.object_joint]
+        self._names = [*BASE_JOINTS, *self.rig.config.arm.wiring.joint_names, world.object_joint]
         self._truth_pub = self.create_publisher(JointState, '/sim/ground_truth', 10)
         self._events_pub = self.create_publisher(String, '/sim/events', 50)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)

@@ -62,7 +62,7 @@ class PowerCubeModuleConfig:
 @dataclass(frozen=True)
 class PowerCubeEmulatorConfig:
     modules: tuple[PowerCubeModuleConfig, ...]
-    bitrate: int = 500000
+    bitrate: int
     control_rate_hz: float = 250.0
 
 

@@ -1,10 +1,11 @@
 """The simulated robot as the drivers see it: the MuJoCo world behind the real wire protocols.
 
 `SimRig` owns one `World`, steps it at 1 kHz paced to wall-clock time (`RealTimeLoop`) and
-composes the device emulators of issue-3/issue-4 on pseudo-terminals at `<device_dir>/<name>`:
-an rFLEX controller driving the base plant, PowerCube modules over SLCAN driving the arm motors,
-and a StandardFirmata board moving the clutch pins and the magnet. ROS-free: the sim_world node
-maps parameters, topics and services onto it; the benchmark runs it bare.
+composes the device emulators on pseudo-terminals at `<device_dir>/<name>`: an rFLEX controller
+driving the base plant and, given an `ArmBusConfig`, PowerCube modules over SLCAN driving the arm
+motors and a StandardFirmata board moving the clutch pins and the magnet, wired as the arm
+driver's params say (atrv_sim.arm_wiring). ROS-free: the sim_world node maps parameters, topics
+and services onto it; the benchmark runs it bare.
 """
 
 from __future__ import annotations
@@ -12,12 +13,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from atrv_common.config_files import config_file
 from atrv_common.params import ParameterError, ParamSpec
-from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
+from atrv_common.profiles import ObjectProfile, RobotGeometry, load_object, load_robot_geometry
+from atrv_sim.arm_wiring import WIRING_PARAM_SPECS, ArmWiring, wiring_from_params
+from atrv_sim.firmata_emulator import FirmataEmulator
 from atrv_sim.powercube_emulator import (
     PowerCubeEmulator,
     PowerCubeEmulatorConfig,
@@ -27,51 +31,44 @@ from atrv_sim.pty_device import PtyDevice
 from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
 from atrv_sim.slcan_adapter import SlcanAdapter
 from atrv_sim.world import (
-    DEFAULT_OBJECTS,
-    ObjectProfile,
+    ARM_JOINTS,
+    CLUTCHED_JOINTS,
     PhysicsConfig,
     RealTimeLoop,
-    RobotGeometry,
     StartPose,
     World,
     grasp_start_pose,
-    load_object_profile,
-    load_robot_geometry,
 )
 
 
 @dataclass(frozen=True)
 class ArmBusConfig:
-    joint_names: tuple[str, ...] = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
-    module_ids: tuple[int, ...] = (13, 12, 11)
+    """The emulated PowerCube modules and Firmata board: wired as the driver is configured, with
+    the modules' own limits (one value per joint of `wiring.joint_names`)."""
+
+    wiring: ArmWiring
     max_vel_radps: tuple[float, ...] = (1.0, 1.2, 1.2)
     max_acc_radps2: tuple[float, ...] = (2.0, 2.5, 2.5)
     min_pos_rad: tuple[float, ...] = (-3.0, -3.0, -2.1)
     max_pos_rad: tuple[float, ...] = (3.0, 3.0, 2.1)
     homing_vel_radps: float = 0.6
     homed_at_start: bool = False
-    can_bitrate: int = 500000
-    clutched_joints: tuple[str, ...] = ('base_yaw_joint', 'wrist_yaw_joint')
-    solenoid_pins: tuple[int, ...] = (8, 9)
-    lock_sensor_pins: tuple[int, ...] = (2, 3)
-    magnet_pin: int = 10
-    grasp_sensor_pin: int = 4       # -1: no grasp-contact sensor on the board
 
 
 @dataclass(frozen=True)
 class SimRigConfig:
+    robot: RobotGeometry
+    obj: ObjectProfile
+    arm: ArmBusConfig | None = None     # None: the rFLEX controller only, no arm devices
     device_dir: str = '/tmp/atrv_sim/default'
     rflex_device_name: str = 'rflex'
     can_device_name: str = 'can0'
     firmata_device_name: str = 'firmata'
     real_time_rate: float = 1.0
-    robot: RobotGeometry = field(default_factory=RobotGeometry)
-    obj: ObjectProfile = field(default_factory=ObjectProfile)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     start: StartPose | None = None
     door_opening: float = 0.0
     rflex: RflexEmulatorConfig = field(default_factory=RflexEmulatorConfig)
-    arm: ArmBusConfig = field(default_factory=ArmBusConfig)
     garbage_bytes: int = 64
     with_emulators: bool = True
 
@@ -94,36 +91,38 @@ class SimRig:
         base_dir = Path(cfg.device_dir)
         base_dir.mkdir(parents=True, exist_ok=True)
         self.rflex_dev = PtyDevice(base_dir / cfg.rflex_device_name)
+        self.devices = [self.rflex_dev]
+        self.rflex = RflexEmulator(self.rflex_dev, self.world.base, cfg.rflex)
+        if arm is None:
+            return
+        wiring = arm.wiring
         self.can_dev = PtyDevice(base_dir / cfg.can_device_name)
         self.firmata_dev = PtyDevice(base_dir / cfg.firmata_device_name)
-        self.devices = [self.rflex_dev, self.can_dev, self.firmata_dev]
-        self.rflex = RflexEmulator(self.rflex_dev, self.world.base, cfg.rflex)
+        self.devices += [self.can_dev, self.firmata_dev]
         self.adapter = SlcanAdapter(self.can_dev)
         start = self._start_angles()
         modules = tuple(PowerCubeModuleConfig(
-            module_id=arm.module_ids[i], joint=name, min_pos_rad=arm.min_pos_rad[i],
+            module_id=wiring.module_ids[i], joint=name, min_pos_rad=arm.min_pos_rad[i],
             max_pos_rad=arm.max_pos_rad[i], max_vel_radps=arm.max_vel_radps[i],
             max_acc_radps2=arm.max_acc_radps2[i], start_angle_rad=start[name],
             serial_no=20000 + i, homing_vel_radps=arm.homing_vel_radps,
             homed_at_start=arm.homed_at_start)
-            for i, name in enumerate(arm.joint_names))
+            for i, name in enumerate(wiring.joint_names))
         self.cubes = PowerCubeEmulator(self.adapter, self.world.arm,
-                                       PowerCubeEmulatorConfig(modules, bitrate=arm.can_bitrate))
-        self.board = FirmataEmulator(self.firmata_dev, self.world.arm, FirmataEmulatorConfig(
-            solenoid_pins=tuple(zip(arm.clutched_joints, arm.solenoid_pins)),
-            lock_sensor_pins=tuple(zip(arm.clutched_joints, arm.lock_sensor_pins)),
-            magnet_pin=arm.magnet_pin,
-            grasp_sensor_pin=arm.grasp_sensor_pin if arm.grasp_sensor_pin >= 0 else None))
+                                       PowerCubeEmulatorConfig(modules,
+                                                               bitrate=wiring.can_bitrate))
+        self.board = FirmataEmulator(self.firmata_dev, self.world.arm, wiring.firmata_config())
 
     def _start_angles(self) -> dict[str, float]:
         """Motor angles at power-on = the start pose's joint angles (no jump at start)."""
-        return {j: self.world.arm.joint_angle_rad(j) for j in self.config.arm.joint_names}
+        return {j: self.world.arm.joint_angle_rad(j) for j in self.config.arm.wiring.joint_names}
 
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
         self.loop.start()
         if self.rflex is not None:
             self.rflex.start()
+        if self.cubes is not None:
             self.adapter.start()
             self.cubes.start()
             self.board.start()
@@ -227,6 +226,7 @@ PARAM_SPECS = [
     ParamSpec('can_device_name', 'string', 'can0', 'SLCAN pty link name in device_dir'),
     ParamSpec('firmata_device_name', 'string', 'firmata', 'Firmata pty link name'),
     ParamSpec('robot_file', 'string', '', 'robot.yaml path ("" = atrv_bringup\'s)'),
+    *WIRING_PARAM_SPECS,
     ParamSpec('doors_file', 'string', '', 'doors.yaml path ("" = atrv_bringup\'s)'),
     ParamSpec('object', 'string', 'human', 'profile of doors.yaml to build'),
     ParamSpec('start_mode', 'string', 'grasp', 'grasp: the paper start pose (theta3, gamma) '
@@ -268,24 +268,13 @@ PARAM_SPECS = [
     ParamSpec('stuff_replies', 'bool', True, 'byte-stuff the packets the controller sends'),
     ParamSpec('garbage_bytes', 'int', 64, 'bytes per /sim/fault/rflex_garbage', min=1,
               max=4096),
-    # PowerCube bus and Firmata board
-    ParamSpec('can_bitrate', 'int', 500000, 'bus bit rate the modules run at'),
-    ParamSpec('joint_names', 'string_array', list(ArmBusConfig.joint_names), 'one module each'),
-    ParamSpec('module_ids', 'int_array', list(ArmBusConfig.module_ids), 'module id per joint',
-              min=1, max=31),
+    # PowerCube modules (their own limits; ids, bit rate and pins: driver_params_file)
     ParamSpec('max_vel_radps', 'double_array', list(ArmBusConfig.max_vel_radps), 'MaxVel'),
     ParamSpec('max_acc_radps2', 'double_array', list(ArmBusConfig.max_acc_radps2), 'MaxAcc'),
     ParamSpec('min_pos_rad', 'double_array', list(ArmBusConfig.min_pos_rad), 'soft limit'),
     ParamSpec('max_pos_rad', 'double_array', list(ArmBusConfig.max_pos_rad), 'soft limit'),
     ParamSpec('homing_vel_radps', 'double', 0.6, 'homing speed', min=0.01),
     ParamSpec('homed_at_start', 'bool', False, 'modules report homed at power-on'),
-    ParamSpec('clutched_joints', 'string_array', list(ArmBusConfig.clutched_joints),
-              'joints with a pin clutch'),
-    ParamSpec('solenoid_pins', 'int_array', [8, 9], 'Firmata output per clutched joint'),
-    ParamSpec('lock_sensor_pins', 'int_array', [2, 3], 'Firmata input per clutched joint'),
-    ParamSpec('magnet_pin', 'int', 10, 'Firmata output of the electromagnet'),
-    ParamSpec('grasp_sensor_pin', 'int', 4, 'Firmata input of the grasp-contact sensor '
-              '(HIGH = plate held; -1 = none)', min=-1, max=127),
     ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
               'the module /sim/fault/silent_module silences'),
 ]
@@ -299,32 +288,29 @@ def _config_file(given: str, name: str) -> str:
                              str(exc)) from None
 
 
-def rig_config_from_params(p: dict) -> SimRigConfig:
-    """Validated parameters -> SimRigConfig (raises ParameterError naming the parameter)."""
-    robot_file = _config_file(p['robot_file'], 'robot.yaml')
-    doors_file = _config_file(p['doors_file'], 'doors.yaml')
-    robot = load_robot_geometry(robot_file) if robot_file else RobotGeometry()
-    if doors_file:
-        try:
-            obj = load_object_profile(doors_file, p['object'])
-        except ValueError as exc:
-            raise ParameterError('object', str(exc)) from exc
-    elif p['object'] in DEFAULT_OBJECTS:
-        obj = DEFAULT_OBJECTS[p['object']]
-    else:
-        raise ParameterError('object', f"unknown object {p['object']!r}")
-    n = len(p['joint_names'])
-    for key in ('module_ids', 'max_vel_radps', 'max_acc_radps2', 'min_pos_rad', 'max_pos_rad'):
+def rig_config_from_params(p: dict, argv: Sequence[str] = ()) -> SimRigConfig:
+    """Validated parameters (+ the node's command line, for its params files) -> SimRigConfig;
+    raises ParameterError naming the parameter."""
+    try:
+        robot = load_robot_geometry(_config_file(p['robot_file'], 'robot.yaml'))
+    except ValueError as exc:
+        raise ParameterError('robot_file', str(exc)) from exc
+    try:
+        obj = load_object(p['object'], _config_file(p['doors_file'], 'doors.yaml'))
+    except ValueError as exc:
+        raise ParameterError('object', str(exc)) from exc
+    wiring = wiring_from_params(p, argv)
+    if set(wiring.joint_names) != set(ARM_JOINTS) \
+            or set(wiring.clutched_joints) != set(CLUTCHED_JOINTS):
+        raise ParameterError('driver_params_file', f'the world has the joints {ARM_JOINTS}, '
+                             f'clutched {CLUTCHED_JOINTS}; the driver names {wiring.joint_names}'
+                             f', clutched {wiring.clutched_joints}')
+    n = len(wiring.joint_names)
+    for key in ('max_vel_radps', 'max_acc_radps2', 'min_pos_rad', 'max_pos_rad'):
         if len(p[key]) != n:
             raise ParameterError(key, f'needs one value per joint ({n})')
-    for key in ('solenoid_pins', 'lock_sensor_pins'):
-        if len(p[key]) != len(p['clutched_joints']):
-            raise ParameterError(key, 'needs one pin per clutched joint')
-    if p['grasp_sensor_pin'] in (list(p['solenoid_pins']) + list(p['lock_sensor_pins'])
-                                 + [p['magnet_pin']]):
-        raise ParameterError('grasp_sensor_pin', 'already used by a solenoid, sensor or magnet')
-    if p['silent_module_joint'] not in p['joint_names']:
-        raise ParameterError('silent_module_joint', 'not one of joint_names')
+    if p['silent_module_joint'] not in wiring.joint_names:
+        raise ParameterError('silent_module_joint', 'not one of the driver\'s joint_names')
     physics = dataclasses.replace(
         PhysicsConfig(), timestep_s=p['timestep_s'], breakaway_force_n=p['breakaway_force_n'],
         breakaway_torque_nm=p['breakaway_torque_nm'],
@@ -335,20 +321,18 @@ def rig_config_from_params(p: dict) -> SimRigConfig:
     else:
         start = StartPose(p['start_x_m'], p['start_y_m'], p['start_yaw_rad'])
     arm = ArmBusConfig(
-        joint_names=tuple(p['joint_names']), module_ids=tuple(p['module_ids']),
-        max_vel_radps=tuple(p['max_vel_radps']), max_acc_radps2=tuple(p['max_acc_radps2']),
-        min_pos_rad=tuple(p['min_pos_rad']), max_pos_rad=tuple(p['max_pos_rad']),
-        homing_vel_radps=p['homing_vel_radps'], homed_at_start=p['homed_at_start'],
-        can_bitrate=p['can_bitrate'], clutched_joints=tuple(p['clutched_joints']),
-        solenoid_pins=tuple(p['solenoid_pins']), lock_sensor_pins=tuple(p['lock_sensor_pins']),
-        magnet_pin=p['magnet_pin'], grasp_sensor_pin=p['grasp_sensor_pin'])
+        wiring=wiring, max_vel_radps=tuple(p['max_vel_radps']),
+        max_acc_radps2=tuple(p['max_acc_radps2']), min_pos_rad=tuple(p['min_pos_rad']),
+        max_pos_rad=tuple(p['max_pos_rad']), homing_vel_radps=p['homing_vel_radps'],
+        homed_at_start=p['homed_at_start'])
     rflex = RflexEmulatorConfig(
         distance_units_per_m=p['distance_units_per_m'],
         angle_units_per_rad=p['angle_units_per_rad'], command_timeout_s=p['command_timeout_s'],
         battery_volts=p['battery_volts'], brake_on_at_start=p['brake_on_at_start'],
         stuff_replies=p['stuff_replies'])
     return SimRigConfig(
-        device_dir=p['device_dir'], rflex_device_name=p['rflex_device_name'],
-        can_device_name=p['can_device_name'], firmata_device_name=p['firmata_device_name'],
-        real_time_rate=p['real_time_rate'], robot=robot, obj=obj, physics=physics, start=start,
-        door_opening=p['door_opening'], rflex=rflex, arm=arm, garbage_bytes=p['garbage_bytes'])
+        robot=robot, obj=obj, arm=arm, device_dir=p['device_dir'],
+        rflex_device_name=p['rflex_device_name'], can_device_name=p['can_device_name'],
+        firmata_device_name=p['firmata_device_name'], real_time_rate=p['real_time_rate'],
+        physics=physics, start=start, door_opening=p['door_opening'], rflex=rflex,
+        garbage_bytes=p['garbage_bytes'])

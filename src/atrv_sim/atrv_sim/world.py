@@ -1,7 +1,8 @@
 """The door-opening scene as a MuJoCo model generated in code, and the world that steps it.
 
-The model is built from two small descriptions, the robot (`RobotGeometry`) and the object to
-open (`ObjectProfile`: a hinged door or a drawer), so every door of config/doors.yaml and every
+The model is built from the two descriptions atrv_common.profiles reads from config/robot.yaml
+(`RobotGeometry`) and config/doors.yaml (`ObjectProfile`: a hinged door or a drawer), plus the
+sim-only `PhysicsConfig` (masses, gains, solver settings), so every door of doors.yaml and every
 start pose of the paper is one constructor call away. The world frame IS the paper's door frame:
 origin on the hinge axis at floor height, X along the closed door toward the handle, Y toward the
 pull side (where the robot stands), Z up; theta1 > 0 opens toward the robot. A door hinged on the
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from atrv_common.profiles import DOOR, DRAWER, ObjectProfile, RobotGeometry
 from atrv_sim.workers import Workers
 
 ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
@@ -43,133 +45,6 @@ BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')
 # touches itself (door stops are joint limits, not contacts).
 _ROBOT_BIT = 1
 _ENV_BIT = 2
-
-
-@dataclass(frozen=True)
-class RobotGeometry:
-    """ATRV + compliant arm. Defaults: the paper's robot (a, h, footprint, grasp height)."""
-
-    arm_m: float = 0.43
-    hand_m: float = 0.127
-    base_length_m: float = 1.16
-    base_width_m: float = 0.81
-    base_height_m: float = 0.71
-    # PR 90 axis (the paper's platform point) relative to base_link; the arm is on the rear.
-    arm_mount_x_m: float = -0.45
-    arm_mount_y_m: float = 0.0
-    grasp_height_m: float = 0.89
-    base_mass_kg: float = 118.0
-    arm_link_mass_kg: float = 2.5
-    wrist_mass_kg: float = 1.8
-    hand_mass_kg: float = 0.5
-
-
-@dataclass(frozen=True)
-class ObjectProfile:
-    """A hinged door (`kind='door'`) or a drawer (`kind='drawer'`) with its handle plate."""
-
-    name: str = 'human'
-    kind: str = 'door'
-    radius_m: float = 0.88            # hinge axis to handle (doors)
-    travel_m: float = 0.578           # slide travel (drawers)
-    knob_m: float = 0.03              # door surface to handle plate
-    hinge_side: str = 'right'         # seen from the pull side; 'right' = +X toward the handle
-    pull_direction: str = 'pull'      # only pulling is modelled (the robot drives away)
-    mass_kg: float = 25.0
-    damping: float = 1.0              # N m s/rad (hinge) or N s/m (slide)
-    closer_stiffness: float = 0.0     # N m/rad (hinge) or N/m (slide) toward closed
-    stop_angle_rad: float = math.radians(170.0)
-    height_m: float = 2.0
-    bottom_m: float = 0.01
-    thickness_m: float = 0.04
-    edge_margin_m: float = 0.06       # handle to the free edge of the panel
-    width_m: float = 0.5              # drawer front width
-
-
-# The paper's objects with the sim fields of config/doors.yaml (used when no file is given).
-DEFAULT_OBJECTS: dict[str, ObjectProfile] = {
-    'cabinet': ObjectProfile(name='cabinet', radius_m=0.39, mass_kg=3.0, damping=0.2,
-                             stop_angle_rad=math.radians(120.0), edge_margin_m=0.04,
-                             height_m=0.7, bottom_m=0.54, thickness_m=0.018),
-    'human': ObjectProfile(name='human', radius_m=0.88, mass_kg=20.0, damping=1.0,
-                           stop_angle_rad=math.radians(120.0), edge_margin_m=0.05),
-    'cage': ObjectProfile(name='cage', radius_m=1.79, mass_kg=30.0, damping=2.0,
-                          stop_angle_rad=math.radians(120.0), edge_margin_m=0.05,
-                          thickness_m=0.03),
-    'drawer': ObjectProfile(name='drawer', kind='drawer', travel_m=0.578, mass_kg=5.0,
-                            damping=5.0, height_m=0.25, bottom_m=0.765, thickness_m=0.02),
-}
-
-
-def _ros_params(path: str) -> dict:
-    import yaml  # only the loaders need it
-
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    for section in doc.values() if isinstance(doc, dict) else ():
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            return section['ros__parameters']
-    raise ValueError(f'{path}: no ros__parameters mapping')
-
-
-def load_robot_geometry(path: str) -> RobotGeometry:
-    """config/robot.yaml (issue-5's file) as the sim's RobotGeometry (masses stay defaults).
-
-    Read here rather than through door_opening_behavior so that the world the kinematics are
-    validated against does not share code with them."""
-    params = _ros_params(path)
-    arm, base = params.get('arm', {}), params.get('base', {})
-    d = RobotGeometry()
-    return RobotGeometry(
-        arm_m=float(arm.get('arm_length_m', d.arm_m)),
-        hand_m=float(arm.get('hand_length_m', d.hand_m)),
-        base_length_m=float(base.get('footprint_length_m', d.base_length_m)),
-        base_width_m=float(base.get('footprint_width_m', d.base_width_m)),
-        base_height_m=float(base.get('height_m', d.base_height_m)),
-        arm_mount_x_m=float(arm.get('mount_x_m', d.arm_mount_x_m)),
-        arm_mount_y_m=float(arm.get('mount_y_m', d.arm_mount_y_m)),
-        grasp_height_m=float(arm.get('grasp_height_m', d.grasp_height_m)))
-
-
-def load_object_profile(path: str, name: str) -> ObjectProfile:
-    """One profile of config/doors.yaml, with its sim fields (leaf box, mass, damping)."""
-    params = _ros_params(path)
-    values = params.get(name)
-    if not isinstance(values, dict):
-        known = ', '.join(params.get('object_names', []))
-        raise ValueError(f"{path}: no object profile '{name}' (known: {known})")
-
-    def num(key: str, default: float) -> float:
-        value = values.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value):
-            raise ValueError(f'{name}.{key} must be a finite number, got {value!r}')
-        return float(value)
-
-    kind = values.get('kind', 'door')
-    base = DEFAULT_OBJECTS.get(name, DEFAULT_OBJECTS['drawer' if kind == 'drawer' else 'human'])
-    handle_z = num('handle_height_m', 0.89)
-    if kind == 'drawer':
-        height = num('front_height_m', base.height_m)
-        return ObjectProfile(
-            name=name, kind='drawer', travel_m=num('travel_m', base.travel_m),
-            knob_m=num('knob_m', base.knob_m), pull_direction=values.get('opens_toward', 'pull'),
-            mass_kg=num('mass_kg', base.mass_kg), damping=num('damping', base.damping),
-            closer_stiffness=num('closer_stiffness', 0.0), height_m=height,
-            bottom_m=handle_z - height / 2, width_m=num('front_width_m', base.width_m),
-            thickness_m=num('front_thickness_m', base.thickness_m))
-    radius = num('radius_m', base.radius_m)
-    height = num('leaf_height_m', base.height_m)
-    bottom = 0.01 if height >= 1.5 else handle_z - height / 2   # cabinets hang at handle height
-    return ObjectProfile(
-        name=name, kind=kind, radius_m=radius, knob_m=num('knob_m', base.knob_m),
-        hinge_side=values.get('hinge_side', 'right'),
-        pull_direction=values.get('opens_toward', 'pull'),
-        mass_kg=num('mass_kg', base.mass_kg), damping=num('damping', base.damping),
-        closer_stiffness=num('closer_stiffness', 0.0),
-        stop_angle_rad=num('stop_angle_rad', base.stop_angle_rad), height_m=height,
-        bottom_m=bottom, thickness_m=num('leaf_thickness_m', base.thickness_m),
-        edge_margin_m=max(0.0, num('leaf_width_m', radius + base.edge_margin_m) - radius))
 
 
 @dataclass(frozen=True)
@@ -207,6 +82,34 @@ class PhysicsConfig:
     breakaway_torque_nm: float = 50.0
     weak_magnet_factor: float = 0.1
     breakaway_filter_s: float = 0.01      # low-pass so a one-step solver spike does not count
+    # Masses robot.yaml does not give (the sim's own estimates of the ATRV and the arm).
+    base_mass_kg: float = 118.0
+    arm_link_mass_kg: float = 2.5
+    wrist_mass_kg: float = 1.8
+    hand_mass_kg: float = 0.5
+
+
+FLOOR_GAP_M = 0.01       # a full-height door leaf clears the floor by this
+FULL_HEIGHT_M = 1.5      # leaves shorter than this hang centred on the handle (cabinets)
+
+
+@dataclass(frozen=True)
+class _Panel:
+    """The box of a door leaf or a drawer front in its body frame (before mirroring)."""
+
+    width_m: float
+    height_m: float
+    thickness_m: float
+    bottom_m: float
+
+
+def _panel(obj: ObjectProfile) -> _Panel:
+    if obj.kind == DRAWER:
+        return _Panel(obj.front_width_m, obj.front_height_m, obj.front_thickness_m,
+                      obj.handle_height_m - obj.front_height_m / 2)
+    bottom = (FLOOR_GAP_M if obj.leaf_height_m >= FULL_HEIGHT_M
+              else obj.handle_height_m - obj.leaf_height_m / 2)
+    return _Panel(obj.leaf_width_m, obj.leaf_height_m, obj.leaf_thickness_m, bottom)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -256,32 +159,35 @@ def _add_handle(body: ET.Element, x_m: float, knob_m: float, z_m: float) -> None
 
 
 def _add_door(world: ET.Element, obj: ObjectProfile, grasp_z: float, mirror: float) -> None:
-    width = obj.radius_m + obj.edge_margin_m
+    leaf = _panel(obj)
     door = _sub(world, 'body', name='door', pos='0 0 0')
     _sub(door, 'joint', name='door_hinge', type='hinge', axis=_fmt(0, 0, mirror),
          limited='true', range=_fmt(0.0, obj.stop_angle_rad), damping=_fmt(obj.damping),
          stiffness=_fmt(obj.closer_stiffness), armature='0.01')
     _env_geom(door, name='door_panel', type='box',
-              pos=_fmt(mirror * width / 2, -obj.thickness_m / 2, obj.bottom_m + obj.height_m / 2),
-              size=_fmt(width / 2, obj.thickness_m / 2, obj.height_m / 2),
+              pos=_fmt(mirror * leaf.width_m / 2, -leaf.thickness_m / 2,
+                       leaf.bottom_m + leaf.height_m / 2),
+              size=_fmt(leaf.width_m / 2, leaf.thickness_m / 2, leaf.height_m / 2),
               mass=_fmt(obj.mass_kg), rgba='0.65 0.5 0.3 1')
     _add_handle(door, mirror * obj.radius_m, obj.knob_m, grasp_z)
 
 
 def _add_drawer(world: ET.Element, obj: ObjectProfile, grasp_z: float) -> None:
-    half_w = obj.width_m / 2
+    front = _panel(obj)
+    half_w = front.width_m / 2
     drawer = _sub(world, 'body', name='drawer', pos='0 0 0')
     _sub(drawer, 'joint', name='drawer_slide', type='slide', axis='0 1 0', limited='true',
          range=_fmt(0.0, obj.travel_m), damping=_fmt(obj.damping),
          stiffness=_fmt(obj.closer_stiffness), armature='0.1')
-    zc = obj.bottom_m + obj.height_m / 2
-    _env_geom(drawer, name='drawer_front', type='box', pos=_fmt(0, -obj.thickness_m / 2, zc),
-              size=_fmt(half_w + 0.02, obj.thickness_m / 2, obj.height_m / 2 + 0.02),
+    zc = front.bottom_m + front.height_m / 2
+    _env_geom(drawer, name='drawer_front', type='box', pos=_fmt(0, -front.thickness_m / 2, zc),
+              size=_fmt(half_w + 0.02, front.thickness_m / 2, front.height_m / 2 + 0.02),
               mass=_fmt(obj.mass_kg), rgba='0.65 0.5 0.3 1')
     depth = obj.travel_m + 0.05
     for side in (-1, 1):
         _visual_geom(drawer, type='box', pos=_fmt(side * half_w, -depth / 2, zc),
-                     size=_fmt(0.01, depth / 2, obj.height_m / 2 - 0.01), rgba='0.6 0.5 0.35 1')
+                     size=_fmt(0.01, depth / 2, front.height_m / 2 - 0.01),
+                     rgba='0.6 0.5 0.35 1')
     _add_handle(drawer, 0.0, obj.knob_m, grasp_z)
 
 
@@ -290,19 +196,19 @@ def _add_robot(world: ET.Element, robot: RobotGeometry, physics: PhysicsConfig) 
     for name, kind, axis in (('base_x', 'slide', '1 0 0'), ('base_y', 'slide', '0 1 0'),
                              ('base_yaw', 'hinge', '0 0 1')):
         _sub(base, 'joint', name=name, type=kind, axis=axis, damping='0', armature='0')
-    half = (robot.base_length_m / 2, robot.base_width_m / 2, robot.base_height_m / 2)
+    half = (robot.footprint_length_m / 2, robot.footprint_width_m / 2, robot.height_m / 2)
     _robot_geom(base, name='base_body', type='box', pos=_fmt(0, 0, half[2]),
                 size=_fmt(half[0] - 0.02, half[1] - 0.12, half[2] - 0.05),
-                mass=_fmt(robot.base_mass_kg * 0.8), rgba='0.75 0.15 0.1 1')
+                mass=_fmt(physics.base_mass_kg * 0.8), rgba='0.75 0.15 0.1 1')
     wheel_r = 0.2
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         x = sx * (half[0] - wheel_r)
         y = sy * (half[1] - 0.06)
         _robot_geom(base, name=f'tyre{i}', type='cylinder', size=_fmt(wheel_r, 0.06),
                     pos=_fmt(x, y, wheel_r), zaxis='0 1 0',
-                    mass=_fmt(robot.base_mass_kg * 0.05), rgba='0.1 0.1 0.1 1')
+                    mass=_fmt(physics.base_mass_kg * 0.05), rgba='0.1 0.1 0.1 1')
     _sub(base, 'site', name='base_drive', pos='0 0 0.2', size='0.01')
-    mount = (robot.arm_mount_x_m, robot.arm_mount_y_m)
+    mount = (robot.mount_x_m, robot.mount_y_m)
     z = robot.grasp_height_m
     _visual_geom(base, name='pr90', type='cylinder', size='0.05 0.08',
                  pos=_fmt(mount[0], mount[1], z - 0.09), rgba='0.2 0.2 0.25 1', mass='0')
@@ -318,29 +224,29 @@ def _add_robot(world: ET.Element, robot: RobotGeometry, physics: PhysicsConfig) 
     arm = _sub(base, 'body', name='arm', pos=_fmt(mount[0], mount[1], z))
     arm_joint(arm, 'base_yaw_joint', '0 0 -1')
     _robot_geom(arm, name='arm_link', type='capsule', size='0.025',
-                fromto=_fmt(-0.06, 0, 0, -robot.arm_m + 0.06, 0, 0),
-                mass=_fmt(robot.arm_link_mass_kg), rgba='0.3 0.3 0.35 1')
-    wrist = _sub(arm, 'body', name='wrist', pos=_fmt(-robot.arm_m, 0, 0))
+                fromto=_fmt(-0.06, 0, 0, -robot.arm_length_m + 0.06, 0, 0),
+                mass=_fmt(physics.arm_link_mass_kg), rgba='0.3 0.3 0.35 1')
+    wrist = _sub(arm, 'body', name='wrist', pos=_fmt(-robot.arm_length_m, 0, 0))
     arm_joint(wrist, 'wrist_yaw_joint', '0 0 -1')
     _robot_geom(wrist, name='pw70', type='cylinder', size='0.045 0.05',
-                mass=_fmt(robot.wrist_mass_kg), rgba='0.2 0.2 0.25 1')
+                mass=_fmt(physics.wrist_mass_kg), rgba='0.2 0.2 0.25 1')
     hand = _sub(wrist, 'body', name='hand', pos='0 0 0')
     arm_joint(hand, 'wrist_pitch_joint', '0 1 0')
     _robot_geom(hand, name='hand_link', type='capsule', size='0.018',
-                fromto=_fmt(-0.05, 0, 0, -(robot.hand_m - 0.035), 0, 0),
-                mass=_fmt(robot.hand_mass_kg), rgba='0.35 0.35 0.4 1')
+                fromto=_fmt(-0.05, 0, 0, -(robot.hand_length_m - 0.035), 0, 0),
+                mass=_fmt(physics.hand_mass_kg), rgba='0.35 0.35 0.4 1')
     _visual_geom(hand, name='magnet', type='cylinder', size='0.025 0.006', zaxis='1 0 0',
-                 pos=_fmt(-(robot.hand_m - 0.006), 0, 0), rgba='0.1 0.1 0.6 1', mass='0.05')
-    _sub(hand, 'site', name='magnet', pos=_fmt(-robot.hand_m, 0, 0), size='0.005')
+                 pos=_fmt(-(robot.hand_length_m - 0.006), 0, 0), rgba='0.1 0.1 0.6 1', mass='0.05')
+    _sub(hand, 'site', name='magnet', pos=_fmt(-robot.hand_length_m, 0, 0), size='0.005')
 
 
 def build_mjcf(robot: RobotGeometry, obj: ObjectProfile,
                physics: PhysicsConfig | None = None) -> str:
     """MJCF text of the whole scene (see the module docstring for frames and parts)."""
     physics = physics or PhysicsConfig()
-    if obj.kind not in ('door', 'drawer'):
+    if obj.kind not in (DOOR, DRAWER):
         raise ValueError(f"object '{obj.name}': kind must be door or drawer, not {obj.kind!r}")
-    if obj.pull_direction != 'pull':
+    if obj.opens_toward != 'pull':
         raise ValueError(f"object '{obj.name}': only pull doors are modelled")
     if obj.hinge_side not in ('left', 'right'):
         raise ValueError(f"object '{obj.name}': hinge_side must be left or right")
@@ -353,14 +259,15 @@ def build_mjcf(robot: RobotGeometry, obj: ObjectProfile,
     _sub(visual, 'global', offwidth='640', offheight='480')
     world = _sub(root, 'worldbody')
     _sub(world, 'light', pos='0 0 4', dir='0 0 -1', directional='true')
-    if obj.kind == 'door':
-        width = obj.radius_m + obj.edge_margin_m
-        gap = sorted((-0.01 * mirror, mirror * (width + 0.01)))
-        _add_floor_and_wall(world, (gap[0], gap[1]), max(2.3, obj.bottom_m + obj.height_m + 0.2))
+    panel = _panel(obj)
+    if obj.kind == DOOR:
+        gap = sorted((-0.01 * mirror, mirror * (panel.width_m + 0.01)))
+        _add_floor_and_wall(world, (gap[0], gap[1]),
+                            max(2.3, panel.bottom_m + panel.height_m + 0.2))
         _add_door(world, obj, robot.grasp_height_m, mirror)
         target = 'door'
     else:
-        half = obj.width_m / 2 + 0.03
+        half = panel.width_m / 2 + 0.03
         _add_floor_and_wall(world, (-half, half), 2.3)
         _add_drawer(world, obj, robot.grasp_height_m)
         target = 'drawer'
@@ -406,18 +313,18 @@ def grasp_start_pose(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float
                      gamma_rad: float) -> StartPose:
     """The paper's start pose: object shut, magnet on the plate, arm at theta3, theta4 = gamma -
     theta3, platform heading gamma from +Y (positive toward the hinge)."""
-    mirror = 1.0 if (obj.kind == 'drawer' or obj.hinge_side == 'right') else -1.0
-    handle_x = obj.radius_m if obj.kind == 'door' else 0.0
-    reach = obj.knob_m + robot.hand_m
+    mirror = 1.0 if (obj.kind == DRAWER or obj.hinge_side == 'right') else -1.0
+    handle_x = obj.radius_m if obj.kind == DOOR else 0.0
+    reach = obj.knob_m + robot.hand_length_m
     # Platform point (PR 90 axis) in the unmirrored frame: eq. 4 with theta1 = theta2 = 0.
-    px = handle_x - robot.arm_m * math.sin(theta3_rad)
-    py = reach + robot.arm_m * math.cos(theta3_rad)
+    px = handle_x - robot.arm_length_m * math.sin(theta3_rad)
+    py = reach + robot.arm_length_m * math.cos(theta3_rad)
     yaw = gamma_rad + math.pi / 2
     if mirror < 0:
         px, yaw = -px, math.pi - yaw
     c, s = math.cos(yaw), math.sin(yaw)
-    bx = px - (c * robot.arm_mount_x_m - s * robot.arm_mount_y_m)
-    by = py - (s * robot.arm_mount_x_m + c * robot.arm_mount_y_m)
+    bx = px - (c * robot.mount_x_m - s * robot.mount_y_m)
+    by = py - (s * robot.mount_x_m + c * robot.mount_y_m)
     theta4 = gamma_rad - theta3_rad
     return StartPose(bx, by, yaw, mirror * theta4, mirror * theta3_rad)
 
@@ -463,19 +370,19 @@ class World:
     keeps every pair seen since the last reset (the validation reports them).
     """
 
-    def __init__(self, robot: RobotGeometry | None = None, obj: ObjectProfile | None = None,
+    def __init__(self, robot: RobotGeometry, obj: ObjectProfile,
                  physics: PhysicsConfig | None = None, start: StartPose | None = None,
                  door_opening: float = 0.0, snapshot_every: int = 10) -> None:
         from atrv_sim.physics_plants import MujocoArmPlant, MujocoBasePlant
 
-        self.robot = robot or RobotGeometry()
-        self.obj = obj or DEFAULT_OBJECTS['human']
+        self.robot = robot
+        self.obj = obj
         self.physics = physics or PhysicsConfig()
         self.xml = build_mjcf(self.robot, self.obj, self.physics)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         self.dt_s = self.model.opt.timestep
-        self.object_joint = 'door_hinge' if self.obj.kind == 'door' else 'drawer_slide'
+        self.object_joint = 'door_hinge' if self.obj.kind == DOOR else 'drawer_slide'
         self._qadr = {n: int(self.model.joint(n).qposadr[0])
                       for n in (*BASE_JOINTS, *ARM_JOINTS, self.object_joint)}
         self._vadr = {n: int(self.model.joint(n).dofadr[0]) for n in self._qadr}

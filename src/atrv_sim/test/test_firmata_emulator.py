@@ -1,15 +1,21 @@
 """FirmataEmulator on a pty, spoken to with raw StandardFirmata bytes (no driver code)."""
 
+import dataclasses
 import time
 
 import pytest
 import serial
 
-from atrv_sim.firmata_emulator import FirmataEmulator
+from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
 from atrv_sim.plant import KinematicArm
 from atrv_sim.pty_device import PtyDevice
 
 JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
+# The board under test; the raw bytes below address these pins (D8/D9 solenoids, D2/D3 lock
+# sensors, D10 magnet, D4 grasp sensor).
+BOARD = FirmataEmulatorConfig(solenoid_pins=(('base_yaw_joint', 8), ('wrist_yaw_joint', 9)),
+                              lock_sensor_pins=(('base_yaw_joint', 2), ('wrist_yaw_joint', 3)),
+                              magnet_pin=10, grasp_sensor_pin=4)
 
 
 class Host:
@@ -33,7 +39,7 @@ class Host:
 def board(tmp_path):
     plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2], pin_travel_s=0.08)
     dev = PtyDevice(tmp_path / 'firmata')
-    emu = FirmataEmulator(dev, plant)
+    emu = FirmataEmulator(dev, plant, BOARD)
     emu.start()
     stop = False
 
@@ -127,11 +133,10 @@ def test_grasp_sensor_input_follows_the_plant_grasp(board):
 
 
 def test_no_grasp_sensor_pin_reads_low(tmp_path):
-    from atrv_sim.firmata_emulator import FirmataEmulatorConfig
     plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2])
     plant.set_magnet(True)
     dev = PtyDevice(tmp_path / 'firmata')
-    emu = FirmataEmulator(dev, plant, FirmataEmulatorConfig(grasp_sensor_pin=None))
+    emu = FirmataEmulator(dev, plant, dataclasses.replace(BOARD, grasp_sensor_pin=None))
     emu.pin_modes[4] = 0
     try:
         assert plant.grasp_attached() and not emu._pin_level(4)

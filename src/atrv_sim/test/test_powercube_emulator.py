@@ -31,7 +31,7 @@ def cubes(tmp_path):
     cfg = PowerCubeEmulatorConfig(tuple(
         PowerCubeModuleConfig(mid, j, max_vel_radps=1.0, max_acc_radps2=2.0,
                               start_angle_rad=0.2, homing_vel_radps=1.0)
-        for mid, j in zip((13, 12, 11), JOINTS)))
+        for mid, j in zip((13, 12, 11), JOINTS)), bitrate=500000)
     emu = PowerCubeEmulator(ad, plant, cfg)
     ad.start()
     emu.start()

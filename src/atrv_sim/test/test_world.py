@@ -1,29 +1,24 @@
 """Plant-level tests of the MuJoCo world: MuJoCo alone, no ROS, run faster than real time."""
 
+import dataclasses
 import math
 import threading
-from pathlib import Path
 
 import pytest
 
+from atrv_common.profiles import load_objects, load_robot_geometry
 from atrv_sim.world import (
     ARM_JOINTS,
     CLUTCHED_JOINTS,
-    DEFAULT_OBJECTS,
-    ObjectProfile,
     PhysicsConfig,
-    RobotGeometry,
     World,
     build_mjcf,
     grasp_start_pose,
-    load_object_profile,
-    load_robot_geometry,
 )
 
-ROBOT = RobotGeometry()
-HUMAN = DEFAULT_OBJECTS['human']
-PKG = Path(__file__).resolve().parents[1]
-CONFIG = PKG.parents[1] / 'config'
+ROBOT = load_robot_geometry()
+OBJECTS = load_objects()
+HUMAN = OBJECTS['human']
 
 
 def grasped_world(obj=HUMAN, theta3_deg=30.0, gamma_deg=30.0, physics=None) -> World:
@@ -42,9 +37,9 @@ def open_clutches(world: World) -> None:
     assert not any(world.arm.pin_locked(j) for j in CLUTCHED_JOINTS)
 
 
-@pytest.mark.parametrize('name', sorted(DEFAULT_OBJECTS))
+@pytest.mark.parametrize('name', sorted(OBJECTS))
 def test_every_object_builds_and_the_start_pose_touches_the_plate(name):
-    obj = DEFAULT_OBJECTS[name]
+    obj = OBJECTS[name]
     for theta3, gamma in ((0, 0), (30, 60), (60, 30)):
         world = World(ROBOT, obj, start=grasp_start_pose(ROBOT, obj, math.radians(theta3),
                                                          math.radians(gamma)))
@@ -54,21 +49,23 @@ def test_every_object_builds_and_the_start_pose_touches_the_plate(name):
         assert world.snapshot()[world.object_joint][0] == 0.0
 
 
-def test_config_files_load_into_the_world():
-    robot = load_robot_geometry(str(CONFIG / 'robot.yaml'))
-    assert robot.arm_m == pytest.approx(0.43) and robot.hand_m == pytest.approx(0.127)
-    for name in ('cabinet', 'human', 'cage', 'drawer'):
-        obj = load_object_profile(str(CONFIG / 'doors.yaml'), name)
-        World(robot, obj)
-    with pytest.raises(ValueError, match='no object profile'):
-        load_object_profile(str(CONFIG / 'doors.yaml'), 'garage')
+def test_the_model_has_the_files_dimensions():
+    world = World(ROBOT, HUMAN)
+    assert world.model.body('wrist').pos[0] == pytest.approx(-ROBOT.arm_length_m)
+    assert world.model.site('magnet').pos[0] == pytest.approx(-ROBOT.hand_length_m)
+    assert world.model.body('arm').pos[2] == pytest.approx(ROBOT.grasp_height_m)
+    panel = world.model.geom('door_panel')
+    assert 2 * panel.size[0] == pytest.approx(HUMAN.leaf_width_m)
+    assert 2 * panel.size[2] == pytest.approx(HUMAN.leaf_height_m)
+    assert world.model.jnt_range[world.model.joint('door_hinge').id][1] == \
+        pytest.approx(HUMAN.stop_angle_rad, abs=1e-5)     # MJCF text: 6 significant digits
 
 
 def test_bad_profiles_are_rejected_with_a_reason():
     with pytest.raises(ValueError, match='kind'):
-        build_mjcf(ROBOT, ObjectProfile(kind='window'))
+        build_mjcf(ROBOT, dataclasses.replace(HUMAN, kind='window'))
     with pytest.raises(ValueError, match='pull'):
-        build_mjcf(ROBOT, ObjectProfile(pull_direction='push'))
+        build_mjcf(ROBOT, dataclasses.replace(HUMAN, opens_toward='push'))
 
 
 def test_clutched_arm_holds_its_pose_under_the_door_load():

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from atrv_common.profiles import DOOR, DRAWER, load_objects
 from door_opening_behavior import kinematics as K
 from door_opening_behavior import planner as P
 
@@ -24,9 +25,11 @@ def _add_object_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--door', metavar='NAME',
                         help='object profile of doors.yaml (cabinet, human, cage, drawer)')
     parser.add_argument('--radius', type=float, metavar='M',
-                        help='custom door: hinge-to-handle radius d in metres')
+                        help='custom door: hinge-to-handle radius d in metres (knob and '
+                        'clearance from --door, or the first door of doors.yaml)')
     parser.add_argument('--travel', type=float, metavar='M',
-                        help='custom drawer: slide travel in metres')
+                        help='custom drawer: slide travel in metres (knob and success fraction '
+                        'from --door, or the first drawer of doors.yaml)')
     parser.add_argument('--knob', type=float, metavar='M', help='knob length k in metres')
     parser.add_argument('--doors-file', metavar='YAML', help='doors.yaml to read')
     parser.add_argument('--robot-file', metavar='YAML', help='robot.yaml to read')
@@ -49,28 +52,31 @@ def resolve_object(args: argparse.Namespace) -> tuple[str, K.DoorModel | K.Drawe
         raise ValueError('give --radius (door) or --travel (drawer), not both')
     if args.door is None and args.radius is None and args.travel is None:
         raise ValueError('name an object with --door NAME, or a custom one with --radius/--travel')
+    objects = load_objects(args.doors_file)
     base = None
     if args.door is not None:
-        objects = K.load_objects(args.doors_file)
         if args.door not in objects:
             raise ValueError(f'unknown object {args.door!r}; known: {", ".join(objects)}')
         base = objects[args.door]
     name = args.door or 'custom'
-    knob = args.knob if args.knob is not None else (base.knob_m if base else 0.03)
-    door_base = base if base is not None and base.kind == 'door' else None
-    drawer_base = base if base is not None and base.kind == 'drawer' else None
-    if args.radius is not None or (door_base and args.travel is None):
-        radius = args.radius if args.radius is not None else door_base.radius_m
-        stop = door_base.stop_angle_rad if door_base else math.pi
-        success = None                  # eq. 9 (or 90 deg when narrower than the clearance)
-        if door_base and door_base.success_criterion == 'angle':
-            success = door_base.success_angle_rad
-        elif door_base:
-            success = K.door_success_angle(radius, door_base.success_clearance_m)
-        return name, K.DoorModel(radius, knob, robot.arm, stop, success), robot
-    travel = args.travel if args.travel is not None else drawer_base.travel_m
-    fraction = drawer_base.success_travel_fraction if drawer_base else 0.75
-    return name, K.DrawerModel(travel, knob, robot.arm, fraction * travel), robot
+    kind = DOOR if args.radius is not None else DRAWER if args.travel is not None else base.kind
+    named = base if base is not None and base.kind == kind else None
+    # What a custom object does not give comes from the first profile of its kind.
+    like = named or next((o for o in objects.values() if o.kind == kind), None)
+    if like is None:
+        raise ValueError(f'doors.yaml has no {kind} profile to take the other fields from')
+    knob = args.knob if args.knob is not None else like.knob_m
+    if kind == DOOR:
+        radius = args.radius if args.radius is not None else like.radius_m
+        if named is not None and named.success_criterion == 'angle':
+            success = named.success_angle_rad
+        else:
+            success = K.door_success_angle(radius, like.success_clearance_m)
+        stop = named.stop_angle_rad if named is not None else math.pi
+        return name, K.DoorModel(radius, knob, robot.arm, success, stop_angle_rad=stop), robot
+    travel = args.travel if args.travel is not None else like.travel_m
+    return name, K.DrawerModel(travel, knob, robot.arm,
+                               like.success_travel_fraction * travel), robot
 
 
 def _opening_key(model) -> str:
@@ -121,8 +127,7 @@ def _add_collisions(cases, model, robot, leaf, t3, g, travel) -> None:
 def _leaf_width(args: argparse.Namespace, model) -> float | None:
     if model.kind != 'door' or args.door is None or args.radius is not None:
         return None
-    value = K.load_objects(args.doors_file)[args.door].extra.get('leaf_width_m')
-    return float(value) if isinstance(value, (int, float)) else None
+    return load_objects(args.doors_file)[args.door].leaf_width_m
 
 
 def cmd_predict(args: argparse.Namespace) -> int:

@@ -288,9 +288,10 @@ def sweep_command(args) -> str:
 
 def sweep_object(door: str, opener: dict[str, object]):
     """(object profile, robot profile) from the files door_opener is given."""
+    from atrv_common.profiles import load_objects
     from door_opening_behavior import kinematics
 
-    objects = kinematics.load_objects(config_file('doors.yaml', opener.get('doors_file') or None))
+    objects = load_objects(config_file('doors.yaml', opener.get('doors_file') or None))
     if door not in objects:
         raise ValueError(f'unknown object {door!r}; known: {", ".join(objects)}')
     return objects[door], kinematics.load_robot(
@@ -331,6 +332,7 @@ def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analys
 @_stops_stack_on_signal
 def cmd_sweep(args) -> int:
     from door_opening_behavior.door_estimator import unreachable_reason
+    from door_opening_behavior.kinematics import model_for
 
     out = args.out or args.tabulate or Path('trials') / f'sweep-{args.door}-{_stamp()}'
     finished = _finished_trials(args.tabulate) if args.tabulate else None
@@ -339,7 +341,7 @@ def cmd_sweep(args) -> int:
         profile, robot = sweep_object(args.door, base.get('door_opener', {}))
     except (ValueError, OSError) as exc:
         return _stack_failed(StackError('configuration', str(exc)))
-    model = profile.model(robot.arm)
+    model = model_for(profile, robot.arm)
     entries: list[analysis.Trial | analysis.NotRun] = []
     for course in ((False, True) if args.course_corrected else (False,)):
         for theta3 in PAPER_ANGLES_RAD:

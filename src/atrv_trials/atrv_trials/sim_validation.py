@@ -26,11 +26,10 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 
+from atrv_common.profiles import ObjectProfile, RobotGeometry
 from atrv_sim.world import (
     CLUTCHED_JOINTS,
-    ObjectProfile,
     PhysicsConfig,
-    RobotGeometry,
     StepHook,
     World,
     grasp_start_pose,
@@ -166,7 +165,7 @@ def straight_pull_rflex(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: fl
     start = grasp_start_pose(robot, obj, theta3_rad, gamma_rad)
     result = PullResult(theta3_rad, gamma_rad, 0.0, 0.0, 0.0, 'timeout')
     with tempfile.TemporaryDirectory(prefix='atrv_rflexval_', dir=device_dir) as tmp:
-        rig = SimRig(SimRigConfig(device_dir=tmp, real_time_rate=rate, robot=robot, obj=obj,
+        rig = SimRig(SimRigConfig(robot, obj, device_dir=tmp, real_time_rate=rate,
                                   physics=physics or PhysicsConfig(), start=start))
         world, arm = rig.world, rig.world.arm
         if world.collisions:
@@ -283,7 +282,7 @@ def reference_opening(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: floa
     stop). Planar chain: hinge -> wrist at r1 (door, knob and hand rigid) -> arm a -> platform."""
     if obj.kind != 'door':
         raise ValueError('reference_opening covers hinged doors only')
-    d, reach, a = obj.radius_m, obj.knob_m + robot.hand_m, robot.arm_m
+    d, reach, a = obj.radius_m, obj.knob_m + robot.hand_length_m, robot.arm_length_m
     r1 = math.hypot(d, reach)
     offset = math.atan2(reach, d)
     px = d - a * math.sin(theta3_rad)

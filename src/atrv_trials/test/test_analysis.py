@@ -255,7 +255,7 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
     from door_opening_behavior import kinematics
 
     profile, robot = sweep_object('human', {})
-    ref = model_reference(profile, profile.model(robot.arm))
+    ref = model_reference(profile, kinematics.model_for(profile, robot.arm))
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9

@@ -7,6 +7,7 @@ import subprocess
 
 import pytest
 
+from atrv_common.profiles import load_objects
 from atrv_trials import cli
 from atrv_trials.processes import find_install_dir
 from door_opening_behavior import kinematics as K
@@ -29,7 +30,7 @@ def test_predict_grid_json_schema_human(capsys):
     assert len(cases) == 16
     assert {(c['theta3_deg'], c['gamma_deg']) for c in cases} == \
         {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
-    model = K.load_objects()['human'].model(K.load_robot().arm)
+    model = K.model_for(load_objects()['human'], K.load_robot().arm)
     for c in cases:
         assert {'theta3_deg', 'gamma_deg', 'max_opening_deg', 'success', 'limit'} <= set(c)
         assert c['limit'] in K.LIMITS
@@ -63,8 +64,11 @@ def test_custom_door_from_the_command_line(capsys):
     assert code == 0
     doc = json.loads(out)
     assert (doc['door'], doc['radius_m'], doc['knob_m']) == ('custom', 1.2, 0.05)
-    expected = K.DoorModel(1.2, 0.05, K.load_robot().arm).predict_straight(
+    first_door = next(o for o in load_objects().values() if o.kind == 'door')
+    success = K.door_success_angle(1.2, first_door.success_clearance_m)
+    expected = K.DoorModel(1.2, 0.05, K.load_robot().arm, success).predict_straight(
         math.radians(30), math.radians(45))
+    assert doc['success_threshold_deg'] == pytest.approx(math.degrees(success), abs=1e-3)
     assert doc['cases'][0]['max_opening_deg'] == pytest.approx(
         math.degrees(expected.max_opening), abs=1e-3)
     # A named profile with its knob overridden keeps the profile's radius.
@@ -125,7 +129,7 @@ def test_plan_as_door_opener_matches_the_behaviours_own_choice(capsys):
                        '--accel', '1.0', '--json')
     assert code == 0
     doc = json.loads(out)
-    plan = plan_trial(K.load_objects()['human'], K.load_robot(), Pose2D(2.0, 0.0, 0.0),
+    plan = plan_trial(load_objects()['human'], K.load_robot(), Pose2D(2.0, 0.0, 0.0),
                       None, None, speed_mps=1.0, accel_mps2=1.0)
     assert doc['theta3_deg'] == pytest.approx(math.degrees(plan.theta3_0_rad), abs=1e-6)
     assert doc['gamma_deg'] == pytest.approx(math.degrees(plan.gamma_rad), abs=1e-6)

@@ -6,15 +6,18 @@ does for the bridge); MuJoCo only, faster than real time. The same experiment ov
 is test_sim_validation_rflex.py. The full 48-case grid with the table and max/std deviations is
 bench/bench_sim_validation.py (--drive rflex for the wire path)."""
 
+import dataclasses
 import math
 
 import pytest
 
-from atrv_sim.world import DEFAULT_OBJECTS, ObjectProfile, RobotGeometry, World, grasp_start_pose
+from atrv_common.profiles import load_objects, load_robot_geometry
+from atrv_sim.world import World, grasp_start_pose
 from atrv_trials.sim_validation import PAPER_SIM_DEVIATION_DEG, straight_pull
 
-ROBOT = RobotGeometry()
-HUMAN = DEFAULT_OBJECTS['human']
+ROBOT = load_robot_geometry()
+OBJECTS = load_objects()
+HUMAN = OBJECTS['human']
 PAPER_MAX_DEVIATION_RAD = math.radians(PAPER_SIM_DEVIATION_DEG['human'][0])
 
 
@@ -54,13 +57,13 @@ def test_door_base_collision_is_reported():
 
 
 def test_drawer_opens_along_its_slide_within_its_travel():
-    drawer = DEFAULT_OBJECTS['drawer']
+    drawer = OBJECTS['drawer']
     result = straight_pull(ROBOT, drawer, 0.0, 0.0, speed_mps=0.1)
     assert 0.25 < result.max_opening_attached <= drawer.travel_m + 1e-3
 
 
 def test_mirrored_door_opens_toward_the_robot_too():
-    left = ObjectProfile(**{**HUMAN.__dict__, 'hinge_side': 'left'})
+    left = dataclasses.replace(HUMAN, hinge_side='left')
     right = straight_pull(ROBOT, HUMAN, 0.0, math.radians(30.0), speed_mps=0.1)
     mirrored = straight_pull(ROBOT, left, 0.0, math.radians(30.0), speed_mps=0.1)
     assert mirrored.max_opening_attached == pytest.approx(right.max_opening_attached,

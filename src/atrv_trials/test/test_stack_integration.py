@@ -9,10 +9,11 @@ import pytest
 
 from atrv_common.config_files import config_file
 from atrv_common.params import ParameterError
+from atrv_common.profiles import load_objects
 from atrv_trials.trial_stack import _ros_value, sim_spawn_pose, stack_parameters
 from door_opening_behavior.approach import ApproachConfig, ApproachPath, Pose2D, Stage
 from door_opening_behavior.door_estimator import grasp_arm_angles, plan_trial
-from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.kinematics import load_robot, model_for
 
 SIM = config_file('sim.yaml')
 
@@ -63,7 +64,7 @@ def _magnet(model, robot, base: Pose2D, theta3: float, theta4: float) -> tuple[f
                                     (-0.01, 0.005, -0.01)])
 def test_grasp_arm_angles_put_the_magnet_on_the_plate(offset):
     robot = load_robot()
-    model = load_objects()['human'].model(robot.arm)
+    model = model_for(load_objects()['human'], robot.arm)
     t3, g = math.radians(33.0), math.radians(78.0)
     nominal = Pose2D(*robot.base_pose(*model.start_pose(t3, g)))
     base = nominal.compose(Pose2D(*offset))

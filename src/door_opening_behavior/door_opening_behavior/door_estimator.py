@@ -20,15 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atrv_common.profiles import ObjectProfile
 from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.conversions import paper_to_joints
 from door_opening_behavior.corrected import CourseCorrector, corrected_drive
-from door_opening_behavior.kinematics import (
-    DoorModel,
-    DrawerModel,
-    ObjectProfile,
-    RobotProfile,
-)
+from door_opening_behavior.kinematics import DoorModel, DrawerModel, RobotProfile, model_for
 from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 
 # A jump of the estimate larger than this between ticks means the IK switched branch or the
@@ -306,16 +302,15 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
     not on the drive-away's first tick)."""
-    if str(profile.extra.get('hinge_side', 'right')) != 'right':
+    if profile.hinge_side != 'right':
         raise ValueError(f'{profile.name}: only right-hinged objects are modelled '
                          '(mirror the door frame for a left hinge)')
-    model = profile.model(robot.arm)
+    model = model_for(profile, robot.arm)
     planned_by = 'parameters'
     drive_speed = speed_mps
     if theta3_0_rad is None or gamma_rad is None:
-        leaf = profile.extra.get('leaf_width_m')
         choice = choose_start(model, robot, theta3_0_rad, gamma_rad, speed_mps, accel_mps2,
-                              leaf_width_m=float(leaf) if leaf is not None else None)
+                              leaf_width_m=profile.leaf_width_m)
         theta3_0_rad, gamma_rad, drive_speed = (choice.theta3_0_rad, choice.gamma_rad,
                                                 choice.speed_mps)
         planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'

@@ -28,11 +28,12 @@ from atrv_common import diagnostics
 from atrv_common.config_files import config_file
 from atrv_common.node_main import run_node
 from atrv_common.params import ParameterError
+from atrv_common.profiles import load_objects
 from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_trial
-from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
 

@@ -29,13 +29,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from atrv_common.config_files import config_file
+from atrv_common.profiles import (
+    DRAWER,
+    ObjectProfile,
+    RobotGeometry,
+    load_objects,
+    load_robot_geometry,
+)
 
 # Why a straight-line prediction ends (Prediction.limit). Documented, stable strings.
 LIMIT_ARM_STRETCHED = 'arm_stretched'  # platform reached r1 + a (or |x| = a for a drawer)
@@ -48,7 +54,6 @@ LIMIT_DRAWER_END = 'drawer_end'        # the drawer reached the end of its trave
 LIMITS = (LIMIT_ARM_STRETCHED, LIMIT_ARM_FOLDED, LIMIT_CLOSING, LIMIT_DOOR_STOP,
           LIMIT_DRAWER_END)
 
-DEFAULT_CLEARANCE_M = 0.66   # eq. 9: projected opening a robot can drive straight through
 _EPS = 1e-12
 _BRANCH_TOL = 1e-9           # |cos(theta3 - beta)| below this: start on the annulus boundary
 _TWO_PI = 2.0 * math.pi
@@ -57,8 +62,8 @@ _TWO_PI = 2.0 * math.pi
 class ArmGeometry:
     """Link lengths of the arm: a = theta4 axis to theta3 axis, h = theta3 axis to the grasp."""
 
-    arm_m: float = 0.43
-    hand_m: float = 0.127
+    arm_m: float
+    hand_m: float
 
     def __post_init__(self) -> None:
         for name in ('arm_m', 'hand_m'):
@@ -121,15 +126,14 @@ def _as_arrays(*values: Any) -> list[np.ndarray]:
 class DoorModel:
     """DoorKinematics of a hinged door of radius d (hinge to handle root) and knob k.
 
-    stop_angle_rad caps the opening (the hinge stop); success_rad is the success threshold
-    (default: eq. 9 with a 0.66 m clearance, or 90 deg when the door is narrower than that).
+    stop_angle_rad caps the opening (the hinge stop; pi: none); success_rad is the success
+    threshold (`success_threshold` of a profile, or `door_success_angle`).
     """
 
     kind = 'door'
 
-    def __init__(self, radius_m: float, knob_m: float = 0.03,
-                 arm: ArmGeometry | None = None, stop_angle_rad: float = math.pi,
-                 success_rad: float | None = None) -> None:
+    def __init__(self, radius_m: float, knob_m: float, arm: ArmGeometry, success_rad: float,
+                 stop_angle_rad: float = math.pi) -> None:
         if not (math.isfinite(radius_m) and radius_m > 0.0):
             raise ValueError(f'radius_m must be positive and finite, got {radius_m}')
         if not (math.isfinite(knob_m) and knob_m >= 0.0):
@@ -138,10 +142,9 @@ class DoorModel:
             raise ValueError(f'stop_angle_rad must be in (0, pi], got {stop_angle_rad}')
         self.radius_m = float(radius_m)
         self.knob_m = float(knob_m)
-        self.arm = arm or ArmGeometry()
+        self.arm = arm
         self.stop_angle_rad = float(stop_angle_rad)
-        self.success_rad = (door_success_angle(self.radius_m) if success_rad is None
-                            else float(success_rad))
+        self.success_rad = float(success_rad)
         reach = self.knob_m + self.arm.hand_m
         self.r1_m = math.hypot(self.radius_m, reach)
         self.beta_rad = math.atan2(reach, self.radius_m)
@@ -269,7 +272,7 @@ class DoorModel:
                                      res['end']))
 
 
-def door_success_angle(radius_m: float, clearance_m: float = DEFAULT_CLEARANCE_M) -> float:
+def door_success_angle(radius_m: float, clearance_m: float) -> float:
     """Eq. 9: door angle giving a projected opening of clearance_m; 90 deg if d <= clearance."""
     if radius_m <= clearance_m:
         return math.pi / 2
@@ -422,16 +425,16 @@ class DrawerModel:
 
     kind = 'drawer'
 
-    def __init__(self, travel_m: float, knob_m: float = 0.03, arm: ArmGeometry | None = None,
-                 success_m: float | None = None) -> None:
+    def __init__(self, travel_m: float, knob_m: float, arm: ArmGeometry,
+                 success_m: float) -> None:
         if not (math.isfinite(travel_m) and travel_m > 0.0):
             raise ValueError(f'travel_m must be positive and finite, got {travel_m}')
         if not (math.isfinite(knob_m) and knob_m >= 0.0):
             raise ValueError(f'knob_m must be >= 0 and finite, got {knob_m}')
         self.travel_m = float(travel_m)
         self.knob_m = float(knob_m)
-        self.arm = arm or ArmGeometry()
-        self.success_m = 0.75 * self.travel_m if success_m is None else float(success_m)
+        self.arm = arm
+        self.success_m = float(success_m)
 
     def __repr__(self) -> str:
         return f'DrawerModel(travel_m={self.travel_m}, knob_m={self.knob_m}, arm={self.arm})'
@@ -614,58 +617,51 @@ def _drawer_straight(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray,
 
 # ---- profiles and config -------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class ObjectProfile:
-    """One door or drawer of config/doors.yaml (see the comments there for each field)."""
-
-    name: str
-    kind: str                       # 'door' or 'drawer'
-    knob_m: float
-    radius_m: float = math.inf      # door: hinge to handle root
-    travel_m: float = math.nan      # drawer: slide travel
-    success_criterion: str = 'clearance'   # clearance | angle | travel_fraction
-    success_clearance_m: float = DEFAULT_CLEARANCE_M
-    success_angle_rad: float = math.pi / 2
-    success_travel_fraction: float = 0.75
-    stop_angle_rad: float = math.pi
-    extra: Mapping[str, Any] = field(default_factory=dict)   # sim fields: mass, damping, ...
-
-    def model(self, arm: ArmGeometry | None = None) -> DoorModel | DrawerModel:
-        """The kinematic model of this object, with its success threshold."""
-        arm = arm or ArmGeometry()
-        if self.kind == 'drawer':
-            return DrawerModel(self.travel_m, self.knob_m, arm, success_m=success_threshold(self))
-        return DoorModel(self.radius_m, self.knob_m, arm, stop_angle_rad=self.stop_angle_rad,
-                         success_rad=success_threshold(self))
+def model_for(profile: ObjectProfile | str, arm: ArmGeometry | None = None,
+              objects: Mapping[str, ObjectProfile] | None = None) -> DoorModel | DrawerModel:
+    """The kinematic model of a profile (or of a named profile of doors.yaml) with its success
+    threshold; `arm` defaults to robot.yaml's."""
+    if isinstance(profile, str):
+        objects = objects if objects is not None else load_objects()
+        if profile not in objects:
+            raise KeyError(f'unknown object {profile!r}; known: {", ".join(objects)}')
+        profile = objects[profile]
+    arm = arm if arm is not None else load_robot().arm
+    if profile.kind == DRAWER:
+        return DrawerModel(profile.travel_m, profile.knob_m, arm, success_threshold(profile))
+    return DoorModel(profile.radius_m, profile.knob_m, arm, success_threshold(profile),
+                     stop_angle_rad=profile.stop_angle_rad)
 
 
 def success_threshold(profile: ObjectProfile) -> float:
-    """Success opening: eq. 9 (clearance), a fixed angle (cabinets 90 deg) or a travel fraction."""
-    if profile.kind == 'drawer':
-        if profile.success_criterion != 'travel_fraction':
-            raise ValueError(f'{profile.name}: a drawer succeeds by travel_fraction')
+    """Success opening: eq. 9 (clearance), a fixed angle (cabinets 90 deg) or a travel fraction.
+
+    The profile loader has checked that the criterion suits the kind and the radius."""
+    if profile.success_criterion == 'travel_fraction':
         return profile.success_travel_fraction * profile.travel_m
     if profile.success_criterion == 'angle':
         return profile.success_angle_rad
-    if profile.success_criterion == 'clearance':
-        if profile.radius_m <= profile.success_clearance_m:
-            raise ValueError(f'{profile.name}: radius {profile.radius_m} m cannot give a '
-                             f'{profile.success_clearance_m} m clearance; use criterion angle')
-        return door_success_angle(profile.radius_m, profile.success_clearance_m)
-    raise ValueError(f'{profile.name}: unknown success_criterion {profile.success_criterion!r}')
+    return door_success_angle(profile.radius_m, profile.success_clearance_m)
 
 
 @dataclass(frozen=True)
 class RobotProfile:
-    """config/robot.yaml: the arm and the base footprint, with the arm mount on base_link."""
+    """The robot as the kinematics and the planner use it: the arm's links, the base footprint
+    and the arm mount on base_link (built from robot.yaml by `load_robot`)."""
 
     arm: ArmGeometry
-    footprint_length_m: float = 1.16
-    footprint_width_m: float = 0.81
-    height_m: float = 0.71
-    mount_x_m: float = -0.45
-    mount_y_m: float = 0.0
-    grasp_height_m: float = 0.89
+    footprint_length_m: float
+    footprint_width_m: float
+    height_m: float
+    mount_x_m: float
+    mount_y_m: float
+    grasp_height_m: float
+
+    @classmethod
+    def from_geometry(cls, geometry: RobotGeometry) -> RobotProfile:
+        return cls(ArmGeometry(geometry.arm_length_m, geometry.hand_length_m),
+                   geometry.footprint_length_m, geometry.footprint_width_m, geometry.height_m,
+                   geometry.mount_x_m, geometry.mount_y_m, geometry.grasp_height_m)
 
     def base_pose(self, x_m: float, y_m: float, phi_rad: float) -> tuple[float, float, float]:
         """base_link (x, y, yaw) in the door frame for a platform point pose (x, y, phi).
@@ -698,92 +694,6 @@ class RobotProfile:
         return np.stack([cx, cy], axis=-1)
 
 
-def _read_ros_params(path: str | Path) -> dict[str, Any]:
-    import yaml  # local: only the loaders need it
-
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    if not isinstance(doc, dict):
-        raise ValueError(f'{path}: not a ROS params file')
-    for section in doc.values():
-        if isinstance(section, dict) and 'ros__parameters' in section:
-            params = section['ros__parameters']
-            if not isinstance(params, dict):
-                raise ValueError(f'{path}: ros__parameters must be a mapping')
-            return params
-    raise ValueError(f'{path}: no ros__parameters section')
-
-
-_PROFILE_FLOATS = ('knob_m', 'radius_m', 'travel_m', 'success_clearance_m',
-                   'success_angle_rad', 'success_travel_fraction', 'stop_angle_rad')
-
-
-def profile_from_mapping(name: str, values: Mapping[str, Any]) -> ObjectProfile:
-    """Build and check one ObjectProfile from its parameter mapping."""
-    kind = values.get('kind')
-    if kind not in ('door', 'drawer'):
-        raise ValueError(f'{name}.kind must be door or drawer, got {kind!r}')
-    kwargs: dict[str, Any] = {}
-    for key in _PROFILE_FLOATS:
-        if key in values:
-            value = values[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value):
-                raise ValueError(f'{name}.{key} must be a finite number, got {value!r}')
-            kwargs[key] = float(value)
-    if kind == 'door' and kwargs.get('radius_m', 0.0) <= 0.0:
-        raise ValueError(f'{name}.radius_m must be > 0 for a door')
-    if kind == 'drawer' and kwargs.get('travel_m', 0.0) <= 0.0:
-        raise ValueError(f'{name}.travel_m must be > 0 for a drawer')
-    if 'knob_m' not in kwargs:
-        raise ValueError(f'{name}.knob_m is required')
-    criterion = values.get('success_criterion',
-                           'travel_fraction' if kind == 'drawer' else 'clearance')
-    extra = {k: v for k, v in values.items()
-             if k not in _PROFILE_FLOATS and k not in ('kind', 'success_criterion')}
-    profile = ObjectProfile(name=name, kind=kind, success_criterion=criterion, extra=extra,
-                            **kwargs)
-    success_threshold(profile)  # raises on an impossible criterion
-    return profile
-
-
-def load_objects(path: str | Path | None = None) -> dict[str, ObjectProfile]:
-    """The object profiles of config/doors.yaml, by name."""
-    params = _read_ros_params(config_file('doors.yaml', path))
-    names = params.get('object_names')
-    if not isinstance(names, list) or not names:
-        raise ValueError('doors.yaml: object_names must list the profiles')
-    out = {}
-    for name in names:
-        values = params.get(name)
-        if not isinstance(values, dict):
-            raise ValueError(f'doors.yaml: profile {name!r} missing')
-        out[name] = profile_from_mapping(name, values)
-    return out
-
-
 def load_robot(path: str | Path | None = None) -> RobotProfile:
-    """config/robot.yaml as a RobotProfile."""
-    params = _read_ros_params(config_file('robot.yaml', path))
-    arm_p, base_p = params.get('arm', {}), params.get('base', {})
-    arm = ArmGeometry(float(arm_p.get('arm_length_m', 0.43)),
-                      float(arm_p.get('hand_length_m', 0.127)))
-    return RobotProfile(
-        arm=arm,
-        footprint_length_m=float(base_p.get('footprint_length_m', 1.16)),
-        footprint_width_m=float(base_p.get('footprint_width_m', 0.81)),
-        height_m=float(base_p.get('height_m', 0.71)),
-        mount_x_m=float(arm_p.get('mount_x_m', -0.45)),
-        mount_y_m=float(arm_p.get('mount_y_m', 0.0)),
-        grasp_height_m=float(arm_p.get('grasp_height_m', 0.89)))
-
-
-def model_for(name_or_profile: str | ObjectProfile, arm: ArmGeometry | None = None,
-              objects: Mapping[str, ObjectProfile] | None = None) -> DoorModel | DrawerModel:
-    """Convenience: the model of a named profile of doors.yaml (or of a profile)."""
-    if isinstance(name_or_profile, ObjectProfile):
-        return name_or_profile.model(arm)
-    objects = objects if objects is not None else load_objects()
-    if name_or_profile not in objects:
-        raise KeyError(f'unknown object {name_or_profile!r}; known: {", ".join(objects)}')
-    return objects[name_or_profile].model(arm)
+    """robot.yaml (`path`, default the installed one) as a RobotProfile."""
+    return RobotProfile.from_geometry(load_robot_geometry(path))

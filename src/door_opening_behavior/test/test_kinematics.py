@@ -11,11 +11,25 @@ from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from kinematics_reference import walk_straight
 
+from atrv_common.profiles import load_objects
 from door_opening_behavior import kinematics as K
 from door_opening_behavior.kinematics import ArmGeometry, DoorModel, DrawerModel
 
+# The paper's numbers, spelled out: the hand computations below are in terms of them.
 ARM = ArmGeometry(arm_m=0.43, hand_m=0.127)
-HUMAN = DoorModel(radius_m=0.88, knob_m=0.03, arm=ARM)
+
+
+def make_door(radius_m: float, **kwargs) -> DoorModel:
+    """A door with a 0.03 m knob and eq. 9's success angle for a 0.66 m clearance."""
+    return DoorModel(radius_m, 0.03, ARM, K.door_success_angle(radius_m, 0.66), **kwargs)
+
+
+def make_drawer() -> DrawerModel:
+    """The paper's drawer: 0.578 m travel, 0.03 m knob, success at 75 % of the travel."""
+    return DrawerModel(0.578, 0.03, ARM, 0.75 * 0.578)
+
+
+HUMAN = make_door(0.88)
 L = 0.03 + 0.127                      # k + h
 DEG = math.radians
 
@@ -50,7 +64,7 @@ def test_forward_matches_eq4_term_by_term():
 
 
 def test_drawer_forward_and_start_pose():
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     assert drawer.forward(0.2, 0.0, 0.0) == pytest.approx((0.0, L + 0.2 + 0.43, 0.0))
     assert drawer.start_pose(DEG(90), 0.0) == pytest.approx((-0.43, L, 0.0))
 
@@ -88,7 +102,7 @@ joint = st.floats(min_value=-3.1, max_value=3.1)
 @given(theta1=st.floats(min_value=0.0, max_value=2.0), theta3=joint, theta4=joint,
        radius=st.floats(min_value=0.3, max_value=2.5))
 def test_fk_of_ik_is_identity_for_reachable_poses(theta1, theta3, theta4, radius):
-    door = DoorModel(radius_m=radius, knob_m=0.03, arm=ARM)
+    door = make_door(radius)
     pose = door.forward(theta1, theta3, theta4)
     # Keep away from the annulus boundary, where the two branches meet (singular).
     assume(abs(math.cos(theta3 - door.beta_rad)) > 1e-3)
@@ -101,7 +115,7 @@ def test_fk_of_ik_is_identity_for_reachable_poses(theta1, theta3, theta4, radius
 
 @given(opening=st.floats(min_value=0.0, max_value=0.6), theta3=joint, theta4=joint)
 def test_drawer_fk_of_ik_is_identity(opening, theta3, theta4):
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     pose = drawer.forward(opening, theta3, theta4)
     assume(abs(math.cos(theta3)) > 1e-3)
     sol = drawer.inverse(*pose, near=(opening, theta3))
@@ -159,7 +173,7 @@ def test_straight_out_from_the_handle_ends_with_the_arm_stretched_by_hand():
 
 def test_symmetric_start_poses_mirror_the_drawer():
     # A drawer has no hinge: mirroring theta3 and gamma mirrors the path, same opening.
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     for t3, g in [(20, 40), (45, 10), (60, 80)]:
         a = drawer.predict_straight(DEG(t3), DEG(g))
         b = drawer.predict_straight(DEG(-t3), DEG(-g))
@@ -168,7 +182,7 @@ def test_symmetric_start_poses_mirror_the_drawer():
 
 
 def test_drawer_pulled_straight_follows_one_to_one_until_its_travel_end():
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     pred = drawer.predict_straight(0.0, 0.0)
     assert pred.limit == K.LIMIT_DRAWER_END
     assert pred.max_opening == pytest.approx(0.578)
@@ -179,7 +193,7 @@ def test_drawer_pulled_straight_follows_one_to_one_until_its_travel_end():
 
 
 def test_drawer_with_the_arm_already_square_to_the_slide_cannot_move_sideways():
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     pred = drawer.predict_straight(DEG(90), DEG(30))
     assert (pred.limit, pred.max_opening, pred.travel_m) == (K.LIMIT_ARM_STRETCHED, 0.0, 0.0)
 
@@ -219,7 +233,7 @@ def test_a_hair_past_ninety_the_door_dips_into_its_frame_before_it_would_open():
     exactly as for gamma = 91 deg. (The step reference used to stride over this 0.45 mm dip with
     its 1 mm step and report 114 deg; it now probes the first step finer.)
     """
-    cabinet = DoorModel(radius_m=0.39, knob_m=0.03, arm=ARM)
+    cabinet = make_door(0.39)
     a, d, delta = ARM.arm_m, 0.39, DEG(0.03)
     gamma = math.pi / 2 + delta
     assert 2 * a * math.sin(delta) == pytest.approx(0.45e-3, abs=0.01e-3)
@@ -264,7 +278,7 @@ def test_arm_already_stretched_stops_at_once():
 
 
 def test_door_stop_ends_the_prediction_at_the_stop_angle():
-    cabinet = DoorModel(radius_m=0.39, knob_m=0.03, arm=ARM, stop_angle_rad=DEG(120))
+    cabinet = make_door(0.39, stop_angle_rad=DEG(120))
     pred = cabinet.predict_straight(DEG(90), DEG(90))
     assert pred.limit == K.LIMIT_DOOR_STOP
     assert pred.max_opening == pytest.approx(DEG(120))
@@ -307,7 +321,7 @@ def _check_against_reference(model, t3, g, tol):
 @pytest.mark.parametrize('t3', [0, 30, 60, 90])
 @pytest.mark.parametrize('g', [0, 30, 60, 90])
 def test_paper_grid_matches_the_step_reference_within_a_tenth_of_a_degree(radius, t3, g):
-    door = DoorModel(radius_m=radius, knob_m=0.03, arm=ARM, stop_angle_rad=DEG(120))
+    door = make_door(radius, stop_angle_rad=DEG(120))
     _check_against_reference(door, DEG(t3), DEG(g), DEG(0.1))
 
 
@@ -315,14 +329,14 @@ def test_paper_grid_matches_the_step_reference_within_a_tenth_of_a_degree(radius
        radius=st.sampled_from([0.39, 0.88, 1.79, 1.2]))
 @example(t3=0.0, g=math.radians(90.03), radius=0.39)   # the CI case: a sub-step closing dip
 def test_random_starts_match_the_reference(t3, g, radius):
-    door = DoorModel(radius_m=radius, knob_m=0.03, arm=ARM)
+    door = make_door(radius)
     assume(abs(math.cos(t3 - door.beta_rad)) > 0.05)
     _check_against_reference(door, t3, g, DEG(0.1))
 
 
 @given(t3=st.floats(min_value=-1.4, max_value=1.4), g=st.floats(min_value=-1.5, max_value=1.5))
 def test_drawer_random_starts_match_the_reference(t3, g):
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     _check_against_reference(drawer, t3, g, 1e-3)
 
 
@@ -348,51 +362,40 @@ def test_success_travel_is_where_the_opening_crosses_the_threshold():
 # ---- success criteria and config -----------------------------------------------------------
 
 def test_success_thresholds_by_hand():
-    objects = K.load_objects()
+    objects = load_objects()
     assert K.success_threshold(objects['human']) == pytest.approx(math.acos(0.22 / 0.88))
     assert math.degrees(K.success_threshold(objects['human'])) == pytest.approx(75.52, abs=0.01)
     assert math.degrees(K.success_threshold(objects['cage'])) == pytest.approx(50.86, abs=0.01)
     assert K.success_threshold(objects['cabinet']) == pytest.approx(math.pi / 2, abs=1e-4)
     assert K.success_threshold(objects['drawer']) == pytest.approx(0.4335)
-    assert K.door_success_angle(0.5) == pytest.approx(math.pi / 2)
+    assert K.door_success_angle(0.5, 0.66) == pytest.approx(math.pi / 2)
 
 
 def test_config_holds_the_paper_objects_and_robot():
-    objects = K.load_objects()
-    assert set(objects) == {'cabinet', 'human', 'cage', 'drawer'}
+    objects = load_objects()
+    assert set(objects) >= {'cabinet', 'human', 'cage', 'drawer'}
     assert [objects[n].radius_m for n in ('cabinet', 'human', 'cage')] == [0.39, 0.88, 1.79]
     assert objects['drawer'].travel_m == 0.578
     assert all(o.knob_m == 0.03 for o in objects.values())
-    for o in objects.values():
-        for key in ('mass_kg', 'damping', 'hinge_side', 'opens_toward', 'handle_height_m'):
-            assert key in o.extra, (o.name, key)
     robot = K.load_robot()
     assert (robot.arm.arm_m, robot.arm.hand_m) == (0.43, 0.127)
     assert (robot.footprint_width_m, robot.footprint_length_m) == (0.81, 1.16)
     assert robot.mount_x_m < 0  # the arm is on the rear of the base
 
 
-def test_bad_profiles_are_rejected_with_the_field_name(tmp_path):
-    bad = tmp_path / 'doors.yaml'
-    bad.write_text('/**:\n  ros__parameters:\n    object_names: [x]\n'
-                   '    x: {kind: door, radius_m: -1.0, knob_m: 0.03}\n')
-    with pytest.raises(ValueError, match='x.radius_m'):
-        K.load_objects(bad)
-    bad.write_text('/**:\n  ros__parameters:\n    object_names: [x]\n'
-                   '    x: {kind: window, knob_m: 0.03}\n')
-    with pytest.raises(ValueError, match='x.kind'):
-        K.load_objects(bad)
-    bad.write_text('/**:\n  ros__parameters:\n    object_names: [x]\n'
-                   '    x: {kind: door, radius_m: 0.5, knob_m: .nan}\n')
-    with pytest.raises(ValueError, match='x.knob_m'):
-        K.load_objects(bad)
-    bad.write_text('just: text\n')
-    with pytest.raises(ValueError, match='ros__parameters'):
-        K.load_objects(bad)
+def test_models_reject_impossible_dimensions():
     with pytest.raises(ValueError):
-        DoorModel(radius_m=math.nan)
+        DoorModel(math.nan, 0.03, ARM, 1.0)
     with pytest.raises(ValueError):
-        ArmGeometry(arm_m=0.0)
+        ArmGeometry(arm_m=0.0, hand_m=0.127)
+
+
+def test_a_profiles_model_has_its_stop_and_success_threshold():
+    objects = load_objects()
+    cabinet = K.model_for(objects['cabinet'], ARM)
+    assert (cabinet.radius_m, cabinet.stop_angle_rad) == (0.39, objects['cabinet'].stop_angle_rad)
+    assert cabinet.success_rad == objects['cabinet'].success_angle_rad
+    assert K.model_for('drawer', ARM).success_m == pytest.approx(0.75 * 0.578)
 
 
 def test_platform_and_base_poses_round_trip_and_put_the_arm_behind():
@@ -428,7 +431,7 @@ def test_prediction_from_a_mid_drive_state_continues_the_straight_one(t3, g):
     # Re-planning from halfway along a straight drive, at the same heading, predicts the same
     # end: the closed form is consistent with its own path.
     t3, g = DEG(t3), DEG(g)
-    for model in (HUMAN, DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)):
+    for model in (HUMAN, make_drawer()):
         pred = model.predict_straight(t3, g)
         half = model.opening_after(t3, g, pred.travel_m / 2)
         if pred.travel_m == 0.0:
@@ -442,7 +445,7 @@ def test_prediction_from_a_mid_drive_state_continues_the_straight_one(t3, g):
 def test_drawer_driven_sideways_swings_the_arm_through_ninety_degrees():
     # theta3 = 0, gamma = 90: the platform moves along -X; the arm swings until it is square to
     # the slide (|x| = a), having pulled the drawer out by a (1 - cos 90 deg) = a.
-    drawer = DrawerModel(travel_m=0.578, knob_m=0.03, arm=ARM)
+    drawer = make_drawer()
     pred = drawer.predict_straight(0.0, DEG(90))
     assert pred.limit == K.LIMIT_ARM_STRETCHED
     assert pred.max_opening == pytest.approx(0.43)

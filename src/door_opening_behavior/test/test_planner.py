@@ -5,12 +5,13 @@ import math
 import numpy as np
 import pytest
 
+from atrv_common.profiles import load_objects
 from door_opening_behavior import kinematics as K
 from door_opening_behavior import planner as P
 
 ROBOT = K.load_robot()
-OBJECTS = K.load_objects()
-HUMAN = OBJECTS['human'].model(ROBOT.arm)
+OBJECTS = load_objects()
+HUMAN = K.model_for(OBJECTS['human'], ROBOT.arm)
 DEG = math.radians
 
 
@@ -34,7 +35,7 @@ def test_success_map_cells_are_the_scalar_predictions():
 
 @pytest.mark.parametrize('name', ['cabinet', 'human', 'cage', 'drawer'])
 def test_plan_picks_the_extreme_of_the_map(name):
-    model = OBJECTS[name].model(ROBOT.arm)
+    model = K.model_for(OBJECTS[name], ROBOT.arm)
     smap = P.success_map(model, DEG(2))
     best_open = P.plan(model, 'opening', DEG(2), avoid_door_hits=False)
     assert best_open.prediction.max_opening == pytest.approx(smap.result.max_opening.max())
@@ -47,7 +48,7 @@ def test_plan_picks_the_extreme_of_the_map(name):
 
 @pytest.mark.parametrize('name', ['cabinet', 'human', 'cage', 'drawer'])
 def test_default_plan_keeps_a_margin_and_the_door_clear_of_the_base(name):
-    model = OBJECTS[name].model(ROBOT.arm)
+    model = K.model_for(OBJECTS[name], ROBOT.arm)
     plan = P.plan(model, 'time', DEG(2), robot=ROBOT)
     margin = DEG(5) if model.kind == 'door' else 0.03
     assert plan.prediction.max_opening >= model.success_rad + margin

@@ -5,16 +5,17 @@ import math
 import numpy as np
 import pytest
 
+from atrv_common.profiles import load_objects
 from door_opening_behavior import corrected as C
 from door_opening_behavior import kinematics as K
 
-OBJECTS = K.load_objects()
+OBJECTS = load_objects()
 ARM = K.load_robot().arm
 
 
 @pytest.mark.parametrize('name', ['cabinet', 'human', 'cage', 'drawer'])
 def test_corrected_is_never_worse_than_straight_on_the_paper_poses(name):
-    model = OBJECTS[name].model(ARM)
+    model = K.model_for(OBJECTS[name], ARM)
     rows = C.compare_paper_poses(model)
     assert len(rows) == 16
     for r in rows:
@@ -30,7 +31,7 @@ def test_corrected_is_never_worse_than_straight_on_the_paper_poses(name):
 
 
 def test_corrected_path_stays_in_the_workspace_with_bounded_curvature():
-    model = OBJECTS['human'].model(ARM)
+    model = K.model_for(OBJECTS['human'], ARM)
     result = C.corrected_drive(model, 0.0, 0.0, max_curvature_per_m=2.0, replan_step_m=0.02)
     assert result.success and result.limit == C.LIMIT_TARGET
     assert result.max_opening == pytest.approx(model.success_rad)
@@ -49,13 +50,13 @@ def test_corrected_path_stays_in_the_workspace_with_bounded_curvature():
 
 def test_straight_failure_pulls_through_with_correction():
     # The human door from theta3 = 0, gamma = 0 stretches the arm at 38 deg when driven straight.
-    model = OBJECTS['human'].model(ARM)
+    model = K.model_for(OBJECTS['human'], ARM)
     assert not model.predict_straight(0.0, 0.0).success
     assert C.corrected_drive(model, 0.0, 0.0).success
 
 
 def test_corrector_never_picks_a_slower_heading_than_holding_course():
-    model = OBJECTS['drawer'].model(ARM)
+    model = K.model_for(OBJECTS['drawer'], ARM)
     corrector = C.CourseCorrector(model)
     choice = corrector.choose(0.0, 0.0, 0.0)
     # Holding course from theta3 = 0 pulls the drawer 1:1: 0.4335 m of travel to 75 %.
@@ -66,7 +67,7 @@ def test_corrector_never_picks_a_slower_heading_than_holding_course():
 
 
 def test_custom_target_and_bad_settings():
-    model = OBJECTS['human'].model(ARM)
+    model = K.model_for(OBJECTS['human'], ARM)
     result = C.corrected_drive(model, math.radians(30), math.radians(30),
                                target=math.radians(60))
     assert result.success and result.max_opening == pytest.approx(math.radians(60), abs=1e-6)

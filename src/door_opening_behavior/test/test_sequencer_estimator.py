@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from door_opener_fakes import FakeRobot, run
 
+from atrv_common.profiles import load_objects
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import (
     DoorEstimator,
@@ -15,7 +16,7 @@ from door_opening_behavior.door_estimator import (
     plan_trial,
     unreachable_reason,
 )
-from door_opening_behavior.kinematics import load_objects, load_robot
+from door_opening_behavior.kinematics import load_robot, model_for
 from door_opening_behavior.sequencer import Sequencer, SequencerConfig
 
 OBJECTS = load_objects()
@@ -26,7 +27,7 @@ ROBOT = load_robot()
                                                ('cage', math.radians(30), math.radians(30)),
                                                ('drawer', math.radians(30), math.radians(0))])
 def test_estimate_follows_the_straight_drive_prediction(name, theta3, gamma):
-    model = OBJECTS[name].model(ROBOT.arm)
+    model = model_for(OBJECTS[name], ROBOT.arm)
     est = DoorEstimator(model, ROBOT, theta3, gamma)
     pred = model.predict_straight(theta3, gamma)
     assert est.estimate(Pose2D(0, 0, 0)).opening == pytest.approx(0.0, abs=1e-9)
@@ -39,7 +40,7 @@ def test_estimate_follows_the_straight_drive_prediction(name, theta3, gamma):
 
 
 def test_estimate_is_none_far_outside_the_workspace():
-    model = OBJECTS['human'].model(ROBOT.arm)
+    model = model_for(OBJECTS['human'], ROBOT.arm)
     est = DoorEstimator(model, ROBOT, 0.0, math.radians(60))
     assert est.estimate(Pose2D(5.0, 0.0, 0.0)) is None
 
@@ -49,7 +50,7 @@ def test_grasp_pose_puts_the_platform_at_the_kinematic_start_pose():
     plan = plan_trial(OBJECTS['human'], ROBOT, door, 0.5, 0.9, speed_mps=1.0, accel_mps2=1.0)
     base_in_door = plan.grasp_pose.relative_to(door)
     px, py, phi = ROBOT.platform_pose(base_in_door.x_m, base_in_door.y_m, base_in_door.yaw_rad)
-    x0, y0, phi0 = OBJECTS['human'].model(ROBOT.arm).start_pose(0.5, 0.9)
+    x0, y0, phi0 = model_for(OBJECTS['human'], ROBOT.arm).start_pose(0.5, 0.9)
     assert (px, py) == pytest.approx((x0, y0), abs=1e-9)
     assert math.isclose(math.remainder(phi - phi0, 2 * math.pi), 0.0, abs_tol=1e-9)
     assert plan.arm_targets['base_yaw_joint'] == pytest.approx(0.4)
@@ -154,7 +155,7 @@ def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamm
 
 @pytest.mark.parametrize('theta3_deg, gamma_deg', [
     (t3, g) for t3 in (0, 30, 60, 90) for g in (0, 30, 60, 90)
-    if unreachable_reason(OBJECTS['human'].model(ROBOT.arm), ROBOT, math.radians(t3),
+    if unreachable_reason(model_for(OBJECTS['human'], ROBOT.arm), ROBOT, math.radians(t3),
                           math.radians(g)) is None])
 def test_course_correction_never_pushes_the_door_past_shut(theta3_deg, gamma_deg):
     """The base's turn swings the arm mount sideways; from the folded grasps (60/0, 90/0) the
