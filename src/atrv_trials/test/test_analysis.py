@@ -255,7 +255,7 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
     from door_opening_behavior import kinematics
 
     profile, robot = sweep_object('human', {})
-    ref = model_reference(profile, profile.model(robot.arm))
+    ref = model_reference(profile, kinematics.model_for(profile, robot.arm))
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
@@ -272,11 +272,12 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
 def test_sweep_model_reference_of_the_left_door_is_keyed_by_its_own_angles():
     """door_opener reports a left door's poses negated; the model's verdicts line up there."""
     from atrv_trials.cli_trials import model_reference, sweep_object
+    from door_opening_behavior.kinematics import model_for
 
     refs = {}
     for name in ('human', 'human_left'):
         profile, robot = sweep_object(name, {})
-        refs[name] = model_reference(profile, profile.model(robot.arm))
+        refs[name] = model_reference(profile, model_for(profile, robot.arm))
     right, left = refs['human'], refs['human_left']
     assert left.straight == {(-t or 0, -g or 0): ok for (t, g), ok in right.straight.items()}
     assert left.corrected == {(-t or 0, -g or 0): ok for (t, g), ok in right.corrected.items()}

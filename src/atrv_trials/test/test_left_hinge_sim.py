@@ -12,14 +12,12 @@ import math
 
 import pytest
 
-from atrv_common.config_files import config_file
+from atrv_common.profiles import load_object, load_robot_geometry
 from atrv_sim.world import (
     CLUTCHED_JOINTS,
     StartPose,
     World,
     grasp_start_pose,
-    load_object_profile,
-    load_robot_geometry,
 )
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import plan_trial
@@ -27,7 +25,7 @@ from door_opening_behavior.kinematics import load_objects, load_robot
 
 OBJECTS = load_objects()
 ROBOT = load_robot()
-GEOMETRY = load_robot_geometry(str(config_file('robot.yaml')))
+GEOMETRY = load_robot_geometry()
 AT_ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
 
@@ -46,7 +44,7 @@ def _world_at_grasp(name: str, plan) -> World:
     g = plan.grasp_pose
     start = StartPose(g.x_m, g.y_m, g.yaw_rad, plan.arm_targets['base_yaw_joint'],
                       plan.arm_targets['wrist_yaw_joint'])
-    return World(GEOMETRY, load_object_profile(str(config_file('doors.yaml')), name),
+    return World(GEOMETRY, load_object(name),
                  start=start)
 
 
@@ -80,8 +78,7 @@ def test_the_simulators_start_pose_takes_the_hinge_relative_angles():
     side (its world mirrors them); door_opener's are the door's own, negated on a left door."""
     plan = _plan('human_left', None, None)
     assert plan.theta3_0_rad < 0 and plan.gamma_rad < 0
-    start = grasp_start_pose(GEOMETRY, load_object_profile(str(config_file('doors.yaml')),
-                                                           'human_left'),
+    start = grasp_start_pose(GEOMETRY, load_object('human_left'),
                              -plan.theta3_0_rad, -plan.gamma_rad)
     g = plan.grasp_pose
     assert (start.base_x_m, start.base_y_m) == pytest.approx((g.x_m, g.y_m), abs=1e-9)

@@ -20,16 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atrv_common.profiles import ObjectProfile
 from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.conversions import paper_to_joints
 from door_opening_behavior.corrected import CourseCorrector, corrected_drive
 from door_opening_behavior.hinge import hinge_mirror
-from door_opening_behavior.kinematics import (
-    DoorModel,
-    DrawerModel,
-    ObjectProfile,
-    RobotProfile,
-)
+from door_opening_behavior.kinematics import DoorModel, DrawerModel, RobotProfile, model_for
 from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 
 # A jump of the estimate larger than this between ticks means the IK switched branch or the
@@ -312,16 +308,15 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     (hinge.py): for a left hinge the planning and the estimate run on the mirror image, and the
     mirror is applied here, where poses, base motions, joint angles and turns cross over."""
     mirror = hinge_mirror(profile)
-    model = profile.model(robot.arm)
+    model = model_for(profile, robot.arm)
     robot = mirror.robot(robot)
     theta3_0_rad = None if theta3_0_rad is None else mirror.angle(theta3_0_rad)
     gamma_rad = None if gamma_rad is None else mirror.angle(gamma_rad)
     planned_by = 'parameters'
     drive_speed = speed_mps
     if theta3_0_rad is None or gamma_rad is None:
-        leaf = profile.extra.get('leaf_width_m')
         choice = choose_start(model, robot, theta3_0_rad, gamma_rad, speed_mps, accel_mps2,
-                              leaf_width_m=float(leaf) if leaf is not None else None)
+                              leaf_width_m=profile.leaf_width_m)
         theta3_0_rad, gamma_rad, drive_speed = (choice.theta3_0_rad, choice.gamma_rad,
                                                 choice.speed_mps)
         planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'

@@ -23,9 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atrv_common.profiles import ObjectProfile
 from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.conversions import THETA3_JOINT, THETA4_JOINT
-from door_opening_behavior.kinematics import ObjectProfile, RobotProfile
+from door_opening_behavior.kinematics import RobotProfile
 
 HINGE_SIDES = ('right', 'left')
 
@@ -90,8 +91,8 @@ LEFT = HingeMirror(True)
 
 
 def hinge_side(profile: ObjectProfile) -> str:
-    """The profile's `hinge_side` ('right' when absent); ValueError for anything else."""
-    side = profile.extra.get('hinge_side', 'right')
+    """The profile's `hinge_side`; ValueError for anything but right or left."""
+    side = profile.hinge_side
     if side not in HINGE_SIDES:
         raise ValueError(f'{profile.name}.hinge_side must be one of {", ".join(HINGE_SIDES)}, '
                          f'got {side!r}')

@@ -15,7 +15,7 @@ from door_opener_fakes import FakeRobot, run
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.hinge import LEFT, RIGHT, hinge_mirror, hinge_side
-from door_opening_behavior.kinematics import load_objects, load_robot, profile_from_mapping
+from door_opening_behavior.kinematics import load_objects, load_robot
 from door_opening_behavior.sequencer import Sequencer, SequencerConfig
 
 OBJECTS = load_objects()
@@ -72,11 +72,9 @@ def test_hinge_side_comes_from_the_profile_and_a_bad_one_is_refused():
     assert hinge_side(LEFT_DOOR) == 'left' and hinge_mirror(LEFT_DOOR) is LEFT
     assert hinge_mirror(RIGHT_DOOR) is RIGHT
     # a drawer slides straight out: its side mirrors nothing
-    drawer = dataclasses.replace(OBJECTS['drawer'], extra={**OBJECTS['drawer'].extra,
-                                                           'hinge_side': 'left'})
+    drawer = dataclasses.replace(OBJECTS['drawer'], hinge_side='left')
     assert hinge_mirror(drawer) is RIGHT
-    odd = profile_from_mapping('odd', {'kind': 'door', 'radius_m': 0.88, 'knob_m': 0.03,
-                                       'hinge_side': 'top'})
+    odd = dataclasses.replace(OBJECTS['human'], name='odd', hinge_side='top')
     with pytest.raises(ValueError, match="odd.hinge_side must be one of right, left, got 'top'"):
         plan_trial(odd, ROBOT, DOOR, None, None, speed_mps=1.0, accel_mps2=1.0)
 
