@@ -77,13 +77,7 @@ def _reengage(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | N
 
 def _reengaging(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
     trial = ctx.trial
-    res = trial.take_result()
-    if res is not None and not res[0]:
-        trial.last_failure = res[1]
-        trial.stamp_s = obs.now_s
-    if res is not None and res[0]:
-        trial.stamp_s = obs.now_s        # accepted; wait for the pin sensors
-        trial.last_failure = ''
+    trial.take_retried_result(obs.now_s)
     if obs.clutch_engaged is True and trial.pending is None:
         trial.arm.clutch_opened = False
         return AbortStage.FINISH
@@ -92,8 +86,7 @@ def _reengaging(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage |
                                 + (trial.last_failure or 'pin sensors never reported locked'))
         trial.pending = None
         return AbortStage.FINISH
-    if (trial.pending is None and trial.last_failure
-            and obs.now_s - trial.stamp_s >= ctx.config.reengage_retry_s):
+    if trial.retry_due(obs.now_s, ctx.config.reengage_retry_s):
         trial.request(ctx.robot.set_clutch_engaged(True))
     return None
 

@@ -107,6 +107,20 @@ def _arm_error(trial: TrialState, config: SequencerConfig, obs: Observation) -> 
     return None
 
 
+def _answer_accepted(ctx: PhaseContext, obs: Observation, waiting_for: str,
+                     refused: str) -> bool:
+    """Whether the request in flight has been answered yes. Until it answers the phase waits
+    for it (`waiting_for`); a no aborts the trial (`refused: <the answer>`)."""
+    ctx.trial.waiting_for = waiting_for
+    res = ctx.trial.take_result()
+    if res is None:
+        return False
+    ok, msg = res
+    if not ok:
+        ctx.abort_trial(f'{refused}: {msg}', obs)
+    return ok
+
+
 def _arm_at_rest(trial: TrialState, config: SequencerConfig, obs: Observation) -> bool:
     """The commanded joints have not moved (beyond `arm_rest_rad`) for `arm_settle_s`: a ramp
     still finishing inside the tolerance would push the rigid arm against the fresh grasp (and
@@ -272,13 +286,8 @@ class Grasp(PhaseHandler):
         trial = ctx.trial
         ctx.stop_base()
         if trial.pending is not None:
-            trial.waiting_for = 'the gripper to confirm attachment'
-            res = trial.take_result()
-            if res is None:
-                return
-            ok, msg = res
-            if not ok:
-                ctx.abort_trial(f'grasp failed: {msg}', obs)
+            if not _answer_accepted(ctx, obs, 'the gripper to confirm attachment',
+                                    'grasp failed'):
                 return
             trial.stamp_s = obs.now_s
         trial.waiting_for = 'the grasp to settle'
@@ -314,13 +323,8 @@ class Disengage(PhaseHandler):
             ctx.abort_trial(lost, obs)
             return
         if trial.pending is not None:
-            trial.waiting_for = 'the arm driver to retract the clutch pins'
-            res = trial.take_result()
-            if res is None:
-                return
-            ok, msg = res
-            if not ok:
-                ctx.abort_trial(f'disengaging the clutches failed: {msg}', obs)
+            if not _answer_accepted(ctx, obs, 'the arm driver to retract the clutch pins',
+                                    'disengaging the clutches failed'):
                 return
         trial.waiting_for = 'the pin sensors to confirm disengagement'
         if obs.clutch_engaged is False:
@@ -443,13 +447,7 @@ class Release(PhaseHandler):
         trial = ctx.trial
         ctx.stop_base()
         if trial.pending is not None:
-            trial.waiting_for = 'the gripper to release'
-            res = trial.take_result()
-            if res is None:
-                return
-            ok, msg = res
-            if not ok:
-                ctx.abort_trial(f'release failed: {msg}', obs)
+            if not _answer_accepted(ctx, obs, 'the gripper to release', 'release failed'):
                 return
             trial.arm.grasp_on = False
             trial.stamp_s = obs.now_s
@@ -474,15 +472,9 @@ class Reengage(PhaseHandler):
         ctx.stop_base()
         if trial.pending is not None:
             trial.waiting_for = 'the clutches to re-engage'
-            res = trial.take_result()
-            if res is None:
-                return
-            ok, msg = res
-            trial.stamp_s = obs.now_s
-            if not ok:
-                trial.last_failure = msg
-                return
-            trial.last_failure = ''        # accepted: now wait for the pin sensors
+            res = trial.take_retried_result(obs.now_s)
+            if res is None or not res[0]:
+                return                     # a refusal is retried once reengage_retry_s passed
         if obs.clutch_engaged is True:
             trial.arm.clutch_opened = False
             ctx.finish_trial(*drive_outcome(trial), obs)
@@ -490,7 +482,7 @@ class Reengage(PhaseHandler):
         trial.waiting_for = ('the pin sensors to report locked'
                              + (f' (last refusal: {trial.last_failure})'
                                 if trial.last_failure else ''))
-        if trial.last_failure and obs.now_s - trial.stamp_s >= ctx.config.reengage_retry_s:
+        if trial.retry_due(obs.now_s, ctx.config.reengage_retry_s):
             trial.request(ctx.robot.set_clutch_engaged(True))
 
 

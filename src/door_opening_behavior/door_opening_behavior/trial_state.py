@@ -123,6 +123,20 @@ class TrialState:
         self.pending = None
         return bool(ok), str(msg)
 
+    def take_retried_result(self, now_s: float) -> tuple[bool, str] | None:
+        """`take_result` for a request retried while it is refused: an answer is stamped at
+        `now_s` and a refusal kept in `last_failure` (cleared by an acceptance)."""
+        res = self.take_result()
+        if res is not None:
+            self.stamp_s = now_s
+            self.last_failure = '' if res[0] else res[1]
+        return res
+
+    def retry_due(self, now_s: float, retry_s: float) -> bool:
+        """Nothing in flight, the last answer was a refusal, and `retry_s` has passed since."""
+        return (self.pending is None and bool(self.last_failure)
+                and now_s - self.stamp_s >= retry_s)
+
 
 class PhaseContext(Protocol):
     """The sequencer as the phase handlers and the abort clean-up see it."""
