@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
+from door_opening_behavior.braking import ramp, stopping_speed_mps
+
 
 @dataclass(frozen=True)
 class Pose2D:
@@ -106,17 +108,11 @@ class DriveCommand:
         return self.stage in (Stage.DONE, Stage.FAILED)
 
 
-def _ramp(current: float, target: float, max_step: float) -> float:
-    return current + max(-max_step, min(max_step, target - current))
-
-
 def _stopping_profile(remaining: float, v_max: float, accel: float, v_min: float,
                       lag_s: float = 0.0) -> float:
     """Largest speed (>= v_min) from which `accel` still stops within `remaining`, counting
     `lag_s` of travel at that speed before the base starts to slow down."""
-    r = max(0.0, remaining)
-    v = math.sqrt(2.0 * accel * r + (accel * lag_s) ** 2) - accel * lag_s
-    return max(v_min, min(v_max, v))
+    return max(v_min, min(v_max, stopping_speed_mps(remaining, accel, lag_s)))
 
 
 class TurnDriveTurn:
@@ -170,7 +166,7 @@ class TurnDriveTurn:
         cfg = self.config
         mag = _stopping_profile(abs(heading_err), cfg.max_turn_rate_radps,
                                 cfg.max_turn_accel_radps2, cfg.min_turn_rate_radps)
-        return _ramp(self._w, math.copysign(mag, heading_err), cfg.max_turn_accel_radps2 * dt_s)
+        return ramp(self._w, math.copysign(mag, heading_err), cfg.max_turn_accel_radps2 * dt_s)
 
     def update(self, pose: Pose2D, dt_s: float, moving: bool | None = None) -> DriveCommand:
         """One control step from the measured pose; `dt_s` is the time since the last call;
@@ -191,7 +187,7 @@ class TurnDriveTurn:
             if abs(err) <= cfg.heading_tolerance_rad:
                 self.stage = Stage.DRIVE
             else:
-                self._v = _ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
+                self._v = ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
                 self._w = self._turn_toward(err, dt_s)
                 return DriveCommand(self._v, self._w, self.stage)
         if self.stage is Stage.DRIVE:
@@ -219,8 +215,8 @@ class TurnDriveTurn:
                             + cfg.cross_track_gain_rad_per_m * cross
                             * min(1.0, speed / max(cfg.max_speed_mps, 1e-9)))
                 w_target = max(-cfg.max_turn_rate_radps, min(cfg.max_turn_rate_radps, w_target))
-                self._v = _ramp(self._v, v_target, cfg.max_accel_mps2 * dt_s)
-                self._w = _ramp(self._w, w_target, cfg.max_turn_accel_radps2 * dt_s)
+                self._v = ramp(self._v, v_target, cfg.max_accel_mps2 * dt_s)
+                self._w = ramp(self._w, w_target, cfg.max_turn_accel_radps2 * dt_s)
                 return DriveCommand(self._v, self._w, self.stage)
         if self.stage is Stage.TURN_TO_GOAL:
             err = wrap_angle(self.goal.yaw_rad - pose.yaw_rad)
@@ -235,7 +231,7 @@ class TurnDriveTurn:
             if abs(err) <= cfg.heading_tolerance_rad:
                 self.stage = Stage.DONE
             else:
-                self._v = _ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
+                self._v = ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
                 self._w = self._turn_toward(err, dt_s)
                 return DriveCommand(self._v, self._w, self.stage)
         self._v, self._w = 0.0, 0.0

@@ -1,17 +1,51 @@
-"""The drive_away's speed profile and its stop, in plain numbers.
+"""Speed ramps and stopping distances in plain numbers, and the drive_away's braking.
 
-The base accelerates at a fixed rate up to a top speed and brakes at the same rate. Braking
-starts for the first reason that comes (success, a workspace limit, no kinematic solution) and
-stays on; it ends once the base is commanded and measured at rest, or after a timeout. The
-stopping margin says how much travel a stop from a speed still takes: the braking distance plus
-what the base covers before it answers (our look-ahead and its response time).
+The functions are the rules the approach, the drive_away and the planner's predictions of it
+(door_estimator.drive_time_s) share; they take numbers, or numpy arrays elementwise where the
+planner simulates many candidate drives at once.
+
+In the drive_away the base accelerates at a fixed rate up to a top speed and brakes at the same
+rate. Braking starts for the first reason that comes (success, a workspace limit, no kinematic
+solution) and stays on; it ends once the base is commanded and measured at rest, or after a
+timeout. The stopping margin says how much travel a stop from a speed still takes: the braking
+distance plus what the base covers before it answers (our look-ahead and its response time).
 """
 
 from __future__ import annotations
 
+import math
 
-def _ramp(current: float, target: float, max_step: float) -> float:
-    return current + max(-max_step, min(max_step, target - current))
+import numpy as np
+
+
+def ramp(current, target, max_step):
+    """`current` moved toward `target` by at most `max_step`."""
+    delta = target - current
+    if isinstance(delta, np.ndarray):
+        return current + np.clip(delta, -max_step, max_step)
+    return current + max(-max_step, min(max_step, delta))
+
+
+def next_speed_mps(speed_mps, top_speed_mps: float, braking, step_mps: float):
+    """The next commanded speed: `step_mps` toward the top speed, or toward zero once braking;
+    never below zero."""
+    if isinstance(braking, np.ndarray):
+        target = np.where(braking, 0.0, top_speed_mps)
+        return np.maximum(0.0, ramp(speed_mps, target, step_mps))
+    return max(0.0, ramp(speed_mps, 0.0 if braking else top_speed_mps, step_mps))
+
+
+def stopping_margin_m(speed_mps, accel_mps2: float, lag_s: float):
+    """Travel a stop commanded now from `speed_mps` still takes: `lag_s` at that speed before
+    the base answers, then braking at `accel_mps2`."""
+    return speed_mps * speed_mps / (2.0 * accel_mps2) + speed_mps * lag_s
+
+
+def stopping_speed_mps(distance_m: float, accel_mps2: float, lag_s: float = 0.0) -> float:
+    """The largest speed from which a stop fits within `distance_m` (`stopping_margin_m`'s
+    inverse)."""
+    r = max(0.0, distance_m)
+    return math.sqrt(2.0 * accel_mps2 * r + (accel_mps2 * lag_s) ** 2) - accel_mps2 * lag_s
 
 
 class Braking:
@@ -37,13 +71,12 @@ class Braking:
 
     def stopping_margin_m(self, speed_mps: float) -> float:
         """Travel a stop commanded now from `speed_mps` still takes."""
-        brake_m = speed_mps * speed_mps / (2.0 * self.accel_mps2)
-        return brake_m + speed_mps * (self.lookahead_s + self.response_time_s)
+        return stopping_margin_m(speed_mps, self.accel_mps2,
+                                 self.lookahead_s + self.response_time_s)
 
     def next_speed_mps(self, speed_mps: float, top_speed_mps: float, dt_s: float) -> float:
         """The next commanded speed: toward the top speed, or toward zero once braking."""
-        target = 0.0 if self.active else top_speed_mps
-        return max(0.0, _ramp(speed_mps, target, self.accel_mps2 * dt_s))
+        return next_speed_mps(speed_mps, top_speed_mps, self.active, self.accel_mps2 * dt_s)
 
     def at_rest(self, commanded_mps: float, measured_mps: float) -> bool:
         return commanded_mps == 0.0 and abs(measured_mps) <= self.settled_speed_mps

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from door_opening_behavior.approach import Pose2D, wrap_angle
+from door_opening_behavior.braking import next_speed_mps, stopping_margin_m
 from door_opening_behavior.conversions import paper_to_joints
 from door_opening_behavior.corrected import CourseCorrector, corrected_drive
 from door_opening_behavior.hinge import hinge_mirror
@@ -146,11 +147,12 @@ class GammaChoice:
 def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
                  accel_mps2: float, reaction_s: float = 0.25, dt_s: float = 0.02,
                  max_s: float = 20.0, with_stop: bool = False):
-    """Time to reach `target_m` under the sequencer's drive rule, for arrays of candidates:
-    accelerate at `accel_mps2` up to `speed_mps`; brake at the same rate from the moment
-    s + v^2/2a + v*reaction > end (its look-ahead plus the base response). inf if never.
-    Simulated on the sequencer's tick, vectorised over the candidates. `with_stop`: also
-    return where the base comes to rest when it brakes at the target (for collision checks)."""
+    """Time to reach `target_m` under the sequencer's drive rule (braking.py), for arrays of
+    candidates: accelerate at `accel_mps2` up to `speed_mps`; brake at the same rate from the
+    moment the stopping margin (`reaction_s`: its look-ahead plus the base response) would
+    carry the base past `end_m`. inf if never. Simulated on the sequencer's tick, vectorised
+    over the candidates. `with_stop`: also return where the base comes to rest when it brakes
+    at the target (for collision checks)."""
     target, end = np.broadcast_arrays(np.atleast_1d(np.asarray(target_m, dtype=float)),
                                       np.atleast_1d(np.asarray(end_m, dtype=float)))
     s = np.zeros(target.shape)
@@ -161,9 +163,8 @@ def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
     live = np.isfinite(target) & np.isfinite(end)
     a = accel_mps2
     for k in range(int(max_s / dt_s)):
-        braking |= s + v * v / (2.0 * a) + v * reaction_s > end
-        v = np.where(braking, np.maximum(v - a * dt_s, 0.0), np.minimum(v + a * dt_s,
-                                                                        speed_mps))
+        braking |= s + stopping_margin_m(v, a, reaction_s) > end
+        v = next_speed_mps(v, speed_mps, braking, a * dt_s)
         s = s + v * dt_s
         new = live & np.isinf(hit) & (s >= target)
         hit = np.where(new, (k + 1) * dt_s, hit)
@@ -173,7 +174,7 @@ def drive_time_s(target_m: np.ndarray, end_m: np.ndarray, speed_mps: float,
     if not with_stop:
         return hit
     stop = np.where(np.isfinite(hit),
-                    np.minimum(end, target + v_hit * v_hit / (2.0 * a) + v_hit * reaction_s),
+                    np.minimum(end, target + stopping_margin_m(v_hit, a, reaction_s)),
                     end)
     return hit, stop
 
