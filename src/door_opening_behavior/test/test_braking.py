@@ -1,9 +1,15 @@
 """The drive_away's braking on its own, with plain numbers: the stopping margin, the speed ramp,
 the latched first reason, and the stop condition."""
 
+import numpy as np
 import pytest
 
-from door_opening_behavior.braking import Braking
+from door_opening_behavior.braking import (
+    Braking,
+    next_speed_mps,
+    stopping_margin_m,
+    stopping_speed_mps,
+)
 
 
 def make(accel=1.0, lookahead=0.1, response=0.15, settled=0.01, timeout=3.0) -> Braking:
@@ -64,3 +70,21 @@ def test_braking_on_the_margin_stops_a_prompt_base_before_the_limit(top):
             break
     assert b.active and v == 0.0
     assert end_m - 0.3 < s <= end_m
+
+
+@pytest.mark.parametrize('lag', [0.0, 0.25])
+def test_the_stopping_speed_is_the_speed_whose_stopping_margin_fits(lag):
+    for v in (0.0, 0.05, 0.3, 1.0):
+        assert stopping_speed_mps(stopping_margin_m(v, 0.5, lag), 0.5, lag) == pytest.approx(v)
+    assert stopping_speed_mps(-1.0, 0.5, lag) == 0.0
+
+
+def test_the_speed_rule_on_arrays_is_the_scalar_rule_elementwise():
+    # the planner's drive_time_s simulates many drives at once with the arrays
+    speeds = np.array([0.0, 0.01, 0.5, 0.995, 1.0, 1.2])
+    for braking in (False, True):
+        flags = np.full(speeds.shape, braking)
+        got = next_speed_mps(speeds, 1.0, flags, 0.02)
+        assert list(got) == [next_speed_mps(float(v), 1.0, braking, 0.02) for v in speeds]
+        assert list(stopping_margin_m(speeds, 0.7, 0.25)) == [
+            stopping_margin_m(float(v), 0.7, 0.25) for v in speeds]
