@@ -22,6 +22,24 @@ def _opening_scale(model: DoorModel | DrawerModel) -> tuple[float, str]:
         (100.0, 'max opening (cm)')
 
 
+def _degrees(angle_rad: float, angle_sign: float = 1.0) -> str:
+    """Whole degrees, as a left-hinged door's own when `angle_sign` is -1 (-0.0 shows as 0)."""
+    return f'{angle_sign * math.degrees(angle_rad) + 0.0:.0f}'
+
+
+def _save(fig, path: str | Path, lines_ax=None) -> Path:
+    """Lay out, write and close `fig`; `lines_ax`, a line plot's axes, gets a light grid and a
+    legend first."""
+    if lines_ax is not None:
+        lines_ax.grid(True, alpha=0.3)
+        lines_ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plot_success_map(smap: SuccessMap, model: DoorModel | DrawerModel, name: str,
                      path: str | Path) -> Path:
     """Max opening over (theta3(0), gamma) with the success region outlined and hatched out."""
@@ -47,11 +65,7 @@ def plot_success_map(smap: SuccessMap, model: DoorModel | DrawerModel, name: str
     ax.set_ylabel('initial theta3 (deg)')
     ax.set_xlim(g.min(), g.max())
     ax.set_ylim(t3.min(), t3.max())
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_curves(model: DoorModel | DrawerModel, name: str, family: str, path: str | Path,
@@ -69,10 +83,10 @@ def plot_curves(model: DoorModel | DrawerModel, name: str, family: str, path: st
     for level in levels_rad:
         if family == 'theta3':
             res = model.straight_arrays(axis, np.full(axis.shape, level))
-            tag = f'gamma = {angle_sign * math.degrees(level) + 0.0:.0f} deg'
+            tag = f'gamma = {_degrees(level, angle_sign)} deg'
         else:
             res = model.straight_arrays(np.full(axis.shape, level), axis)
-            tag = f'theta3(0) = {angle_sign * math.degrees(level) + 0.0:.0f} deg'
+            tag = f'theta3(0) = {_degrees(level, angle_sign)} deg'
         ax.plot(angle_sign * np.degrees(axis), res.max_opening * scale, label=tag)
     ax.axhline(model.success_rad * scale, color='grey', linestyle='--', linewidth=1,
                label='success threshold')
@@ -81,13 +95,7 @@ def plot_curves(model: DoorModel | DrawerModel, name: str, family: str, path: st
     ax.set_title(f'{name}: predicted max opening, constant '
                  f'{"path angle" if family == "theta3" else "initial position"} lines',
                  fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path, lines_ax=ax)
 
 
 def plot_corrected_path(model: DoorModel | DrawerModel, result, name: str,
@@ -113,13 +121,6 @@ def plot_corrected_path(model: DoorModel | DrawerModel, result, name: str,
     ax.set_aspect('equal')
     ax.set_xlabel('X (m, door frame)')
     ax.set_ylabel('Y (m, pull side)')
-    ax.set_title(f'{name}: theta3(0) = {angle_sign * math.degrees(result.theta3_0_rad) + 0.0:.0f} '
-                 f'deg, gamma = {angle_sign * math.degrees(result.gamma_rad) + 0.0:.0f} deg',
-                 fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    ax.set_title(f'{name}: theta3(0) = {_degrees(result.theta3_0_rad, angle_sign)} deg, '
+                 f'gamma = {_degrees(result.gamma_rad, angle_sign)} deg', fontsize=10)
+    return _save(fig, path, lines_ax=ax)
