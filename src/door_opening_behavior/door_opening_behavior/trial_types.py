@@ -176,10 +176,10 @@ class SequencerConfig:
     course_max_turn_rate_radps: float = 1.0
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.drive_speed_mps <= 1.0:
-            raise ValueError(f'drive_speed_mps must be in (0, 1], got {self.drive_speed_mps}')
-        if not 0.0 < self.drive_accel_mps2 <= 1.0:
-            raise ValueError(f'drive_accel_mps2 must be in (0, 1], got {self.drive_accel_mps2}')
+        for name in ('drive_speed_mps', 'drive_accel_mps2'):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ValueError(f'{name} must be in (0, 1], got {value}')
         if self.course_correction and self.drive_strategy not in ('', 'course_correction'):
             raise ValueError(f'course_correction is on but drive_strategy is '
                              f'{self.drive_strategy!r}')
