@@ -121,10 +121,15 @@ def test_motor_moves_the_coupled_joint_and_not_the_free_one():
     world.step(100)
     for joint in ARM_JOINTS:
         world.arm.drive_motor(joint, 0.2)
-    world.step(300)
+    world.step(50)
     assert world.arm.joint_angle_rad('base_yaw_joint') == pytest.approx(0.2, abs=0.005)
     assert world.arm.joint_angle_rad('wrist_pitch_joint') == pytest.approx(0.2, abs=0.005)
-    # the free wrist is dragged only by its spring (lock angle now 0.2): it lags behind
+    # the free wrist is not carried by its motor, only pulled by its spring (lock angle 0.2)
+    assert abs(world.arm.joint_angle_rad('wrist_yaw_joint') - 0.2) > 0.1
+    assert not world.arm.pin_locked('wrist_yaw_joint')
+    world.step(250)
+    assert world.arm.joint_angle_rad('base_yaw_joint') == pytest.approx(0.2, abs=0.005)
+    assert world.arm.joint_angle_rad('wrist_pitch_joint') == pytest.approx(0.2, abs=0.005)
     with pytest.raises(ValueError):
         world.arm.drive_motor('base_yaw_joint', math.inf)
     with pytest.raises(ValueError):
@@ -150,25 +155,34 @@ def test_pulled_door_keeps_swinging_after_the_base_stops():
     assert peak > at_stop + math.radians(3.0)
 
 
-def test_magnet_breaks_away_above_its_force_and_weak_magnet_earlier():
-    def pull_until_break(weak: bool) -> float:
+def test_magnet_holds_below_its_breakaway_force_and_lets_go_above_it():
+    """Pulled through the rigid (clutched) chain, the grasp holds while the filtered magnet force
+    is under the world's breakaway_force_n (times weak_magnet_factor while weak) and lets go in
+    the step it passes it: the force, not the torque, limits this pull."""
+    def pull_until_break(weak: bool) -> tuple[PhysicsConfig, float, float, float]:
         world = grasped_world()
         world.arm.magnet_weak = weak
-        for step in range(300):                   # clutches engaged: the chain is rigid
-            world.base.drive(min(0.2, 0.005 * step), 0.0)
-            world.step(10)
+        held_n = 0.0                                  # largest force the grasp still held
+        for step in range(3000):
+            if step % 10 == 0:                        # ramp to 0.2 m/s
+                world.base.drive(min(0.2, 0.0005 * step), 0.0)
+            world.step(1)
             if not world.arm.grasp_attached():
                 break
-        kinds = [e.kind for e in world.events]
-        assert 'breakaway' in kinds
-        event = next(e for e in world.events if e.kind == 'breakaway')
-        return float(event.detail.split()[0])
+            held_n = max(held_n, world.arm.grasp_force_n())
+        event = next((e for e in world.events if e.kind == 'breakaway'), None)
+        assert event is not None, 'the magnet never let go'
+        force_n, torque_nm = (float(v) for v in event.detail.split()[::2])  # '153.0 N 5.37 Nm'
+        return world.physics, held_n, force_n, torque_nm
 
-    cfg = PhysicsConfig()
-    strong = pull_until_break(False)
-    weak = pull_until_break(True)
-    assert strong >= cfg.breakaway_force_n * 0.9 or strong < cfg.breakaway_force_n  # detail
-    assert weak < strong
+    for weak in (False, True):
+        physics, held_n, broke_n, broke_nm = pull_until_break(weak)
+        strength = physics.weak_magnet_factor if weak else 1.0
+        limit_n, limit_nm = physics.breakaway_force_n * strength, \
+            physics.breakaway_torque_nm * strength
+        assert 0.8 * limit_n < held_n <= limit_n, (weak, held_n, limit_n)
+        assert limit_n < broke_n < 1.1 * limit_n, (weak, broke_n, limit_n)
+        assert broke_nm < limit_nm, (weak, broke_nm, limit_nm)
 
 
 def test_magnet_only_grasps_when_touching_the_plate():
@@ -179,6 +193,10 @@ def test_magnet_only_grasps_when_touching_the_plate():
     world.arm.set_magnet(True)
     world.step(50)
     assert not world.arm.grasp_attached()
+    world.reset(start)                            # on the plate: it grasps
+    world.arm.set_magnet(True)
+    world.step(20)
+    assert world.arm.grasp_attached()
     world.arm.magnet_works = False
     world.reset(start)
     world.arm.set_magnet(True)
