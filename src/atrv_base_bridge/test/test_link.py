@@ -33,16 +33,19 @@ class Pty:
         os.close(self.master)
         os.close(self.slave)
 
-    def read_all(self, timeout_s=0.2):
-        out = b''
-        deadline = time.monotonic() + timeout_s
+    def read_packets(self, count, timeout_s=2.0):
+        """The next `count` packets the link wrote, decoded as they arrive (bounded wait)."""
         os.set_blocking(self.master, False)
-        while time.monotonic() < deadline:
+        self.decoder, packets = codec.StreamDecoder(), []
+
+        def arrived():
             try:
-                out += os.read(self.master, 4096)
+                packets.extend(self.decoder.feed(os.read(self.master, 4096)))
             except BlockingIOError:
-                time.sleep(0.01)
-        return out
+                pass
+            return len(packets) >= count
+        wait_until(arrived, timeout_s, f'{count} packet(s) from the link')
+        return packets
 
 
 @pytest.fixture
@@ -72,8 +75,8 @@ def test_packets_both_ways_with_garbage_in_between(pty):
 
     with RflexLink(pty.link_path, on_packet=on_packet) as link:
         assert link.send(codec.report_request(100000, 3))
-        wire = pty.read_all(0.1)
-        assert codec.StreamDecoder().feed(wire) == [codec.report_request(100000, 3)]
+        assert pty.read_packets(1) == [codec.report_request(100000, 3)]
+        assert pty.decoder.stats.bytes_discarded == 0
         report = codec.motor_report(codec.MotorReport(0, 1, 0, 0x1B1B7C, 0, 0, 0))
         os.write(pty.master, b'\x00garbage\x1b\x02\x99' + codec.encode_packet(report) + b'junk')
         wait_until(lambda: got, 2.0, 'a packet')

@@ -26,7 +26,13 @@ def test_straight_line():
     est = odo.estimate()
     assert est.x_m == pytest.approx(0.3, abs=1e-4) and est.y_m == pytest.approx(0.0)
     assert est.v_mps == pytest.approx(0.3, abs=1e-4)
-    assert est.pose_covariance[0] > 0 and est.pose_covariance[35] >= 0
+    # ten 3 cm steps: variance grows with the distance, the heading's too (no turn)
+    cfg = OdometryConfig()
+    assert est.pose_covariance[0] == pytest.approx(10 * (cfg.distance_sigma_per_m * 0.03) ** 2,
+                                                  rel=1e-3)
+    assert est.pose_covariance[7] == est.pose_covariance[0]
+    assert est.pose_covariance[35] == pytest.approx(10 * (cfg.heading_sigma_per_m * 0.03) ** 2,
+                                                   rel=1e-3)
 
 
 def test_positive_bearing_turns_left_rep103():

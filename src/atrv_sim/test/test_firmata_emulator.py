@@ -1,10 +1,12 @@
 """FirmataEmulator on a pty, spoken to with raw StandardFirmata bytes (no driver code)."""
 
+import threading
 import time
 
 import pytest
 import serial
 
+from atrv_common.waiting import wait_until
 from atrv_sim.firmata_emulator import FirmataEmulator
 from atrv_sim.plant import KinematicArm
 from atrv_sim.pty_device import PtyDevice
@@ -35,19 +37,16 @@ def board(tmp_path):
     dev = PtyDevice(tmp_path / 'firmata')
     emu = FirmataEmulator(dev, plant)
     emu.start()
-    stop = False
-
-    import threading
+    stop = threading.Event()
 
     def stepper():
-        while not stop:
+        while not stop.wait(0.005):    # the plant's clock: 5 ms of travel per 5 ms
             plant.step(0.005)
-            time.sleep(0.005)
     t = threading.Thread(target=stepper, daemon=True)
     t.start()
     host = Host(tmp_path / 'firmata')
     yield emu, plant, host
-    stop = True  # noqa: F841
+    stop.set()
     t.join(timeout=1)
     host.port.close()
     emu.stop()
@@ -103,12 +102,15 @@ def test_stuck_pin_never_reports_locked(board):
 def test_magnet_pin_and_garbage_tolerance(board):
     emu, plant, host = board
     setup_pins(host)
-    host.send(b'\x55\xa3\xf0\x01\x02' + b'\x91\x04\x00')  # junk, then magnet on (D10)
-    deadline = time.monotonic() + 2
-    while not plant.magnet_on and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert plant.magnet_on and emu.stats['unknown_bytes'] >= 2
-    assert emu.inject_garbage() > 0
+    # junk (a stray data byte, an unknown command, a sysex cut short), then magnet on (D10)
+    host.send(b'\x55\xa3\xf0\x01\x02' + b'\x91\x04\x00')
+    wait_until(lambda: plant.magnet_on, 2.0, 'magnet on after the junk')
+    assert emu.stats['unknown_bytes'] == 5
+    # and the board's own garbage reaches the host as sent
+    host.rx.clear()
+    garbage = bytes([0x55, 0xF0, 0x79, 0x02, 0x33])
+    assert emu.inject_garbage(garbage) == len(garbage)
+    assert host.wait_for(garbage)
 
 
 def test_grasp_sensor_input_follows_the_plant_grasp(board):

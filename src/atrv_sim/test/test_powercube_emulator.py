@@ -4,13 +4,13 @@ Encodes requests by hand (struct), independent of clutch_arm_driver, so the two
 implementations of the protocol check each other.
 """
 
-import math
 import struct
 import time
 
 import can
 import pytest
 
+from atrv_common.waiting import wait_until
 from atrv_sim.plant import KinematicArm
 from atrv_sim.powercube_emulator import (
     PowerCubeEmulator,
@@ -73,24 +73,23 @@ def test_get_set_and_command_acks(cubes):
 def test_homing_then_ramp_respects_velocity_and_acceleration(cubes):
     emu, bus, plant = cubes
     assert bytes(ask(bus, 0x0EB, b'\x01').data) == b'\x01'
-    deadline = time.monotonic() + 3
-    while not state(bus, 11) & 0x2 and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_until(lambda: state(bus, 11) & 0x2, 3.0, 'HOME_OK', poll_s=0.02)
     assert state(bus, 11) & 0x8002 == 0x8002 and plant.motor['wrist_pitch_joint'] == 0.0
     ask(bus, 0x0EB, b'\x08\x4f' + struct.pack('<f', 0.5))
     ask(bus, 0x0EB, b'\x08\x50' + struct.pack('<f', 1.0))
     ext = ask(bus, 0x0EB, b'\x0b\x0e' + struct.pack('<f', 0.3))
     assert len(ext.data) == 8 and bytes(ext.data[:2]) == b'\x0b\x0e'
     samples = []
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 2.0:
+
+    def at_target():
         samples.append((time.monotonic(), plant.motor['wrist_pitch_joint']))
-        time.sleep(0.02)
-    assert samples[-1][1] == pytest.approx(0.3, abs=1e-6)
+        return abs(samples[-1][1] - 0.3) <= 1e-6
+    wait_until(at_target, 5.0, 'the ramp at its target', poll_s=0.02)   # samples every 20 ms
     # speed over 0.2 s windows (single 20 ms samples are dominated by scheduling jitter)
     speeds = [(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(samples, samples[10:])]
     assert 0.3 < max(speeds) <= 0.5 * 1.1  # TargetVel is respected
-    assert state(bus, 11) & 0x8000 and not state(bus, 11) & 0x800
+    wait_until(lambda: (lambda st: st & 0x8000 and not st & 0x800)(state(bus, 11)), 2.0,
+               'RAMP_END and no MOTION at the target')
 
 
 def test_soft_limits_clamp_and_flag(cubes):
@@ -104,7 +103,7 @@ def test_halt_refuses_motion_until_reset(cubes):
     ask(bus, 0x0EB, b'\x02')
     assert state(bus, 11) & 0x4
     ask(bus, 0x0EB, b'\x0b\x04' + struct.pack('<f', 0.5))
-    time.sleep(0.2)
+    time.sleep(0.2)  # observation window: a move wrongly accepted would have started by now
     assert plant.motor['wrist_pitch_joint'] == pytest.approx(0.2)
     ask(bus, 0x0EB, b'\x00')
     assert not state(bus, 11) & 0x4
@@ -114,7 +113,8 @@ def test_silent_and_faulty_modules(cubes):
     emu, bus, _ = cubes
     emu.set_silent(12, True)
     assert ask(bus, 0x0CC, b'\x0a\x27', timeout=0.3) is None
-    assert ask(bus, 0x0CD, b'\x0a\x27') is not None  # the others still answer
+    other = ask(bus, 0x0CD, b'\x0a\x27')            # the others still answer
+    assert other is not None and other.arbitration_id == 0x0AD
     emu.set_silent(12, False)
     emu.set_fault(13, 0x1 | 0x8)
     assert state(bus, 13) & 0x9 == 0x9
@@ -136,4 +136,6 @@ def test_garbage_reaches_the_host(cubes):
             if hasattr(bus, '_buffer'):
                 bus._buffer.clear()
     assert errors >= 1
-    assert not math.isnan(state(bus, 13))  # the bus still works afterwards
+    reply = ask(bus, 0x0CD, b'\x0a\x27')             # the bus still works afterwards
+    assert reply is not None and reply.arbitration_id == 0x0AD
+    assert bytes(reply.data[:2]) == b'\x0a\x27'

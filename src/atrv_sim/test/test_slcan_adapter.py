@@ -1,13 +1,12 @@
 """SlcanAdapter on a real pty: the Lawicel commands python-can sends, and python-can itself."""
 
-import time
-
 import can
 import pytest
 import serial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from atrv_common.waiting import wait_until
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.slcan_adapter import SlcanAdapter
 
@@ -57,19 +56,15 @@ def test_python_can_slcan_talks_to_it(adapter):
     bus = can.Bus(interface='slcan', channel=str(path), bitrate=500000, sleep_after_open=0)
     try:
         bus.send(can.Message(arbitration_id=0x0ED, data=b'\x00', is_extended_id=False))
-        deadline = time.monotonic() + 2.0
-        while not frames and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_until(lambda: frames, 2.0, 'the frame on the bus side')
         assert (0x0ED, b'\x00', False) in frames and ad.bitrate == 500000
         ad.send_frame(0x0AD, b'\x00')
         msg = bus.recv(timeout=2.0)
         assert msg is not None and msg.arbitration_id == 0x0AD and bytes(msg.data) == b'\x00'
     finally:
         bus.shutdown()
-    deadline = time.monotonic() + 2.0  # python-can closes the channel ('C') on shutdown
-    while ad.is_channel_open and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert not ad.is_channel_open
+    # python-can closes the channel ('C') on shutdown
+    wait_until(lambda: not ad.is_channel_open, 2.0, 'the channel closed')
 
 
 def test_unplug_and_a_fresh_adapter_needs_the_open_sequence_again(adapter):
@@ -87,10 +82,8 @@ def test_unplug_and_a_fresh_adapter_needs_the_open_sequence_again(adapter):
     bus = can.Bus(interface='slcan', channel=str(path), bitrate=500000, sleep_after_open=0)
     try:
         bus.send(can.Message(arbitration_id=0x0ED, data=b'\x01', is_extended_id=False))
-        deadline = time.monotonic() + 2.0
-        while (0x0ED, b'\x01', False) not in frames and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert (0x0ED, b'\x01', False) in frames and ad.is_channel_open
+        wait_until(lambda: (0x0ED, b'\x01', False) in frames, 2.0, 'the frame after plug-in')
+        assert ad.is_channel_open
     finally:
         bus.shutdown()
 
@@ -101,13 +94,21 @@ def test_fuzz_adapter_lines_never_kill_it(tmp_path_factory, junk):
     path = tmp_path_factory.mktemp('fz') / 'can0'
     dev = PtyDevice(path)
     ad = SlcanAdapter(dev)
-    try:
-        for b in junk + b'\r':  # feed the parser directly, no threads needed
+    frames = []
+    ad.add_listener(lambda aid, data, ext: frames.append((aid, data, ext)))
+
+    def feed(data: bytes) -> None:   # the parser directly, no threads needed
+        for b in data:
             if b == 0x0D:
                 line, ad._buf = bytes(ad._buf), bytearray()
                 ad._handle_line(line)
             else:
                 ad._buf.append(b)
-        assert ad.stats.lines >= 1
+    try:
+        feed(junk + b'\r')
+        assert ad.stats.lines == junk.count(b'\r') + 1
+        # still alive: closed, set up and opened again, it passes a frame to the bus
+        feed(b'C\rS6\rO\rt0CD20A27\r')
+        assert frames[-1] == (0x0CD, b'\x0a\x27', False) and ad.bitrate == 500000
     finally:
         dev.close()

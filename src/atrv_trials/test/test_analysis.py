@@ -1,4 +1,4 @@
-"""analysis + TrialControl, ROS-free: synthetic trial bags written with TrialWriter (CDR from
+"""analysis, ROS-free: synthetic trial bags written with TrialWriter (CDR from
 rosbags' typestore), then metrics, tables, plots and the sweep table."""
 
 from __future__ import annotations
@@ -10,9 +10,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from atrv_recorder import recording
 from atrv_recorder.mcap_writer import TrialWriter
-from atrv_recorder.recording import START, STOP, TrialControl
 from atrv_trials import analysis
 from atrv_trials.cli import main as door_trials
 
@@ -195,61 +193,6 @@ def test_sweep_table_sets_the_model_verdicts_beside_the_simulated_opening(tmp_pa
     assert 'behaviour outcome, straight: 0 of 3 trials succeeded' in text
 
 
-def test_trial_control_follows_phases_with_a_tail():
-    c = TrialControl(tail_s=1.0)
-    assert c.on_phase('idle', 0.0) == []
-    assert c.on_phase('approach', 1.0) == [START]
-    assert c.on_phase('grasp', 2.0) == []
-    assert c.on_phase('done', 3.0) == []
-    c.on_result(3.0)
-    assert c.poll(3.5) == [] and c.poll(4.0) == [STOP]
-    assert c.on_phase('approach', 5.0) == [START]
-    assert c.on_phase('aborted', 6.0) == []
-    assert c.on_phase('approach', 6.5) == [STOP, START]  # new trial within the tail
-    assert c.on_phase('idle', 7.0) == [] and c.poll(8.0) == [STOP]  # idle without done
-
-
-def test_trial_control_manual_recordings_ignore_phases():
-    c = TrialControl(tail_s=0.0)
-    assert c.on_manual_stop() == []
-    assert c.on_manual_start() == [START]
-    assert c.on_phase('done', 1.0) == [] and c.poll(100.0) == []
-    assert c.on_manual_start() == [STOP, START]
-    assert c.on_manual_stop() == [STOP]
-    off = TrialControl(follow_phases=False)
-    assert off.on_phase('approach', 0.0) == []
-
-
-def test_helpers_reject_bad_input():
-    assert recording.parse_key_values(['a=1', ' b = x=y ']) == {'a': '1', 'b': 'x=y'}
-    with pytest.raises(ValueError, match='nokey'):
-        recording.parse_key_values(['nokey'])
-    md = recording.outcome_metadata(2, 'door_opener', 'stuck', [('reason', 'timeout')])
-    assert md == {'reason': 'timeout', 'outcome': 'unknown', 'status_level': '2',
-                  'status_name': 'door_opener', 'status_message': 'stuck'}
-    assert recording.trial_file_name('trial', 0.0, 7).endswith('_007.mcap')
-
-
-def test_trial_control_records_a_trial_whose_middle_phases_were_overwritten():
-    """idle then straight to aborted: the latched depth-1 history dropped the phases between."""
-    from atrv_recorder.recording import START, STOP, TrialControl
-
-    control = TrialControl(tail_s=1.0)
-    assert control.on_phase('idle', 0.0) == []
-    assert control.on_phase('aborted', 1.0) == [START]
-    control.on_result(1.0)
-    assert control.poll(1.5) == []
-    assert control.poll(2.0) == [STOP]
-
-
-def test_trial_control_ignores_a_finished_trial_seen_on_joining():
-    from atrv_recorder.recording import TrialControl
-
-    control = TrialControl(tail_s=1.0)
-    assert control.on_phase('done', 0.0) == []
-    assert control.poll(5.0) == []
-
-
 def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_counts():
     from atrv_trials.cli_trials import model_reference, sweep_object
     from door_opening_behavior import kinematics
@@ -259,7 +202,7 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
-    # docs/kinematics.md and the issue-5 table: human door, straight 7, corrected 14
+    # docs/kinematics.md: human door, straight 7, corrected 14
     assert sum(ref.straight.values()) == 7 and sum(ref.corrected.values()) == 14
     # the straight-drive opening: closed at the grasp, the predicted largest at the limit
     model = kinematics.model_for('human')
@@ -278,25 +221,6 @@ def test_sweep_command_regenerates_without_run_local_paths():
          '-p', 'door_opener:success_target:=2.2'])
     assert sweep_command(args) == ('door_trials sweep --door human '
                                    '-p door_opener:success_target:=2.2')
-
-
-def test_trial_control_keeps_the_file_open_for_an_abort_result_after_its_clean_up():
-    """An abort publishes its phase first and its result after the clean-up (seconds later):
-    the file must not close in between, or the outcome metadata is lost."""
-    c = TrialControl(tail_s=1.0, result_wait_s=30.0)
-    assert c.on_phase('approach', 0.0) == [START]
-    assert c.on_phase('aborted', 10.0) == []
-    assert c.poll(11.5) == [] and c.poll(17.9) == []     # still waiting for the result
-    c.on_result(18.0)
-    assert c.poll(18.5) == [] and c.poll(19.0) == [STOP]
-    # a result that never comes: closed after result_wait_s, nothing recorded forever
-    assert c.on_phase('approach', 30.0) == [START]
-    assert c.on_phase('aborted', 31.0) == []
-    assert c.poll(60.9) == [] and c.poll(61.0) == [STOP]
-    # done with its result first (same tick, either order): only the tail
-    assert c.on_phase('approach', 70.0) == [START]
-    c.on_result(75.0)
-    assert c.on_phase('done', 75.0) == [] and c.poll(76.0) == [STOP]
 
 
 def test_sweep_tabulate_rebuilds_the_table_from_earlier_bags_without_running(tmp_path, capsys):

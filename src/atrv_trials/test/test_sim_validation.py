@@ -34,8 +34,8 @@ def test_straight_pull_matches_the_kinematics(human, theta3_deg, gamma_deg):
     assert result.end_reason in ('breakaway', 'stall')
     deviation = result.max_opening_attached - predicted.max_opening
     assert abs(deviation) <= PAPER_MAX_DEVIATION_RAD, math.degrees(deviation)
-    # momentum: after the release the door swings on at least a little
-    assert result.max_opening >= result.max_opening_attached
+    if result.end_reason == 'breakaway':   # momentum: released, the door swings on
+        assert result.max_opening > result.max_opening_attached + math.radians(1.0)
 
 
 def test_start_pose_inside_the_wall_is_reported_not_simulated(human):

@@ -33,4 +33,5 @@ def test_straight_pull_through_rflex_matches_the_kinematics(human_case, tmp_path
     assert result.end_reason == 'breakaway', result.end_reason
     deviation = result.max_opening_attached - predicted.max_opening
     assert abs(deviation) <= PAPER_MAX_DEVIATION_RAD, math.degrees(deviation)
-    assert result.max_opening >= result.max_opening_attached
+    # momentum: released by the breakaway, the door swings on
+    assert result.max_opening > result.max_opening_attached + math.radians(1.0)

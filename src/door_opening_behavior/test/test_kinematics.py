@@ -216,8 +216,8 @@ def test_a_hair_past_ninety_the_door_dips_into_its_frame_before_it_would_open():
     further at the rate r1 cos beta = d per radian; so the chain can only close up by theta1 < 0.
     At mid-dip s = a sin delta the shortfall is a (1 - cos delta) ~ a delta^2 / 2, hence
     theta1 ~ -a delta^2 / (2 d) = -1.5e-7 rad. The frame forbids it: `closing` at travel 0,
-    exactly as for gamma = 91 deg. (The step reference used to stride over this 0.45 mm dip with
-    its 1 mm step and report 114 deg; it now probes the first step finer.)
+    exactly as for gamma = 91 deg. The step reference probes its first step finer than this
+    0.45 mm dip, or it would stride over it.
     """
     cabinet = DoorModel(radius_m=0.39, knob_m=0.03, arm=ARM)
     a, d, delta = ARM.arm_m, 0.39, DEG(0.03)
@@ -408,15 +408,13 @@ def test_platform_and_base_poses_round_trip_and_put_the_arm_behind():
                                                        + robot.mount_x_m))
 
 
-CORE = ['kinematics.py', 'planner.py', 'corrected.py', 'plots.py']
-
-
 def test_core_modules_never_import_rclpy():
-    pkg = Path(K.__file__).parent
-    for name in CORE:
-        path = pkg / name
-        if not path.exists():
-            continue
+    """Every module but the node itself (the one that maps ROS onto the core)."""
+    core = sorted(p for p in Path(K.__file__).parent.glob('*.py')
+                  if p.name not in ('__init__.py', 'door_opener_node.py'))
+    assert {'kinematics.py', 'planner.py', 'corrected.py'} <= {p.name for p in core}
+    for path in core:
+        name = path.name
         for node in ast.walk(ast.parse(path.read_text())):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
