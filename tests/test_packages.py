@@ -146,6 +146,17 @@ def test_package_xml_declares_exactly_what_the_code_imports_or_starts(name):
         f'surplus {sorted(test_depends - tested)}')
 
 
+@pytest.mark.parametrize('name', [p for p in PACKAGES if (SRC / p / 'test').is_dir()])
+def test_package_tests_need_nothing_from_the_tests_folder(name):
+    """A package's tests run on their own (pytest in the package, colcon test): they import no
+    module of tests/, and no root conftest.py or `pythonpath = tests` hands them one."""
+    harness = {p.stem for p in (REPO_ROOT / 'tests').glob('*.py')}
+    used = _imports(_tests(name)) & harness
+    assert not used, f'{name} tests import {sorted(used)} from tests/'
+    assert not (REPO_ROOT / 'conftest.py').exists(), 'a root conftest.py loads for every test'
+    assert 'pythonpath' not in (REPO_ROOT / 'pytest.ini').read_text()
+
+
 def test_the_dependency_test_sees_a_missing_and_a_started_package(tmp_path):
     """The scanner itself: an import and a started executable both count."""
     (tmp_path / 'm.py').write_text(

@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='ATRV door-opener team',
     maintainer_email='robotics@example.com',
-    description='Independent MCAP readers for the tests: a recorded trial read back by mcap-ros2 and rosbags.',
+    description='Test support: independent MCAP readers (a recorded trial read back by mcap-ros2 and rosbags) and the hypothesis profiles of the suite.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

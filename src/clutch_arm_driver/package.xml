@@ -16,6 +16,7 @@
   <exec_depend>atrv_common</exec_depend>
   <exec_depend>python3-can</exec_depend>
 
+  <test_depend>atrv_testing</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
 
