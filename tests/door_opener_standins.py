@@ -1,13 +1,12 @@
 """Stand-ins for the arm driver and the base bridge, speaking their real ROS interface.
 
-Until the drivers (issues 3 and 4) and sim_world (issue 6) are merged, the door_opener node is
-tested against these: real services (/arm/clutch/set_engaged, /arm/gripper/set_attached,
-/arm/halt) and real topics (/odom, /base/active_source, /arm/clutch/engaged latched,
-/joint_states with NaN for free joints, /arm/gripper/attached latched as the grasp-contact
-sensor reports it) offered by the test process over DDS. The base is a
-kinematic unicycle integrating /cmd_vel (the mux: teleop or e-stop wins over autonomy); the arm
-ramps to /arm/command targets and refuses to move with a clutch open. They are boundary doubles:
-the behaviour under test only ever talks to the drivers through these names.
+The door_opener node is tested on its own against these: real services
+(/arm/clutch/set_engaged, /arm/gripper/set_attached, /arm/halt) and real topics (/odom,
+/base/active_source, /arm/clutch/engaged latched, /joint_states with NaN for free joints,
+/arm/gripper/attached latched as the grasp-contact sensor reports it) offered by the test process
+over DDS. The base is a kinematic unicycle integrating /cmd_vel (the mux: teleop or e-stop wins
+over autonomy); the arm ramps to /arm/command targets and refuses to move with a clutch open. They
+are boundary doubles: the behaviour under test only ever talks to the drivers through these names.
 """
 
 from __future__ import annotations

@@ -187,7 +187,7 @@ def test_disengage_refuses_motion_and_reengage_waits_for_the_spring(rig):
     rig.command({'wrist_yaw_joint': 0.5})
     rig.status('arm_driver: controller',
                lambda s: 'wrist_yaw_joint: clutch is compliant' in rig.values(s)['last_refusal'])
-    time.sleep(0.5)  # give a wrongly accepted move time to show (bounded, asserting absence)
+    time.sleep(0.5)  # observation window: a wrongly accepted move would show by now
     assert abs(rig.truth_now()['wrist_yaw_joint'] - before['wrist_yaw_joint']) < TOL_RAD
 
     # the door holds the joint away from its lock angle: re-engaging fails with a reason
@@ -217,7 +217,7 @@ def test_stuck_pin_fails_reengage_and_motion_stays_refused(rig):
         rig.status('arm_driver: controller',
                    lambda s: 'base_yaw_joint: clutch is compliant' in rig.values(s)[
                        'last_refusal'])
-        time.sleep(0.3)
+        time.sleep(0.3)  # observation window: a wrongly accepted move would show by now
         assert abs(rig.truth_now()['base_yaw_joint']) < TOL_RAD
     finally:
         rig.probe.call('/sim/fault/stuck_pin', SetBool, SetBool.Request(data=False))
@@ -246,7 +246,7 @@ def test_garbage_on_can_and_serial_is_counted_and_e_stop_latches(rig):
     rig.command({'wrist_pitch_joint': 0.0})
     rig.status('arm_driver: controller',
                lambda s: 'e-stop' in rig.values(s)['last_refusal'])
-    time.sleep(0.3)
+    time.sleep(0.3)  # observation window: a move through the e-stop would show by now
     assert abs(rig.truth_now()['wrist_pitch_joint'] - 0.2) < TOL_RAD
     t = time.monotonic()
     rig.e_stop_pub.publish(Bool(data=False))

@@ -208,7 +208,7 @@ def test_teleop_overrides_at_once_and_holds_autonomy_off(rig):
         assert t_switch - teleop.first_s < 0.3
         rig.setpoint.wait_for(lambda m: m.velocity[1] > 0.05, 2.0, 'teleop turning the base',
                               after=t_switch)
-        time.sleep(0.3)  # the operator's stick stays on a little while
+        time.sleep(0.3)  # the stimulus: the operator's stick stays on a little while
         teleop.stop()
         t_stop = teleop.last_s
         t_back = rig.wait_source('autonomy', HOLD_S + 3.0, after=t_stop)
@@ -251,8 +251,9 @@ def test_rflex_joystick_override_takes_the_base_and_holds_autonomy_off(rig):
 def test_teleop_lockout_keeps_the_base_stopped(rig):
     """During the hold the controller sees zero even though autonomy keeps publishing."""
     rig.wait_still()
+    t_teleop = time.monotonic()
     teleop = Repeater(rig.teleop, 0.0, 0.0)
-    time.sleep(0.2)
+    rig.wait_source('teleop', 2.0, after=t_teleop)
     teleop.stop()
     t_stop = teleop.last_s
     autonomy = Repeater(rig.cmd, 0.25, 0.0)
@@ -279,9 +280,10 @@ def test_e_stop_stops_and_latches_until_released(rig):
         rig.setpoint.wait_for(lambda m: m.velocity[0] == 0.0, 0.5, 'zero at once', after=t_stop)
         t_latched = time.monotonic()
         teleop = Repeater(rig.teleop, 0.3, 0.3)  # nobody can drive through an e-stop
-        time.sleep(1.0)  # e-stop must hold for this whole second
-        assert all(m.velocity[0] == 0.0 and m.velocity[1] == 0.0
-                   for m in rig.setpoint.since(t_latched))
+        time.sleep(1.0)  # observation window: the e-stop must hold for this whole second
+        latched = rig.setpoint.since(t_latched)
+        assert latched, 'the bridge kept resending during the e-stop'
+        assert all(m.velocity[0] == 0.0 and m.velocity[1] == 0.0 for m in latched)
         assert rig.source.latest().data == 'e_stop'
         teleop.stop()
         rig.wait_still()
@@ -304,11 +306,13 @@ def test_non_finite_commands_rejected_counted_and_harmless(rig):
     for bad in (math.nan, math.inf, -math.inf):
         rig.cmd.publish(twist(bad, 0.0))
         rig.teleop.publish(twist(0.0, bad))
-    rig.diag.wait_for(
+    rig.diag.wait_for(    # each of the six, on /cmd_vel and /teleop/cmd_vel
         lambda m: bridge_status(m) is not None
-        and int(bridge_status(m)[2].get('commands_rejected_non_finite', 0)) >= 1,
+        and int(bridge_status(m)[2].get('commands_rejected_non_finite', 0)) == 6,
         5.0, 'rejections counted in /diagnostics', after=t0)
-    assert all(m.velocity[0] == 0.0 and m.velocity[1] == 0.0 for m in rig.setpoint.since(t0))
+    since = rig.setpoint.since(t0)
+    assert since, 'the bridge kept resending'
+    assert all(m.velocity[0] == 0.0 and m.velocity[1] == 0.0 for m in since)
     assert rig.alive()
 
 

@@ -47,7 +47,7 @@ sys.exit(3)
 SILENT = f"""#!{sys.executable}
 import os, sys, time
 open(os.environ['STUB_PID_DIR'] + '/arm_driver', 'w').write(str(os.getpid()))
-time.sleep(600)
+time.sleep(600)  # what is tested: alive, but never on the graph (the demo ends it by PID)
 """
 
 
@@ -115,7 +115,7 @@ def _alive(pid: int) -> bool:
 
 
 FAKE_BEHAVIOR = f"""#!{sys.executable}
-# A stand-in door_opener speaking the DESIGN §4 contract (the real one is on another branch).
+# A stand-in door_opener speaking door_opener's ROS contract (phases, result, start).
 import os, sys, rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.qos import DurabilityPolicy, QoSProfile

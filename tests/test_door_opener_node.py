@@ -1,9 +1,8 @@
 """The door_opener node as a real process, against stand-ins for its drivers.
 
-The arm driver, base bridge and sim_world are being written on other branches; until they are
-merged, `door_opener_standins.StandInDrivers` offers their real ROS interface from this test
-process (real services and topics over DDS). Full-stack acceptance tests go through
-`tests/stack.py` once those branches land.
+`door_opener_standins.StandInDrivers` offers the drivers' real ROS interface from this test
+process (real services and topics over DDS), so the node's own wiring is tested alone; the
+full-stack acceptance tests go through `tests/stack.py`.
 """
 
 import math
@@ -20,7 +19,7 @@ from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.kinematics import load_objects, load_robot
-from rosharness import CONFIG, latched_qos
+from rosharness import CONFIG, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -87,8 +86,9 @@ def test_teleop_and_e_stop_during_drive_away_abort_and_stop(procs, probe, tmp_pa
     # -- teleop takes over mid drive-away
     t0 = time.monotonic()
     start(probe)
-    phases.wait_for(lambda m: m.data == 'drive_away', 30.0, 'drive_away', after=t0)
-    time.sleep(0.3)  # let the drive get going (a condition would be the same: speed > 0)
+    t_drive = phases.wait_for_stamped(lambda m: m.data == 'drive_away', 30.0, 'drive_away',
+                                      after=t0)[0]
+    wait_until(lambda: drivers.nonzero_after(t_drive), 5.0, 'the drive commanding motion')
     drivers.teleop = True
     t_teleop = time.monotonic()
     msg = results.wait_for(lambda m: True, 20.0, 'result after teleop', after=t_teleop)
@@ -105,8 +105,9 @@ def test_teleop_and_e_stop_during_drive_away_abort_and_stop(procs, probe, tmp_pa
         drivers.x, drivers.y, drivers.yaw = pose.x_m, pose.y_m, pose.yaw_rad
     t1 = time.monotonic()
     start(probe)
-    phases.wait_for(lambda m: m.data == 'drive_away', 30.0, 'drive_away', after=t1)
-    time.sleep(0.3)
+    t_drive = phases.wait_for_stamped(lambda m: m.data == 'drive_away', 30.0, 'drive_away',
+                                      after=t1)[0]
+    wait_until(lambda: drivers.nonzero_after(t_drive), 5.0, 'the drive commanding motion')
     drivers.set_e_stop(True)
     t_stop = time.monotonic()
     phases.wait_for(lambda m: m.data == 'aborted', 2.0, 'aborted', after=t_stop)
@@ -174,8 +175,6 @@ def test_abort_with_nothing_to_undo_still_publishes_its_result(procs, probe, tmp
 def test_bad_parameters_fail_with_the_parameter_named(procs, tmp_path, override, name):
     proc = procs.start('door_opening_behavior', 'door_opener',
                        params_file=params_file(tmp_path, **override))
-    deadline = time.monotonic() + 20
-    while proc.alive() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not proc.alive() and proc.popen.returncode != 0
+    wait_until(lambda: not proc.alive(), 20.0, 'door_opener to refuse its parameters')
+    assert proc.popen.returncode != 0
     assert name in proc.log()

@@ -1,4 +1,4 @@
-"""Acceptance of issues 7 and 8 on the whole simulated stack, asserted on ground truth.
+"""Acceptance on the whole simulated stack, asserted on ground truth.
 
 Real processes: sim_world (MuJoCo behind the rFLEX, PowerCube-over-SLCAN and Firmata emulators
 on ptys in the test's own directory), arm_driver, base_bridge, door_opener (and the
@@ -140,7 +140,7 @@ def test_object_opens_with_the_planners_choice(procs, probe, tmp_path, name):
     peak = stack.truth_max(stack.object_joint)
     assert peak >= stack.target, (f'{name}: ground truth peak {peak:.3f} < target '
                                   f'{stack.target:.3f} ({result})')
-    # Joint conventions (gap 5): sim_world's joints, read as the paper's theta4/theta3, close
+    # Joint conventions: sim_world's joints, read as the paper's theta4/theta3, close
     # the chain onto the handle all through the pull.
     robot = load_robot(CONFIG / 'robot.yaml')
     model = load_objects(CONFIG / 'doors.yaml')[name].model(robot.arm)
@@ -209,10 +209,8 @@ def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_pa
                               after=time.monotonic() - 0.2)
         t0 = joystick.first_s
         # The bridge ramps at max_accel (1 m/s^2) from the drive-away speed to the teleop one.
-        follow = stack.truth.wait_for(
-            lambda m: abs(sample_speed_mps(m) - teleop_mps) < 0.05,
-            2.0, 'the base at the teleop speed', after=t0)
-        assert follow is not None
+        stack.truth.wait_for(lambda m: abs(sample_speed_mps(m) - teleop_mps) < 0.05,
+                             2.0, 'the base at the teleop speed', after=t0)
         result = stack.wait_result(15.0)
         assert result['outcome'] == 'aborted' and 'teleop' in result['reason'], result
         assert result['aborted_in'] == 'drive_away', result

@@ -130,8 +130,8 @@ def test_mujoco_breakaway_under_a_weak_magnet_reaches_the_driver(procs, probe, t
     assert rig.call('/arm/clutch/set_engaged', False).success
     rig.engaged.wait_for(lambda m: not m.data, 5, 'engaged false')
     t = time.monotonic()
-    wait_until(lambda: time.monotonic() - t > 0.5, 1, 'a moment with the clutches open')
-    assert rig.attached.latest().data, 'the grasp holds by itself with the clutches open'
+    wait_until(lambda: len(rig.attached.since(t)) >= 2, 4, 'two sensor readings, clutches open')
+    assert all(m.data for m in rig.attached.since(t)), 'the grasp holds by itself, clutches open'
 
     push = probe.publisher('/sim/push_joint', JointState)
 
@@ -146,7 +146,8 @@ def test_mujoco_breakaway_under_a_weak_magnet_reaches_the_driver(procs, probe, t
     # Full strength: the same pull does not tear the plate off.
     t_strong = time.monotonic()
     pull(1.5)
-    assert all(m.data for m in rig.attached.since(t_strong)), 'full-strength magnet let go'
+    held = rig.attached.since(t_strong)
+    assert held and all(m.data for m in held), 'full-strength magnet let go'
     assert not any(m.data.startswith('breakaway') for m in rig.events.since(t_strong))
 
     assert rig.call('/sim/fault/weak_magnet', True).success

@@ -111,7 +111,7 @@ def test_brake_on_holds_the_base(rig):
     emu, plant, host, _ = rig
     host.send(REFERENCE_EXAMPLE)  # brake is on at power-up
     wait_until(lambda: emu.snapshot()['axis_commands'] == 1, 2.0, 'command parsed')
-    time.sleep(0.1)  # let it run some cycles: the plant must still be told zero
+    time.sleep(0.1)  # observation window: some firmware cycles, the plant still told zero
     assert plant.v == 0.0 and emu.snapshot()['brake_on'] is True
 
 
@@ -121,18 +121,19 @@ def test_reports_at_requested_period_translation_first(rig):
         plant.distance_m, plant.bearing_rad = 1.5, -0.25
     host.send(codec.report_request(50000, 3))
     host.wait_for(lambda m: isinstance(m, MotorReport), 2.0, 'reports')
-    time.sleep(0.5)
+    wait_until(lambda: len([m for _, m in host.poll() if isinstance(m, MotorReport)]) >= 20,
+               3.0, 'ten report periods')
     host.send(codec.report_request(0, 0))
+    wait_until(lambda: emu.snapshot()['report_period_us'] == 0, 2.0, 'reports switched off')
     reports = [(t, m) for t, m in host.poll() if isinstance(m, MotorReport)]
     assert reports[0][1].axis == 0 and reports[1][1].axis == 1
     assert reports[0][1].position == round(1.5 * 90810)
     assert reports[1][1].position == round(-0.25 * 37000)
     periods = [b[0] - a[0] for a, b in zip(reports[::2], reports[2::2])]
     assert 0.03 < sum(periods) / len(periods) < 0.08
-    # reports stop after 0/0
-    time.sleep(0.15)
+    # reports stop after 0/0: what was sent before it is read above, nothing comes after
     count = len(host.poll())
-    time.sleep(0.2)
+    time.sleep(0.2)  # observation window: four report periods
     assert len(host.poll()) == count
 
 
@@ -179,8 +180,8 @@ def test_faults_garbage_drop_replies_close_reopen(rig, tmp_path):
     host.poll()
     n = len(host.received)
     host.send(codec.sys_status_poll())
-    time.sleep(0.2)
-    assert len(host.poll()) == n and emu.snapshot()['replies_dropped'] >= 1
+    wait_until(lambda: emu.snapshot()['replies_dropped'] >= 1, 2.0, 'the reply dropped')
+    assert len(host.poll()) == n
     emu.set_drop_replies(False)
 
     emu.close_port()

@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from rosharness import CONFIG, latched_qos
+from rosharness import CONFIG, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -91,6 +91,7 @@ def test_grasp_start_pose_and_push_joint(procs, probe, tmp_path):
     assert state['base_yaw_joint'] == pytest.approx(0.0, abs=0.01)
     # pins are in: pushing an engaged joint does nothing
     push = probe.publisher('/sim/push_joint', JointState)
+    wait_until(lambda: push.get_subscription_count() >= 1, 10.0, 'sim_world on /sim/push_joint')
     push.publish(JointState(name=['wrist_yaw_joint'], position=[1.0]))
     later = gt.wait_for(lambda m: m.header.stamp.sec > msg.header.stamp.sec + 1, 10.0, 'later')
     assert truth(later)['wrist_yaw_joint'] == pytest.approx(math.radians(30), abs=0.01)

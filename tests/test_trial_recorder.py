@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from atrv_recorder.mcap_writer import is_complete, read_metadata, recover
 from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
-from rosharness import INSTALL, WaitTimeout, latched_qos, wait_until
+from rosharness import INSTALL, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -39,7 +39,7 @@ TYPES = {
 
 
 class FakeStack:
-    """Publishers for every recorded topic on the probe, QoS as DESIGN §4 says."""
+    """Publishers for every recorded topic on the probe, with the QoS their real nodes use."""
 
     def __init__(self, probe) -> None:
         self.probe = probe
@@ -189,7 +189,7 @@ def test_manual_services_start_and_stop_a_recording(procs, probe, tmp_path):
     path = Path(reply.message)
     for i in range(20):
         stack.tick(i, 0.0)
-        time.sleep(0.01)
+        time.sleep(0.01)  # pacing a 100 Hz publisher, not synchronisation
     stack.publish('/door_opening/phase', String(data='done'))  # ignored: manual recording
     time.sleep(0.8)  # longer than tail_s: a phase-driven stop would have happened by now
     assert not is_complete(path)
@@ -209,10 +209,14 @@ def test_sigkill_mid_trial_leaves_a_readable_file(procs, probe, tmp_path):
     stack.wait_recorder_subscribed()
     path = Path(run_trial(stack, inbox, 120, finish=False))
     sent_before_wait = stack.sent['/joint_states']
-    # let at least two flush intervals pass, so the trial so far is in closed chunks
-    wait_until(lambda: recover(path, tmp_path / 'probe.mcap').messages > 0, 5.0,
-               'a closed chunk on disk')
-    time.sleep(0.5)
+
+    def flushed_joint_states() -> int:
+        recover(path, tmp_path / 'probe.mcap')
+        return len(read_with_mcap_ros2(tmp_path / 'probe.mcap')[0]
+                   .get('/joint_states', {}).get('messages', []))
+    # the trial so far is in closed chunks on disk (flushed every flush_interval_s)
+    wait_until(lambda: flushed_joint_states() == sent_before_wait, 10.0,
+               'every /joint_states message sent so far in a closed chunk', poll_s=0.1)
     os.kill(recorder.pid, signal.SIGKILL)
     recorder.popen.wait(timeout=5)
     assert recorder.popen.returncode == -signal.SIGKILL
@@ -254,6 +258,5 @@ def test_missing_publishers_never_block_a_recording(procs, probe, tmp_path):
     assert is_complete(path)
     by_mcap, metadata, _ = read_with_mcap_ros2(path)
     assert 'trial' in metadata
-    with pytest.raises(WaitTimeout):
-        wait_until(lambda: 'parameters:/nobody' in read_metadata(path), 0.3, 'no metadata')
+    assert 'parameters:/nobody' not in read_metadata(path)
 
