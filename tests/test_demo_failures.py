@@ -162,7 +162,7 @@ except BaseException:
 """
 
 
-RECORDER_LIB = 'atrv_recorder/lib/atrv_recorder'
+RECORDER_LIB = Path('atrv_recorder/lib/atrv_recorder')
 DOOR_TRIALS = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
 
 
