@@ -41,7 +41,6 @@ def test_valid_packet_after_garbage_always_parses(garbage, packet, chunk):
         out += dec.feed(stream[i:i + chunk])
     # the garbage may hide the first copy only if it left a frame open; never the second
     assert out[-1] == packet
-    assert out.count(packet) >= 1
 
 
 @given(st.lists(packets, max_size=8))

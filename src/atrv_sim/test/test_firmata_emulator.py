@@ -73,16 +73,18 @@ def test_pin_lock_sensors_follow_the_solenoid_after_the_travel_time(board):
     setup_pins(host)
     assert host.wait_for(b'\x90\x0c\x00')  # reported at once: both pins locked (D2, D3)
     host.rx.clear()
-    t0 = time.monotonic()
     host.send(b'\x91\x03\x00')  # D8, D9 high: retract both
     assert host.wait_for(b'\x90\x00\x00')
-    assert time.monotonic() - t0 >= 0.01  # not instantaneous: the pin has to travel
     assert plant._retract_cmd['base_yaw_joint'] and plant._retract_cmd['wrist_yaw_joint']
+    wait_until(lambda: plant._pin_pos['base_yaw_joint'] == 0.0, 2.0, 'the base pin fully out')
     # joint held away: releasing the solenoid does not lock until the joint comes back
     plant.push_joint('wrist_yaw_joint', 0.4)
     host.rx.clear()
+    t_release = time.monotonic()
     host.send(b'\x91\x00\x00')
-    assert host.wait_for(b'\x90\x04\x00')  # only D2 (base) locks
+    assert host.wait_for(b'\x90\x04\x00')  # only D2 (base) locks, once its pin is back in:
+    # the plant steps no faster than real time, so that takes the travel time (less one step)
+    assert time.monotonic() - t_release >= plant.pin_travel_s - 0.005
     assert not host.wait_for(b'\x90\x0c\x00', timeout_s=0.3)
     plant.push_joint('wrist_yaw_joint', None)
     assert host.wait_for(b'\x90\x0c\x00', timeout_s=3.0)

@@ -142,5 +142,7 @@ def test_correct_counts_the_sixteen_poses(capsys, tmp_path):
     assert code == 0
     doc = json.loads(out)
     assert len(doc['cases']) == 16
-    assert doc['corrected_successes'] >= doc['straight_successes']
     assert doc['straight_successes'] == sum(c['straight']['success'] for c in doc['cases'])
+    assert doc['corrected_successes'] == sum(c['corrected']['success'] for c in doc['cases'])
+    # docs/kinematics.md: the human door, straight 7 of 16, course-corrected 14 of 16
+    assert (doc['straight_successes'], doc['corrected_successes']) == (7, 14)
