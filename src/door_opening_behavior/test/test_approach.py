@@ -78,7 +78,7 @@ def test_rejects_bad_config():
 def test_pose_algebra():
     a, b = Pose2D(1.0, 2.0, 0.7), Pose2D(-0.3, 0.4, -1.2)
     c = a.compose(b).relative_to(a)
-    assert math.isclose(c.x_m, b.x_m, abs_tol=1e-12) and math.isclose(c.yaw_rad, b.yaw_rad)
+    assert (c.x_m, c.y_m, c.yaw_rad) == pytest.approx((b.x_m, b.y_m, b.yaw_rad), abs=1e-12)
 
 
 @given(x=st.floats(-3, 3), y=st.floats(-3, 3), yaw=st.floats(-math.pi, math.pi),
