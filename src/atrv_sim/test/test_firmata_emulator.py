@@ -1,11 +1,13 @@
 """FirmataEmulator on a pty, spoken to with raw StandardFirmata bytes (no driver code)."""
 
 import dataclasses
+import threading
 import time
 
 import pytest
 import serial
 
+from atrv_common.waiting import wait_until
 from atrv_sim.firmata_emulator import FirmataEmulator, FirmataEmulatorConfig
 from atrv_sim.plant import KinematicArm
 from atrv_sim.pty_device import PtyDevice
@@ -41,19 +43,16 @@ def board(tmp_path):
     dev = PtyDevice(tmp_path / 'firmata')
     emu = FirmataEmulator(dev, plant, BOARD)
     emu.start()
-    stop = False
-
-    import threading
+    stop = threading.Event()
 
     def stepper():
-        while not stop:
+        while not stop.wait(0.005):    # the plant's clock: 5 ms of travel per 5 ms
             plant.step(0.005)
-            time.sleep(0.005)
     t = threading.Thread(target=stepper, daemon=True)
     t.start()
     host = Host(tmp_path / 'firmata')
     yield emu, plant, host
-    stop = True  # noqa: F841
+    stop.set()
     t.join(timeout=1)
     host.port.close()
     emu.stop()
@@ -80,16 +79,18 @@ def test_pin_lock_sensors_follow_the_solenoid_after_the_travel_time(board):
     setup_pins(host)
     assert host.wait_for(b'\x90\x0c\x00')  # reported at once: both pins locked (D2, D3)
     host.rx.clear()
-    t0 = time.monotonic()
     host.send(b'\x91\x03\x00')  # D8, D9 high: retract both
     assert host.wait_for(b'\x90\x00\x00')
-    assert time.monotonic() - t0 >= 0.01  # not instantaneous: the pin has to travel
     assert plant._retract_cmd['base_yaw_joint'] and plant._retract_cmd['wrist_yaw_joint']
+    wait_until(lambda: plant._pin_pos['base_yaw_joint'] == 0.0, 2.0, 'the base pin fully out')
     # joint held away: releasing the solenoid does not lock until the joint comes back
     plant.push_joint('wrist_yaw_joint', 0.4)
     host.rx.clear()
+    t_release = time.monotonic()
     host.send(b'\x91\x00\x00')
-    assert host.wait_for(b'\x90\x04\x00')  # only D2 (base) locks
+    assert host.wait_for(b'\x90\x04\x00')  # only D2 (base) locks, once its pin is back in:
+    # the plant steps no faster than real time, so that takes the travel time (less one step)
+    assert time.monotonic() - t_release >= plant.pin_travel_s - 0.005
     assert not host.wait_for(b'\x90\x0c\x00', timeout_s=0.3)
     plant.push_joint('wrist_yaw_joint', None)
     assert host.wait_for(b'\x90\x0c\x00', timeout_s=3.0)
@@ -109,12 +110,15 @@ def test_stuck_pin_never_reports_locked(board):
 def test_magnet_pin_and_garbage_tolerance(board):
     emu, plant, host = board
     setup_pins(host)
-    host.send(b'\x55\xa3\xf0\x01\x02' + b'\x91\x04\x00')  # junk, then magnet on (D10)
-    deadline = time.monotonic() + 2
-    while not plant.magnet_on and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert plant.magnet_on and emu.stats['unknown_bytes'] >= 2
-    assert emu.inject_garbage() > 0
+    # junk (a stray data byte, an unknown command, a sysex cut short), then magnet on (D10)
+    host.send(b'\x55\xa3\xf0\x01\x02' + b'\x91\x04\x00')
+    wait_until(lambda: plant.magnet_on, 2.0, 'magnet on after the junk')
+    assert emu.stats['unknown_bytes'] == 5
+    # and the board's own garbage reaches the host as sent
+    host.rx.clear()
+    garbage = bytes([0x55, 0xF0, 0x79, 0x02, 0x33])
+    assert emu.inject_garbage(garbage) == len(garbage)
+    assert host.wait_for(garbage)
 
 
 def test_grasp_sensor_input_follows_the_plant_grasp(board):
