@@ -2,7 +2,7 @@
 """Door-opening timing on the real simulated stack: seconds from drive_away start to the
 success angle (by /sim/ground_truth, and as door_opener reports it) and for the whole trial,
 per object with the planner's start pose (gamma = auto), drive 1 m/s and 1 m/s^2 from
-config/sim.yaml. Goal (issue 7): <= 2.0 s drive-away for the human door.
+config/sim.yaml. Goal: <= 2.0 s drive-away for the human door.
 
 Each trial brings up sim_world, arm_driver, base_bridge and door_opener as real processes in
 a domain of their own (trial_stack, as `door_trials demo` does), and ends them by PID.

@@ -1,4 +1,4 @@
-"""Weak magnet on the full simulated stack (issue 7 acceptance): breakaway during drive_away.
+"""Weak magnet on the full simulated stack: breakaway during drive_away.
 
 sim_world (MuJoCo) + arm_driver + base_bridge + door_opener, real processes. With
 `/sim/fault/weak_magnet` on before the start, the magnet's weld tears off the handle plate once
@@ -49,7 +49,6 @@ def weak_magnet_on(probe) -> None:
 
 def assert_breakaway_abort_and_safe_end(result, *, t_start, truth, events, attached,
                                         engaged) -> None:
-    assert result['outcome'] != 'success', result
     assert result['outcome'] == 'aborted', result
     assert 'grasp lost (breakaway)' in result['reason'], result
     assert result['aborted_in'] == 'drive_away', result

@@ -1,4 +1,4 @@
-"""door_estimator with the real kinematics (issue-5), and the sequencer driving a kinematic
+"""door_estimator with the real kinematics, and the sequencer driving a kinematic
 door end to end in process: the estimate from base motion alone matches the closed-form
 straight-drive prediction, and the planner's pick opens the human door in time."""
 
