@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from dataclasses import dataclass
 
 from atrv_sim.plant import ArmPlant
@@ -244,11 +243,3 @@ class FirmataEmulator:
                               int(self._pin_level(pin)), 0xF7]))
 
 
-def wait_for_reporting(emulator: FirmataEmulator, port: int, timeout_s: float) -> bool:
-    """Test helper: True once the host has enabled reporting for `port`."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if port in emulator._reported_ports:
-            return True
-        time.sleep(0.01)
-    return False

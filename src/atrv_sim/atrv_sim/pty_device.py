@@ -91,9 +91,3 @@ class PtyDevice:
         except (OSError, ValueError):
             return False
 
-    def flush_input_to_driver(self) -> None:
-        """Discard bytes queued for a driver that has not opened the port yet."""
-        import termios
-
-        if self._slave >= 0:
-            termios.tcflush(self._slave, termios.TCIFLUSH)

@@ -39,10 +39,6 @@ class Series:
         self.t_s.append(t_s)
         self.value.append(value)
 
-    def finite(self) -> list[float]:
-        return [v for v in self.value if math.isfinite(v)]
-
-
 @dataclass
 class Trial:
     path: Path

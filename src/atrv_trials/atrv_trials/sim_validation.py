@@ -14,14 +14,10 @@ resent at `command_hz` like the bridge, after the bridge's start-up (report requ
 release); travel comes from the MOT_SYSTEM_REPORTs read back. The arm side (magnet, clutches)
 still goes through the arm plant, and the opening is measured by a step hook on the physics
 thread, so nothing is lost between two host cycles.
-
-`reference_opening` is a small independent planar reference (circle intersection along the
-path, continuity branch) used to cross-check the world and the kinematics module alike.
 """
 
 from __future__ import annotations
 
-import math
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -275,48 +271,3 @@ def straight_pull_rflex(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: fl
             rig.close()
 
 
-def reference_opening(robot: RobotGeometry, obj: ObjectProfile, theta3_rad: float,
-                      gamma_rad: float, step_m: float = 0.0005,
-                      max_travel_m: float = 4.0) -> tuple[float, str]:
-    """Largest door angle along the straight path, and why it ends (stretched, folded, closed,
-    stop). Planar chain: hinge -> wrist at r1 (door, knob and hand rigid) -> arm a -> platform."""
-    if obj.kind != 'door':
-        raise ValueError('reference_opening covers hinged doors only')
-    d, reach, a = obj.radius_m, obj.knob_m + robot.hand_length_m, robot.arm_length_m
-    r1 = math.hypot(d, reach)
-    offset = math.atan2(reach, d)
-    px = d - a * math.sin(theta3_rad)
-    py = reach + a * math.cos(theta3_rad)
-    ux, uy = -math.sin(gamma_rad), math.cos(gamma_rad)
-    wx, wy = d, reach
-    best, reason = 0.0, 'travel'
-    t = 0.0
-    while t < max_travel_m:
-        t += step_m
-        x, y = px + t * ux, py + t * uy
-        r2 = math.hypot(x, y)
-        if r2 > r1 + a or r2 < abs(r1 - a):
-            reason = 'stretched' if r2 > r1 + a else 'folded'
-            # exact stretch point: |p0 + t u| = r1 + a between the last two samples
-            if reason == 'stretched':
-                b = px * ux + py * uy
-                c = px * px + py * py - (r1 + a) ** 2
-                ts = -b + math.sqrt(max(0.0, b * b - c))
-                best = max(best, math.atan2(py + ts * uy, px + ts * ux) - offset)
-            break
-        # intersection of circle(0, r1) and circle(p, a)
-        along = (r2 * r2 + r1 * r1 - a * a) / (2 * r2)
-        across = math.sqrt(max(0.0, r1 * r1 - along * along))
-        ex, ey = x / r2, y / r2
-        cands = ((along * ex - across * ey, along * ey + across * ex),
-                 (along * ex + across * ey, along * ey - across * ex))
-        wx, wy = min(cands, key=lambda c: (c[0] - wx) ** 2 + (c[1] - wy) ** 2)
-        theta1 = math.atan2(wy, wx) - offset
-        if theta1 < -1e-6:
-            reason = 'closed'
-            break
-        if theta1 > obj.stop_angle_rad:
-            best, reason = obj.stop_angle_rad, 'stop'
-            break
-        best = max(best, theta1)
-    return best, reason

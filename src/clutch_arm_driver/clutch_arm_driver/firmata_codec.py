@@ -131,10 +131,6 @@ def encode_query_firmware() -> bytes:
     return bytes([START_SYSEX, REPORT_FIRMWARE, END_SYSEX])
 
 
-def encode_system_reset() -> bytes:
-    return bytes([SYSTEM_RESET])
-
-
 def decode_two_byte_string(data: bytes) -> str:
     """Sysex text: each character as LSB (7 bits) then MSB."""
     chars = [(data[i] & 0x7F) | ((data[i + 1] & 0x7F) << 7) for i in range(0, len(data) - 1, 2)]

@@ -527,13 +527,6 @@ class PowerCubeBus:
     def send_watchdog(self) -> None:
         self.broadcast(Command.WATCHDOG)
 
-    def rtt_samples(self) -> list[float]:
-        out: list[float] = []
-        for s in list(self.module_stats.values()):
-            out.extend(s.rtts_s)
-        return out
-
-
 def _shutdown(bus: can.BusABC | None) -> None:
     if bus is None:
         return

@@ -30,10 +30,6 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def quaternion_from_yaw(yaw_rad: float) -> tuple[float, float, float, float]:
-    return 0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0)
-
-
 def odom_to_sample(msg: Any, received_s: float) -> OdomSample | None:
     """nav_msgs/Odometry -> OdomSample; None if any used field is not finite."""
     p = msg.pose.pose.position

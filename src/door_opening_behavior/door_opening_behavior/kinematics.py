@@ -264,14 +264,6 @@ class DoorModel:
         t13 = math.atan2(-(px - wx), py - wy)
         return max(theta1, 0.0), float(_wrap(t13 - theta1)), float(_wrap(float(g) - t13))
 
-    def travel_to_opening(self, theta3_0: float, gamma: float, opening_rad: float) -> float:
-        """Drive distance to first reach opening_rad on a straight drive (nan if never)."""
-        t3, g, target = _as_arrays(theta3_0, gamma, opening_rad)
-        res = _door_straight(self, t3, g)
-        return float(_door_travel_to(self, res['p0x'], res['p0y'], g, res['sigma'], target, 0.0,
-                                     res['end']))
-
-
 def door_success_angle(radius_m: float, clearance_m: float) -> float:
     """Eq. 9: door angle giving a projected opening of clearance_m; 90 deg if d <= clearance."""
     if radius_m <= clearance_m:
@@ -512,12 +504,6 @@ class DrawerModel:
         if opening < -1e-9 or opening > self.travel_m + 1e-9:
             return None
         return max(opening, 0.0), theta3, float(_wrap(float(g) - theta3))
-
-    def travel_to_opening(self, theta3_0: float, gamma: float, opening_m: float) -> float:
-        t3, g, target = _as_arrays(theta3_0, gamma, opening_m)
-        res = _drawer_straight(self, t3, g)
-        return float(_drawer_travel_to(self, t3, g, res['sigma'], target, 0.0, res['end']))
-
 
 def _drawer_state(drawer: DrawerModel, t3: np.ndarray, g: np.ndarray, sigma: np.ndarray,
                   s: np.ndarray, o0: Any = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from door_opening_behavior.kinematics import (
-    LIMITS,
     DoorModel,
     DrawerModel,
     Prediction,
@@ -331,5 +330,3 @@ def _default_robot(model: DoorModel | DrawerModel) -> RobotProfile:
                         robot.height_m, robot.mount_x_m, robot.mount_y_m, robot.grasp_height_m)
 
 
-def limit_name(index: int) -> str:
-    return LIMITS[int(index)]
