@@ -11,7 +11,7 @@ FROM ros:jazzy
 SHELL ["/bin/bash", "-c"]
 WORKDIR /ws
 COPY src/ /ws/src/
-ARG ROBOT_PACKAGES="atrv_common atrv_base_bridge clutch_arm_driver door_opening_behavior atrv_recorder atrv_bringup"
+ARG ROBOT_PACKAGES="atrv_common atrv_base_bridge clutch_arm_driver door_opening_behavior atrv_recorder atrv_bringup atrv_description"
 
 # mcap has no rosdep key: skipped there, installed with pip.
 RUN apt-get update \

@@ -24,8 +24,9 @@ from rosharness import INSTALL, REPO_ROOT
 
 SRC = REPO_ROOT / 'src'
 PACKAGES = sorted(p.parent.name for p in SRC.glob('*/package.xml'))
-EXPECTED = {'atrv_base_bridge', 'atrv_bringup', 'atrv_common', 'atrv_recorder', 'atrv_sim',
-            'atrv_testing', 'atrv_trials', 'clutch_arm_driver', 'door_opening_behavior'}
+EXPECTED = {'atrv_base_bridge', 'atrv_bringup', 'atrv_common', 'atrv_description', 'atrv_recorder',
+            'atrv_sim', 'atrv_testing', 'atrv_trials', 'clutch_arm_driver',
+            'door_opening_behavior'}
 
 # Python modules that are not ROS packages, by their rosdep key.
 PYTHON_KEYS = {
@@ -34,6 +35,7 @@ PYTHON_KEYS = {
     'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2-support',
     'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
     'rosbags': 'python3-rosbags', 'catkin_pkg': 'python3-catkin-pkg',
+    'xacro': 'xacro', 'urdf_parser_py': 'urdfdom_py',
 }
 ROS_MODULES = {'rclpy', 'rcl_interfaces', 'lifecycle_msgs', 'std_srvs', 'ament_index_python'}
 
@@ -48,9 +50,11 @@ ROS_FACING = {
     'atrv_trials': {'spun_node', 'trial_runner', 'cli_trials', 'cli'},
     'atrv_testing': set(),
     'atrv_bringup': set(),
+    'atrv_description': set(),
 }
 # The robot runs these; none of them may need the offline tooling or the simulator.
-RUNTIME = ('atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening_behavior')
+RUNTIME = ('atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening_behavior',
+           'atrv_description')
 OFFLINE = ('matplotlib', 'mcap', 'mcap_ros2', 'mujoco', 'atrv_sim', 'atrv_trials',
            'atrv_testing', 'rosbags')
 
@@ -253,7 +257,7 @@ def test_architecture_document_lists_the_package_xml_dependencies():
 
 
 ROBOT_IMAGE = {'atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening_behavior',
-               'atrv_recorder', 'atrv_bringup'}
+               'atrv_recorder', 'atrv_bringup', 'atrv_description'}
 
 
 def test_robot_image_builds_the_robot_packages_and_their_dependencies_only():

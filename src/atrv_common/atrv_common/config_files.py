@@ -2,7 +2,8 @@
 
 Every node that reads a file of the bring-up (robot.yaml, doors.yaml) has a parameter naming
 the file; an empty value means the installed copy, so a robot and a laptop read the same files
-without guessing where the checkout is.
+without guessing where the checkout is. Other installed data (the robot description's xacro)
+is found the same way (`package_share_dir`).
 """
 
 from __future__ import annotations
@@ -13,17 +14,22 @@ from pathlib import Path
 BRINGUP_PACKAGE = 'atrv_bringup'
 
 
-def bringup_config_dir() -> Path:
-    """share/atrv_bringup/config of the sourced workspace."""
+def package_share_dir(package: str) -> Path:
+    """share/<package> of the sourced workspace; a package not in the ament index is an error
+    naming it."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
     try:
-        share = get_package_share_directory(BRINGUP_PACKAGE)
+        return Path(get_package_share_directory(package))
     except PackageNotFoundError:
         raise FileNotFoundError(
-            f'package {BRINGUP_PACKAGE!r} is not in the ament index (AMENT_PREFIX_PATH): '
+            f'package {package!r} is not in the ament index (AMENT_PREFIX_PATH): '
             'source the workspace (scripts/env.sh or install/setup.bash) or name the file '
             'explicitly') from None
-    return Path(share) / 'config'
+
+
+def bringup_config_dir() -> Path:
+    """share/atrv_bringup/config of the sourced workspace."""
+    return package_share_dir(BRINGUP_PACKAGE) / 'config'
 
 
 def config_file(name: str, override: str | os.PathLike[str] | None = None) -> Path:
