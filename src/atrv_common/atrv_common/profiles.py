@@ -206,3 +206,10 @@ def load_robot_geometry(path: str | os.PathLike[str] | None = None) -> RobotGeom
             if not ok(out[key]):
                 raise ValueError(f'{source}: {group}.{key} must be {rule}, got {values[key]!r}')
     return RobotGeometry(**out)
+
+
+def robot_parameters(geometry: RobotGeometry) -> dict[str, dict[str, float]]:
+    """`ros__parameters` of a robot.yaml that loads as `geometry` (for tools that read the file,
+    such as xacro, given a geometry built in memory)."""
+    return {group: {key: getattr(geometry, key) for key, _, _ in numbers}
+            for group, numbers in _ROBOT_NUMBERS.items()}

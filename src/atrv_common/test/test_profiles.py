@@ -1,6 +1,7 @@
 """The one reader of robot.yaml and doors.yaml: the installed files load whole, a bad field is
 named in the error."""
 
+import dataclasses
 import math
 
 import pytest
@@ -13,6 +14,7 @@ from atrv_common.profiles import (
     load_object,
     load_objects,
     load_robot_geometry,
+    robot_parameters,
 )
 
 
@@ -35,6 +37,16 @@ def test_robot_yaml_loads_every_field():
     for group in ('arm', 'base'):
         for key, value in params[group].items():
             assert getattr(robot, key) == value, key
+
+
+def test_robot_parameters_write_a_robot_yaml_that_loads_back(tmp_path):
+    robot = load_robot_geometry()
+    params = yaml.safe_load(config_file('robot.yaml').read_text())['/**']['ros__parameters']
+    assert robot_parameters(robot) == params
+    edited = dataclasses.replace(robot, arm_length_m=0.5, footprint_width_m=0.7)
+    path = tmp_path / 'robot.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': robot_parameters(edited)}}))
+    assert load_robot_geometry(path) == edited
 
 
 def _doors(tmp_path, **profile):

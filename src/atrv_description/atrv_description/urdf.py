@@ -12,6 +12,7 @@ import argparse
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ import xacro
 import yaml
 
 from atrv_common.config_files import config_file, package_share_dir
-from atrv_common.profiles import load_robot_geometry
+from atrv_common.profiles import RobotGeometry, load_robot_geometry, robot_parameters
 
 PACKAGE = 'atrv_description'
 XACRO_NAME = 'atrv.urdf.xacro'
@@ -98,6 +99,18 @@ def robot_description(robot_yaml: str | os.PathLike[str] | None = None,
     except xacro.XacroException as exc:
         raise ValueError(f'{source} (with {robot_path} and {driver_path}): {exc}') from None
     return doc.toprettyxml(indent='  ')
+
+
+def robot_description_of(geometry: RobotGeometry,
+                         driver_params: str | os.PathLike[str] | None = None,
+                         driver_section: str = DRIVER_SECTION) -> str:
+    """The URDF of a robot whose robot.yaml holds `geometry` (a geometry in memory, as the
+    simulator gets it): xacro reads files, so it reads a temporary robot.yaml of it."""
+    with tempfile.TemporaryDirectory(prefix='atrv_description_') as folder:
+        path = Path(folder) / 'robot.yaml'
+        path.write_text(yaml.safe_dump({'/**': {'ros__parameters': robot_parameters(geometry)}}),
+                        encoding='utf-8')
+        return robot_description(path, driver_params, driver_section)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,6 +4,7 @@ somewhere must be where door_opening_behavior says it is for the same joint posi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 
@@ -15,7 +16,14 @@ from urdf_parser_py.urdf import URDF
 
 from atrv_common.config_files import config_file, package_share_dir
 from atrv_common.profiles import load_object, load_robot_geometry, read_ros_parameters
-from atrv_description.urdf import ARM_JOINTS, PACKAGE, robot_description, xacro_file
+from atrv_description.chain import ArmChain, ArmJoint, arm_chain
+from atrv_description.urdf import (
+    ARM_JOINTS,
+    PACKAGE,
+    robot_description,
+    robot_description_of,
+    xacro_file,
+)
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import paper_to_joints
 from door_opening_behavior.door_estimator import plan_trial
@@ -160,6 +168,37 @@ def test_the_urdf_follows_an_edited_robot_yaml_and_driver_section(tmp_path):
     for i, name in enumerate(driver['joint_names']):
         assert (joints[name].limit.lower, joints[name].limit.upper) == (
             driver['min_pos_rad'][i], driver['max_pos_rad'][i])
+
+
+def test_a_geometry_in_memory_gives_the_urdf_of_its_robot_yaml(tmp_path):
+    assert robot_description_of(GEOMETRY) == TEXT
+    edited = dataclasses.replace(GEOMETRY, arm_length_m=0.5)
+    joints = {j.name: j for j in URDF.from_xml_string(robot_description_of(edited)).joints}
+    assert joints['wrist_yaw_joint'].origin.xyz == pytest.approx([-0.5, 0, 0])
+
+
+def test_the_arm_chain_folds_the_fixed_joints_into_the_movable_ones():
+    g = GEOMETRY
+    assert arm_chain(TEXT) == ArmChain(
+        joints=(ArmJoint('base_yaw_joint', pytest.approx((g.mount_x_m, g.mount_y_m,
+                                                          g.grasp_height_m)), (0, 0, -1)),
+                ArmJoint('wrist_yaw_joint', (-g.arm_length_m, 0, 0), (0, 0, -1)),
+                ArmJoint('wrist_pitch_joint', (0, 0, 0), (0, 1, 0))),
+        magnet_m=(-g.hand_length_m, 0, 0))
+
+
+@pytest.mark.parametrize('edit,error', [
+    (('<origin rpy="0 0 0" xyz="-0.43 0 0"/>', '<origin rpy="0 0 0.1" xyz="-0.43 0 0"/>'),
+     'wrist_yaw_joint: a rotated origin'),
+    (('<child link="magnet_link"/>', '<child link="tool_link"/>'),
+     'ends at tool_link, not at magnet_link'),
+    (('</robot>', '<joint name="x" type="fixed"><parent link="arm_link"/>'
+                  '<child link="y"/></joint></robot>'), 'branches at arm_link'),
+])
+def test_an_arm_chain_that_is_not_one_is_refused(edit, error):
+    assert edit[0] in TEXT
+    with pytest.raises(ValueError, match=error):
+        arm_chain(TEXT.replace(*edit))
 
 
 def test_the_xacros_defaults_are_the_installed_robot_yaml_and_hardware_yaml():

@@ -13,8 +13,11 @@ hinge with an optional closer spring and a stop angle (or the drawer on a slide 
 the ATRV base in the plane (slide x, slide y, hinge yaw; velocity actuators in the body frame for
 forward speed and yaw rate, a stiff lateral damper standing in for tyres that do not slip
 sideways), and the arm: base_yaw_joint (PR 90, theta4) and wrist_yaw_joint (PW 70 axis 1,
-theta3) about vertical axes, wrist_pitch_joint (PW 70 axis 2) held by its motor. The arm joints
-turn about -Z so that their positions are the paper's theta4 and theta3 directly.
+theta3) about vertical axes, wrist_pitch_joint (PW 70 axis 2) held by its motor. The arm's chain
+(where each joint's axis sits, which way it turns, where the magnet's face is) is the robot
+description's (atrv_description, the URDF of the same robot.yaml), so the simulated arm and the
+URDF cannot differ; the arm joints turn about -Z there so that their positions are the paper's
+theta4 and theta3 directly. The shapes, masses and joint dynamics are the simulator's own.
 
 Clutch, spring and magnet are not MJCF actuators but equality constraints switched per step by
 `atrv_sim.physics_plants` (the motor side is a set point; the pin couples joint to it), so the
@@ -24,6 +27,7 @@ constraint solver, not a stiff PD loop, holds the arm under load.
 from __future__ import annotations
 
 import collections
+import functools
 import math
 import threading
 import time
@@ -34,10 +38,13 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from atrv_common.config_files import config_file
 from atrv_common.profiles import DOOR, DRAWER, ObjectProfile, RobotGeometry
+from atrv_description.chain import ArmChain, ArmJoint, arm_chain
+from atrv_description.urdf import ARM_JOINTS, robot_description_of
+from atrv_sim.arm_wiring import SIM_PARAMS
 from atrv_sim.workers import Workers
 
-ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
 CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
 BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')
 
@@ -208,36 +215,63 @@ def _add_robot(world: ET.Element, robot: RobotGeometry, physics: PhysicsConfig) 
                     pos=_fmt(x, y, wheel_r), zaxis='0 1 0',
                     mass=_fmt(physics.base_mass_kg * 0.05), rgba='0.1 0.1 0.1 1')
     _sub(base, 'site', name='base_drive', pos='0 0 0.2', size='0.01')
-    mount = (robot.mount_x_m, robot.mount_y_m)
-    z = robot.grasp_height_m
+    chain = arm_chain_of(robot)
+    if tuple(j.name for j in chain.joints) != ARM_JOINTS:
+        raise ValueError(f'the description\'s arm joints {[j.name for j in chain.joints]} are '
+                         f'not the simulated {list(ARM_JOINTS)}')
+    pr90_yaw, pw70_yaw, pw70_pitch = chain.joints
+    arm_pos = pr90_yaw.origin_m
     _visual_geom(base, name='pr90', type='cylinder', size='0.05 0.08',
-                 pos=_fmt(mount[0], mount[1], z - 0.09), rgba='0.2 0.2 0.25 1', mass='0')
+                 pos=_fmt(arm_pos[0], arm_pos[1], arm_pos[2] - 0.09), rgba='0.2 0.2 0.25 1',
+                 mass='0')
     _visual_geom(base, name='mast', type='cylinder', size='0.03',
-                 fromto=_fmt(mount[0], mount[1], half[2] * 2, mount[0], mount[1], z - 0.17),
+                 fromto=_fmt(arm_pos[0], arm_pos[1], half[2] * 2, arm_pos[0], arm_pos[1],
+                             arm_pos[2] - 0.17),
                  rgba='0.4 0.4 0.4 1', mass='0')
 
-    def arm_joint(body: ET.Element, name: str, axis: str) -> None:
-        dyn = physics.joints[name]
-        _sub(body, 'joint', name=name, type='hinge', axis=axis, damping=_fmt(dyn.damping_nms),
-             stiffness=_fmt(dyn.spring_nm_per_rad), armature=_fmt(dyn.armature_kgm2))
+    def arm_joint(body: ET.Element, joint: ArmJoint) -> None:
+        dyn = physics.joints[joint.name]
+        _sub(body, 'joint', name=joint.name, type='hinge', axis=_fmt(*joint.axis),
+             damping=_fmt(dyn.damping_nms), stiffness=_fmt(dyn.spring_nm_per_rad),
+             armature=_fmt(dyn.armature_kgm2))
 
-    arm = _sub(base, 'body', name='arm', pos=_fmt(mount[0], mount[1], z))
-    arm_joint(arm, 'base_yaw_joint', '0 0 -1')
+    def unit(vector: tuple[float, ...]) -> list[float]:
+        length = math.sqrt(sum(v * v for v in vector))
+        return [v / length for v in vector]
+
+    def along(vector: tuple[float, ...], start_m: float, end_short_m: float) -> str:
+        """`fromto` of a capsule on the segment from the origin to `vector`, `start_m` in from
+        the origin and `end_short_m` short of the end."""
+        u = unit(vector)
+        return _fmt(*(start_m * c for c in u), *(v - end_short_m * c for v, c in zip(vector, u)))
+
+    arm = _sub(base, 'body', name='arm', pos=_fmt(*arm_pos))
+    arm_joint(arm, pr90_yaw)
     _robot_geom(arm, name='arm_link', type='capsule', size='0.025',
-                fromto=_fmt(-0.06, 0, 0, -robot.arm_length_m + 0.06, 0, 0),
+                fromto=along(pw70_yaw.origin_m, 0.06, 0.06),
                 mass=_fmt(physics.arm_link_mass_kg), rgba='0.3 0.3 0.35 1')
-    wrist = _sub(arm, 'body', name='wrist', pos=_fmt(-robot.arm_length_m, 0, 0))
-    arm_joint(wrist, 'wrist_yaw_joint', '0 0 -1')
+    wrist = _sub(arm, 'body', name='wrist', pos=_fmt(*pw70_yaw.origin_m))
+    arm_joint(wrist, pw70_yaw)
     _robot_geom(wrist, name='pw70', type='cylinder', size='0.045 0.05',
                 mass=_fmt(physics.wrist_mass_kg), rgba='0.2 0.2 0.25 1')
-    hand = _sub(wrist, 'body', name='hand', pos='0 0 0')
-    arm_joint(hand, 'wrist_pitch_joint', '0 1 0')
+    hand = _sub(wrist, 'body', name='hand', pos=_fmt(*pw70_pitch.origin_m))
+    arm_joint(hand, pw70_pitch)
     _robot_geom(hand, name='hand_link', type='capsule', size='0.018',
-                fromto=_fmt(-0.05, 0, 0, -(robot.hand_length_m - 0.035), 0, 0),
+                fromto=along(chain.magnet_m, 0.05, 0.035),
                 mass=_fmt(physics.hand_mass_kg), rgba='0.35 0.35 0.4 1')
-    _visual_geom(hand, name='magnet', type='cylinder', size='0.025 0.006', zaxis='1 0 0',
-                 pos=_fmt(-(robot.hand_length_m - 0.006), 0, 0), rgba='0.1 0.1 0.6 1', mass='0.05')
-    _sub(hand, 'site', name='magnet', pos=_fmt(-robot.hand_length_m, 0, 0), size='0.005')
+    face = unit(chain.magnet_m)
+    _visual_geom(hand, name='magnet', type='cylinder', size='0.025 0.006',
+                 zaxis=_fmt(*(0.0 - u for u in face)),
+                 pos=_fmt(*(v - 0.006 * u for v, u in zip(chain.magnet_m, face))),
+                 rgba='0.1 0.1 0.6 1', mass='0.05')
+    _sub(hand, 'site', name='magnet', pos=_fmt(*chain.magnet_m), size='0.005')
+
+
+@functools.lru_cache(maxsize=16)
+def arm_chain_of(robot: RobotGeometry) -> ArmChain:
+    """The arm's chain of the robot description for this geometry (xacro, once per geometry).
+    The driver's limits in the description are the simulated robot's; the chain ignores them."""
+    return arm_chain(robot_description_of(robot, driver_params=config_file(SIM_PARAMS)))
 
 
 def build_mjcf(robot: RobotGeometry, obj: ObjectProfile,

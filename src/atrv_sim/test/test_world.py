@@ -4,9 +4,13 @@ import dataclasses
 import math
 import threading
 
+import mujoco
+import numpy as np
 import pytest
 
+from atrv_common.config_files import config_file
 from atrv_common.profiles import load_objects, load_robot_geometry
+from atrv_description.urdf import robot_description_of
 from atrv_sim.world import (
     ARM_JOINTS,
     CLUTCHED_JOINTS,
@@ -47,6 +51,34 @@ def test_every_object_builds_and_the_start_pose_touches_the_plate(name):
         assert float((gap ** 2).sum()) ** 0.5 < 1e-6
         assert world.opening() == 0.0
         assert world.snapshot()[world.object_joint][0] == 0.0
+
+
+@pytest.mark.parametrize('robot', [ROBOT, dataclasses.replace(
+    ROBOT, arm_length_m=0.5, hand_length_m=0.2, mount_x_m=-0.3, mount_y_m=0.1, mount_z_m=0.6,
+    grasp_height_m=0.95)], ids=['robot.yaml', 'edited'])
+def test_the_simulated_arm_is_the_robot_descriptions(robot):
+    """MuJoCo's forward kinematics of the simulated arm and of the URDF (compiled with its fixed
+    links kept) agree for any joint positions: same joints, axes, offsets and magnet."""
+    sim = mujoco.MjModel.from_xml_string(build_mjcf(robot, HUMAN))
+    urdf = robot_description_of(robot, driver_params=config_file('sim.yaml'))
+    description = mujoco.MjModel.from_xml_string(urdf.replace(
+        '<robot name="atrv">',
+        '<robot name="atrv"><mujoco><compiler fusestatic="false"/></mujoco>', 1))
+    sim_data, description_data = mujoco.MjData(sim), mujoco.MjData(description)
+    frames = (('arm', 'arm_link'), ('wrist', 'wrist_link'), ('hand', 'hand_link'))
+    for q in np.random.default_rng(5).uniform(-2.0, 2.0, (20, len(ARM_JOINTS))):
+        for name, position in zip(ARM_JOINTS, q):
+            sim_data.qpos[sim.joint(name).qposadr[0]] = position
+            description_data.qpos[description.joint(name).qposadr[0]] = position
+        mujoco.mj_kinematics(sim, sim_data)
+        mujoco.mj_kinematics(description, description_data)
+        for body, link in frames:
+            assert sim_data.body(body).xpos == pytest.approx(
+                description_data.body(link).xpos, abs=1e-9)
+            assert sim_data.body(body).xmat == pytest.approx(
+                description_data.body(link).xmat, abs=1e-9)
+        assert sim_data.site('magnet').xpos == pytest.approx(
+            description_data.body('magnet_link').xpos, abs=1e-9)
 
 
 def test_the_model_has_the_files_dimensions():
