@@ -4,8 +4,9 @@ success angle (by /sim/ground_truth, and as door_opener reports it) and for the 
 per object with the planner's start pose (gamma = auto), drive 1 m/s and 1 m/s^2 from
 config/sim.yaml. Goal (issue 7): <= 2.0 s drive-away for the human door.
 
-Each trial brings up sim_world, arm_driver, base_bridge and door_opener as real processes in
-a domain of their own (trial_stack, as `door_trials demo` does), and ends them by PID.
+Each trial brings up bringup.yaml's sim variant without the trial_recorder (sim_world,
+arm_driver, base_bridge, door_opener, the lifecycle manager) as real processes in a domain of
+their own (trial_stack, as `door_trials demo` does), and ends them by PID.
 
     python bench/bench_door_opening.py [--objects human cage] [--repeats 3]
 """
@@ -19,16 +20,18 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from atrv_bringup.description import load_bringup
 from atrv_common.config_files import config_file
 from atrv_common.profiles import load_objects
 from atrv_trials.trial_runner import _LATCHED, TrialRunner
 from atrv_trials.trial_stack import (
-    PARTS,
+    BRINGUP_VARIANT,
     SimStack,
     StackError,
     stack_parameters,
@@ -41,9 +44,11 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
     params_file = config_file('sim.yaml')
     params = stack_parameters(params_file, {'door_opener': {'object_profile': name}},
                               out / 'dev')
-    parts = tuple(p for p in PARTS if p.label != 'trial_recorder')
+    bringup = load_bringup(BRINGUP_VARIANT)
+    bringup = replace(bringup, nodes=tuple(n for n in bringup.nodes
+                                           if n.name != 'trial_recorder'))
     stack = SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
-                     parts=parts, cwd=repo)
+                     bringup=bringup, cwd=repo)
     profile = load_objects()[name]
     joint = 'drawer_slide' if profile.kind == 'drawer' else 'door_hinge'
     target = success_threshold(profile)
@@ -63,7 +68,7 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
                 phases.append((time.monotonic(), msg.data))
         runner.node.create_subscription(JointState, '/sim/ground_truth', on_truth, 100)
         runner.node.create_subscription(String, '/door_opening/phase', on_phase, _LATCHED)
-        stack.start(runner.is_up, runner.activate)
+        stack.start(runner.is_up, runner.startup)
         deadline = time.monotonic() + 60.0
         while True:
             ok, message = runner.start_trial()

@@ -1,8 +1,9 @@
 """The packages as colcon, rosdep and `ros2 run` see them, checked from the sources.
 
 - every package is a valid ament_python package whose executables colcon installed;
-- every package.xml declares exactly what its code imports or starts (a missing dependency
-  breaks rosdep on the robot, a surplus one drags tooling onto it);
+- every package.xml declares exactly what its code and launch files import or start, and the
+  packages of the bring-up variant it brings up (a missing dependency breaks rosdep on the
+  robot, a surplus one drags tooling onto it);
 - the ROS-free cores import no ROS client library, transitively;
 - the robot runtime imports without the offline tooling (matplotlib, mcap, the simulator).
 
@@ -35,7 +36,8 @@ PYTHON_KEYS = {
     'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
     'rosbags': 'python3-rosbags', 'catkin_pkg': 'python3-catkin-pkg',
 }
-ROS_MODULES = {'rclpy', 'rcl_interfaces', 'lifecycle_msgs', 'std_srvs', 'ament_index_python'}
+ROS_MODULES = {'rclpy', 'rcl_interfaces', 'lifecycle_msgs', 'std_srvs', 'ament_index_python',
+               'launch', 'launch_ros'}
 
 # Modules that map ROS onto a core: the only ones allowed to import rclpy or message types.
 ROS_FACING = {
@@ -47,10 +49,16 @@ ROS_FACING = {
     'atrv_sim': {'node', 'rflex_emulator_main', 'arm_emulator_main'},
     'atrv_trials': {'spun_node', 'trial_runner', 'cli_trials', 'cli'},
     'atrv_testing': set(),
-    'atrv_bringup': set(),
+    'atrv_bringup': {'lifecycle_manager_node'},
 }
 # The robot runs these; none of them may need the offline tooling or the simulator.
-RUNTIME = ('atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening_behavior')
+RUNTIME = ('atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening_behavior',
+           'atrv_bringup')
+# The variant of config/bringup.yaml each package brings up: the packages of its nodes (the
+# optional ones excepted) are that package's run-time dependencies. sim.launch.py serves a
+# development workspace, where the simulator is built with atrv_trials: the robot's bring-up
+# package does not depend on it.
+BROUGHT_UP = {'atrv_bringup': 'robot', 'atrv_trials': 'sim'}
 OFFLINE = ('matplotlib', 'mcap', 'mcap_ros2', 'mujoco', 'atrv_sim', 'atrv_trials',
            'atrv_testing', 'rosbags')
 
@@ -91,6 +99,16 @@ def _started(paths) -> set[str]:
     return found
 
 
+def _brought_up(name: str) -> set[str]:
+    """Packages of the nodes the package's bring-up variant starts, optional ones excepted."""
+    from atrv_bringup.description import load_bringup
+
+    if name not in BROUGHT_UP:
+        return set()
+    bringup = load_bringup(BROUGHT_UP[name], SRC / 'atrv_bringup' / 'config' / 'bringup.yaml')
+    return {n.package for n in bringup.all_nodes if not n.optional}
+
+
 def _keys(modules: set[str], ros: set[str]) -> set[str]:
     keys = set()
     for m in modules:
@@ -102,7 +120,12 @@ def _keys(modules: set[str], ros: set[str]) -> set[str]:
 
 
 def _code(name: str) -> list[Path]:
+    """The package's Python modules (importable here; the launch files are not)."""
     return sorted((SRC / name / name).rglob('*.py'))
+
+
+def _launch_files(name: str) -> list[Path]:
+    return sorted((SRC / name / 'launch').glob('*.py'))
 
 
 def _tests(name: str) -> list[Path]:
@@ -134,7 +157,8 @@ def test_package_manifest(name):
 def test_package_xml_declares_exactly_what_the_code_imports_or_starts(name):
     pkg = parse_package(SRC / name / 'package.xml')
     ros = _ros_message_packages() | ROS_MODULES
-    runtime = _keys(_imports(_code(name)) | _started(_code(name)), ros) - {name}
+    code = _code(name) + _launch_files(name)
+    runtime = (_keys(_imports(code) | _started(code), ros) | _brought_up(name)) - {name}
     tested = _keys(_imports(_tests(name)) | _started(_tests(name)), ros) - {name} - runtime
     exec_depends = {d.name for d in pkg.exec_depends}
     test_depends = {d.name for d in pkg.test_depends}
@@ -144,6 +168,13 @@ def test_package_xml_declares_exactly_what_the_code_imports_or_starts(name):
     assert test_depends == tested, (
         f'{name}: test_depend missing {sorted(tested - test_depends)}, '
         f'surplus {sorted(test_depends - tested)}')
+
+
+def test_the_dependency_test_counts_launch_files_and_the_brought_up_variant():
+    assert 'launch_ros' in _imports(_launch_files('atrv_bringup'))
+    assert {'robot_state_publisher', 'clutch_arm_driver'} <= _brought_up('atrv_bringup')
+    assert 'atrv_sim' not in _brought_up('atrv_bringup')
+    assert 'atrv_sim' in _brought_up('atrv_trials')
 
 
 def test_the_dependency_test_sees_a_missing_and_a_started_package(tmp_path):
@@ -185,7 +216,7 @@ def test_executables_installed(name):
 def test_bringup_installs_every_params_file():
     share = INSTALL / 'atrv_bringup' / 'share' / 'atrv_bringup' / 'config'
     names = sorted(p.name for p in (SRC / 'atrv_bringup' / 'config').glob('*.yaml'))
-    assert names == ['doors.yaml', 'hardware.yaml', 'robot.yaml', 'sim.yaml']
+    assert names == ['bringup.yaml', 'doors.yaml', 'hardware.yaml', 'robot.yaml', 'sim.yaml']
     for n in names:
         assert (share / n).is_file(), share / n
 
@@ -216,7 +247,7 @@ def _import_blocking(modules: list[str], blocked: set[str]) -> subprocess.Comple
                           timeout=120)
 
 
-@pytest.mark.parametrize('name', [p for p in sorted(ROS_FACING) if p != 'atrv_bringup'])
+@pytest.mark.parametrize('name', sorted(ROS_FACING))
 def test_ros_free_cores_import_without_rclpy(name):
     """Every module but the package's ROS-facing ones imports with rclpy and the message
     packages unavailable (so the check is transitive, not a grep)."""

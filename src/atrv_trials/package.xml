@@ -8,11 +8,11 @@
   <license>Apache-2.0</license>
 
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>atrv_base_bridge</exec_depend>
+  <exec_depend>atrv_bringup</exec_depend>
   <exec_depend>atrv_common</exec_depend>
   <exec_depend>atrv_recorder</exec_depend>
   <exec_depend>atrv_sim</exec_depend>

@@ -1,4 +1,5 @@
-# Parameters for the real robot: `ros2 run <pkg> <exe> --ros-args --params-file config/hardware.yaml`
+# Parameters for the real robot: `ros2 launch atrv_bringup robot.launch.py` reads this file, or
+# `ros2 run <pkg> <exe> --ros-args --params-file config/hardware.yaml` for each node.
 # One section per node; each node rejects parameters it does not declare.
 
 # ---- base_bridge (atrv_base_bridge) ----
@@ -6,7 +7,7 @@ base_bridge:
   ros__parameters:
     port: /dev/ttyUSB0
     baudrate: 115200
-    # false: bring it up with `ros2 lifecycle set /base_bridge configure` then `activate`
+    # false: the lifecycle manager brings it up (or `ros2 lifecycle set /base_bridge configure`)
     autostart: false
     hardware_id: atrv-rflex
     # full-size ATRV (KTH driver); calibrate on the robot
@@ -76,7 +77,7 @@ arm_driver:
     joint_state_rate_hz: 125.0
     diagnostics_rate_hz: 4.0
 
-# ---- trial_recorder (door_opening_behavior) ----
+# ---- trial_recorder (atrv_recorder) ----
 trial_recorder:
   ros__parameters:
     output_dir: trials
@@ -112,3 +113,16 @@ door_opener:
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     tick_hz: 50.0
+
+# ---- lifecycle_manager (atrv_bringup) ----
+# Configures, then activates, the lifecycle nodes of bringup.yaml's robot variant, in its order
+# (the launch file passes them as node_names); `ros2 service call /lifecycle_manager/startup
+# std_srvs/srv/Trigger` when autostart is false.
+lifecycle_manager:
+  ros__parameters:
+    bringup_variant: robot
+    bringup_file: ''            # '' = atrv_bringup's installed bringup.yaml
+    autostart: false
+    service_timeout_s: 10.0
+    transition_timeout_s: 30.0  # the arm homes in activate (homing_timeout_s 15 s)
+    diagnostics_period_s: 1.0

@@ -6,7 +6,8 @@ base_bridge:
   ros__parameters:
     port: /tmp/atrv_sim/default/rflex
     baudrate: 115200
-    # no lifecycle manager in simulation: configure + activate at start-up
+    # true: started on its own (the tests) it configures and activates itself; the bring-up
+    # (launch files, `door_trials demo`) sets it false and the lifecycle manager drives it
     autostart: true
     hardware_id: atrv-rflex-sim
     distance_units_per_m: 143214.0
@@ -57,7 +58,7 @@ rflex_emulator:
 # ---- arm_driver (clutch_arm_driver) ----
 arm_driver:
   ros__parameters:
-    autostart: true
+    autostart: true             # as base_bridge's
     can_interface: slcan
     can_channel: /tmp/atrv_sim/default/can0
     can_bitrate: 500000
@@ -163,7 +164,7 @@ sim_world:
     homed_at_start: false
     silent_module_joint: wrist_yaw_joint
 
-# ---- trial_recorder (door_opening_behavior) ----
+# ---- trial_recorder (atrv_recorder) ----
 trial_recorder:
   ros__parameters:
     output_dir: trials
@@ -200,3 +201,14 @@ door_opener:
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     tick_hz: 50.0
+
+# ---- lifecycle_manager (atrv_bringup) ----
+# bringup.yaml's sim variant; `door_trials demo` passes node_names and calls ~/startup itself.
+lifecycle_manager:
+  ros__parameters:
+    bringup_variant: sim
+    bringup_file: ''            # '' = atrv_bringup's installed bringup.yaml
+    autostart: false
+    service_timeout_s: 10.0
+    transition_timeout_s: 30.0  # the arm homes in activate (homing_timeout_s 15 s)
+    diagnostics_period_s: 1.0

@@ -152,7 +152,7 @@ def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str,
         domain = stack.allocate()
         print(f'[{label}] ROS_DOMAIN_ID {domain}, logs in {stack.log_dir}', flush=True)
         runner = TrialRunner(domain)
-        stack.start(runner.is_up, runner.activate,
+        stack.start(runner.is_up, runner.startup,
                     progress=lambda text: print(f'[{label}] {text}', flush=True))
         return _follow_trial(stack, runner, args.trial_timeout_s, label,
                              ready_timeout_s=args.startup_timeout_s)

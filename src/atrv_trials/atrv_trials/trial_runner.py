@@ -1,5 +1,6 @@
-"""The demo's and sweep's own rclpy node: is a part up, activate lifecycle parts, start a trial,
-follow its phase and door angle, wait for the result and the recorder's file."""
+"""The demo's and sweep's own rclpy node: is a part up, ask the lifecycle manager to bring the
+drivers up, start a trial, follow its phase and door angle, wait for the result and the
+recorder's file."""
 
 from __future__ import annotations
 
@@ -7,14 +8,12 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
+from atrv_bringup.description import NodeSpec
 from atrv_trials.spun_node import SpunNode
-from atrv_trials.trial_stack import Part
 
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -75,69 +74,39 @@ class TrialRunner(SpunNode):
             self.recording_history.append(msg.data)
 
     # -- graph and services --------------------------------------------------------------------
-    def is_up(self, part: Part) -> bool:
+    def is_up(self, part: NodeSpec) -> bool:
         """On the graph, and for the parts a trial depends on, ready: a node is on the graph
         before its constructor has made its publishers and subscriptions."""
         names = {(ns.rstrip('/') + '/' + n) for n, ns in
                  self.node.get_node_names_and_namespaces()}
-        if part.node not in names:
+        if part.fq_name not in names:
             return False
         with self.lock:
             phase_seen, recording_seen = self.phase is not None, self.recording is not None
-        if part.label == 'sim_world':
+        if part.name == 'sim_world':
             # its node joins the graph before the world and the device links exist; the ground
             # truth publisher comes after them, and the drivers open those links at once
             return self.node.count_publishers('/sim/ground_truth') > 0
-        if part.label == 'door_opener':
+        if part.name == 'door_opener':
             return phase_seen  # its latched phase reached us
-        if part.label == 'trial_recorder':
+        if part.name == 'trial_recorder':
             subscribers = self.node.get_subscriptions_info_by_topic('/door_opening/phase')
-            name = part.node.rsplit('/', 1)[-1]
-            return recording_seen and any(i.node_name == name for i in subscribers)
+            return recording_seen and any(i.node_name == part.name for i in subscribers)
+        if part.name == 'lifecycle_manager':
+            # the client made now has time to be discovered before ~/startup is called
+            return self.client(Trigger, f'{part.fq_name}/startup').service_is_ready()
         return True
 
-    def _lifecycle_state(self, part: Part) -> str | None:
-        reply = self.call_service(GetState, f'{part.node}/get_state', GetState.Request(), 5.0,
-                                  resend_s=1.0)
-        return None if reply is None else reply.current_state.label
-
-    def activate(self, part: Part, autostarts: bool = False,
-                 timeout_s: float = 30.0) -> str | None:
-        """Bring a lifecycle part to 'active'; None = ok, else what went wrong.
-
-        A part that autostarts owns its own transitions, so it is only watched until it is
-        active (sending transitions too would race its own). Otherwise this configures and
-        activates it; ChangeState answers once the transition (the arm's homing) is done.
-        """
-        deadline = time.monotonic() + timeout_s
-        label = self._lifecycle_state(part)
-        if label is None:
-            return 'get_state did not answer: not a lifecycle node?'
-        if autostarts:
-            while label != 'active':
-                if label in ('finalized', 'errorprocessing') or time.monotonic() >= deadline:
-                    return f'autostart did not reach active (state {label!r})'
-                time.sleep(0.1)
-                label = self._lifecycle_state(part)
-                if label is None:
-                    return 'get_state stopped answering'
-            return None
-        for transition, start_label in ((Transition.TRANSITION_CONFIGURE, 'unconfigured'),
-                                        (Transition.TRANSITION_ACTIVATE, 'inactive')):
-            if label != start_label:
-                continue
-            reply = self.call_service(ChangeState, f'{part.node}/change_state',
-                                      ChangeState.Request(transition=Transition(id=transition)),
-                                      max(0.1, deadline - time.monotonic()))
-            if reply is not None and not reply.success:
-                return f'transition {transition} from {label!r} refused'
-            # Not safe to resend: a lost reply is judged by the state the node is in now.
-            label = self._lifecycle_state(part)
-            if label is None:
-                return 'get_state stopped answering'
-            if reply is None and label == start_label:
-                return f'transition {transition} from {start_label!r} timed out'
-        return None if label == 'active' else f'in lifecycle state {label!r}'
+    def startup(self, manager: NodeSpec, timeout_s: float = 120.0,
+                resend_s: float = 30.0) -> tuple[bool, str]:
+        """The lifecycle manager's ~/startup: (success, its message). Sent again when no reply
+        came in `resend_s`: a startup leaves active nodes alone, so a second one only finishes
+        the first (the manager runs them one after the other) or fails the same way."""
+        reply = self.call_service(Trigger, f'{manager.fq_name}/startup', Trigger.Request(),
+                                  timeout_s, resend_s=resend_s)
+        if reply is None:
+            return False, f'{manager.fq_name}/startup did not answer within {timeout_s:.0f} s'
+        return bool(reply.success), reply.message
 
     def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
         """Call /door_opening/start. A start is not safe to repeat, so a lost reply is judged

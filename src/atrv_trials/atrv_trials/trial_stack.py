@@ -1,9 +1,12 @@
 """Bring the simulated stack up part by part, and say which part failed (ROS-free).
 
-Each part is started from the colcon install space with config/sim.yaml in one domain of its
-own (`atrv_trials.processes`), then waited for until its node is on the graph; the check is handed
-in (`is_up`), so this module never imports rclpy. Parts come up in order, so the first one that
-dies or never appears is the one named in the `StackError`.
+The parts are the nodes of bringup.yaml's `sim` variant (`atrv_bringup.description`, which the
+launch files read too), in its order, the lifecycle manager last. Each is started from the
+colcon install space with config/sim.yaml in one domain of its own (`atrv_trials.processes`),
+then waited for until its node is on the graph; then the lifecycle manager's ~/startup brings
+the lifecycle nodes to active. The checks are handed in (`is_up`, `startup`), so this module
+never imports rclpy. Parts come up in order, so the first one that dies, never appears or fails
+its lifecycle transition is the one named in the `StackError`.
 
 `stack_parameters` is the one place where the parts' settings that must agree are derived from
 each other (the demo, the sweep and the full-stack tests all use it): sim_world builds the
@@ -14,14 +17,17 @@ device directory, and door_opener's overrides are checked against its declared p
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from atrv_bringup.description import Bringup, NodeSpec, load_bringup, robot_description_xml
+from atrv_bringup.lifecycle_sequence import parse_failure
 from atrv_common.config_files import config_file
 from atrv_common.params import validate
 from atrv_trials.processes import (
@@ -34,25 +40,7 @@ from atrv_trials.processes import (
 from door_opening_behavior import opener_params
 from door_opening_behavior.approach import Pose2D
 
-
-@dataclass(frozen=True)
-class Part:
-    label: str
-    package: str
-    executable: str
-    node: str                       # fully qualified node name that shows it is up
-    lifecycle: bool = False         # brought to 'active' after it appears
-
-
-PARTS: tuple[Part, ...] = (
-    Part('sim_world', 'atrv_sim', 'sim_world', '/sim_world'),
-    Part('arm_driver', 'clutch_arm_driver', 'arm_driver', '/arm_driver', lifecycle=True),
-    Part('base_bridge', 'atrv_base_bridge', 'base_bridge', '/base_bridge', lifecycle=True),
-    # The recorder before the behaviour: DDS matching of its phase subscription can take a few
-    # seconds on a loaded machine, and it must be matched before the first phase change.
-    Part('trial_recorder', 'atrv_recorder', 'trial_recorder', '/trial_recorder'),
-    Part('door_opener', 'door_opening_behavior', 'door_opener', '/door_opener'),
-)
+BRINGUP_VARIANT = 'sim'
 
 
 class StackError(RuntimeError):
@@ -138,7 +126,7 @@ class SimStack:
     log_dir: Path
     params_file: Path
     overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
-    parts: Sequence[Part] = PARTS
+    bringup: Bringup | None = None      # default: bringup.yaml's sim variant, as installed
     install: Path | None = None
     cwd: Path | None = None
     startup_timeout_s: float = 30.0
@@ -159,55 +147,106 @@ class SimStack:
                                       install=self.install or find_install_dir(), cwd=self.cwd)
         return self.lease.domain_id
 
-    def autostarts(self, part: Part) -> bool:
-        """Whether the part's own `autostart` parameter (params file, then overrides) has it
-        configure and activate itself."""
-        node = part.node.rsplit('/', 1)[-1]
-        values = {**read_sections(self.params_file).get(node, {}),
-                  **self.overrides.get(part.label, {})}
-        return bool(values.get('autostart', False))
-
-    def start(self, is_up: Callable[[Part], bool],
-              activate: Callable[[Part, bool], str | None] = lambda part, autostarts: None,
-              progress: Callable[[str], None] = lambda text: None) -> None:
-        """Start every part in order; raise StackError naming the first that fails.
-
-        `activate(part, autostarts)` brings a lifecycle part to active (or, when it autostarts,
-        waits for it to get there) and returns an error text or None."""
-        self.allocate()
-        for part in self.parts:
-            progress(f'starting {part.label}')
-            self.start_part(part)
-            self.wait_up(part, is_up)
-            if part.lifecycle:
-                error = activate(part, self.autostarts(part))
-                if error:
-                    raise StackError(part.label, f'lifecycle activation failed: {error}',
-                                     log_tail(self.procs[part.label]))
-            progress(f'{part.label} is up')
-
-    def start_part(self, part: Part) -> ManagedProcess:
+    def _share(self, package: str) -> Path:
         assert self.group is not None
-        ros_args = ros_param_args(self.overrides.get(part.label, {}))
+        return self.group.install / package / 'share' / package
+
+    def installed(self, part: NodeSpec) -> bool:
+        """Its executable (and robot description) is in the install space run from."""
+        assert self.group is not None
+        urdf = part.robot_description_file(self._share)
+        return ((self.group.install / part.package / 'lib' / part.package /
+                 part.executable).exists() and (urdf is None or urdf.is_file()))
+
+    def parts(self) -> Bringup:
+        """The bring-up this stack runs, without the optional parts that are not installed."""
+        self.allocate()
+        if self.bringup is None:
+            self.bringup = load_bringup(BRINGUP_VARIANT)
+        return self.bringup.installed(self.installed)
+
+    def start(self, is_up: Callable[[NodeSpec], bool],
+              startup: Callable[[NodeSpec], tuple[bool, str]],
+              progress: Callable[[str], None] = lambda text: None) -> None:
+        """Start every part in order, then `startup(manager)` (its ~/startup: the lifecycle
+        nodes to active); raise StackError naming the first part that fails."""
+        bringup = self.parts()
+        for name in bringup.skipped:
+            progress(f'{name}: not installed, left out')
+        managed = bringup.overrides(manager_autostart=False)
+        for part in bringup.all_nodes:
+            progress(f'starting {part.name}')
+            self.start_part(part, managed.get(part.name, {}))
+            self.wait_up(part, is_up)
+            progress(f'{part.name} is up')
+        manager = bringup.manager
+        progress(f'{manager.name}: configuring, then activating '
+                 f'{", ".join(bringup.lifecycle_nodes)}')
+        ok, message = self._while_alive(lambda: startup(manager))
+        if not ok:
+            failed = parse_failure(message)
+            label = failed[0].strip('/') if failed and failed[0].strip('/') in self.procs \
+                else manager.name
+            reason = message.split(': ', 1)[1] if label != manager.name else message
+            raise StackError(label, f'{reason} (lifecycle_manager startup)',
+                             log_tail(self.procs[label]))
+        progress(f'{manager.name}: {message}')
+
+    def _while_alive(self, call: Callable[[], tuple[bool, str]]) -> tuple[bool, str]:
+        """`call()`'s result, raising StackError as soon as a part's process ends meanwhile."""
+        result: list[tuple[bool, str]] = []
+        errors: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                result.append(call())
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+                errors.append(exc)
+        worker = threading.Thread(target=run, name='stack-startup', daemon=True)
+        worker.start()
+        while worker.is_alive():
+            self.check_alive()
+            worker.join(timeout=0.1)
+        if errors:
+            raise errors[0]
+        return result[0]
+
+    def start_part(self, part: NodeSpec,
+                   managed: Mapping[str, object] | None = None) -> ManagedProcess:
+        """Start one part: the params file, then the bring-up's settings (`managed`), then this
+        run's overrides."""
+        assert self.group is not None
+        ros_args = ros_param_args({**(managed or {}), **self.overrides.get(part.name, {})})
         try:
-            proc = self.group.start(part.package, part.executable, params_file=self.params_file,
-                                    ros_args=ros_args, node_name=part.node.rsplit('/', 1)[-1])
-        except (FileNotFoundError, PermissionError, OSError) as exc:
-            raise StackError(part.label, f'cannot start {part.package}/{part.executable}: '
-                                         f'{exc}') from exc
-        self.procs[part.label] = proc
+            params_file = self._params_file(part)
+            proc = self.group.start(part.package, part.executable, params_file=params_file,
+                                    ros_args=ros_args, node_name=part.name)
+        except (FileNotFoundError, PermissionError, OSError, ValueError) as exc:
+            raise StackError(part.name, f'cannot start {part.package}/{part.executable}: '
+                                        f'{exc}') from exc
+        self.procs[part.name] = proc
         return proc
 
-    def wait_up(self, part: Part, is_up: Callable[[Part], bool]) -> None:
-        proc = self.procs[part.label]
+    def _params_file(self, part: NodeSpec) -> Path:
+        """config/sim.yaml, or for robot_state_publisher a file with its URDF."""
+        urdf = part.robot_description_file(self._share)
+        if urdf is None:
+            return self.params_file
+        path = self.log_dir / f'{part.name}.params.yaml'
+        path.write_text(yaml.safe_dump({part.name: {'ros__parameters': {
+            'robot_description': robot_description_xml(urdf)}}}))
+        return path
+
+    def wait_up(self, part: NodeSpec, is_up: Callable[[NodeSpec], bool]) -> None:
+        proc = self.procs[part.name]
         deadline = time.monotonic() + self.startup_timeout_s
         while True:
             self.check_alive()
             if is_up(part):
                 return
             if time.monotonic() >= deadline:
-                raise StackError(part.label, f'never came up: node {part.node} not on the graph '
-                                             f'after {self.startup_timeout_s:.0f} s',
+                raise StackError(part.name, f'never came up: node {part.fq_name} not on the '
+                                            f'graph after {self.startup_timeout_s:.0f} s',
                                  log_tail(proc))
             time.sleep(0.1)
 

@@ -1,0 +1,48 @@
+# The bring-up: which nodes run, in start order, from which package and executable, with which
+# params file, and which of them the lifecycle manager configures (all, in this order) and then
+# activates (all, in this order). One reader, atrv_bringup.description; launch/robot.launch.py,
+# launch/sim.launch.py, the lifecycle manager (`bringup_variant`) and `door_trials demo` use it.
+#
+# A node runs in every variant unless `variants` names some. `optional_in` names the variants
+# that run without the node where its package is not installed. `robot_description` is
+# share/<package>/<path> of the URDF (xacro) that robot_state_publisher publishes.
+
+variants:
+  robot:
+    params_file: hardware.yaml      # in share/atrv_bringup/config
+  sim:
+    params_file: sim.yaml
+
+nodes:
+  - name: sim_world                 # the hardware's stand-in: its device links must exist
+    package: atrv_sim               # before the drivers open them
+    executable: sim_world
+    variants: [sim]
+  # The arm is configured and activated before the base: it homes while the base's brake is on.
+  - name: arm_driver
+    package: clutch_arm_driver
+    executable: arm_driver
+    lifecycle: true
+  - name: base_bridge
+    package: atrv_base_bridge
+    executable: base_bridge
+    lifecycle: true
+  # The recorder before the behaviour: DDS matching of its phase subscription can take a few
+  # seconds on a loaded machine, and it must be matched before the first phase change.
+  - name: trial_recorder
+    package: atrv_recorder
+    executable: trial_recorder
+  - name: door_opener
+    package: door_opening_behavior
+    executable: door_opener
+  - name: robot_state_publisher
+    package: robot_state_publisher
+    executable: robot_state_publisher
+    robot_description: atrv_description/urdf/atrv.urdf.xacro
+    optional_in: [sim]
+
+# Started after the nodes; its node_names are the lifecycle nodes above, in order.
+lifecycle_manager:
+  name: lifecycle_manager
+  package: atrv_bringup
+  executable: lifecycle_manager
