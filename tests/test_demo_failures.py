@@ -30,7 +30,7 @@ open(os.environ['STUB_PID_DIR'] + '/' + os.path.basename(sys.argv[0]), 'w').writ
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 rclpy.init(args=sys.argv)
-node = LifecycleNode('stub')  # a lifecycle node that autostarts, as sim.yaml has the drivers do
+node = LifecycleNode('stub')  # already active: the lifecycle manager finds it so and leaves it
 node.trigger_configure()
 node.trigger_activate()
 truth = node.create_publisher(JointState, '/sim/ground_truth', 1)  # sim_world's "world is up"
@@ -163,11 +163,13 @@ except BaseException:
 
 
 RECORDER_LIB = Path('atrv_recorder') / 'lib' / 'atrv_recorder'
+MANAGER_LIB = Path('atrv_bringup') / 'lib' / 'atrv_bringup'
 DOOR_TRIALS = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
 
 
 def make_contract_install(root: Path) -> Path:
-    """Stand-ins for sim_world, the drivers and door_opener; the real trial_recorder."""
+    """Stand-ins for sim_world, the drivers and door_opener; the real trial_recorder and
+    lifecycle manager."""
     install = make_install(root, STUB_NODE)
     for pkg, exe, text in (('atrv_base_bridge', 'base_bridge', STUB_NODE),
                            ('door_opening_behavior', 'door_opener', FAKE_BEHAVIOR)):
@@ -175,9 +177,9 @@ def make_contract_install(root: Path) -> Path:
         d.mkdir(parents=True, exist_ok=True)
         (d / exe).write_text(text)
         (d / exe).chmod(0o755)
-    (install / RECORDER_LIB).mkdir(parents=True, exist_ok=True)
-    recorder = RECORDER_LIB / 'trial_recorder'
-    (install / recorder).symlink_to(INSTALL / recorder)
+    for real in (RECORDER_LIB / 'trial_recorder', MANAGER_LIB / 'lifecycle_manager'):
+        (install / real.parent).mkdir(parents=True, exist_ok=True)
+        (install / real).symlink_to(INSTALL / real)
     return install
 
 
@@ -239,7 +241,8 @@ def test_signal_mid_trial_stops_every_part(tmp_path, command, sig):
     try:
         wait_until(lambda: 'phase drive_away' in log.read_text(), 90.0, 'the trial driving')
         parts = _children(demo.pid)
-        assert len(parts) == 5, log.read_text()
+        # sim_world, arm_driver, base_bridge, trial_recorder, door_opener, lifecycle_manager
+        assert len(parts) == 6, log.read_text()
         demo.send_signal(sig)
         status = demo.wait(timeout=60)
     finally:

@@ -54,17 +54,12 @@ def _stop_by_pid(proc: subprocess.Popen) -> None:
             continue
 
 
-@pytest.mark.parametrize('lifecycle_args', [
-    [],
-    ['-p', 'arm_driver:autostart:=false', '-p', 'base_bridge:autostart:=false'],
-], ids=['drivers-autostart', 'demo-drives-lifecycle'])
-def test_demo_opens_the_human_door_end_to_end(tmp_path, lifecycle_args):
-    """The README's first command. With the drivers' autostart off, the demo itself must
-    configure and activate them."""
+def test_demo_opens_the_human_door_end_to_end(tmp_path):
+    """The README's first command; the lifecycle manager brings the drivers up."""
     door_trials = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / \
         'door_trials'
     out = tmp_path / 'demo'
-    proc = subprocess.Popen([str(door_trials), 'demo', '--out', str(out), *lifecycle_args],
+    proc = subprocess.Popen([str(door_trials), 'demo', '--out', str(out)],
                             cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -77,6 +72,7 @@ def test_demo_opens_the_human_door_end_to_end(tmp_path, lifecycle_args):
         _stop_by_pid(proc)
     assert proc.returncode == 0, stdout
     assert 'outcome: success' in stdout, stdout
+    assert 'lifecycle_manager: active: arm_driver, base_bridge' in stdout, stdout
     assert re.search(r'phase drive_away +door +\d+\.\d deg', stdout), 'progress shown'
     bag = Path(re.search(r'^bag: +(\S+)$', stdout, re.M).group(1))
     plot = Path(re.search(r'^plot: +(\S+)$', stdout, re.M).group(1))

@@ -1,8 +1,9 @@
-"""door_trials' TrialRunner against a stand-in /door_opening/start server, over real DDS.
+"""door_trials' TrialRunner against stand-in /door_opening/start and /lifecycle_manager/startup
+servers, over real DDS.
 
 The stand-in is a second rclpy context (its own DDS participant) in this process. A reply that
 DDS drops cannot be provoked on purpose, so the stand-in withholds it instead: its callback
-publishes the phase a real door_opener would (or, for get_state, serves the next request) and
+publishes the phase a real door_opener would (or, for startup, serves the next request) and
 answers only after the runner gave up.
 """
 
@@ -11,15 +12,13 @@ from __future__ import annotations
 import threading
 
 import pytest
-from lifecycle_msgs.msg import State
-from lifecycle_msgs.srv import GetState
 from rclpy.callback_groups import ReentrantCallbackGroup
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from atrv_bringup.description import load_bringup
 from atrv_trials.spun_node import SpunNode
 from atrv_trials.trial_runner import TrialRunner
-from atrv_trials.trial_stack import Part
 from rosharness import RosProbe, latched_qos, wait_until
 
 pytestmark = pytest.mark.system
@@ -94,22 +93,39 @@ def test_no_reply_and_no_phase_change_is_a_failure(ros_domain, runner):
         server.close()
 
 
-def test_get_state_is_asked_again_when_its_reply_does_not_come(ros_domain, runner):
-    ros = SpunNode(ros_domain, 'arm_driver', threads=2)
+def test_startup_is_sent_again_when_its_reply_does_not_come(ros_domain, runner):
+    ros = SpunNode(ros_domain, 'lifecycle_manager', threads=2)
     released, calls = threading.Event(), []
 
-    def on_get_state(request, response):
+    def on_startup(request, response):
         calls.append(1)
         if len(calls) == 1:
             released.wait(10.0)     # the first reply comes too late: as if it were lost
-        response.current_state = State(id=State.PRIMARY_STATE_ACTIVE, label='active')
+        response.success, response.message = True, 'active: arm_driver, base_bridge'
         return response
-    ros.node.create_service(GetState, '/arm_driver/get_state', on_get_state,
+    ros.node.create_service(Trigger, '/lifecycle_manager/startup', on_startup,
                             callback_group=ReentrantCallbackGroup())
     try:
-        part = Part('arm_driver', 'clutch_arm_driver', 'arm_driver', '/arm_driver', lifecycle=True)
-        assert runner.activate(part, autostarts=True, timeout_s=10.0) is None
+        manager = load_bringup('sim').manager
+        wait_until(lambda: runner.is_up(manager), 10.0, 'the stand-in manager on the graph')
+        assert runner.startup(manager, timeout_s=10.0, resend_s=1.0) == (
+            True, 'active: arm_driver, base_bridge')
         assert len(calls) == 2
     finally:
         released.set()
+        ros.close()
+
+
+def test_a_failed_startup_returns_the_managers_message(ros_domain, runner):
+    ros = SpunNode(ros_domain, 'lifecycle_manager')
+
+    def on_startup(request, response):
+        response.success, response.message = False, 'arm_driver: configure failed: refused'
+        return response
+    ros.node.create_service(Trigger, '/lifecycle_manager/startup', on_startup)
+    try:
+        manager = load_bringup('sim').manager
+        assert runner.startup(manager, timeout_s=10.0) == (
+            False, 'arm_driver: configure failed: refused')
+    finally:
         ros.close()
