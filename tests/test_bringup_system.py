@@ -5,7 +5,9 @@ demo` runs).
 - one trial from the paper's grasp pose (no approach, no homing) ends in success, the drivers
   having been configured and activated by ~/startup; ~/shutdown then leaves them unconfigured;
 - a driver that cannot open its device fails ~/startup with a message naming it and
-  `configure`, what was configured before it is cleaned up, and no node is left active.
+  `configure`, what was configured before it is cleaned up, and no node is left active;
+- the manager started from a params file alone takes the variant's lifecycle nodes, and
+  autostarts; an unknown variant stops it at start-up naming the parameter.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import time
 from dataclasses import replace
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.srv import GetState
 from std_srvs.srv import Trigger
 
@@ -24,7 +27,7 @@ from atrv_trials.trial_stack import BRINGUP_VARIANT, SimStack, StackError, stack
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.kinematics import load_robot
-from rosharness import CONFIG, INSTALL, REPO_ROOT, wait_until
+from rosharness import CONFIG, INSTALL, REPO_ROOT, wait_status, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -129,3 +132,29 @@ def test_a_driver_that_cannot_open_its_device_fails_startup_naming_it(
         if runner is not None:
             runner.close()
         stack.stop()
+
+
+def test_the_manager_takes_its_nodes_from_the_params_files_variant_and_autostarts(procs, probe):
+    """`ros2 run atrv_bringup lifecycle_manager --params-file config/hardware.yaml`: the robot
+    variant's lifecycle nodes, in order; with autostart and no driver running, startup fails
+    naming the first one, and /diagnostics says so."""
+    diag = probe.subscribe('/diagnostics', DiagnosticArray)
+    manager = procs.start('atrv_bringup', 'lifecycle_manager',
+                          params_file=CONFIG / 'hardware.yaml',
+                          ros_args=['-p', 'autostart:=true', '-p', 'service_timeout_s:=0.5'])
+    status = wait_status(diag, 'lifecycle_manager', lambda s: s.level == DiagnosticStatus.ERROR,
+                         timeout_s=20.0)
+    assert status.message.startswith(
+        'startup failed: arm_driver: configure failed: get_state did not answer'), status.message
+    assert {kv.key for kv in status.values} == {'arm_driver', 'base_bridge'}
+    assert 'managing, in this order: arm_driver, base_bridge' in manager.log()
+    assert manager.alive()
+
+
+def test_the_manager_refuses_an_unknown_variant_naming_the_parameter(procs):
+    manager = procs.start('atrv_bringup', 'lifecycle_manager',
+                          params_file=CONFIG / 'hardware.yaml',
+                          ros_args=['-p', 'bringup_variant:=moon'])
+    wait_until(lambda: not manager.alive(), 20.0, 'the manager exiting')
+    assert manager.popen.returncode == 2
+    assert "parameter 'bringup_variant': unknown bring-up variant 'moon'" in manager.log()
