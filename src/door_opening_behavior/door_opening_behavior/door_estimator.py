@@ -7,6 +7,10 @@ inverse kinematics (eqs. 5-8). We use odometry *relative to the grasp*: the base
 the drive-away started is composed with the nominal grasp pose in the door frame, so the estimate
 starts at exactly 0 (door shut) whatever error the approach left in the odom frame.
 
+`plan_from_grasp` is the operator's start: the robot already holds the shut handle, placed
+by hand; the door's pose is inferred from where the arm holds the plate (`door_pose_from_grasp`)
+and the plan runs from there, or is refused when its drive is predicted to fall short.
+
 `plan_trial` turns parameters (object, door pose in odom, theta3_0, gamma or auto) into the
 sequencer's `TrialPlan`: the grasp pose, arm targets, the success target, the estimate callable,
 where the straight drive must stop to keep the arm in its workspace, and the course model that
@@ -15,7 +19,10 @@ re-plans the heading from the estimate when course correction is on.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +30,12 @@ import numpy as np
 from atrv_common.profiles import ObjectProfile
 from door_opening_behavior.approach import Pose2D, wrap_angle
 from door_opening_behavior.braking import next_speed_mps, stopping_margin_m
-from door_opening_behavior.conversions import paper_to_joints
+from door_opening_behavior.conversions import (
+    PITCH_JOINT,
+    THETA3_JOINT,
+    THETA4_JOINT,
+    paper_to_joints,
+)
 from door_opening_behavior.corrected import CourseCorrector, corrected_drive
 from door_opening_behavior.hinge import hinge_mirror
 from door_opening_behavior.kinematics import DoorModel, DrawerModel, RobotProfile, model_for
@@ -230,7 +242,7 @@ def choose_start(model: DoorModel | DrawerModel, robot: RobotProfile,
                  accel_mps2: float, *, leaf_width_m: float | None = None,
                  step_rad: float = math.radians(1.0), margin_m: float = 0.03,
                  opening_margin: float | None = None, wall_clearance_m: float = 0.05,
-                 slower: bool = True) -> GammaChoice:
+                 slower: bool = True, nearest_gamma_rad: float | None = None) -> GammaChoice:
     """Fill in whichever of theta3_0 / gamma is None over the paper's range [0, 90] deg: the
     fastest predicted time to success under the sequencer's braking rule (`drive_time_s`; the
     success point at least `margin_m` before the end of the straight drive), among start poses
@@ -238,7 +250,8 @@ def choose_start(model: DoorModel | DrawerModel, robot: RobotProfile,
     of the wall and clear of the swinging leaf until it stops, preferring those whose predicted
     maximum clears the target by `opening_margin` (planner.plan's 5 deg / 3 cm). Without any
     success at `speed_mps`, slower speeds are tried (`slower`); without any at all, the largest
-    opening among collision-free poses."""
+    opening among collision-free poses. `nearest_gamma_rad`: the successes ranked by how close
+    their gamma is to this one instead of by time (the heading nearest an operator's)."""
     from door_opening_behavior import planner
 
     full = (0.0, math.pi / 2)
@@ -276,13 +289,16 @@ def choose_start(model: DoorModel | DrawerModel, robot: RobotProfile,
                                    arr.travel_m - margin_m, speed, accel_mps2, with_stop=True)
         times, stop = times.reshape(tt.shape), stop.reshape(tt.shape)
         for pool in (robust, np.ones(tt.shape, dtype=bool)):
-            score = np.where(np.isfinite(times) & pool, times, np.inf).ravel()
+            rank = times if nearest_gamma_rad is None else np.abs(gg - nearest_gamma_rad)
+            score = np.where(np.isfinite(times) & pool, rank, np.inf).ravel()
             order = np.argsort(score, kind='stable')
             order = order[np.isfinite(score[order])]
             pick = first_clear(order, stop) if order.size else None
             if pick is not None:
                 i = np.unravel_index(pick, tt.shape)
-                how = 'fastest to success' + ('' if pool is robust else ' (no margin)')
+                how = ('fastest to success' if nearest_gamma_rad is None
+                       else 'nearest heading to success') + ('' if pool is robust
+                                                             else ' (no margin)')
                 if speed < speed_mps:
                     how += f' at {speed:.2f} m/s (none at {speed_mps:.2f} m/s)'
                 return GammaChoice(float(tt[i]), float(gg[i]), float(times[i]), how, speed)
@@ -299,11 +315,14 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                theta3_0_rad: float | None, gamma_rad: float | None, *,
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
                wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
-               min_standoff_m: float = 0.5, course_correction: bool = False) -> TrialPlan:
+               min_standoff_m: float = 0.5, course_correction: bool = False,
+               at_grasp: bool = False) -> TrialPlan:
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
-    not on the drive-away's first tick).
+    not on the drive-away's first tick). `at_grasp`: the robot already holds the handle there
+    (`plan_from_grasp`), so nothing about getting there is planned or checked (no pre-grasp
+    pose, no re-aiming of the arm, no reachability).
 
     `door_in_odom`, theta3_0, gamma and everything in the plan are in the object's own frame
     (hinge.py): for a left hinge the planning and the estimate run on the mirror image, and the
@@ -321,7 +340,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         theta3_0_rad, gamma_rad, drive_speed = (choice.theta3_0_rad, choice.gamma_rad,
                                                 choice.speed_mps)
         planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
-    unreachable = unreachable_reason(model, robot, theta3_0_rad, gamma_rad)
+    unreachable = None if at_grasp else unreachable_reason(model, robot, theta3_0_rad, gamma_rad)
     if unreachable:
         raise ValueError(f'start pose theta3_0 {math.degrees(mirror.angle(theta3_0_rad)):.1f} '
                          f'deg, gamma {math.degrees(mirror.angle(gamma_rad)):.1f} deg cannot '
@@ -366,7 +385,8 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
-        arm_targets_at=arm_targets_at, pre_grasp_pose=pre_grasp, drive_speed_mps=drive_speed,
+        arm_targets_at=None if at_grasp else arm_targets_at,
+        pre_grasp_pose=None if at_grasp else pre_grasp, drive_speed_mps=drive_speed,
         course=course)
 
 
@@ -396,3 +416,169 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
         return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
                           corrected.travel_m - path_m, end)
     return course
+
+
+# -- the operator's start: robot placed and handle grasped by hand --------------------------------
+
+def _grasp_angles(theta4_rad: float, theta3_rad: float) -> tuple[float, float]:
+    """(theta3(0), gamma) in the door's own frame for an arm at these joint angles on the shut
+    handle: the platform heading is theta1 + theta3 + theta4 with theta1 = 0."""
+    return wrap_angle(theta3_rad), wrap_angle(theta3_rad + theta4_rad)
+
+
+def door_pose_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: Pose2D,
+                         theta4_rad: float, theta3_rad: float) -> Pose2D:
+    """The pose in odom of the shut door's own frame (hinge axis; a drawer's closed front on
+    its slide line) whose handle plate the magnet is on: base_link at `base_in_odom`, the arm
+    at theta4 (`base_yaw_joint`) and theta3 (`wrist_yaw_joint`).
+
+    The magnet face flush on the plate puts the hand along the door's normal (theta2 = 0, no
+    tilt), so the chain base -> theta4 axis -> theta3 axis -> magnet gives the plate's position
+    and the door plane's direction; the profile's radius and knob (and hinge side) put the hinge
+    behind the plate. That grasp is the kinematics' start pose at theta3(0) = theta3, gamma =
+    theta3 + theta4, so this is the inverse of `plan_trial`'s grasp pose.
+    """
+    values = (base_in_odom.x_m, base_in_odom.y_m, base_in_odom.yaw_rad, theta4_rad, theta3_rad)
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f'the grasp needs finite base pose and joint angles, got {values}')
+    theta3_0, gamma = _grasp_angles(theta4_rad, theta3_rad)
+    mirror = hinge_mirror(profile)
+    model = model_for(profile, robot.arm)
+    x, y, phi = model.start_pose(mirror.angle(theta3_0), mirror.angle(gamma))
+    base_in_door = mirror.pose(Pose2D(*mirror.robot(robot).base_pose(x, y, phi)))
+    return base_in_odom.compose(base_in_door.inverse())
+
+
+@dataclass(frozen=True)
+class GraspStart:
+    """A trial from the operator's grasp: the door pose inferred from it, the plan from there,
+    and why its drive cannot succeed (the trial must then not start), else None."""
+
+    door_in_odom: Pose2D
+    plan: TrialPlan
+    refusal: str | None
+
+
+def plan_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: Pose2D,
+                    joints: Mapping[str, float], *, speed_mps: float, accel_mps2: float,
+                    success_target: float | None = None, wrist_pitch_rad: float = 0.0,
+                    course_correction: bool = False) -> GraspStart:
+    """The trial from where the operator left the robot holding the shut handle: base_link at
+    `base_in_odom` (its odometry now), the arm at `joints` (/joint_states now). theta3(0) is
+    the measured wrist angle and gamma the base's heading relative to the inferred door; the
+    drive runs along the base's current heading (or course-corrected from it). ValueError when
+    the joints are unknown (a clutch open, or not homed)."""
+    theta4 = joints.get(THETA4_JOINT, math.nan)
+    theta3 = joints.get(THETA3_JOINT, math.nan)
+    unknown = [n for n, v in ((THETA4_JOINT, theta4), (THETA3_JOINT, theta3))
+               if v is None or not math.isfinite(v)]
+    if unknown:
+        raise ValueError(f'arm joint angles unknown ({", ".join(unknown)}): a clutch open, or '
+                         'the arm not homed')
+    door = door_pose_from_grasp(profile, robot, base_in_odom, theta4, theta3)
+    theta3_0, gamma = _grasp_angles(theta4, theta3)
+    pitch = joints.get(PITCH_JOINT)
+    if pitch is None or not math.isfinite(pitch):
+        pitch = wrist_pitch_rad
+    plan = plan_trial(profile, robot, door, theta3_0, gamma, speed_mps=speed_mps,
+                      accel_mps2=accel_mps2, success_target=success_target,
+                      wrist_pitch_rad=pitch, course_correction=course_correction,
+                      at_grasp=True)
+    plan = dataclasses.replace(
+        plan, arm_targets={THETA4_JOINT: theta4, THETA3_JOINT: theta3, PITCH_JOINT: pitch},
+        planned_by=(f'operator grasp (theta3(0) measured; gamma from the door inferred at x '
+                    f'{door.x_m:.3f} m, y {door.y_m:.3f} m, yaw '
+                    f'{math.degrees(door.yaw_rad):.1f} deg in odom)'))
+    refusal = _grasp_refusal(profile, robot, plan, course_correction, speed_mps, accel_mps2)
+    return GraspStart(door, plan, refusal)
+
+
+def _opening_text(value: float, unit: str) -> str:
+    return f'{math.degrees(value):.1f} deg' if unit == 'rad' else f'{value:.3f} m'
+
+
+def _grasp_refusal(profile: ObjectProfile, robot: RobotProfile, plan: TrialPlan,
+                   course_correction: bool, speed_mps: float, accel_mps2: float) -> str | None:
+    """Why the drive from this grasp is predicted to fall short of the target, with what would
+    succeed instead; None when it is predicted to succeed. The straight drive must reach the
+    target under the sequencer's braking rule (`drive_time_s`), not only kinematically."""
+    mirror = hinge_mirror(profile)
+    model = copy.copy(model_for(profile, robot.arm))
+    model.success_rad = plan.success_target          # the trial's target, for the advice too
+    robot = mirror.robot(robot)
+    theta3_0, gamma = mirror.angle(plan.theta3_0_rad), mirror.angle(plan.gamma_rad)
+    pred = model.predict_straight(theta3_0, gamma)
+
+    def in_time(speed: float) -> bool:
+        return bool(np.isfinite(drive_time_s(pred.success_travel_m, pred.travel_m, speed,
+                                             accel_mps2)[0]))
+
+    unit = plan.opening_unit
+    drive = (f'the straight drive from this grasp (theta3(0) '
+             f'{math.degrees(plan.theta3_0_rad):.1f} deg, gamma '
+             f'{math.degrees(plan.gamma_rad):.1f} deg)')
+    advice = []
+    if pred.success and (course_correction or in_time(speed_mps)):
+        return None
+    if pred.success:
+        why = (f'{drive} reaches the target {_opening_text(plan.success_target, unit)} only '
+               f'{pred.success_travel_m:.3f} m into its {pred.travel_m:.3f} m ({pred.limit}): '
+               f'too late to stop inside the arm workspace from drive_speed_mps '
+               f'{speed_mps:.2f} at {accel_mps2:.2f} m/s^2')
+        slower = next((v for v in _FALLBACK_SPEEDS_MPS if v < speed_mps and in_time(v)), None)
+        if slower is not None:
+            advice.append(f'drive_speed_mps {slower:.2f} is predicted to succeed from this grasp')
+    else:
+        why = (f'{drive} is predicted to open {_opening_text(pred.max_opening, unit)}, short of '
+               f'the target {_opening_text(plan.success_target, unit)} ({plan.limit_reason})')
+        corrected = corrected_drive(model, theta3_0, gamma, plan.success_target,
+                                    max_curvature_per_m=COURSE_CURVATURE_PER_M,
+                                    mount_m=(robot.mount_x_m, robot.mount_y_m))
+        if course_correction and corrected.success:
+            return None
+        if course_correction:
+            why += (f', and the course-corrected one '
+                    f'{_opening_text(corrected.max_opening, unit)} ({corrected.limit} after '
+                    f'{corrected.travel_m:.3f} m)')
+        elif corrected.success:
+            advice.append('course_correction on is predicted to succeed from this grasp')
+    advice.insert(0, _heading_advice(model, robot, profile, theta3_0, gamma, speed_mps,
+                                     accel_mps2))
+    return f'{why}; not started. Instead: ' + '; or '.join(advice)
+
+
+def _heading_advice(model: DoorModel | DrawerModel, robot: RobotProfile, profile: ObjectProfile,
+                    theta3_0: float, gamma: float, speed_mps: float, accel_mps2: float) -> str:
+    """The heading nearest this one that is predicted to succeed with this theta3(0), clear of
+    the wall and the leaf (`choose_start`), or the planner's start pose when none is. `model`,
+    `robot`, theta3_0 and gamma are the right-hinged frame's."""
+    mirror = hinge_mirror(profile)
+    unit = 'm' if model.kind == 'drawer' else 'rad'
+
+    def choose(theta3: float | None, near: float | None) -> GammaChoice | None:
+        try:
+            choice = choose_start(model, robot, theta3, None, speed_mps, accel_mps2,
+                                  leaf_width_m=profile.leaf_width_m, nearest_gamma_rad=near)
+        except ValueError:
+            return None
+        return choice if math.isfinite(choice.predicted_time_s) else None
+
+    def at_speed(choice: GammaChoice) -> str:
+        return (f' at drive_speed_mps {choice.speed_mps:.2f}' if choice.speed_mps < speed_mps
+                else '')
+
+    choice = choose(theta3_0, gamma)
+    if choice is not None:
+        turn = math.degrees(choice.gamma_rad - gamma)
+        pred = model.predict_straight(theta3_0, choice.gamma_rad)
+        return (f'gamma {math.degrees(mirror.angle(choice.gamma_rad)):.1f} deg would succeed '
+                f'with this theta3(0){at_speed(choice)} (predicted '
+                f'{_opening_text(pred.max_opening, unit)}): the base turned {abs(turn):.1f} deg '
+                f'{"toward" if turn > 0 else "away from"} the hinge about the arm\'s theta4 '
+                'axis')
+    best = choose(None, None)
+    if best is None:
+        return 'no start pose is predicted to succeed on this object'
+    return (f'no heading succeeds with this theta3(0); the planner\'s start pose is theta3(0) '
+            f'{math.degrees(mirror.angle(best.theta3_0_rad)):.1f} deg, gamma '
+            f'{math.degrees(mirror.angle(best.gamma_rad)):.1f} deg{at_speed(best)}')

@@ -1,6 +1,7 @@
 """The trial's active phases, one handler class each, and the table the sequencer runs them from.
 
     approach -> position_arm -> grasp -> disengage -> drive_away -> release -> reengage -> done
+                                (from an operator's grasp the trial begins at grasp)
 
 A handler has a timeout, may have a precondition (checked on entry; a failure aborts) and an
 entry action, and is ticked while its phase lasts. Handlers keep no state of their own: the
@@ -160,7 +161,6 @@ class Approach(PhaseHandler):
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
         trial = ctx.trial
-        trial.hold.asked_s = obs.now_s
         trial.approach = ApproachPath(trial.plan.grasp_pose, ctx.config.approach,
                                       pre_goal=trial.plan.pre_grasp_pose)
 

@@ -2,6 +2,7 @@
 
     idle -> approach -> position_arm -> grasp -> disengage -> drive_away -> release -> reengage
          -> done                                     (any active phase) -> aborted
+    idle -> grasp -> ...                    (`start_from_grasp`: an operator placed the robot)
 
 Shape (py_trees habit): construct with a config -> `setup(robot)` hands in the outputs ->
 `start(plan, obs)` -> `tick(obs)` at a fixed rate, never blocking. Everything the sequencer
@@ -38,6 +39,7 @@ import math
 from collections.abc import Iterable
 
 from door_opening_behavior.abort_cleanup import tick_abort
+from door_opening_behavior.approach import wrap_angle
 from door_opening_behavior.drive_strategy import drive_strategy_for
 from door_opening_behavior.phases import PHASES, PhaseHandler, phase_table
 from door_opening_behavior.trial_state import AbortStage, AbortState, TrialState
@@ -116,30 +118,62 @@ class Sequencer:
         return None if self._trial is None else self._trial.opening
 
     # -- commands from outside -----------------------------------------------------------------
-    def start(self, plan: TrialPlan, obs: Observation) -> tuple[bool, str]:
-        """Begin a trial; refused (False, why) while one runs or the robot is not ours."""
+    def refusal(self, obs: Observation) -> str | None:
+        """Why no trial may start now whatever its plan (one runs, e-stop, base held), or None."""
         self._require_robot()
         if self.busy:
-            return False, f'a trial is running (phase {self.phase.value})'
+            return f'a trial is running (phase {self.phase.value})'
         if obs.e_stop:
-            return False, 'e-stop is active'
+            return 'e-stop is active'
         if obs.active_source in HELD_BY_OTHERS:
-            return False, f'base is held by {obs.active_source}'
-        refusal = self._strategy_class.refuses(plan)
+            return f'base is held by {obs.active_source}'
+        return None
+
+    def start(self, plan: TrialPlan, obs: Observation) -> tuple[bool, str]:
+        """Begin a trial with the approach; refused (False, why) while one runs or the robot is
+        not ours."""
+        return self._begin(plan, obs, Phase.APPROACH)
+
+    def start_from_grasp(self, plan: TrialPlan, obs: Observation) -> tuple[bool, str]:
+        """Begin a trial from a grasp an operator made: the base stands at `plan.grasp_pose`,
+        the arm at `plan.arm_targets` with the magnet on the plate, so there is no approach and
+        no position_arm. It begins with grasp, which switches the magnet on (it may be off) and
+        waits for the driver and the grasp sensor to confirm it, then goes on as any trial."""
+        return self._begin(plan, obs, Phase.GRASP)
+
+    def _begin(self, plan: TrialPlan, obs: Observation, first: Phase) -> tuple[bool, str]:
+        refusal = self.refusal(obs) or self._strategy_class.refuses(plan)
         if refusal:
             return False, refusal
         trial = TrialState(plan=plan, strategy=self._strategy_class(plan, self.config),
-                           start_s=obs.now_s)
-        problem = self._phases[Phase.APPROACH].precondition(trial, self.config, obs)
+                           start_s=obs.now_s, started_from=first)
+        problem = (self._phases[first].precondition(trial, self.config, obs)
+                   if first is Phase.APPROACH else self._grasp_start_problem(trial, obs))
         if problem:
             return False, f'not ready: {problem}'
         self._trial = trial
         self.last_result = None
         self._last_tick_s = obs.now_s
-        self.enter_phase(Phase.APPROACH, obs)
-        return True, (f'trial started: {plan.object_name}, theta3_0 '
+        trial.hold.asked_s = obs.now_s
+        self.enter_phase(first, obs)
+        how = 'trial started' + (' from the grasp' if first is Phase.GRASP else '')
+        return True, (f'{how}: {plan.object_name}, theta3_0 '
                       f'{math.degrees(plan.theta3_0_rad):.1f} deg, gamma '
                       f'{math.degrees(plan.gamma_rad):.1f} deg ({plan.planned_by})')
+
+    def _grasp_start_problem(self, trial: TrialState, obs: Observation) -> str | None:
+        """Why a trial cannot begin at grasp now: odometry, the base where the plan has it
+        (within the approach's tolerances), and the grasp phase's own precondition."""
+        cfg, grasp = self.config, trial.plan.grasp_pose
+        if not obs.odom_fresh(cfg.odom_timeout_s):
+            return 'no fresh /odom'
+        off_m = obs.odom.pose.distance_to(grasp)
+        off_rad = abs(wrap_angle(obs.odom.pose.yaw_rad - grasp.yaw_rad))
+        if (off_m > cfg.approach.position_tolerance_m
+                or off_rad > cfg.approach.heading_tolerance_rad):
+            return (f'the base is {off_m:.3f} m, {math.degrees(off_rad):.1f} deg from the pose '
+                    'the plan was made for')
+        return self._phases[Phase.GRASP].precondition(trial, cfg, obs)
 
     def request_abort(self, reason: str, obs: Observation) -> tuple[bool, str]:
         if not self.busy:
@@ -284,4 +318,5 @@ class Sequencer:
             time_to_success_s=drive.success_s if outcome == 'success' else None,
             drive_away_s=drive_s, trial_s=obs.now_s - trial.start_s,
             aborted_in=trial.abort.aborted_in.value if trial.abort else None,
+            started_from=trial.started_from.value,
             unresolved=tuple(trial.unresolved), notes=tuple(trial.notes), plan=plan)

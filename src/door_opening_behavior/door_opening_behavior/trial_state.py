@@ -31,7 +31,7 @@ from door_opening_behavior.trial_types import (
 class BaseHold:
     """The base bridge's answer to our commands: has it selected autonomy, and since when not."""
 
-    asked_s: float | None = None          # the approach began commanding the base
+    asked_s: float | None = None          # the trial began commanding the base
     seen_autonomy: bool = False
     source_lost_s: float | None = None    # autonomy seen, then 'none' since this time
 
@@ -91,6 +91,7 @@ class TrialState:
     plan: TrialPlan
     strategy: DriveStrategy
     start_s: float
+    started_from: Phase = Phase.APPROACH   # the first phase: approach, or grasp (operator's)
     phase_start_s: float = 0.0
     stamp_s: float = 0.0            # phase-local timestamp (settling, retries)
     waiting_for: str = ''           # what the phase waits for (said when it times out)

@@ -196,6 +196,7 @@ class TrialResult:
     drive_away_s: float | None
     trial_s: float
     aborted_in: str | None = None
+    started_from: str = 'approach'     # the first phase: approach, or grasp (operator's grasp)
     unresolved: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     plan: TrialPlan | None = None
@@ -217,6 +218,7 @@ class TrialResult:
             'drive_away_s': '' if self.drive_away_s is None else f'{self.drive_away_s:.3f}',
             'trial_s': f'{self.trial_s:.3f}',
             'aborted_in': self.aborted_in or '',
+            'started_from': self.started_from,
             'unresolved': '; '.join(self.unresolved),
             'notes': '; '.join(self.notes),
         }
