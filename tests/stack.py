@@ -77,13 +77,22 @@ class FullStack:
     def start_trial(self, ready_timeout_s: float = 60.0) -> str:
         """/door_opening/start, retried (bounded) while door_opener says it is not ready yet
         (odometry not flowing, arm still homing); returns its message."""
+        ok, message = self.call_start('/door_opening/start', ('not ready',), ready_timeout_s)
+        assert ok, message
+        return message
+
+    def call_start(self, service: str, not_ready: tuple[str, ...],
+                   ready_timeout_s: float = 60.0) -> tuple[bool, str]:
+        """A start service (Trigger), retried (bounded) while door_opener's refusal begins
+        with one of `not_ready`; (success, message) of the last reply. `trial_started` is set
+        when it started."""
         replies, calls = [], []
 
         def accepted():
             t_call = time.monotonic()
             calls.append(t_call)
             try:
-                replies.append(self.probe.call('/door_opening/start', Trigger, timeout_s=10))
+                replies.append(self.probe.call(service, Trigger, timeout_s=10))
             except WaitTimeout:
                 # not safe to resend: judge a lost reply by door_opener leaving 'idle'
                 began = [m.data for _, m in self.phases.stamped_since(t_call)
@@ -91,15 +100,15 @@ class FullStack:
                 if not began:
                     raise
                 replies.append(Trigger.Response(success=True, message=f'(reply lost; {began[0]})'))
-            return replies[-1].success or not replies[-1].message.startswith('not ready')
+            return replies[-1].success or not replies[-1].message.startswith(not_ready)
         try:
             wait_until(accepted, ready_timeout_s, 'door_opener ready to start', poll_s=0.2)
         except AssertionError as exc:
             last = replies[-1].message if replies else 'none'
             raise AssertionError(f'{exc}; last refusal: {last}') from None
-        assert replies[-1].success, replies[-1].message
-        self.trial_started = calls[-1]
-        return replies[-1].message
+        if replies[-1].success:
+            self.trial_started = calls[-1]
+        return replies[-1].success, replies[-1].message
 
     def wait_phase(self, phase: str, timeout_s: float) -> float:
         """Monotonic time the phase was first seen since the trial started; an abort on the way

@@ -33,7 +33,7 @@ from atrv_common.profiles import load_objects
 from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
-from door_opening_behavior.door_estimator import plan_trial
+from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
 from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
@@ -146,6 +146,7 @@ class DoorOpenerNode(Node):
         self.create_subscription(String, '/base/active_source', self._on_source, 10)
         self.create_subscription(Bool, '/e_stop', self._on_e_stop, latched)
         self.create_service(Trigger, '/door_opening/start', self._on_start)
+        self.create_service(Trigger, '/door_opening/start_from_grasp', self._on_start_from_grasp)
         self.create_service(Trigger, '/door_opening/abort', self._on_abort)
 
         self.sequencer = Sequencer(self.config)
@@ -223,6 +224,36 @@ class DoorOpenerNode(Node):
             return response
         response.success, response.message = self.sequencer.start(plan, self._observe())
         self.get_logger().info(f'start: {response.message}')
+        self._publish_phase()
+        return response
+
+    def _on_start_from_grasp(self, request, response):
+        """The operator placed the robot and put the magnet on the handle: infer the door from
+        the arm, plan the drive from here (refused when it is predicted to fall short), and
+        start at grasp. The door pose parameters are not used."""
+        p = self.params
+        obs = self._observe()
+        refusal = self.sequencer.refusal(obs)
+        if refusal is None and obs.odom is None:
+            refusal = 'no /odom received'
+        start = None
+        if refusal is None:
+            try:
+                start = plan_from_grasp(
+                    self._profile, self._robot_profile, obs.odom.pose, obs.joints or {},
+                    speed_mps=p['drive_speed_mps'], accel_mps2=p['drive_accel_mps2'],
+                    success_target=self._target, wrist_pitch_rad=p['wrist_pitch_rad'],
+                    course_correction=p['course_correction'])
+            except (ValueError, ArithmeticError) as exc:
+                refusal = f'no plan from the grasp: {exc}'
+            else:
+                refusal = start.refusal
+        if refusal is None:
+            response.success, response.message = self.sequencer.start_from_grasp(start.plan,
+                                                                                 obs)
+        else:
+            response.success, response.message = False, refusal
+        self.get_logger().info(f'start_from_grasp: {response.message}')
         self._publish_phase()
         return response
 
