@@ -107,6 +107,8 @@ door_opener:
     approach_speed_mps: 0.3
     approach_accel_mps2: 0.5
     approach_turn_rate_radps: 0.5
+    # position_arm re-aims the magnet at the handle from where the base stopped; that takes up
+    # about a centimetre at the planner's grasp poses (docs/robot-setup.md)
     approach_position_tolerance_m: 0.005
     approach_heading_tolerance_rad: 0.01
     approach_standoff_m: 0.5

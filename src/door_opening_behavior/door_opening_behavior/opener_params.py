@@ -41,8 +41,11 @@ PARAMS = [
     ParamSpec('approach_speed_mps', D, 0.3, 'approach top speed', min=0.01, max=1.0),
     ParamSpec('approach_accel_mps2', D, 0.5, 'approach acceleration', min=0.01, max=1.0),
     ParamSpec('approach_turn_rate_radps', D, 0.6, 'approach turn rate', min=0.01, max=2.0),
-    ParamSpec('approach_position_tolerance_m', D, 0.02, '', min=0.002, max=0.2),
-    ParamSpec('approach_heading_tolerance_rad', D, 0.017, '', min=0.001, max=0.2),
+    ParamSpec('approach_position_tolerance_m', D, 0.005, 'the approach ends this close to the '
+              'grasp pose (re-plans beyond twice it); the re-aim takes up about 1 cm',
+              min=0.002, max=0.2),
+    ParamSpec('approach_heading_tolerance_rad', D, 0.01, 'the approach ends with the heading '
+              'this close to the grasp pose\'s', min=0.001, max=0.2),
     ParamSpec('approach_standoff_m', D, 0.5, 'least straight last stretch into the grasp pose '
               '(longer where the robot could not turn clear of the wall)', min=0.0, max=3.0),
     ParamSpec('max_hand_tilt_rad', D, 0.26, 'position_arm re-aims the magnet at the handle from '
