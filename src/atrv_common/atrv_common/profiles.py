@@ -104,6 +104,28 @@ _ROBOT_NUMBERS = {
 }
 
 
+def read_sections(path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """Node name (as the file spells it) -> its `ros__parameters`, for every section of a
+    params file."""
+    import yaml  # only the readers need it
+
+    with open(path, encoding='utf-8') as fh:
+        doc = yaml.safe_load(fh) or {}
+    if not isinstance(doc, dict):
+        raise ValueError(f'{path}: not a params file (a mapping of node sections)')
+    return {str(name): dict(sec.get('ros__parameters') or {}) for name, sec in doc.items()
+            if isinstance(sec, dict)}
+
+
+def read_node_parameters(path: str | os.PathLike[str], section: str) -> dict[str, Any]:
+    """The `ros__parameters` of one node's section (`name:` or `/name:`) of a params file."""
+    sections = read_sections(path)
+    params = sections.get(section, sections.get(f'/{section}'))
+    if not params:
+        raise ValueError(f'{path}: no {section} section with ros__parameters')
+    return params
+
+
 def read_ros_parameters(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The `ros__parameters` mapping of a params file with one section (e.g. `/**:`)."""
     import yaml  # only the readers need it

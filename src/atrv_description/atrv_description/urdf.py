@@ -15,13 +15,17 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import xacro
 import yaml
 
 from atrv_common.config_files import config_file, package_share_dir
-from atrv_common.profiles import RobotGeometry, load_robot_geometry, robot_parameters
+from atrv_common.profiles import (
+    RobotGeometry,
+    load_robot_geometry,
+    read_node_parameters,
+    robot_parameters,
+)
 
 PACKAGE = 'atrv_description'
 XACRO_NAME = 'atrv.urdf.xacro'
@@ -41,20 +45,10 @@ def xacro_file() -> Path:
     return path
 
 
-def _driver_parameters(path: Path, section: str) -> dict[str, Any]:
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    entry = doc.get(section, doc.get(f'/{section}')) if isinstance(doc, dict) else None
-    params = entry.get('ros__parameters') if isinstance(entry, dict) else None
-    if not isinstance(params, dict):
-        raise ValueError(f'{path}: no {section} section with ros__parameters')
-    return params
-
-
 def check_driver_limits(path: Path, section: str = DRIVER_SECTION) -> None:
     """The driver's section names every arm joint and gives each a finite position range and a
     positive speed limit; otherwise a ValueError naming the file and the key."""
-    params = _driver_parameters(path, section)
+    params = read_node_parameters(path, section)
     names = params.get('joint_names')
     if not isinstance(names, list):
         raise ValueError(f'{path}: {section}.joint_names must list the joints')

@@ -17,6 +17,7 @@ from typing import Any
 
 from atrv_common.config_files import config_file
 from atrv_common.params import ParameterError, ParamSpec
+from atrv_common.profiles import read_node_parameters
 from atrv_sim.firmata_emulator import FirmataEmulatorConfig
 
 DRIVER_SECTION = 'arm_driver'
@@ -103,14 +104,7 @@ def wiring_from_parameters(values: Mapping[str, Any]) -> ArmWiring:
 
 def load_arm_wiring(path: str | os.PathLike[str], section: str = DRIVER_SECTION) -> ArmWiring:
     """The wiring in `section` of the params file at `path`."""
-    import yaml  # only the reader needs it
-
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    entry = doc.get(section, doc.get(f'/{section}')) if isinstance(doc, dict) else None
-    params = entry.get('ros__parameters') if isinstance(entry, dict) else None
-    if not isinstance(params, dict):
-        raise ValueError(f'{path}: no {section} section with ros__parameters')
+    params = read_node_parameters(path, section)
     try:
         return wiring_from_parameters(params)
     except ValueError as exc:

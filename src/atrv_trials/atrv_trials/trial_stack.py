@@ -30,6 +30,7 @@ from atrv_bringup.description import Bringup, NodeSpec, load_bringup, robot_desc
 from atrv_bringup.lifecycle_sequence import parse_failure
 from atrv_common.config_files import config_file
 from atrv_common.params import validate
+from atrv_common.profiles import read_sections
 from atrv_trials.processes import (
     DomainLease,
     ManagedProcess,
@@ -55,13 +56,6 @@ class StackError(RuntimeError):
 
 def log_tail(proc: ManagedProcess, lines: int = 15) -> str:
     return '\n'.join(proc.log().rstrip().splitlines()[-lines:])
-
-
-def read_sections(params_file: Path) -> dict[str, dict[str, Any]]:
-    """node name -> its ros__parameters in a params file."""
-    doc = yaml.safe_load(Path(params_file).read_text()) or {}
-    return {name: dict(sec.get('ros__parameters') or {}) for name, sec in doc.items()
-            if isinstance(sec, dict)}
 
 
 def _bringup_file(value: str, name: str) -> str:
