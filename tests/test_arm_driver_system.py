@@ -48,6 +48,7 @@ class ArmRig:
         self.truth = probe.subscribe('/sim/ground_truth', JointState, keep=500)
         self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=500)
         self.engaged = probe.subscribe('/arm/clutch/engaged', Bool, qos=latched_qos())
+        self.attached = probe.subscribe('/arm/gripper/attached', Bool, qos=latched_qos())
         self.command_pub = probe.publisher('/arm/command', JointTrajectory)
         self.push_pub = probe.publisher('/sim/push_joint', JointState)
         self.e_stop_pub = probe.publisher('/e_stop', Bool, qos=latched_qos())
@@ -82,6 +83,10 @@ class ArmRig:
     def set_engaged(self, engaged: bool):
         return self.probe.call('/arm/clutch/set_engaged', SetBool,
                                SetBool.Request(data=engaged), timeout_s=10)
+
+    def set_attached(self, attached: bool):
+        return self.probe.call('/arm/gripper/set_attached', SetBool,
+                               SetBool.Request(data=attached), timeout_s=10)
 
     def trigger(self, name: str):
         return self.probe.call(name, Trigger, timeout_s=20)
@@ -253,6 +258,47 @@ def test_garbage_on_can_and_serial_is_counted_and_e_stop_latches(rig):
     rig.status('arm_driver: controller', lambda s: s.message == 'active', after=t)
     rig.command({'wrist_pitch_joint': 0.0})
     rig.wait_truth({'wrist_pitch_joint': 0.0}, timeout_s=8)
+
+
+def test_e_stop_holds_magnet_and_pins_and_one_recover_reengages_after_release(rig):
+    t = time.monotonic()
+    assert rig.set_attached(True).success
+    rig.attached.wait_for(lambda m: m.data, 5, 'attached true', after=t)
+    t = time.monotonic()
+    assert rig.set_engaged(False).success
+    rig.engaged.wait_for(lambda m: not m.data, 5, 'engaged false', after=t)
+    t = time.monotonic()
+    rig.e_stop_pub.publish(Bool(data=True))
+    try:
+        latched = rig.status('arm_driver: controller', lambda s: s.message == 'e-stop latched',
+                             after=t)
+        refused_before = int(rig.values(latched)['e_stop_refusals'])
+        t = time.monotonic()
+        for reply in (rig.set_attached(False), rig.set_engaged(False), rig.set_engaged(True)):
+            assert not reply.success and 'e-stop is latched' in reply.message, reply.message
+        rig.status('arm_driver: controller', lambda s: int(
+            rig.values(s)['e_stop_refusals']) == refused_before + 3, after=t)
+        io = rig.values(rig.status('arm_driver: I/O bridge', after=time.monotonic()))
+        assert io['magnet'] == 'True' and io['base_yaw_joint_solenoid'] == 'True', io
+        assert io['base_yaw_joint_pin_locked'] == 'False', io
+        assert rig.attached.wait_for(lambda m: True, 3, 'attached', after=time.monotonic()).data
+        assert not rig.engaged.latest().data
+        reply = rig.trigger('/arm/recover')
+        assert not reply.success and 'release /e_stop' in reply.message, reply.message
+    finally:
+        t = time.monotonic()
+        rig.e_stop_pub.publish(Bool(data=False))
+    rig.status('arm_driver: controller', lambda s: s.message == 'active', after=t)
+    t = time.monotonic()
+    reply = rig.trigger('/arm/recover')
+    assert reply.success, reply.message
+    assert 'magnet still on' in reply.message, reply.message
+    rig.engaged.wait_for(lambda m: m.data, 5, 'engaged true', after=t)
+    # recover does not let go of the grasp; releasing it stays the caller's decision
+    assert rig.attached.wait_for(lambda m: True, 3, 'attached', after=time.monotonic()).data
+    t = time.monotonic()
+    assert rig.set_attached(False).success
+    rig.attached.wait_for(lambda m: not m.data, 5, 'attached false', after=t)
 
 
 def test_silent_module_is_error_within_half_a_second_and_halts_the_others(rig):

@@ -8,6 +8,10 @@ is refused unless its clutch is confirmed engaged, the module is homed and healt
 latched and the e-stop is released. A module that stops answering or reports ERROR is halted
 together with all others and reported until `recover()`.
 
+The e-stop latch holds the magnet and the clutches as it found them: while it is latched every
+request to change either is refused. Letting go of the door or opening a clutch under an e-stop
+would hand the arm to the door and the return springs while nothing else may move.
+
 The grasp: the magnet is an output; an optional contact sensor on the magnet face (an input
 pin, HIGH = plate held) is the only thing that can tell a held plate from a released one while
 the clutches are open (the encoders then see nothing). With it, `set_magnet(True)` succeeds only
@@ -110,6 +114,7 @@ class ControllerStats:
     clutch_transitions: int = 0
     grasp_losses: int = 0          # contact lost while the magnet was on (breakaway)
     grasp_unconfirmed: int = 0     # set_magnet(True) without contact within the timeout
+    e_stop_refusals: int = 0       # magnet or clutch changes refused while the e-stop latched
 
     def as_dict(self) -> dict[str, str]:
         return {k: str(v) for k, v in self.__dict__.items()}
@@ -543,10 +548,26 @@ class ArmController:
         elif changed:
             self._halt_and_reset()  # releases HALTED so commands are accepted again
 
+    def _e_stop_refusal(self, request: str) -> str:
+        """The reason to refuse `request` (counted) while the e-stop is latched; '' when it is
+        released. The node logs it with the reply."""
+        with self._lock:
+            if not self.e_stopped:
+                return ''
+            self.stats.e_stop_refusals += 1
+        return (f'e-stop is latched: {request} refused; the magnet and the clutches hold '
+                'their state until /e_stop is released')
+
     def recover(self) -> tuple[bool, str]:
-        """RESET every module, clear the fault latch if all answer, re-home what needs it."""
+        """Back to ready after a fault or a released e-stop, in one call.
+
+        RESET every module and clear the fault latch if all answer; re-engage pins that are out
+        (waiting for the springs and the pin sensors as `set_engaged(True)` does); re-home what
+        needs it. The magnet is left as it is: whether letting go of the door is safe depends
+        on the base, which this driver cannot see.
+        """
         if self.e_stopped:
-            return False, 'e-stop is latched'
+            return False, 'e-stop is latched: release /e_stop before /arm/recover'
         problems = []
         for j in self.config.joints:
             h = self.health[j.name]
@@ -561,13 +582,21 @@ class ArmController:
                 continue
             h.state, h.responding, h.consecutive_failures, h.fault = state, True, 0, ''
             h.last_reply_t = self.clock()
+        magnet_note = ('; magnet still on (grasp held): release it with '
+                       '/arm/gripper/set_attached false once that is safe'
+                       if self.magnet_on else '')
         if problems:
-            return False, 'recover failed: ' + '; '.join(problems)
-        if all(s is ClutchState.ENGAGED for s in self.clutch.values()):
-            ok, reason = self.home(only_unhomed=True)
+            return False, 'recover failed: ' + '; '.join(problems) + magnet_note
+        done = 'modules reset'
+        if any(s is not ClutchState.ENGAGED for s in self.clutch.values()):
+            ok, reason = self.set_engaged(True)
             if not ok:
-                return False, f'recovered but homing failed: {reason}'
-        return True, 'recovered'
+                return False, f'modules reset, clutches not re-engaged: {reason}{magnet_note}'
+            done += f', {reason}'
+        ok, reason = self.home(only_unhomed=True)
+        if not ok:
+            return False, f'{done}, but homing failed: {reason}{magnet_note}'
+        return True, f'recovered: {done}{magnet_note}'
 
     # -- clutch interlock ----------------------------------------------------------------------
     def _any_moving(self, names: Sequence[str]) -> str:
@@ -578,9 +607,14 @@ class ArmController:
         return ''
 
     def set_engaged(self, engage: bool) -> tuple[bool, str]:
+        request = 'engaging the clutches' if engage else 'disengaging the clutches'
+        if refusal := self._e_stop_refusal(request):
+            return False, refusal
         if not self._clutch_op.acquire(timeout=0.1):
             return False, 'another clutch transition is in progress'
         try:
+            if refusal := self._e_stop_refusal(request):   # latched while we waited
+                return False, refusal
             return self._reengage() if engage else self._disengage()
         finally:
             self._clutch_op.release()
@@ -700,6 +734,8 @@ class ArmController:
 
     def set_magnet(self, on: bool) -> tuple[bool, str]:
         """Magnet on/off; on succeeds only when the contact sensor confirms the plate is held."""
+        if refusal := self._e_stop_refusal(f'switching the magnet {"on" if on else "off"}'):
+            return False, refusal
         if not getattr(self.io, 'connected', True):
             return False, 'I/O bridge disconnected'
         if not on:  # before the write: the contact that goes away now is no breakaway

@@ -264,6 +264,74 @@ def test_e_stop_halts_all_latches_and_release_resets(rig):
     ctl.move({'wrist_pitch_joint': 0.1})
 
 
+@pytest.mark.parametrize('magnet_on,pins_out', [(True, True), (True, False), (False, True)])
+def test_e_stop_holds_the_magnet_and_the_pins_as_it_found_them(rig, magnet_on, pins_out):
+    ctl, _, board, _ = rig
+    ctl.set_magnet(magnet_on)
+    if pins_out:
+        assert ctl.set_engaged(False)[0]
+    before = (dict(board.out), dict(board.locked), dict(ctl.clutch), ctl.magnet_on)
+    ctl.set_e_stop(True)
+    for request in (lambda: ctl.set_magnet(False), lambda: ctl.set_magnet(True),
+                    lambda: ctl.set_engaged(False), lambda: ctl.set_engaged(True)):
+        ok, msg = request()
+        assert not ok and 'e-stop is latched' in msg
+    assert (dict(board.out), dict(board.locked), dict(ctl.clutch), ctl.magnet_on) == before
+    assert ctl.stats.e_stop_refusals == 4
+    assert ctl.stats.as_dict()['e_stop_refusals'] == '4'
+    ctl.set_e_stop(False)
+    assert ctl.set_magnet(False)[0] and board.out[10] is False
+
+
+def test_recover_is_refused_while_the_e_stop_is_latched(rig):
+    ctl, bus, _, _ = rig
+    assert ctl.set_engaged(False)[0]
+    ctl.set_e_stop(True)
+    bus.log.clear()
+    ok, msg = ctl.recover()
+    assert not ok and 'e-stop is latched' in msg and 'release /e_stop' in msg
+    assert not [e for e in bus.log if e[0] == 'reset']
+    assert not ctl.clutch_engaged()
+
+
+def test_recover_after_the_e_stop_reengages_the_pins_in_one_call(rig):
+    ctl, bus, board, _ = rig
+    assert ctl.set_engaged(False)[0]
+    ctl.set_e_stop(True)
+    ctl.set_e_stop(False)
+    bus.log.clear()
+    ok, msg = ctl.recover()
+    assert ok, msg
+    assert {('reset', m) for m in (11, 12, 13)} <= set(bus.log)
+    assert ctl.clutch_engaged() and board.out[8] is False and board.out[9] is False
+    assert 'engaged: base_yaw_joint, wrist_yaw_joint' in msg and 'magnet' not in msg
+    ctl.move({'base_yaw_joint': 0.2})
+
+
+def test_recover_leaves_the_magnet_on_and_says_so(rig):
+    ctl, _, board, _ = rig
+    ctl.set_magnet(True)
+    assert ctl.set_engaged(False)[0]
+    ctl.set_e_stop(True)
+    ctl.set_e_stop(False)
+    ok, msg = ctl.recover()
+    assert ok, msg
+    assert board.out[10] is True and ctl.magnet_on
+    assert 'magnet still on' in msg and ctl.clutch_engaged()
+
+
+def test_recover_reports_pins_that_do_not_lock_and_leaves_them_out(rig):
+    ctl, _, board, _ = rig
+    ctl.set_magnet(True)
+    assert ctl.set_engaged(False)[0]
+    board.held_away.add(3)   # the grasp holds the joint away from its lock angle
+    ok, msg = ctl.recover()
+    assert not ok and 'clutches not re-engaged' in msg and 'did not lock' in msg
+    assert 'magnet still on' in msg
+    assert ctl.clutch['wrist_yaw_joint'] is ClutchState.COMPLIANT and board.out[9] is True
+    assert board.out[10] is True
+
+
 def test_magnet_and_inactive_refusal(rig):
     ctl, _, board, _ = rig
     ok, msg = ctl.set_magnet(True)

@@ -3,9 +3,10 @@
 `FakeRobot` implements the sequencer's `RobotInterface` and is also a tiny world: a unicycle
 base that follows the commanded twist (optionally with a first-order lag), arm joints that ramp
 to commanded angles, clutch pins and a magnet whose service calls answer after a configurable
-number of ticks, and optionally a grasp-contact sensor (`grasp_sensor`; `grasp_lost` makes the
-plate slip off the magnet). It is a boundary double: the real arm driver and base bridge are
-separate processes (tested elsewhere against the emulators); here we only need their contract.
+number of ticks (refused while the e-stop is latched, as the arm driver does), and optionally a
+grasp-contact sensor (`grasp_sensor`; `grasp_lost` makes the plate slip off the magnet). It is a
+boundary double: the real arm driver and base bridge are separate processes (tested elsewhere
+against the emulators); here we only need their contract.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.sequencer import Observation, OdomSample
 
 JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
+
+
+E_STOP_REFUSAL = 'e-stop is latched: refused; the magnet and the clutches hold their state'
 
 
 class FakeRequest:
@@ -92,6 +96,8 @@ class FakeRobot:
 
     def set_clutch_engaged(self, engaged: bool) -> FakeRequest:
         self.calls.append(('clutch', engaged))
+        if self.e_stop:   # as the arm driver: the latch holds the pins as they are
+            return FakeRequest(self, False, E_STOP_REFUSAL, self.service_delay_ticks)
         if engaged and self.reengage_refusals > 0:
             self.reengage_refusals -= 1
             return FakeRequest(self, False, 'joint not back at the lock angle',
@@ -104,6 +110,8 @@ class FakeRobot:
 
     def set_gripper_attached(self, attached: bool) -> FakeRequest:
         self.calls.append(('gripper', attached))
+        if self.e_stop:   # as the arm driver: the latch holds the magnet as it is
+            return FakeRequest(self, False, E_STOP_REFUSAL, self.service_delay_ticks)
         if self.gripper_fails:
             return FakeRequest(self, False, 'firmata write failed', self.service_delay_ticks)
 

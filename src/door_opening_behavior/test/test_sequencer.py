@@ -162,6 +162,25 @@ def test_e_stop_with_rigid_arm_holds_the_grasp_and_reports_it():
     assert any('gripper still attached' in u for u in result.unresolved)
 
 
+def test_e_stop_after_the_release_names_the_refused_reengage_unresolved():
+    """Grasp released, pins still out when the e-stop latches: the arm driver refuses to
+    re-engage, so the clean-up retries until its timeout and names the refusal."""
+    seq, robot = started()
+    run(seq, robot, until=_until_phase(Phase.RELEASE))
+    run(seq, robot, until=lambda out: not robot.magnet)
+    run(seq, robot, max_s=0.1)
+    assert seq.phase is Phase.RELEASE and not robot.clutch_engaged
+    robot.e_stop = True
+    t_stop = robot.now_s
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and 'e-stop' in result.reason
+    assert robot.now_s - t_stop <= seq.config.abort_cleanup_timeout_s + 0.5
+    assert any(u.startswith('clutches not re-engaged: e-stop is latched')
+               for u in result.unresolved), result.unresolved
+    assert not robot.clutch_engaged and not robot.magnet
+    assert robot.nonzero_commands_after(t_stop - 1e-9) == []
+
+
 def test_base_source_none_after_autonomy_aborts_once_it_lasts():
     seq, robot = started()
     run(seq, robot, max_s=0.3)
