@@ -252,7 +252,9 @@ def test_door_opener_stalled_mid_trial_carries_on(procs, probe, tmp_path):
     stops it, which the progress check took for a breakaway. Stopped here with SIGSTOP for
     twice the odometry timeout, by its PID, once in each phase that moves the base."""
     stall_s = 1.0
-    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
+    # twice the odometry timeout of the robot's default (sim.yaml allows the simulator more)
+    stack = FullStack(procs, probe, tmp_path, door_opener={
+        'object_profile': 'human', 'odom_timeout_s': 0.5}).start()
     opener = next(p for p in procs.procs if p.name == 'door_opener')
 
     def stall() -> None:

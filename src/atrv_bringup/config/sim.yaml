@@ -202,6 +202,10 @@ door_opener:
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     tick_hz: 50.0
+    # The simulated stack shares two cores between MuJoCo at 1 kHz and five processes; /odom
+    # (10 Hz) has been seen to pause for 0.5 s there with every process running (cause not
+    # found). The robot keeps the 0.5 s default (hardware.yaml).
+    odom_timeout_s: 1.0
 
 # ---- lifecycle_manager (atrv_bringup) ----
 # bringup.yaml's sim variant; `door_trials demo` passes node_names and calls ~/startup itself.
