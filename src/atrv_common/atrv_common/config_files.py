@@ -39,3 +39,13 @@ def config_file(name: str, override: str | os.PathLike[str] | None = None) -> Pa
     if not path.is_file():
         raise FileNotFoundError(f'{name}: no such file {path}')
     return path
+
+
+def config_file_parameter(param: str, value: str, name: str) -> Path:
+    """`config_file` for a node's file parameter `param` ('' = the installed `name`); a missing
+    file is a ParameterError naming the parameter, so start-up fails as for any bad value."""
+    from atrv_common.params import ParameterError
+    try:
+        return config_file(name, value or None)
+    except FileNotFoundError as exc:
+        raise ParameterError(param, str(exc)) from None

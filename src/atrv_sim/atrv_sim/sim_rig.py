@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from atrv_common.config_files import config_file
+from atrv_common.config_files import config_file_parameter
 from atrv_common.params import ParameterError, ParamSpec
 from atrv_common.profiles import ObjectProfile, RobotGeometry, load_object, load_robot_geometry
 from atrv_sim.arm_wiring import WIRING_PARAM_SPECS, ArmWiring, wiring_from_params
@@ -281,23 +281,17 @@ PARAM_SPECS = [
 ]
 
 
-def _config_file(given: str, name: str) -> str:
-    try:
-        return str(config_file(name, given or None))
-    except FileNotFoundError as exc:
-        raise ParameterError('robot_file' if name == 'robot.yaml' else 'doors_file',
-                             str(exc)) from None
-
-
 def rig_config_from_params(p: dict, argv: Sequence[str] = ()) -> SimRigConfig:
     """Validated parameters (+ the node's command line, for its params files) -> SimRigConfig;
     raises ParameterError naming the parameter."""
     try:
-        robot = load_robot_geometry(_config_file(p['robot_file'], 'robot.yaml'))
+        robot = load_robot_geometry(
+            config_file_parameter('robot_file', p['robot_file'], 'robot.yaml'))
     except ValueError as exc:
         raise ParameterError('robot_file', str(exc)) from exc
     try:
-        obj = load_object(p['object'], _config_file(p['doors_file'], 'doors.yaml'))
+        obj = load_object(p['object'],
+                          config_file_parameter('doors_file', p['doors_file'], 'doors.yaml'))
     except ValueError as exc:
         raise ParameterError('object', str(exc)) from exc
     wiring = wiring_from_params(p, argv)

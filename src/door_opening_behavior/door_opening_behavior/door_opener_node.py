@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
-from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -26,7 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from atrv_common import diagnostics
-from atrv_common.config_files import config_file
+from atrv_common.config_files import config_file_parameter
 from atrv_common.node_main import run_node
 from atrv_common.params import ParameterError
 from atrv_common.profiles import load_objects
@@ -49,13 +48,6 @@ def _auto_or_float(name: str, text: str) -> float | None:
     if not math.isfinite(value):
         raise ParameterError(name, f'must be finite, got {text!r}')
     return value
-
-
-def _bringup_file(p: dict[str, Any], param: str, name: str) -> Path:
-    try:
-        return config_file(name, p[param] or None)
-    except FileNotFoundError as exc:
-        raise ParameterError(param, str(exc)) from None
 
 
 def build_config(p: dict[str, Any]) -> SequencerConfig:
@@ -103,12 +95,13 @@ class DoorOpenerNode(Node):
         self._theta3 = _auto_or_float('theta3_0', p['theta3_0'])
         self._gamma = _auto_or_float('gamma', p['gamma'])
         self._target = _auto_or_float('success_target', p['success_target'])
-        objects = load_objects(_bringup_file(p, 'doors_file', 'doors.yaml'))
+        objects = load_objects(config_file_parameter('doors_file', p['doors_file'], 'doors.yaml'))
         if p['object_profile'] not in objects:
             raise ParameterError('object_profile', f"{p['object_profile']!r} is not one of "
                                                    f"{', '.join(objects)}")
         self._profile = objects[p['object_profile']]
-        self._robot_profile = load_robot(_bringup_file(p, 'robot_file', 'robot.yaml'))
+        self._robot_profile = load_robot(
+            config_file_parameter('robot_file', p['robot_file'], 'robot.yaml'))
         self._door = Pose2D(p['door_x_m'], p['door_y_m'], p['door_yaw_rad'])
         self.config = build_config(p)
         # Plan once now so a bad combination fails at start-up, not at the first trial; the

@@ -196,3 +196,18 @@ def run(seq, robot: FakeRobot, *, dt_s: float = 0.02, max_s: float = 60.0, until
             each_tick(robot, out)
         robot.step(dt_s)
     return outputs, result
+
+
+def run_plan_from_grasp(plan, *, speed_mps: float, course_correction: bool):
+    """(robot, outputs, result) of a whole trial of `plan` on a fake robot placed at its grasp
+    pose with the arm at its targets (the approach then has nothing to do)."""
+    from door_opening_behavior.sequencer import Sequencer, SequencerConfig
+
+    robot = FakeRobot(pose=plan.grasp_pose)
+    robot.joint.update(plan.arm_targets)
+    seq = Sequencer(SequencerConfig(drive_speed_mps=speed_mps,
+                                    course_correction=course_correction))
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    outputs, result = run(seq, robot)
+    return robot, outputs, result

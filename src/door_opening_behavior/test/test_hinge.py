@@ -10,13 +10,12 @@ import math
 
 import numpy as np
 import pytest
-from door_opener_fakes import FakeRobot, run
+from door_opener_fakes import run_plan_from_grasp
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import plan_trial
 from door_opening_behavior.hinge import LEFT, RIGHT, hinge_mirror, hinge_side
 from door_opening_behavior.kinematics import load_objects, load_robot
-from door_opening_behavior.sequencer import Sequencer, SequencerConfig
 
 OBJECTS = load_objects()
 ROBOT = load_robot()
@@ -169,12 +168,8 @@ def test_a_right_doors_angles_on_the_left_door_are_refused_in_its_own_terms():
 def _in_process_trial(profile, theta3_deg, gamma_deg, course_correction):
     plan = plan_trial(profile, ROBOT, DOOR, math.radians(theta3_deg), math.radians(gamma_deg),
                       speed_mps=0.5, accel_mps2=1.0, course_correction=course_correction)
-    robot = FakeRobot(pose=plan.grasp_pose)
-    robot.joint.update(plan.arm_targets)
-    seq = Sequencer(SequencerConfig(drive_speed_mps=0.5, course_correction=course_correction))
-    seq.setup(robot)
-    assert seq.start(plan, robot.observe())[0]
-    _, result = run(seq, robot)
+    robot, _, result = run_plan_from_grasp(plan, speed_mps=0.5,
+                                           course_correction=course_correction)
     return robot, result
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from door_opener_fakes import FakeRobot, run
+from door_opener_fakes import FakeRobot, run, run_plan_from_grasp
 
 from atrv_common.profiles import load_objects
 from door_opening_behavior.approach import Pose2D
@@ -126,12 +126,8 @@ def _in_process_trial(theta3_deg: float, gamma_deg: float, course_correction: bo
     plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0),
                       math.radians(theta3_deg), math.radians(gamma_deg),
                       speed_mps=0.5, accel_mps2=1.0, course_correction=course_correction)
-    robot = FakeRobot(pose=plan.grasp_pose)
-    robot.joint.update(plan.arm_targets)
-    seq = Sequencer(SequencerConfig(drive_speed_mps=0.5, course_correction=course_correction))
-    seq.setup(robot)
-    assert seq.start(plan, robot.observe())[0]
-    outputs, result = run(seq, robot)
+    robot, outputs, result = run_plan_from_grasp(plan, speed_mps=0.5,
+                                                 course_correction=course_correction)
     return plan, robot, outputs, result
 
 
