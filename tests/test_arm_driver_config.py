@@ -33,7 +33,7 @@ def test_sim_and_hardware_differ_only_in_devices_and_timing():
     sim, hw = section('sim.yaml', 'arm_driver'), section('hardware.yaml', 'arm_driver')
     differ = {k for k in sim if sim[k] != hw.get(k)}
     assert differ <= {'autostart', 'can_interface', 'can_channel', 'slcan_sleep_after_open_s',
-                      'reply_timeout_s', 'firmata_port'}, differ
+                      'reply_timeout_s', 'firmata_port', 'watchdog_period_s'}, differ
 
 
 def test_the_emulators_are_wired_from_the_drivers_section():

@@ -4,12 +4,15 @@ No ROS here: PowerCubeBus and FirmataLink from clutch_arm_driver talk to the atr
 emulators exactly as they would to the hardware, through the device paths only.
 """
 
+import dataclasses
 import os
 import threading
 import time
 
 import pytest
+import yaml
 
+from atrv_common.params import validate
 from atrv_sim.arm_wiring import load_arm_wiring
 from atrv_sim.firmata_emulator import FirmataEmulator
 from atrv_sim.plant import KinematicArm
@@ -20,9 +23,17 @@ from atrv_sim.powercube_emulator import (
 )
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.slcan_adapter import SlcanAdapter
-from clutch_arm_driver.firmata_link import FirmataLink
+from clutch_arm_driver.arm_controller import ArmController, ClutchState, CommandRefused
+from clutch_arm_driver.driver_config import PARAM_SPECS, build_config
+from clutch_arm_driver.firmata_link import FirmataLink, FirmataSetup
+from clutch_arm_driver.module_check import ConfigFlag
 from clutch_arm_driver.powercube_bus import BusConfig, PowerCubeBus, PowerCubeBusError
-from clutch_arm_driver.powercube_codec import Param, PowerCubeTimeout, StateFlag
+from clutch_arm_driver.powercube_codec import (
+    Param,
+    PowerCubeDeviceStateError,
+    PowerCubeTimeout,
+    StateFlag,
+)
 from rosharness import CONFIG, wait_until
 
 # The arm as sim.yaml's arm_driver section wires it.
@@ -32,17 +43,28 @@ BASE_ID, WRIST_ID, PITCH_ID = WIRING.module_ids
 BASE_PIN, WRIST_PIN = WIRING.solenoid_pins
 BASE_LOCK, WRIST_LOCK = WIRING.lock_sensor_pins
 MAGNET = WIRING.magnet_pin
+GRASP = WIRING.grasp_sensor_pin
+DRIVER = build_config(validate(PARAM_SPECS, yaml.safe_load((CONFIG / 'sim.yaml').read_text())[
+    'arm_driver']['ros__parameters']))
+QUICK_BOOT_S = 0.2       # the board's boot after a reset, short where it is not the subject
+FAST_SETUP = FirmataSetup(firmware_timeout_s=3.0, query_interval_s=1.0, confirm_timeout_s=0.3,
+                          attempts=3)
 
 
 @pytest.fixture
-def sim(tmp_path):
+def sim(request, tmp_path):
+    """The emulated arm; `@pytest.mark.parametrize('sim', [{...}], indirect=True)` sets the
+    board's `boot_s` and per-joint module settings (`modules`: joint -> field overrides)."""
+    opts = getattr(request, 'param', {})
     plant = KinematicArm(JOINTS, clutched_joints=list(WIRING.clutched_joints))
     can_dev, io_dev = PtyDevice(tmp_path / 'can0'), PtyDevice(tmp_path / 'firmata')
     adapter = SlcanAdapter(can_dev)
+    overrides = opts.get('modules', {})
     cubes = PowerCubeEmulator(adapter, plant, PowerCubeEmulatorConfig(tuple(
-        PowerCubeModuleConfig(m, j, start_angle_rad=0.1)
+        PowerCubeModuleConfig(m, j, start_angle_rad=0.1, **overrides.get(j, {}))
         for m, j in zip(WIRING.module_ids, WIRING.joint_names)), bitrate=WIRING.can_bitrate))
-    board = FirmataEmulator(io_dev, plant, WIRING.firmata_config())
+    board = FirmataEmulator(io_dev, plant, WIRING.firmata_config(opts.get('boot_s',
+                                                                          QUICK_BOOT_S)))
     stop = threading.Event()
 
     def stepper():
@@ -124,13 +146,18 @@ def test_garbage_on_the_bus_is_counted_and_the_bus_keeps_working(sim, bus):
     assert bus.get(BASE_ID, Param.DEF_VERSION) == 0x3518
 
 
+def firmata_link(sim, input_pins=(BASE_LOCK, WRIST_LOCK, GRASP), setup=FAST_SETUP):
+    return FirmataLink(str(sim['dir'] / 'firmata'), output_pins=[BASE_PIN, WRIST_PIN, MAGNET],
+                       input_pins=list(input_pins), setup=setup)
+
+
 def test_firmata_link_pins_and_reconnect(sim):
-    link = FirmataLink(str(sim['dir'] / 'firmata'), output_pins=[BASE_PIN, WRIST_PIN, MAGNET],
-                       input_pins=[BASE_LOCK, WRIST_LOCK])
+    link = firmata_link(sim)
     link.open()
     try:
+        assert link.wait_ready(link.setup_timeout_s), link.status()
         assert link.query_firmware(2.0).name == 'StandardFirmata.ino'
-        assert link.wait_for_inputs(2.0) and link.digital_read(BASE_LOCK) is True
+        assert link.digital_read(BASE_LOCK) is True
         link.digital_write(BASE_PIN, True)
         wait_until(lambda: link.digital_read(BASE_LOCK) is False, 2, 'base pin retracted')
         assert link.digital_read(WRIST_LOCK) is True
@@ -144,7 +171,217 @@ def test_firmata_link_pins_and_reconnect(sim):
         sim['plant'].set_magnet(False)
         sim['io_dev'].reopen()
         wait_until(lambda: link.connected and sim['plant'].magnet_on, 5, 'outputs restored')
+        assert link.ready and sim['board'].stats['resets'] == 3   # power-up, 2 opens
         with pytest.raises(ValueError):
             link.digital_write(BASE_LOCK, True)  # an input pin
     finally:
         link.close()
+
+
+# -- the Firmata board resets when its port opens ------------------------------------------------
+
+@pytest.mark.parametrize('sim', [{'boot_s': 2.0}], indirect=True)
+def test_a_board_that_resets_on_open_is_set_up_only_after_its_firmware_report(sim):
+    """An Uno's bootloader and version blink (2 s here): what is sent meanwhile is lost, so the
+    link holds its pin set-up until the board announces itself, and refuses writes till then."""
+    link = firmata_link(sim, setup=FirmataSetup(firmware_timeout_s=5.0))
+    t_open = time.monotonic()
+    link.open()
+    try:
+        wait_until(lambda: sim['board'].stats['resets'] == 2, 1.0, 'the reset on open')
+        assert not link.wait_ready(1.0) and link.status() == 'waiting for the firmware report'
+        assert link.digital_write(MAGNET, True) is False and link.digital_read(BASE_LOCK) is None
+        assert link.wait_ready(link.setup_timeout_s), link.status()
+        assert time.monotonic() - t_open >= 2.0 - 0.1
+        assert link.setup_stats.last_boot_wait_s >= 1.9 and link.setup_stats.attempts == 1
+        assert sim['board'].stats['bytes_ignored_booting'] > 0   # the queries sent during boot
+        assert sim['board'].pin_modes[BASE_LOCK] == 0 and sim['board'].pin_modes[MAGNET] == 1
+        assert link.digital_read(BASE_LOCK) is True and link.digital_read(GRASP) is False
+        assert not sim['plant'].magnet_on     # the refused write was not kept for later
+        assert link.digital_write(MAGNET, True)
+        wait_until(lambda: sim['plant'].magnet_on, 2, 'magnet on')
+    finally:
+        link.close()
+
+
+def test_lost_set_up_messages_are_retried_and_counted(sim):
+    sim['board'].lose_messages(4)       # the first pin modes after the boot never arrive
+    link = firmata_link(sim)
+    link.open()
+    try:
+        assert link.wait_ready(link.setup_timeout_s), link.status()
+        stats = link.link_stats()
+        assert (stats['setup_attempts'], stats['setup_retries'], stats['setup_failures']) == (
+            '2', '1', '0')
+        assert sim['board'].stats['messages_lost'] == 4 and stats['unheard_input_pins'] == 'none'
+    finally:
+        link.close()
+
+
+def test_pins_the_board_never_reports_fail_the_set_up_and_are_never_read(sim):
+    link = firmata_link(sim, input_pins=(BASE_LOCK, 25))   # the board has 20 pins
+    link.open()
+    try:
+        assert not link.wait_ready(link.setup_timeout_s)
+        status = link.status()
+        assert status.startswith('set-up failed: after 3 set-up attempts') and 'D25' in status
+        assert 'D2' not in status.replace('D25', '')
+        assert link.setup_stats.failures == 1 and link.setup_stats.retries == 2
+        assert link.digital_read(25) is None and link.unheard_input_pins() == [25]
+        assert link.digital_write(BASE_PIN, True) is False
+        assert not sim['plant']._retract_cmd['base_yaw_joint']
+    finally:
+        link.close()
+
+
+def test_a_board_that_resets_by_itself_is_set_up_again_with_its_outputs(sim):
+    link = firmata_link(sim)
+    link.open()
+    try:
+        assert link.wait_ready(link.setup_timeout_s), link.status()
+        link.digital_write(MAGNET, True)
+        wait_until(lambda: sim['plant'].magnet_on, 2, 'magnet on')
+        sim['board'].reset()             # a brown-out: outputs off, modes lost
+        assert not sim['plant'].magnet_on
+        wait_until(lambda: link.setup_stats.board_resets == 1, 3, 'the reset noticed')
+        wait_until(lambda: link.ready and sim['plant'].magnet_on, 3, 'set up again')
+        assert link.setup_stats.attempts == 2
+    finally:
+        link.close()
+
+
+# -- the arm controller on the emulated devices --------------------------------------------------
+
+def make_controller(sim, **config):
+    bus = PowerCubeBus(BusConfig(interface='slcan', channel=str(sim['dir'] / 'can0'),
+                                 reply_timeout_s=0.05, retries=2))
+    link = firmata_link(sim)
+    bus.open()
+    link.open()
+    assert link.wait_ready(link.setup_timeout_s), link.status()
+    ctl = ArmController(bus, link, dataclasses.replace(DRIVER.controller, **config))
+    return ctl, bus, link
+
+
+@pytest.fixture
+def controller(request, sim):
+    made = []
+
+    def make(**config):
+        made.append(make_controller(sim, **config))
+        return made[-1][0]
+    yield make
+    for ctl, bus, link in made:
+        ctl.stop_polling()
+        link.close()
+        bus.close()
+
+
+OLD_FIRMWARE = 0x2410      # before PosStateDio
+
+
+@pytest.mark.parametrize('sim', [{'modules': {
+    'base_yaw_joint': {'version': OLD_FIRMWARE},
+    'wrist_yaw_joint': {'config_word': ConfigFlag.SYNC_MOTION}}}], indirect=True)
+def test_old_firmware_is_polled_without_pos_state_dio_and_sync_motion_is_released(
+        sim, controller):
+    ctl = controller()
+    # the 100 Hz poll's PosStateDio is unknown to the old firmware
+    assert isinstance(ctl.bus.poll([BASE_ID])[BASE_ID], PowerCubeTimeout)
+    ctl.start_up()
+    ctl.activate()
+    ctl.poll_once()
+    base = ctl.module_report('base_yaw_joint')[2]
+    assert base['poll'] == 'position_and_state' and base['firmware_version'] == '0x2410'
+    assert ctl.health['base_yaw_joint'].responding and ctl.health['base_yaw_joint'].sample
+    wrist = ctl.module_report('wrist_yaw_joint')[2]
+    assert wrist['config_flags'] == 'SYNC_MOTION' and wrist['poll'] == 'pos_state_dio'
+    ctl.start_polling()
+    ctl.move({'base_yaw_joint': 0.2, 'wrist_yaw_joint': -0.2})
+    wait_until(lambda: abs(sim['plant'].motor['base_yaw_joint'] - 0.2) < 1e-6
+               and abs(sim['plant'].motor['wrist_yaw_joint'] + 0.2) < 1e-6, 5,
+               'both ramps done (the SYNC_MOTION one released by START_MOVE)')
+    wait_until(lambda: abs(ctl.health['base_yaw_joint'].sample.position_rad - 0.2) < 1e-6, 2,
+               'the old module polled at its target')
+    assert not ctl.fault_reason()
+
+
+@pytest.mark.parametrize('sim,watchdog_period_s,refused', [
+    ({'modules': {'wrist_yaw_joint': {'config_word': ConfigFlag.DISABLE_ACK}}}, 0.0,
+     'wrist_yaw_joint: module 12 .* has DISABLE_ACK set'),
+    ({'modules': {'wrist_pitch_joint': {'config_word': ConfigFlag.WATCHDOG_ENABLE}}}, 0.0,
+     'wrist_pitch_joint: module 11 .* WATCHDOG_ENABLE set but watchdog_period_s is 0'),
+], indirect=['sim'])
+def test_a_config_word_the_driver_cannot_work_with_refuses_start_up(
+        sim, controller, watchdog_period_s, refused):
+    ctl = controller(watchdog_period_s=watchdog_period_s)
+    with pytest.raises(PowerCubeDeviceStateError, match=refused):
+        ctl.start_up()
+    assert sim['cubes'].stats['acks_disabled'] == 0   # refused before any command
+
+
+def test_the_module_watchdog_stops_the_arm_when_the_driver_stops_refreshing(sim, controller):
+    ctl = controller(watchdog_period_s=0.04)
+    ctl.start_up()
+    assert all(m.params[0x39] & ConfigFlag.WATCHDOG_ENABLE for m in sim['cubes'].modules.values())
+    ctl.start_polling()
+    ctl.activate()
+    wait_until(lambda: ctl.stats.watchdog_refreshes >= 12, 3, 'half a second of refreshes')
+    assert sim['cubes'].stats['watchdog_expiries'] == 0 and not ctl.fault_reason()
+    ctl.move({'wrist_pitch_joint': 1.5})        # a 2 s ramp
+    wait_until(lambda: sim['plant'].motor['wrist_pitch_joint'] > 0.1, 2, 'ramp under way')
+    ctl.stop_polling()                         # the driver dies: no more refreshes
+    t_dead = time.monotonic()
+    wait_until(lambda: sim['cubes'].stats['watchdog_expiries'] == 3, 1.0, 'watchdog expiry')
+    assert time.monotonic() - t_dead < 0.25 + 0.15
+    assert sim['plant'].motor['wrist_pitch_joint'] < 1.0
+    assert sim['cubes'].modules[PITCH_ID].mode == 'idle'      # stopped, not ramping on
+    state = ctl.bus.state(PITCH_ID)
+    assert state.faulted and state.has(StateFlag.COMM_ERROR)
+
+
+def test_shutdown_de_energises_the_outputs_unless_the_grasp_holds_a_door(sim, controller):
+    ctl = controller()
+    ctl.start_up()
+    ctl.start_polling()
+    ctl.activate()
+    ok, msg = ctl.set_engaged(False)
+    assert ok, msg
+    board = sim['board']
+    assert board.outputs[BASE_PIN] and board.outputs[WRIST_PIN]
+    ok, msg = ctl.set_magnet(True)                  # the plate is held
+    assert ok, msg
+    done = ctl.safe_outputs()
+    assert done.startswith('grasp held')
+    assert board.outputs[BASE_PIN] and board.outputs[MAGNET]
+    sim['plant'].magnet_works = False               # nothing held any more
+    wait_until(lambda: ctl.grasp_attached() is False, 2, 'no contact')
+    assert ctl.safe_outputs().startswith('safe state:')
+    wait_until(lambda: not any(board.outputs[p] for p in (BASE_PIN, WRIST_PIN, MAGNET)), 2,
+               'every output off')
+    wait_until(lambda: link_reads_locked(ctl), 3, 'the pins sprung back in')
+    assert set(ctl.clutch.values()) == {ClutchState.REENGAGING}
+
+
+def link_reads_locked(ctl):
+    return ctl.pin_locked('base_yaw_joint') is True and ctl.pin_locked('wrist_yaw_joint') is True
+
+
+def test_a_controller_on_an_unready_board_refuses_start_up_and_the_solenoids(sim):
+    bus = PowerCubeBus(BusConfig(interface='slcan', channel=str(sim['dir'] / 'can0'),
+                                 reply_timeout_s=0.05, retries=2))
+    link = firmata_link(sim, input_pins=(BASE_LOCK, WRIST_LOCK, GRASP, 25))
+    bus.open()
+    link.open()
+    try:
+        assert not link.wait_ready(link.setup_timeout_s)
+        ctl = ArmController(bus, link, DRIVER.controller)
+        with pytest.raises(CommandRefused, match='I/O bridge set-up failed: .*D25'):
+            ctl.start_up()
+        ok, msg = ctl.set_engaged(False)
+        assert not ok and 'I/O bridge set-up failed' in msg
+        assert ctl.pin_locked('base_yaw_joint') is None and not ctl.clutch_engaged()
+        assert not any(sim['board'].outputs.values())
+    finally:
+        link.close()
+        bus.close()

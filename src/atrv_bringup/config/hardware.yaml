@@ -54,7 +54,7 @@ arm_driver:
     state_word_every_n: 10
     silent_after_failures: 3
     bus_silent_timeout_s: 1.0
-    watchdog_period_s: 0.0
+    watchdog_period_s: 0.04       # module watchdog on: a dead driver stops the arm
     joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
     module_ids: [13, 12, 11]
     min_pos_rad: [-2.9, -2.9, -2.0]
@@ -72,6 +72,9 @@ arm_driver:
     grasp_confirm_timeout_s: 0.5
     firmata_port: /dev/ttyACM0
     firmata_baudrate: 57600
+    firmata_boot_timeout_s: 5.0
+    firmata_setup_attempts: 3
+    firmata_confirm_timeout_s: 0.5
     pin_confirm_timeout_s: 1.0
     reengage_timeout_s: 2.0
     joint_state_rate_hz: 125.0

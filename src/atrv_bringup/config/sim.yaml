@@ -88,6 +88,9 @@ arm_driver:
     grasp_confirm_timeout_s: 0.5
     firmata_port: /tmp/atrv_sim/default/firmata
     firmata_baudrate: 57600
+    firmata_boot_timeout_s: 5.0
+    firmata_setup_attempts: 3
+    firmata_confirm_timeout_s: 0.5
     pin_confirm_timeout_s: 1.0
     reengage_timeout_s: 2.0
     joint_state_rate_hz: 125.0
@@ -116,6 +119,8 @@ arm_emulator:
     step_rate_hz: 200.0
     ground_truth_rate_hz: 50.0
     silent_module_joint: wrist_yaw_joint
+    module_watchdog_timeout_s: 0.25
+    firmata_boot_s: 0.3         # a real board boots 1-3 s on open; shorter keeps the suite fast
 
 # ---- sim_world (atrv_sim) ----
 # The MuJoCo world (1 kHz, paced to wall-clock time) behind the rFLEX, PowerCube-over-SLCAN and
@@ -163,6 +168,8 @@ sim_world:
     homing_vel_radps: 0.6
     homed_at_start: false
     silent_module_joint: wrist_yaw_joint
+    module_watchdog_timeout_s: 0.25
+    firmata_boot_s: 0.3         # a real board boots 1-3 s on open; shorter keeps the suite fast
 
 # ---- trial_recorder (atrv_recorder) ----
 trial_recorder:

@@ -53,6 +53,12 @@ PARAM_SPECS = [
     ParamSpec('ground_truth_rate_hz', 'double', 50.0, '/sim/ground_truth rate', min=1.0),
     ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
               'the module /sim/fault/silent_module silences'),
+    ParamSpec('module_watchdog_timeout_s', 'double', 0.25,
+              'a module whose watchdog is armed stops this long after the last refresh',
+              min=0.01, max=10.0),
+    ParamSpec('firmata_boot_s', 'double', 2.0,
+              'the Firmata board resets when its port is opened and boots this long '
+              '(bootloader + version blink; an Arduino takes 1-3 s)', min=0.0, max=10.0),
 ]
 
 
@@ -88,12 +94,14 @@ class ArmEmulatorNode(Node):
             module_id=wiring.module_ids[i], joint=name, min_pos_rad=p['min_pos_rad'][i],
             max_pos_rad=p['max_pos_rad'][i], max_vel_radps=p['max_vel_radps'][i],
             max_acc_radps2=p['max_acc_radps2'][i], start_angle_rad=p['start_angles_rad'][i],
-            serial_no=20000 + i, homing_vel_radps=p['homing_vel_radps'])
+            serial_no=20000 + i, homing_vel_radps=p['homing_vel_radps'],
+            watchdog_timeout_s=p['module_watchdog_timeout_s'])
             for i, name in enumerate(names))
         self.cubes = PowerCubeEmulator(self.adapter, self.plant,
                                        PowerCubeEmulatorConfig(modules,
                                                                bitrate=wiring.can_bitrate))
-        self.board = FirmataEmulator(self.firmata_dev, self.plant, wiring.firmata_config())
+        self.board = FirmataEmulator(self.firmata_dev, self.plant,
+                                     wiring.firmata_config(p['firmata_boot_s']))
         # settle the plant at the modules' power-on angles before anyone looks
         self.plant.step(0.0)
         self.truth_pub = self.create_publisher(JointState, '/sim/ground_truth', 10)

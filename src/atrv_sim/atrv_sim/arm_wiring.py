@@ -47,9 +47,10 @@ class ArmWiring:
     magnet_pin: int
     grasp_sensor_pin: int       # -1: no grasp-contact sensor
 
-    def firmata_config(self) -> FirmataEmulatorConfig:
-        """The Firmata board with these pins."""
+    def firmata_config(self, boot_s: float = 2.0) -> FirmataEmulatorConfig:
+        """The Firmata board with these pins (booting `boot_s` after each reset)."""
         return FirmataEmulatorConfig(
+            boot_s=boot_s,
             solenoid_pins=tuple(zip(self.clutched_joints, self.solenoid_pins)),
             lock_sensor_pins=tuple(zip(self.clutched_joints, self.lock_sensor_pins)),
             magnet_pin=self.magnet_pin,

@@ -7,6 +7,16 @@ plant. The encoder is motor-side: the module reports its own motor angle, not th
 a module can be made silent (no ACKs at all, as if unplugged) or faulty (state bits forced on,
 motion refused until RESET).
 
+Each module presents its own firmware `version` and Config word (`config_word`, parameter
+0x39, writable): firmware before 0x2518 does not answer PosStateDio (0x62), before 0x4601 not
+the temperature (0x72). DISABLE_ACK: commands, writes and motions are carried out but not
+acknowledged (reads still are). SYNC_MOTION: a motion command is held until the START_MOVE
+broadcast (0x0F). WATCHDOG_ENABLE: the first watchdog broadcast (0x07) arms the watchdog; when
+no refresh follows within `watchdog_timeout_s` the module stops, sets ERROR and
+COMM_ERROR in its state word (how real modules report it is not documented; this is the
+emulator's choice) and counts it in `watchdog_expiries`; RESET clears it, the next refresh
+arms it again.
+
 The protocol is encoded here independently of clutch_arm_driver's codec.
 """
 
@@ -25,7 +35,10 @@ from atrv_sim.workers import Workers
 GET_BASE, PUT_BASE, ACK_BASE, BROADCAST = 0x0C0, 0x0E0, 0x0A0, 0x100
 
 # state word bits
-ERROR, HOME_OK, HALTED = 0x1, 0x2, 0x4
+ERROR, HOME_OK, HALTED, COMM_ERROR = 0x1, 0x2, 0x4, 0x20
+# Config word bits
+WATCHDOG_ENABLE, DISABLE_ACK, SYNC_MOTION = 0x1000000, 0x4000000, 0x8000000
+POS_STATE_DIO_SINCE, TEMPERATURE_SINCE = 0x2518, 0x4601
 MOTION, RAMP_ACC, RAMP_STEADY, RAMP_DEC, RAMP_END = 0x800, 0x1000, 0x2000, 0x4000, 0x8000
 INPROGRESS, BEYOND_SOFT = 0x10000, 0x4000000
 RAMP_BITS = RAMP_ACC | RAMP_STEADY | RAMP_DEC | RAMP_END
@@ -57,6 +70,8 @@ class PowerCubeModuleConfig:
     start_angle_rad: float = 0.0  # motor angle at power-on, before homing
     homed_at_start: bool = False
     homing_vel_radps: float = 0.5
+    config_word: int = 0
+    watchdog_timeout_s: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -78,6 +93,8 @@ class _Module:
     silent: bool = False
     forced_bits: int = 0
     params: dict = field(default_factory=dict)
+    held_motion: tuple[int, bytes] | None = None     # SYNC_MOTION: waits for START_MOVE
+    watchdog_refresh_t: float | None = None         # None: watchdog not armed
 
 
 class PowerCubeEmulator:
@@ -93,11 +110,12 @@ class PowerCubeEmulator:
                         state=(HOME_OK | RAMP_END) if mc.homed_at_start else RAMP_END)
             m.params = {0x45: mc.min_pos_rad, 0x46: mc.max_pos_rad, 0x48: mc.max_vel_radps,
                         0x4A: mc.max_acc_radps2, 0x4C: mc.max_cur_a, 0x4F: mc.max_vel_radps,
-                        0x50: mc.max_acc_radps2, 0x39: 0}
+                        0x50: mc.max_acc_radps2, 0x39: mc.config_word}
             self.modules[mc.module_id] = m
             plant.drive_motor(mc.joint, m.pos)
         self.stats = {'requests': 0, 'acks': 0, 'ignored_frames': 0, 'broadcasts': 0,
-                      'watchdogs': 0, 'garbage_injected': 0}
+                      'watchdogs': 0, 'garbage_injected': 0, 'watchdog_expiries': 0,
+                      'acks_disabled': 0}
         self._workers = Workers()
         self._stop = self._workers.stop_event
         adapter.add_listener(self._on_frame)
@@ -156,6 +174,9 @@ class PowerCubeEmulator:
                 return
             self.stats['requests'] += 1
             reply = self._handle(m, kind, data)
+            if reply is not None and kind == 'put' and m.params[0x39] & DISABLE_ACK:
+                self.stats['acks_disabled'] += 1
+                reply = None
         if reply is not None:
             self.stats['acks'] += 1
             self.adapter.send_frame(ACK_BASE + mid, reply)
@@ -175,13 +196,20 @@ class PowerCubeEmulator:
                     self._start_homing(m)
                 elif cmd == 0x07:
                     self.stats['watchdogs'] += 1
+                    if m.params[0x39] & WATCHDOG_ENABLE:
+                        m.watchdog_refresh_t = time.monotonic()
+                elif cmd == 0x0F and m.held_motion is not None:
+                    mode, payload = m.held_motion
+                    m.held_motion = None
+                    self._motion(m, mode, payload)
 
     def _handle(self, m: _Module, kind: str, data: bytes) -> bytes | None:
         cmd = data[0]
         if kind == 'get':
             if cmd != 0x0A or len(data) < 2:
                 return None
-            return bytes([0x0A, data[1]]) + self._param_bytes(m, data[1])
+            value = self._param_bytes(m, data[1])
+            return None if value is None else bytes([0x0A, data[1]]) + value
         if cmd == 0x00:
             self._reset(m)
             return bytes([0x00])
@@ -207,13 +235,17 @@ class PowerCubeEmulator:
             if mode not in KNOWN_MODES:
                 return None
             pre = m.pos
-            self._motion(m, mode, data[2:])
+            if m.params[0x39] & SYNC_MOTION:
+                m.held_motion = (mode, bytes(data[2:]))
+            else:
+                self._motion(m, mode, data[2:])
             if mode in EXTENDED_MODES:
                 return bytes([0x0B, mode]) + struct.pack('<fBB', pre, self._short_state(m), 0)
             return bytes([0x0B, mode, 0x64])
         return None
 
-    def _param_bytes(self, m: _Module, par: int) -> bytes:
+    def _param_bytes(self, m: _Module, par: int) -> bytes | None:
+        """The value of parameter `par`; None when this firmware does not know it."""
         c = m.cfg
         fixed = {0x01: c.gear_ratio, 0x03: c.min_pos_rad, 0x04: c.max_pos_rad,
                  0x0A: c.max_vel_radps, 0x0C: c.max_acc_radps2, 0x0E: c.max_cur_a,
@@ -221,9 +253,13 @@ class PowerCubeEmulator:
                  0x72: 31.5, 0x1A: c.serial_no, 0x1B: 0, 0x1C: c.inc_per_turn, 0x27: m.state}
         if par == 0x1D:
             return struct.pack('<H', c.version)
+        if par == 0x72 and c.version < TEMPERATURE_SINCE:
+            return None
         if par == 0x20:
             return bytes([c.module_id])
         if par == 0x62:
+            if c.version < POS_STATE_DIO_SINCE:
+                return None
             return struct.pack('<fBB', m.pos, self._short_state(m), 0)
         value = fixed.get(par, m.params.get(par))
         if value is None:
@@ -247,12 +283,21 @@ class PowerCubeEmulator:
 
     # -- module behaviour ----------------------------------------------------------------------
     def _stop_motion(self, m: _Module) -> None:
-        m.mode, m.vel, m.target = 'idle', 0.0, m.pos
+        m.mode, m.vel, m.target, m.held_motion = 'idle', 0.0, m.pos, None
         m.state = (m.state & ~(MOTION | RAMP_BITS | INPROGRESS)) | RAMP_END
 
     def _reset(self, m: _Module) -> None:
         m.forced_bits = 0
         m.state &= ~(ERROR | HALTED | BEYOND_SOFT | 0xFC0038)  # also power/TOW/comm faults
+
+    def _check_watchdog(self, m: _Module, now: float) -> None:
+        if m.watchdog_refresh_t is None or not m.params[0x39] & WATCHDOG_ENABLE:
+            return
+        if now - m.watchdog_refresh_t > m.cfg.watchdog_timeout_s:
+            m.watchdog_refresh_t = None
+            self.stats['watchdog_expiries'] += 1
+            self._stop_motion(m)
+            m.state |= ERROR | COMM_ERROR
 
     def _halt(self, m: _Module) -> None:
         self._stop_motion(m)
@@ -292,6 +337,7 @@ class PowerCubeEmulator:
             dt, last = min(0.05, now - last), now
             with self._lock:
                 for m in self.modules.values():
+                    self._check_watchdog(m, now)
                     self._step(m, dt)
                     self.plant.drive_motor(m.cfg.joint, m.pos)
 

@@ -53,6 +53,8 @@ class ArmBusConfig:
     max_pos_rad: tuple[float, ...] = (3.0, 3.0, 2.1)
     homing_vel_radps: float = 0.6
     homed_at_start: bool = False
+    firmata_boot_s: float = 2.0
+    module_watchdog_timeout_s: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -106,12 +108,14 @@ class SimRig:
             max_pos_rad=arm.max_pos_rad[i], max_vel_radps=arm.max_vel_radps[i],
             max_acc_radps2=arm.max_acc_radps2[i], start_angle_rad=start[name],
             serial_no=20000 + i, homing_vel_radps=arm.homing_vel_radps,
-            homed_at_start=arm.homed_at_start)
+            homed_at_start=arm.homed_at_start,
+            watchdog_timeout_s=arm.module_watchdog_timeout_s)
             for i, name in enumerate(wiring.joint_names))
         self.cubes = PowerCubeEmulator(self.adapter, self.world.arm,
                                        PowerCubeEmulatorConfig(modules,
                                                                bitrate=wiring.can_bitrate))
-        self.board = FirmataEmulator(self.firmata_dev, self.world.arm, wiring.firmata_config())
+        self.board = FirmataEmulator(self.firmata_dev, self.world.arm,
+                                     wiring.firmata_config(arm.firmata_boot_s))
 
     def _start_angles(self) -> dict[str, float]:
         """Motor angles at power-on = the start pose's joint angles (no jump at start)."""
@@ -276,6 +280,12 @@ PARAM_SPECS = [
     ParamSpec('max_pos_rad', 'double_array', list(ArmBusConfig.max_pos_rad), 'soft limit'),
     ParamSpec('homing_vel_radps', 'double', 0.6, 'homing speed', min=0.01),
     ParamSpec('homed_at_start', 'bool', False, 'modules report homed at power-on'),
+    ParamSpec('module_watchdog_timeout_s', 'double', 0.25,
+              'a module whose watchdog is armed stops this long after the last refresh',
+              min=0.01, max=10.0),
+    ParamSpec('firmata_boot_s', 'double', 2.0,
+              'the Firmata board resets when its port is opened and boots this long '
+              '(bootloader + version blink; an Arduino takes 1-3 s)', min=0.0, max=10.0),
     ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
               'the module /sim/fault/silent_module silences'),
 ]
@@ -319,7 +329,8 @@ def rig_config_from_params(p: dict, argv: Sequence[str] = ()) -> SimRigConfig:
         wiring=wiring, max_vel_radps=tuple(p['max_vel_radps']),
         max_acc_radps2=tuple(p['max_acc_radps2']), min_pos_rad=tuple(p['min_pos_rad']),
         max_pos_rad=tuple(p['max_pos_rad']), homing_vel_radps=p['homing_vel_radps'],
-        homed_at_start=p['homed_at_start'])
+        homed_at_start=p['homed_at_start'], firmata_boot_s=p['firmata_boot_s'],
+        module_watchdog_timeout_s=p['module_watchdog_timeout_s'])
     rflex = RflexEmulatorConfig(
         distance_units_per_m=p['distance_units_per_m'],
         angle_units_per_rad=p['angle_units_per_rad'], command_timeout_s=p['command_timeout_s'],

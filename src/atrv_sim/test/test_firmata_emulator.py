@@ -17,7 +17,8 @@ JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
 # sensors, D10 magnet, D4 grasp sensor).
 BOARD = FirmataEmulatorConfig(solenoid_pins=(('base_yaw_joint', 8), ('wrist_yaw_joint', 9)),
                               lock_sensor_pins=(('base_yaw_joint', 2), ('wrist_yaw_joint', 3)),
-                              magnet_pin=10, grasp_sensor_pin=4)
+                              magnet_pin=10, grasp_sensor_pin=4, boot_s=0.05)
+FIRMWARE_REPORT_START = b'\xf0\x79\x02\x05'
 
 
 class Host:
@@ -51,6 +52,8 @@ def board(tmp_path):
     t = threading.Thread(target=stepper, daemon=True)
     t.start()
     host = Host(tmp_path / 'firmata')
+    assert host.wait_for(FIRMWARE_REPORT_START) and host.wait_for(b'\xf7')  # reset on open
+    host.rx.clear()
     yield emu, plant, host
     stop.set()
     t.join(timeout=1)
@@ -146,3 +149,40 @@ def test_no_grasp_sensor_pin_reads_low(tmp_path):
         assert plant.grasp_attached() and not emu._pin_level(4)
     finally:
         dev.close()
+
+
+def test_opening_the_port_resets_the_board_outputs_off_input_ignored_until_it_announces(tmp_path):
+    plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2])
+    dev = PtyDevice(tmp_path / 'firmata')
+    emu = FirmataEmulator(dev, plant, dataclasses.replace(BOARD, boot_s=0.4))
+    emu.start()
+    host = Host(tmp_path / 'firmata')
+    try:
+        assert host.wait_for(FIRMWARE_REPORT_START, timeout_s=2.0)
+        host.send(bytes([0xF4, 10, 1]) + b'\x91\x04\x00')     # D10 output, magnet on
+        wait_until(lambda: plant.magnet_on, 2.0, 'magnet on')
+        host.port.close()                        # closing changes nothing: outputs stay latched
+        assert plant.magnet_on and emu.stats['resets'] == 2   # power-up + first open
+        t_open = time.monotonic()
+        host = Host(tmp_path / 'firmata')        # opening resets: magnet off, modes lost
+        wait_until(lambda: emu.stats['resets'] == 3, 1.0, 'reset on open')
+        assert not plant.magnet_on and emu.pin_modes == {}
+        host.send(bytes([0xF4, 10, 1]) + b'\x91\x04\x00' + b'\xf0\x79\xf7')  # during boot
+        assert host.wait_for(FIRMWARE_REPORT_START, timeout_s=2.0)   # the announce, unasked
+        assert time.monotonic() - t_open >= 0.4 - 0.06
+        host.wait_for(b'\xf7')
+        assert not plant.magnet_on and emu.stats['bytes_ignored_booting'] >= 6
+        assert not host.wait_for(FIRMWARE_REPORT_START * 2, timeout_s=0.2)  # query was ignored
+    finally:
+        host.port.close()
+        emu.stop()
+        dev.close()
+
+
+def test_pins_the_board_does_not_have_are_never_reported(board):
+    emu, _, host = board
+    host.send(bytes([0xF4, 25, 0]) + b'\xd3\x01' + bytes([0xF0, 0x6D, 25, 0xF7]))
+    host.send(bytes([0xF0, 0x6D, 2, 0xF7]))     # an existing pin answers
+    assert host.wait_for(bytes([0xF0, 0x6E, 2]))
+    assert not host.wait_for(b'\x93', timeout_s=0.1) and 25 not in emu.pin_modes
+    assert bytes([0xF0, 0x6E, 25]) not in host.rx

@@ -31,10 +31,12 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from clutch_arm_driver.module_check import POLL_POSITION_AND_STATE, ModuleCheck, check_module
 from clutch_arm_driver.powercube_bus import ModuleInfo, PosState
 from clutch_arm_driver.powercube_codec import (
     Command,
     ModuleState,
+    PowerCubeDeviceStateError,
     PowerCubeError,
     PowerCubeTimeout,
     StateFlag,
@@ -100,6 +102,7 @@ class ModuleHealth:
     last_error: str = ''
     target_rad: float = math.nan
     last_reply_t: float = -math.inf
+    check: ModuleCheck | None = None
 
 
 @dataclass
@@ -115,6 +118,8 @@ class ControllerStats:
     grasp_losses: int = 0          # contact lost while the magnet was on (breakaway)
     grasp_unconfirmed: int = 0     # set_magnet(True) without contact within the timeout
     e_stop_refusals: int = 0       # magnet or clutch changes refused while the e-stop latched
+    watchdog_refreshes: int = 0    # module watchdog broadcasts sent
+    watchdog_refresh_failures: int = 0
 
     def as_dict(self) -> dict[str, str]:
         return {k: str(v) for k, v in self.__dict__.items()}
@@ -170,25 +175,45 @@ class ArmController:
                    if j.module_id not in found]
         if missing:
             raise PowerCubeTimeout('modules not answering: ' + ', '.join(missing))
+        refusals = []
         for j in self.config.joints:
+            version, word = self.bus.read_identity(j.module_id)
+            check = check_module(j.module_id, version, word,
+                                 watchdog_period_s=self.config.watchdog_period_s)
+            self.health[j.name].check = check
+            if check.refusal:
+                refusals.append(f'{j.name}: {check.refusal}')
+        if refusals:
+            raise PowerCubeDeviceStateError('; '.join(refusals))
+        for j in self.config.joints:
+            check = self.health[j.name].check
+            self.bus.set_two_read_poll(j.module_id, check.poll == POLL_POSITION_AND_STATE)
+            for note in check.notes:
+                self.log(f'{j.name}: module {j.module_id}: {note}')
+            if check.enable_watchdog:
+                self.bus.enable_watchdog(j.module_id)
             info = self.bus.read_info(j.module_id)
             h = self.health[j.name]
             h.info, h.state, h.responding = info, info.state, True
             h.last_reply_t = self.clock()
             h.fault, h.consecutive_failures = '', 0
+        if refusal := self._io_refusal():
+            raise CommandRefused(refusal)
+        if unheard := self.unheard_pin_sensors(list(self.clutch)):
+            raise CommandRefused('the I/O bridge has not reported the pin sensor of '
+                                 + ', '.join(unheard))
         for j in self.config.joints:
             if j.clutched:
                 self.io.digital_write(j.solenoid_pin, False)
         self.io.digital_write(self.config.magnet_pin, False)
-        self.io.wait_for_inputs(self.config.pin_confirm_timeout_s)
         deadline = self.clock() + self.config.pin_confirm_timeout_s
         while not self.all_pins_locked() and self.clock() < deadline:
             self.sleep(0.01)
         for name in self.clutch:
-            locked = self.pin_locked(name)
+            locked = self.pin_locked(name) is True
             self.clutch[name] = ClutchState.ENGAGED if locked else ClutchState.COMPLIANT
             self.clutch_reason[name] = '' if locked else 'pin not locked at start-up'
-            if not locked:
+            if self.pin_locked(name) is False:   # heard unlocked: hold it out, defined
                 self.io.digital_write(self.joints[name].solenoid_pin, True)
 
     def joint_limits(self, name: str) -> tuple[float, float]:
@@ -289,7 +314,9 @@ class ArmController:
                 self._last_watchdog = now
                 try:
                     self.bus.send_watchdog()
+                    self.stats.watchdog_refreshes += 1
                 except PowerCubeError as exc:
+                    self.stats.watchdog_refresh_failures += 1
                     self.log(f'watchdog broadcast failed: {exc}')
 
     def _fault(self, name: str, reason: str) -> None:
@@ -336,14 +363,31 @@ class ArmController:
     def fault_reason(self) -> str:
         return '; '.join(f'{n}: {h.fault}' for n, h in self.health.items() if h.fault)
 
-    def pin_locked(self, name: str) -> bool:
+    def io_ready(self) -> bool:
+        """The I/O bridge is connected and set up (FirmataLink.ready)."""
+        return bool(getattr(self.io, 'ready', getattr(self.io, 'connected', True)))
+
+    def _io_refusal(self) -> str:
+        if self.io_ready():
+            return ''
+        status = getattr(self.io, 'status', None)
+        return 'I/O bridge ' + (status() if callable(status) else 'disconnected')
+
+    def pin_locked(self, name: str) -> bool | None:
+        """The lock sensor: None when it has not been heard (bridge down or not set up)."""
         pin = self.joints[name].lock_sensor_pin
-        if pin is None or not getattr(self.io, 'connected', True):
-            return False
-        return bool(self.io.digital_read(pin))
+        if pin is None or not self.io_ready():
+            return None
+        level = self.io.digital_read(pin)
+        return None if level is None else bool(level)
+
+    def unheard_pin_sensors(self, names: Sequence[str]) -> list[str]:
+        """The named clutched joints whose lock sensor the bridge has not reported."""
+        return [f'{n} (D{self.joints[n].lock_sensor_pin})' for n in names
+                if self.pin_locked(n) is None]
 
     def all_pins_locked(self) -> bool:
-        return all(self.pin_locked(n) for n in self.clutch)
+        return all(self.pin_locked(n) is True for n in self.clutch)
 
     def clutch_engaged(self) -> bool:
         """True only when every clutch is confirmed engaged and every pin sensor reads locked."""
@@ -487,6 +531,13 @@ class ArmController:
                 self._halt_all()
                 self._refuse(f'{name}: module {module_id} rejected the move: {exc}')
             self.health[name].target_rad = target
+        if any(self.health[name].check is not None and self.health[name].check.sync_motion
+               for name, *_ in plan):
+            try:
+                self.bus.start_move()
+            except PowerCubeError as exc:
+                self._halt_all()
+                self._refuse(f'START_MOVE broadcast failed: {exc}')
         self.stats.commands_accepted += 1
 
     def home(self, only_unhomed: bool = False) -> tuple[bool, str]:
@@ -623,7 +674,7 @@ class ArmController:
         """Wait until every named pin sensor reads `locked`; return those that did not."""
         deadline = self.clock() + timeout_s
         while True:
-            pending = [n for n in names if self.pin_locked(n) != locked]
+            pending = [n for n in names if self.pin_locked(n) is not locked]
             if not pending or self.clock() >= deadline:
                 return pending
             self.sleep(0.005)
@@ -638,8 +689,11 @@ class ArmController:
             self.sleep(0.01)  # a ramp that is just finishing is worth waiting for
         if moving:
             return False, f'{moving} is still moving; halt or wait before disengaging'
-        if not getattr(self.io, 'connected', True):
-            return False, 'I/O bridge disconnected'
+        if refusal := self._io_refusal():
+            return False, refusal
+        if unheard := self.unheard_pin_sensors(names):
+            return False, ('not energising the solenoids: the I/O bridge has not reported the '
+                           'pin sensor of ' + ', '.join(unheard))
         for n in names:
             h = self.health[n]
             self.lock_angle_rad[n] = h.sample.position_rad if h.sample else math.nan
@@ -664,8 +718,8 @@ class ArmController:
         names = [n for n, s in self.clutch.items() if s is not ClutchState.ENGAGED]
         if not names:
             return True, 'already engaged'
-        if not getattr(self.io, 'connected', True):
-            return False, 'I/O bridge disconnected'
+        if refusal := self._io_refusal():
+            return False, refusal
         if self.config.encoder_sees_joint_when_free:
             away = []
             for n in names:
@@ -703,6 +757,42 @@ class ArmController:
                            'angle or pin stuck; clutch left compliant')
         return True, f'engaged: {", ".join(names)}'
 
+    # -- shutdown --------------------------------------------------------------------------------
+    def grasp_held(self) -> bool:
+        """The magnet is on and may be holding a door (contact sensed, or no sensor to say)."""
+        return self.magnet_on and self.grasp_attached() is not False
+
+    def safe_outputs(self) -> str:
+        """Put the Firmata outputs into their safe state for the driver's own shutdown.
+
+        Safe is de-energised, the state the board falls into when it resets or loses power:
+        every clutch solenoid off (the spring pins drop in and lock each joint once it is at
+        its lock angle) and the magnet off. Except while the grasp holds a door: this driver
+        cannot see whether the base moves, and dropping the door or locking an arm that the
+        door is turning could do more harm than holding on, so magnet and solenoids are left
+        as they are (the board holds them until it resets or loses power). Returns what it
+        did, for the log.
+        """
+        if not self.io_ready():
+            return f'{self._io_refusal()}: outputs left as the board has them'
+        if self.grasp_held():
+            return ('grasp held (magnet on): magnet and clutch solenoids left as they are; '
+                    'the board keeps them until it resets or loses power')
+        failed = []
+        for name in self.clutch:
+            if not self.io.digital_write(self.joints[name].solenoid_pin, False):
+                failed.append(f'{name} solenoid')
+            elif self.clutch[name] is not ClutchState.ENGAGED:
+                self.clutch[name] = ClutchState.REENGAGING
+                self.clutch_reason[name] = 'solenoid released at shutdown'
+        with self._lock:
+            self.magnet_on = False
+        if not self.io.digital_write(self.config.magnet_pin, False):
+            failed.append('magnet')
+        if failed:
+            return 'safe state incomplete, write failed: ' + ', '.join(failed)
+        return 'safe state: clutch solenoids off (pins spring in), magnet off'
+
     # -- grasp -----------------------------------------------------------------------------------
     @property
     def has_grasp_sensor(self) -> bool:
@@ -715,7 +805,7 @@ class ArmController:
         pin = self.config.grasp_sensor_pin
         if pin is None:
             return None
-        if not getattr(self.io, 'connected', True):
+        if not self.io_ready():
             return False
         return bool(self.io.digital_read(pin))
 
@@ -736,8 +826,12 @@ class ArmController:
         """Magnet on/off; on succeeds only when the contact sensor confirms the plate is held."""
         if refusal := self._e_stop_refusal(f'switching the magnet {"on" if on else "off"}'):
             return False, refusal
-        if not getattr(self.io, 'connected', True):
-            return False, 'I/O bridge disconnected'
+        if refusal := self._io_refusal():
+            return False, refusal
+        pin = self.config.grasp_sensor_pin
+        if on and pin is not None and self.io.digital_read(pin) is None:
+            return False, (f'not switching the magnet on: the I/O bridge has not reported the '
+                           f'grasp sensor (D{pin})')
         if not on:  # before the write: the contact that goes away now is no breakaway
             with self._lock:
                 self.magnet_on = False
@@ -747,7 +841,6 @@ class ArmController:
             return True, 'magnet off'
         with self._lock:
             self.magnet_on = True
-        pin = self.config.grasp_sensor_pin
         if pin is None:
             return True, ('magnet on; attachment cannot be confirmed (no grasp sensor, '
                           'grasp_sensor_pin -1)')
@@ -799,6 +892,8 @@ class ArmController:
                           max_pos_rad=f'{h.info.max_pos_rad:g}',
                           max_vel_radps=f'{h.info.max_vel_radps:g}',
                           max_acc_radps2=f'{h.info.max_acc_radps2:g}')
+        if h.check is not None:
+            values.update(h.check.values())
         values['consecutive_failures'] = str(h.consecutive_failures)
         values['last_error'] = h.last_error
         if j.clutched:

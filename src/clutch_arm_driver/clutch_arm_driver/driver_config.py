@@ -9,6 +9,7 @@ from typing import Any
 
 from atrv_common.params import ParameterError, ParamSpec
 from clutch_arm_driver.arm_controller import ControllerConfig, JointConfig
+from clutch_arm_driver.firmata_link import FirmataSetup
 from clutch_arm_driver.powercube_bus import BusConfig
 
 JOINTS = ['base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint']
@@ -38,8 +39,10 @@ PARAM_SPECS: list[ParamSpec] = [
     ParamSpec('bus_silent_timeout_s', 'double', 1.0,
               'every module silent this long: all are declared not responding',
               min=0.05, max=60.0),
-    ParamSpec('watchdog_period_s', 'double', 0.0, 'watchdog broadcast period (0 = off)',
-              min=0.0, max=10.0),
+    ParamSpec('watchdog_period_s', 'double', 0.0,
+              'module watchdog: > 0 enables it in every module at configure and refreshes it '
+              'this often, so the modules stop when the driver dies; 0 = off (a module with '
+              'the watchdog already enabled is then refused)', min=0.0, max=10.0),
     # joints
     ParamSpec('joint_names', 'string_array', JOINTS, 'URDF joint names, one per module'),
     ParamSpec('module_ids', 'int_array', [13, 12, 11], 'PowerCube module id per joint',
@@ -72,6 +75,15 @@ PARAM_SPECS: list[ParamSpec] = [
               max=10.0),
     ParamSpec('firmata_port', 'string', '/dev/ttyACM0', 'serial port of the I/O bridge'),
     ParamSpec('firmata_baudrate', 'int', 57600, 'I/O bridge baud rate', min=1200),
+    ParamSpec('firmata_boot_timeout_s', 'double', 5.0,
+              'after opening the port, wait this long for the board\'s firmware report (an '
+              'Arduino resets on open and boots for 1-3 s)', min=0.1, max=60.0),
+    ParamSpec('firmata_setup_attempts', 'int', 3,
+              'pin set-ups sent before giving up on pins the board does not confirm',
+              min=1, max=20),
+    ParamSpec('firmata_confirm_timeout_s', 'double', 0.5,
+              'per set-up: every input pin reported and every pin mode confirmed within',
+              min=0.05, max=10.0),
     ParamSpec('pin_confirm_timeout_s', 'double', 1.0, 'pins must retract within',
               min=0.01, max=10.0),
     ParamSpec('reengage_timeout_s', 'double', 2.0, 'pins must lock within', min=0.01,
@@ -92,6 +104,7 @@ class DriverConfig:
     controller: ControllerConfig
     firmata_port: str
     firmata_baudrate: int
+    firmata_setup: FirmataSetup
     joint_state_rate_hz: float
     diagnostics_rate_hz: float
     autostart: bool
@@ -155,6 +168,10 @@ def build_config(values: Mapping[str, Any]) -> DriverConfig:
         watchdog_period_s=values['watchdog_period_s'])
     return DriverConfig(bus=bus, controller=controller, firmata_port=values['firmata_port'],
                         firmata_baudrate=values['firmata_baudrate'],
+                        firmata_setup=FirmataSetup(
+                            firmware_timeout_s=values['firmata_boot_timeout_s'],
+                            confirm_timeout_s=values['firmata_confirm_timeout_s'],
+                            attempts=values['firmata_setup_attempts']),
                         joint_state_rate_hz=values['joint_state_rate_hz'],
                         diagnostics_rate_hz=values['diagnostics_rate_hz'],
                         autostart=values['autostart'])

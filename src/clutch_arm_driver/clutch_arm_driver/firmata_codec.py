@@ -2,8 +2,9 @@
 
 Command bytes have the top bit set, data bytes are 7-bit. The host uses: set pin mode (0xF4),
 digital port write (0x90 | port, 7+1 bits), set digital pin value (0xF5), report digital port
-(0xD0 | port), protocol version (0xF9) and the firmware query (sysex 0x79). The board reports
-digital ports on change (0x90 | port), analog values (0xE0 | pin), versions and sysex replies.
+(0xD0 | port), protocol version (0xF9), the firmware query (sysex 0x79) and the pin-state query
+(sysex 0x6D). The board reports digital ports on change (0x90 | port), analog values
+(0xE0 | pin), versions and sysex replies (the pin-state reply 0x6E: pin, mode, level).
 
 `FirmataDecoder` is an incremental parser: it never raises, drops bytes that do not fit a
 message (counted in `discarded_bytes`) and resynchronises on the next command byte.
@@ -25,6 +26,8 @@ END_SYSEX = 0xF7
 PROTOCOL_VERSION = 0xF9
 SYSTEM_RESET = 0xFF
 REPORT_FIRMWARE = 0x79
+PIN_STATE_QUERY = 0x6D
+PIN_STATE_RESPONSE = 0x6E
 STRING_DATA = 0x71
 MAX_SYSEX_BYTES = 256
 
@@ -77,6 +80,15 @@ class FirmwareReport:
 
 
 @dataclass(frozen=True)
+class PinStateReport:
+    """The board's answer to a pin-state query: the pin's mode as it stands and its level."""
+
+    pin: int
+    mode: int
+    state: int
+
+
+@dataclass(frozen=True)
 class StringData:
     text: str
 
@@ -90,7 +102,7 @@ class Sysex:
 
 
 FirmataMessage = (DigitalPortReport | AnalogReport | ProtocolVersion | FirmwareReport
-                  | StringData | Sysex)
+                  | PinStateReport | StringData | Sysex)
 
 
 # ---- encoders (host -> board) ----------------------------------------------------------------
@@ -131,6 +143,11 @@ def encode_query_firmware() -> bytes:
     return bytes([START_SYSEX, REPORT_FIRMWARE, END_SYSEX])
 
 
+def encode_query_pin_state(pin: int) -> bytes:
+    _check_pin(pin)
+    return bytes([START_SYSEX, PIN_STATE_QUERY, pin, END_SYSEX])
+
+
 def decode_two_byte_string(data: bytes) -> str:
     """Sysex text: each character as LSB (7 bits) then MSB."""
     chars = [(data[i] & 0x7F) | ((data[i + 1] & 0x7F) << 7) for i in range(0, len(data) - 1, 2)]
@@ -145,6 +162,13 @@ def _decode_sysex(body: bytes) -> FirmataMessage:
         if len(data) < 2:
             raise FirmataProtocolError('firmware report without version')
         return FirmwareReport(data[0], data[1], decode_two_byte_string(data[2:]))
+    if command == PIN_STATE_RESPONSE:
+        if len(data) < 2:
+            raise FirmataProtocolError('pin state reply without pin and mode')
+        state = 0
+        for i, b in enumerate(data[2:6]):
+            state |= (b & 0x7F) << (7 * i)
+        return PinStateReport(data[0], data[1], state)
     if command == STRING_DATA:
         return StringData(decode_two_byte_string(data))
     return Sysex(command, bytes(data))

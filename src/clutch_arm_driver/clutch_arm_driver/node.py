@@ -1,9 +1,12 @@
 """arm_driver lifecycle node: maps parameters, topics, services and timers onto ArmController.
 
-configure: opens the CAN bus and the Firmata link, discovers/resets the modules, reads their
-limits, brings the clutches to a known state and starts polling and /joint_states (FAILURE if
-a device or module is missing). activate: homes unhomed modules and allows motion.
-deactivate: halts and refuses motion. cleanup/shutdown: halts and closes the devices.
+configure: opens the CAN bus and the Firmata link, waits for the board to boot and confirm
+every pin, checks each module's firmware and Config word, discovers/resets the modules, reads
+their limits, brings the clutches to a known state and starts polling and /joint_states
+(FAILURE, naming the device and what was missing, otherwise). activate: homes unhomed modules
+and allows motion. deactivate: halts, refuses motion and puts the Firmata outputs into their
+safe state (ArmController.safe_outputs). cleanup/shutdown, SIGINT and SIGTERM: the same, then
+close the devices.
 With `autostart` the node configures and activates itself once it spins.
 
 /arm/gripper/attached (Bool, transient local) carries the grasp-contact sensor: published on
@@ -113,16 +116,20 @@ class ArmDriverNode(LifecycleNode):
                 cfg.controller.magnet_pin],
             input_pins=[j.lock_sensor_pin for j in joints if j.clutched] + (
                 [cfg.controller.grasp_sensor_pin]
-                if cfg.controller.grasp_sensor_pin is not None else []))
+                if cfg.controller.grasp_sensor_pin is not None else []),
+            setup=cfg.firmata_setup)
         try:
             self.bus.open()
             self.io.open()
-            if self.io.query_firmware(timeout_s=2.0) is None:
-                raise LinkError(f'no Firmata firmware report on {cfg.firmata_port}')
+            if not self.io.wait_ready(self.io.setup_timeout_s):
+                raise LinkError(f'Firmata board on {cfg.firmata_port}: {self.io.status()}')
+            s = self.io.setup_stats
+            log.info(f'Firmata board on {cfg.firmata_port} set up: firmware report '
+                     f'{s.last_boot_wait_s:.2f} s after opening, {s.attempts} pin set-up(s)')
             self.controller = ArmController(self.bus, self.io, cfg.controller,
                                             log=lambda m: log.warn(m))
             self.controller.start_up()
-        except (PowerCubeError, LinkError) as exc:
+        except (PowerCubeError, LinkError, CommandRefused) as exc:
             log.error(f'configure failed: {exc}')
             self._close_devices()
             return TransitionCallbackReturn.FAILURE
@@ -148,10 +155,18 @@ class ArmDriverNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Halt every module and refuse motion; always SUCCESS."""
+        """Halt every module, refuse motion, Firmata outputs safe; always SUCCESS."""
         if self.controller is not None:
             self.controller.deactivate()
+            self._safe_outputs()
         return TransitionCallbackReturn.SUCCESS
+
+    def _safe_outputs(self) -> None:
+        done = self.controller.safe_outputs()
+        if done.startswith('safe state:'):
+            self.get_logger().info(done)
+        else:
+            self.get_logger().warn(done)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop polling and publishing, close the devices."""
@@ -173,6 +188,7 @@ class ArmDriverNode(LifecycleNode):
                 self.controller.deactivate()
             except PowerCubeError:
                 pass
+            self._safe_outputs()
         for entity in self._entities:
             self._destroy(entity)
         self._entities.clear()
@@ -344,10 +360,10 @@ class ArmDriverNode(LifecycleNode):
             io_values['magnet'] = str(io.output_level(ctl.config.magnet_pin))
             if ctl.has_grasp_sensor:
                 io_values['grasp_contact'] = str(io.digital_read(ctl.config.grasp_sensor_pin))
-            io_level = diagnostics.OK if io.connected else diagnostics.ERROR
+            io_level = diagnostics.OK if io.ready else diagnostics.ERROR
             statuses.append(diagnostics.status(
                 'arm_driver: I/O bridge', f'firmata:{self.cfg.firmata_port}', io_level,
-                'connected' if io.connected else 'disconnected', io_values))
+                io.status(), io_values))
             level, message, values = ctl.grasp_report()
             statuses.append(diagnostics.status(
                 'arm_driver: gripper', f'firmata:{self.cfg.firmata_port}', _LEVELS[level],

@@ -38,6 +38,7 @@ from clutch_arm_driver.powercube_codec import (
     PowerCubeTimeout,
     SetAck,
     ShortState,
+    StateFlag,
     decode_ack,
     decode_state,
     encode_broadcast,
@@ -128,6 +129,7 @@ class ModuleInfo:
     max_acc_radps2: float
     max_cur_a: float
     state: ModuleState
+    config_word: int = 0
 
 
 @dataclass(frozen=True)
@@ -179,6 +181,7 @@ class PowerCubeBus:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._opened = False
+        self._two_read_poll: set[int] = set()
         self.stats = BusStats()
         self.module_stats: dict[int, ModuleLinkStats] = collections.defaultdict(ModuleLinkStats)
 
@@ -469,6 +472,28 @@ class PowerCubeBus:
                 found[module_id] = version
         return found
 
+    def read_identity(self, module_id: int) -> tuple[int, int]:
+        """(firmware version, Config word), by reads only: safe before the module is checked."""
+        return int(self.get(module_id, Param.DEF_VERSION)), int(self.get(module_id,
+                                                                          Param.CONFIG))
+
+    def set_two_read_poll(self, module_id: int, two_reads: bool) -> None:
+        """Poll this module by position and state word (firmware without PosStateDio)."""
+        if two_reads:
+            self._two_read_poll.add(module_id)
+        else:
+            self._two_read_poll.discard(module_id)
+
+    def enable_watchdog(self, module_id: int) -> int:
+        """Set WATCHDOG_ENABLE in the module's Config word; returns the new word."""
+        word = int(self.get(module_id, Param.CONFIG)) | CONFIG_WATCHDOG_ENABLE
+        self.set(module_id, Param.CONFIG, word)
+        return word
+
+    def start_move(self) -> None:
+        """Release the motions SYNC_MOTION modules hold."""
+        self.broadcast(Command.START_MOVE)
+
     def read_info(self, module_id: int) -> ModuleInfo:
         """Reset, then read version, serial, gear ratio and limits (start-up)."""
         self.reset(module_id)
@@ -479,7 +504,8 @@ class PowerCubeBus:
             inc_per_turn=int(g(Param.DEF_INC_PER_TURN)),
             min_pos_rad=float(g(Param.MIN_POS)), max_pos_rad=float(g(Param.MAX_POS)),
             max_vel_radps=float(g(Param.MAX_VEL)), max_acc_radps2=float(g(Param.MAX_ACC)),
-            max_cur_a=float(g(Param.MAX_CUR)), state=self.state(module_id))
+            max_cur_a=float(g(Param.MAX_CUR)), state=self.state(module_id),
+            config_word=int(g(Param.CONFIG)))
 
     def ramp_move(self, module_id: int, target_rad: float, vel_radps: float,
                   acc_radps2: float) -> MotionAck:
@@ -499,17 +525,33 @@ class PowerCubeBus:
 
     def poll(self, module_ids: Sequence[int],
              timeout_s: float | None = None) -> dict[int, PosState | PowerCubeError]:
-        """One pipelined PosStateDio read of every module."""
-        frames = [encode_get(m, Param.POS_STATE_DIO) for m in module_ids]
+        """One pipelined read of every module: PosStateDio, or position and state word for
+        the modules set to two reads (their short state is made from the state word)."""
+        frames, owners = [], []
+        for m in module_ids:
+            params = ((Param.ACT_POS, Param.CUBE_STATE) if m in self._two_read_poll
+                      else (Param.POS_STATE_DIO,))
+            for p in params:
+                frames.append(encode_get(m, p))
+                owners.append(m)
+        replies: dict[int, list] = collections.defaultdict(list)
+        for m, r in zip(owners, self.request_many(frames, timeout_s)):
+            replies[m].append(r)
         out: dict[int, PosState | PowerCubeError] = {}
-        for m, r in zip(module_ids, self.request_many(frames, timeout_s)):
-            if isinstance(r, ParamValue) and isinstance(r.value, tuple):
-                pos, state, dio = r.value
+        for m in module_ids:
+            rs = replies[m]
+            error = next((r for r in rs if isinstance(r, PowerCubeError)), None)
+            if error is not None:
+                out[m] = error
+            elif len(rs) == 1 and isinstance(rs[0], ParamValue) \
+                    and isinstance(rs[0].value, tuple):
+                pos, state, dio = rs[0].value
                 out[m] = PosState(m, float(pos), int(state), int(dio))
-            elif isinstance(r, PowerCubeError):
-                out[m] = r
+            elif len(rs) == 2 and all(isinstance(r, ParamValue) for r in rs):
+                out[m] = PosState(m, float(rs[0].value),
+                                  short_state_from_word(int(rs[1].value)), 0)
             else:
-                out[m] = PowerCubeProtocolError(f'module {m}: unexpected reply {r!r}')
+                out[m] = PowerCubeProtocolError(f'module {m}: unexpected reply {rs!r}')
         return out
 
     def read_states(self, module_ids: Sequence[int]) -> dict[int, ModuleState | PowerCubeError]:
@@ -526,6 +568,17 @@ class PowerCubeBus:
 
     def send_watchdog(self) -> None:
         self.broadcast(Command.WATCHDOG)
+
+CONFIG_WATCHDOG_ENABLE = 0x1000000
+
+
+def short_state_from_word(word: int) -> int:
+    """The short state byte PosStateDio would carry, from a full state word."""
+    flags = [(StateFlag.ERROR | StateFlag.HALTED, ShortState.NOT_READY),
+             (StateFlag.MOTION, ShortState.MOTION), (StateFlag.RAMP_END, ShortState.RAMP_END),
+             (StateFlag.INPROGRESS, ShortState.INPROGRESS)]
+    return int(sum(short for state, short in flags if word & state))
+
 
 def _shutdown(bus: can.BusABC | None) -> None:
     if bus is None:

@@ -41,6 +41,8 @@ class FakeBus:
         self.words = {m: StateFlag.RAMP_END for m in self.pos}
         self.silent = set()
         self.log = []
+        self.versions = {}
+        self.config_words = {}
 
     def _check(self, m):
         if m in self.silent:
@@ -48,6 +50,21 @@ class FakeBus:
 
     def discover(self, ids):
         return {m: 0x3518 for m in ids if m not in self.silent}
+
+    def read_identity(self, m):
+        self._check(m)
+        return self.versions.get(m, 0x3518), self.config_words.get(m, 0)
+
+    def set_two_read_poll(self, m, two_reads):
+        self.log.append(('two_read_poll', m, two_reads))
+
+    def enable_watchdog(self, m):
+        self.log.append(('enable_watchdog', m))
+        self.config_words[m] = self.config_words.get(m, 0) | 0x1000000
+        return self.config_words[m]
+
+    def start_move(self):
+        self.log.append(('start_move',))
 
     def read_info(self, m):
         self._check(m)
