@@ -9,6 +9,8 @@ silent-module test runs last. Everything is observed through ROS: /joint_states,
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 
 import pytest
@@ -20,6 +22,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from atrv_sim.pty_device import PtyDevice
 from door_opening_behavior.conversions import status_values
 from rosharness import (
     CONFIG,
@@ -124,6 +127,12 @@ def test_startup_homes_and_publishes_joint_states_at_100hz(rig):
         module = rig.status(f'arm_driver: {j} module', after=time.monotonic())
         assert 'HOME_OK' in rig.values(module)['state_flags'], rig.values(module)
     rig.wait_truth({j: 0.0 for j in JOINTS}, timeout_s=5)
+    # the board reset when the driver opened its port: set up only after its firmware report
+    io = rig.values(rig.status('arm_driver: I/O bridge', lambda s: s.message == 'ready'))
+    assert float(io['boot_wait_s']) >= 0.25 and io['unheard_input_pins'] == 'none', io
+    module = rig.values(rig.status('arm_driver: wrist_yaw_joint module'))
+    assert (module['firmware_version'], module['config_flags'], module['poll']) == (
+        '0x3518', 'none', 'pos_state_dio')
 
     start = time.monotonic()
     wait_until(lambda: len(rig.joint_states.since(start)) >= 200, 10, '200 joint states')
@@ -352,6 +361,32 @@ def test_unplugged_can_adapter_faults_the_arm_and_recover_works_once_it_is_back(
     rig.wait_truth({'wrist_pitch_joint': 0.3}, timeout_s=8)
     rig.command({'wrist_pitch_joint': 0.0})
     rig.wait_truth({'wrist_pitch_joint': 0.0}, timeout_s=8)
+
+
+def test_sigterm_puts_the_firmata_outputs_into_their_safe_state(rig):
+    """The rig's last test: it ends the driver."""
+    assert rig.set_attached(False).success
+    reply = rig.set_engaged(False)          # solenoids energised, pins out
+    assert reply.success, reply.message
+    os.kill(rig.driver.pid, signal.SIGTERM)
+    wait_until(lambda: not rig.driver.alive(), 10, 'arm_driver ended by SIGTERM')
+    assert 'safe state: clutch solenoids off (pins spring in), magnet off' in rig.driver.log()
+
+
+def test_a_port_with_no_board_fails_configure_naming_the_board(procs, probe, tmp_path):
+    devices = [PtyDevice(tmp_path / 'can0'), PtyDevice(tmp_path / 'firmata')]   # silent ptys
+    try:
+        driver = procs.start('clutch_arm_driver', 'arm_driver', params_file=CONFIG / 'sim.yaml',
+                             ros_args=['-p', f'can_channel:={tmp_path}/can0',
+                                       '-p', f'firmata_port:={tmp_path}/firmata',
+                                       '-p', 'firmata_boot_timeout_s:=0.5'])
+        wait_until(lambda: 'configure failed' in driver.log(), 20, 'configure failure logged')
+        assert (f'Firmata board on {tmp_path}/firmata: set-up failed: no firmware report within '
+                '0.5 s') in driver.log()
+        assert driver.alive()
+    finally:
+        for dev in devices:
+            dev.close()
 
 
 def test_missing_devices_fail_configure_with_a_reason(procs, probe, tmp_path):

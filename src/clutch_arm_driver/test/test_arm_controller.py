@@ -502,3 +502,58 @@ def test_the_rest_of_a_trajectory_is_dropped_when_interrupted(rig, interrupt):
     ctl.poll_once()
     assert len(_ramps(bus)) == before     # nothing more of the old trajectory is sent
     assert not any(e[2] in (1.0, 1.5) for e in _ramps(bus))
+
+
+def test_an_unheard_pin_sensor_is_never_taken_for_compliant_and_its_solenoid_stays_off(rig):
+    ctl, _, board, _ = rig
+    del board.locked[3]           # the bridge has not reported D3 (wrist lock sensor)
+    assert ctl.pin_locked('wrist_yaw_joint') is None and not ctl.clutch_engaged()
+    ok, msg = ctl.set_engaged(False)
+    assert not ok and 'wrist_yaw_joint (D3)' in msg and 'not energising' in msg
+    assert not board.out.get(8) and not board.out.get(9)
+    assert set(ctl.clutch.values()) == {ClutchState.ENGAGED}
+    fresh = ArmController(FakeBus(), board, ControllerConfig(JOINTS, magnet_pin=10))
+    with pytest.raises(CommandRefused, match=r'pin sensor of wrist_yaw_joint \(D3\)'):
+        fresh.start_up()
+
+
+def test_the_magnet_is_not_switched_on_before_its_grasp_sensor_is_heard():
+    bus, board, clock = FakeBus(), FakeBoard(), Clock()
+    ctl = ArmController(bus, board, ControllerConfig(JOINTS, magnet_pin=10, grasp_sensor_pin=4),
+                        clock=clock, sleep=clock.sleep)
+    ok, msg = ctl.set_magnet(True)        # FakeBoard has never reported D4
+    assert not ok and 'grasp sensor (D4)' in msg and not board.out.get(10)
+
+
+def test_module_checks_choose_the_poll_release_sync_moves_and_enable_the_watchdog():
+    bus, board, clock = FakeBus(), FakeBoard(), Clock()
+    bus.versions[13] = 0x2410
+    bus.config_words[12] = 0x8000000          # SYNC_MOTION
+    ctl = ArmController(bus, board, ControllerConfig(JOINTS, magnet_pin=10,
+                                                     watchdog_period_s=0.04),
+                        clock=clock, sleep=clock.sleep)
+    ctl.start_up()
+    assert ('two_read_poll', 13, True) in bus.log and ('two_read_poll', 12, False) in bus.log
+    assert {('enable_watchdog', m) for m in (11, 12, 13)} <= set(bus.log)
+    ctl.activate()
+    ctl.poll_once()
+    ctl.move({'base_yaw_joint': 0.1})
+    assert ('start_move',) not in bus.log
+    ctl.move({'wrist_yaw_joint': 0.1})
+    assert bus.log[-1] == ('start_move',)
+    values = ctl.module_report('wrist_yaw_joint')[2]
+    assert values['config_flags'] == 'SYNC_MOTION' and values['module_watchdog'] == 'on'
+    assert ctl.module_report('base_yaw_joint')[2]['poll'] == 'position_and_state'
+    assert ctl.stats.watchdog_refreshes == 1 and bus.log.count(('watchdog',)) == 1
+
+
+def test_shutdown_outputs_are_off_without_a_grasp_and_left_alone_with_one(rig):
+    ctl, _, board, _ = rig
+    assert ctl.set_engaged(False)[0] and board.out[8] and board.out[9]
+    assert ctl.set_magnet(True)[0]               # no grasp sensor: a held door cannot be ruled out
+    assert ctl.safe_outputs().startswith('grasp held') and board.out[8] and board.out[10]
+    assert ctl.set_magnet(False)[0]
+    assert ctl.safe_outputs().startswith('safe state:')
+    assert not board.out[8] and not board.out[9] and not board.out[10]
+    board.connected = False
+    assert 'outputs left as the board has them' in ctl.safe_outputs()

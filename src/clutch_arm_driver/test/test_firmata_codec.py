@@ -10,10 +10,12 @@ from clutch_arm_driver.firmata_codec import (
     FirmataProtocolError,
     FirmwareReport,
     PinMode,
+    PinStateReport,
     ProtocolVersion,
     decode_message,
     encode_digital_port,
     encode_query_firmware,
+    encode_query_pin_state,
     encode_report_digital,
     encode_set_digital_pin,
     encode_set_pin_mode,
@@ -38,6 +40,8 @@ def test_decode_vectors():
     report = decode_message(b'\x90\x04\x01')
     assert report.mask == 0x84 and report.pin(2) and not report.pin(3) and report.pin(7)
     assert decode_message(b'\xf9\x02\x05') == ProtocolVersion(2, 5)
+    assert encode_query_pin_state(4) == b'\xf0\x6d\x04\xf7'
+    assert decode_message(b'\xf0\x6e\x04\x00\x01\xf7') == PinStateReport(4, PinMode.INPUT, 1)
     assert decode_message(FIRMWARE) == FirmwareReport(2, 5, 'Std')
     with pytest.raises(FirmataProtocolError):
         decode_message(b'\x90\x0c')
