@@ -139,3 +139,36 @@ def test_garbage_reaches_the_host(cubes):
     reply = ask(bus, 0x0CD, b'\x0a\x27')             # the bus still works afterwards
     assert reply is not None and reply.arbitration_id == 0x0AD
     assert bytes(reply.data[:2]) == b'\x0a\x27'
+
+
+def test_config_word_bits_and_old_firmware_change_what_a_module_answers(tmp_path):
+    plant = KinematicArm(JOINTS, clutched_joints=JOINTS[:2])
+    dev = PtyDevice(tmp_path / 'can0')
+    ad = SlcanAdapter(dev)
+    emu = PowerCubeEmulator(ad, plant, PowerCubeEmulatorConfig((
+        PowerCubeModuleConfig(13, JOINTS[0], version=0x2410),
+        PowerCubeModuleConfig(12, JOINTS[1], config_word=0x4000000),      # DISABLE_ACK
+        PowerCubeModuleConfig(11, JOINTS[2], config_word=0x8000000 | 0x1000000,
+                              watchdog_timeout_s=0.1)), bitrate=500000))  # SYNC + WATCHDOG
+    ad.start()
+    emu.start()
+    bus = can.Bus(interface='slcan', channel=str(tmp_path / 'can0'), bitrate=500000,
+                  sleep_after_open=0)
+    try:
+        assert ask(bus, 0x0CD, b'\x0a\x62', timeout=0.2) is None       # no PosStateDio
+        assert ask(bus, 0x0CD, b'\x0a\x3c') is not None
+        assert ask(bus, 0x0EC, b'\x00', timeout=0.2) is None           # RESET, unacknowledged
+        assert struct.unpack_from('<I', ask(bus, 0x0CC, b'\x0a\x39').data, 2)[0] == 0x4000000
+        ask(bus, 0x0EB, b'\x0b\x04' + struct.pack('<f', 0.3))          # held: SYNC_MOTION
+        assert not state(bus, 11) & 0x800 and emu.modules[11].held_motion is not None
+        bus.send(can.Message(arbitration_id=0x100, data=b'\x0f', is_extended_id=False))
+        wait_until(lambda: emu.modules[11].mode == 'ramp', 1.0, 'released by START_MOVE')
+        assert not state(bus, 11) & 0x1            # not armed before the first refresh
+        bus.send(can.Message(arbitration_id=0x100, data=b'\x07', is_extended_id=False))
+        wait_until(lambda: emu.stats['watchdog_expiries'] == 1, 1.0, 'watchdog expiry')
+        assert state(bus, 11) & 0x21 == 0x21 and emu.modules[11].mode == 'idle'
+    finally:
+        bus.shutdown()
+        emu.stop()
+        ad.stop()
+        dev.close()

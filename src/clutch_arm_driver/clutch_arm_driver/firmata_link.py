@@ -299,17 +299,6 @@ class FirmataLink(SerialLink):
             mask = self._in_ports[pin // 8]
         return bool(mask >> (pin % 8) & 1)
 
-    def wait_for_inputs(self, timeout_s: float) -> bool:
-        """True once every input pin has been heard."""
-        deadline = time.monotonic() + timeout_s
-        with self._state_lock:
-            while not all(self._heard_locked(p) for p in self.input_pins):
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return False
-                self._state_lock.wait(min(remaining, 0.05))
-        return True
-
     def query_firmware(self, timeout_s: float = 1.0) -> FirmwareReport | None:
         with self._state_lock:
             self.firmware = None

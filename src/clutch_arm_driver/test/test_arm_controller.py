@@ -140,9 +140,6 @@ class FakeBoard:
     def digital_read(self, pin):
         return self.locked.get(pin)
 
-    def wait_for_inputs(self, timeout_s):
-        return True
-
 
 @pytest.fixture
 def rig():
