@@ -363,6 +363,15 @@ def test_unplugged_can_adapter_faults_the_arm_and_recover_works_once_it_is_back(
     rig.wait_truth({'wrist_pitch_joint': 0.0}, timeout_s=8)
 
 
+def test_a_board_that_resets_by_itself_is_set_up_again(rig):
+    t0 = time.monotonic()
+    assert rig.trigger('/sim/fault/firmata_reset').success
+    io = rig.status('arm_driver: I/O bridge', lambda s: rig.values(s)['board_resets'] == '1'
+                    and s.message == 'ready', timeout_s=5, after=t0)
+    assert int(rig.values(io)['setup_attempts']) >= 2
+    assert rig.engaged.wait_for(lambda m: m.data, 5, 'engaged again')
+
+
 def test_sigterm_puts_the_firmata_outputs_into_their_safe_state(rig):
     """The rig's last test: it ends the driver."""
     assert rig.set_attached(False).success

@@ -109,6 +109,7 @@ class ArmEmulatorNode(Node):
         self.create_subscription(JointState, '/sim/push_joint', self._on_push, 10)
         self.create_service(Trigger, '/sim/fault/can_garbage', self._can_garbage)
         self.create_service(Trigger, '/sim/fault/firmata_garbage', self._firmata_garbage)
+        self.create_service(Trigger, '/sim/fault/firmata_reset', self._firmata_reset)
         self.create_service(SetBool, '/sim/fault/can_port', self._can_port)
         self.create_service(SetBool, '/sim/fault/stuck_pin', self._stuck_pin)
         self.create_service(SetBool, '/sim/fault/silent_module', self._silent_module)
@@ -166,6 +167,12 @@ class ArmEmulatorNode(Node):
         n = self.board.inject_garbage()
         response.success, response.message = True, f'{n} bytes'
         self._event(f'fault: garbage firmata {n} bytes')
+        return response
+
+    def _firmata_reset(self, request, response):
+        self.board.reset()
+        response.success, response.message = True, 'firmata board reset'
+        self._event('fault: firmata board reset')
         return response
 
     def _stuck_pin(self, request, response):

@@ -40,7 +40,8 @@ class SimWorldNode(Node):
         self.create_subscription(JointState, '/sim/push_joint', self._on_push, 10)
         triggers = {'/sim/reset': self._reset, '/sim/fault/rflex_garbage': self._rflex_garbage,
                     '/sim/fault/can_garbage': self._can_garbage,
-                    '/sim/fault/firmata_garbage': self._firmata_garbage}
+                    '/sim/fault/firmata_garbage': self._firmata_garbage,
+                    '/sim/fault/firmata_reset': self._firmata_reset}
         switches = {'/sim/fault/rflex_port': self.rig.rflex_port,
                     '/sim/fault/can_port': self.rig.can_port,
                     '/sim/fault/rflex_drop_replies': self.rig.rflex_drop_replies,
@@ -94,6 +95,10 @@ class SimWorldNode(Node):
 
     def _firmata_garbage(self) -> str:
         return f'{self.rig.firmata_garbage()} bytes'
+
+    def _firmata_reset(self) -> str:
+        self.rig.firmata_reset()
+        return f'firmata board reset, booting {self.rig.board.config.boot_s:.1f} s'
 
     def _silent_module(self, silent: bool) -> None:
         self.rig.silent_module(self.p['silent_module_joint'], silent)

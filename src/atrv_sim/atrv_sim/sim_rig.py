@@ -198,6 +198,11 @@ class SimRig:
             self.adapter.unplug()
         self.world.emit('fault', f"can adapter {'plugged in' if open_ else 'unplugged'}")
 
+    def firmata_reset(self) -> None:
+        """The Firmata board resets by itself (a brown-out): outputs off until it is set up."""
+        self.board.reset()
+        self.world.emit('fault', 'firmata board reset')
+
     def firmata_garbage(self) -> int:
         n = self.board.inject_garbage()
         self.world.emit('fault', f'garbage firmata {n} bytes')
