@@ -2,7 +2,9 @@
 
 A 100 Hz JointState + 50 Hz Odometry + 10 Hz DiagnosticArray stream, like a trial, written as
 fast as possible: messages/s the writer sustains, bytes per second of trial, compression ratio,
-and the time to recover a footer-less copy.
+and the time to recover a footer-less copy. Then the cost of crash safety: the same trial with
+a flush (what bounds the loss on a SIGKILL) every trial second, as the recorder does by default,
+with the time each flush takes.
 """
 
 from __future__ import annotations
@@ -82,6 +84,43 @@ def main() -> None:
                   f'file {size / 1e6:5.2f} MB = {size / TRIAL_S / 1e3:6.1f} kB/s of trial, '
                   f'ratio {raw_bytes / size:4.1f}; recover 2/3 cut: {rep.messages} msgs in '
                   f'{dr * 1e3:.0f} ms')
+        flush_cost(tmp, items)
+
+
+def write_with_flushes(path: Path, items, flush_every_s: float) -> tuple[float, list[float], int]:
+    """(write seconds without the flushes, each flush's seconds, messages) for one trial."""
+    w = TrialWriter(path, chunk_size_bytes=256 * 1024, flush_interval_s=1e9)
+    for topic, type_name, _, _ in items:
+        w.add_topic(topic, type_name)
+    flushes: list[float] = []
+    n, write_s, next_flush_ns = 0, 0.0, int(flush_every_s * 1e9)
+    for k in range(TRIAL_S * 100):
+        t_ns = k * 10_000_000
+        t0 = time.perf_counter()
+        for topic, _, payload, hz in items:
+            if k % (100 // hz) == 0:
+                w.write(topic, payload, t_ns)
+                n += 1
+        write_s += time.perf_counter() - t0
+        if t_ns >= next_flush_ns:
+            next_flush_ns += int(flush_every_s * 1e9)
+            t0 = time.perf_counter()
+            w.flush()
+            flushes.append(time.perf_counter() - t0)
+    w.close()
+    return write_s, flushes, n
+
+
+def flush_cost(tmp: str, items) -> None:
+    for every_s in (1.0, 0.2):
+        path = Path(tmp) / f'flushed-{every_s}.mcap'
+        write_s, flushes, n = write_with_flushes(path, items, every_s)
+        total = write_s + sum(flushes)
+        print(f'flush every {every_s:3.1f} s: {n / total:9.0f} msg/s with flushes '
+              f'({n / write_s:.0f} without), {len(flushes)} flushes: mean '
+              f'{1e3 * sum(flushes) / len(flushes):5.2f} ms, max {1e3 * max(flushes):5.2f} ms, '
+              f'{100 * sum(flushes) / TRIAL_S:5.3f} % of a core; '
+              f'file {path.stat().st_size / 1e6:5.2f} MB')
 
 
 if __name__ == '__main__':

@@ -7,9 +7,12 @@ read them. ROS-free: the recorder node hands in raw CDR bytes and plain QoS desc
   packages installed.
 - Channels carry `offered_qos_profiles` as the YAML rosbag2 (Jazzy) writes, so a replay can
   offer the same QoS (transient local stays latched).
-- Crash safety: messages are grouped in modest compressed chunks that are closed by size or
-  after `flush_interval_s` and flushed to the OS at once, so a SIGKILL loses at most the open
-  chunk. `recover()` rewrites such a footer-less file into a complete one.
+- Crash safety: messages are grouped in modest compressed chunks; at least every
+  `flush_interval_s` the open chunk is closed and written with a new summary and footer over
+  the previous ones, so the file is a complete MCAP after every such commit and a SIGKILL
+  loses only what came after the last one. Only a kill inside that one write call (tens of
+  microseconds a second) can leave a footer-less file; `recover()` rewrites such a file (or
+  one from another writer) into a complete one.
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ SEPARATOR = '=' * 80
 LIBRARY = 'atrv_recorder.trial_recorder'
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
+# The Metadata record close() writes: present only when the recording ended cleanly.
+CLOSED_METADATA = 'recording_closed'
 # The first seven bytes of a Chunk record hold its length; a chunk this large is no chunk of ours.
 _RECORD_SIZE_LIMIT = 1 << 30
 
@@ -177,11 +182,34 @@ def offered_qos_yaml(profiles: Iterable[QosProfile]) -> str:
 
 
 # ---- writer ----------------------------------------------------------------------------------
+class _CommitStream:
+    """The stream mcap's Writer writes into: records wait in memory and reach the file only
+    through `TrialWriter._commit`, each time followed by a fresh summary and footer."""
+
+    def __init__(self) -> None:
+        self.committed = 0          # file bytes that are data records, final
+        self.pending = bytearray()  # records written since, and at a commit the new tail
+
+    def write(self, data: bytes) -> int:
+        self.pending += data
+        return len(data)
+
+    def tell(self) -> int:
+        return self.committed + len(self.pending)
+
+    def flush(self) -> None:
+        pass
+
+
 class TrialWriter:
     """One MCAP file: topics registered on the fly, raw CDR messages, metadata records.
 
-    Thread-safe. `close()` writes the summary and footer; until then the file on disk is a valid
-    MCAP prefix ending after the last closed chunk (read it with `recover()`).
+    Thread-safe. The file on disk is a complete MCAP (summary and footer) after every commit:
+    at open, on every metadata record, at least every `flush_interval_s` while messages arrive
+    (`write`, `flush_if_due`), on `flush()` and at `close()`. A commit writes the open chunk and
+    a new summary and footer in one write over the previous summary, so a SIGKILL leaves a
+    file every MCAP reader opens, missing only what came after the last commit. `close()` adds
+    the `CLOSED_METADATA` record, which tells a clean stop from a cut-short one.
     """
 
     def __init__(self, path: Path | str, *, chunk_size_bytes: int = 256 * 1024,
@@ -194,25 +222,28 @@ class TrialWriter:
             raise McapTrialError(f'chunk_size_bytes {chunk_size_bytes} is below 1024')
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, 'wb')
-        self._writer = Writer(self._file, chunk_size=chunk_size_bytes,
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._file_size = 0
+        self._stream = _CommitStream()
+        self._writer = Writer(self._stream, chunk_size=chunk_size_bytes,
                               compression=COMPRESSIONS[compression])
-        # The one private call: closing the open chunk on a timer is what bounds the loss on a
-        # crash when topics are slow; mcap 1.6's Writer has no public way to do it.
+        # The private calls: closing the open chunk on a timer bounds the loss when topics are
+        # slow, and finish() appends to its summary offsets; mcap 1.6's Writer has no public
+        # way to do either.
         self._finalize_chunk = self._writer._Writer__finalize_chunk
-        self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._file.flush()
-        self._flushed_pos = self._file.tell()
+        self._summary_offsets = self._writer._Writer__summary_offsets
         self._prefixes = prefixes
         self._schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
         self.message_counts: dict[str, int] = {}
         self._flush_interval_s = flush_interval_s
         self._clock = clock
-        self._last_chunk_close = clock()
         self._pending = 0
         self._lock = threading.Lock()
         self.closed = False
+        self.commits = 0
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._commit()
 
     def add_topic(self, topic: str, msg_type: str,
                   offered_qos: Iterable[QosProfile] = ()) -> int:
@@ -246,31 +277,32 @@ class TrialWriter:
                                      sequence=self.message_counts[topic])
             self.message_counts[topic] += 1
             self._pending += 1
-            self._after_write()
+            if self._clock() - self._last_commit >= self._flush_interval_s:
+                self._commit()
 
     def add_metadata(self, name: str, data: Mapping[str, object]) -> None:
-        """A Metadata record (string values only, so anything else is str()-ed)."""
+        """A Metadata record (string values only, so anything else is str()-ed), committed."""
         with self._lock:
             if self.closed:
                 raise McapTrialError(f'{self.path} is closed')
             self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
-            self._sync()
+            self._commit()
 
     def flush_if_due(self) -> bool:
-        """Close the open chunk if it is older than flush_interval_s; True if one was closed."""
+        """Commit if messages are pending for flush_interval_s; True if it committed."""
         with self._lock:
             if self.closed or not self._pending:
                 return False
-            if self._clock() - self._last_chunk_close < self._flush_interval_s:
+            if self._clock() - self._last_commit < self._flush_interval_s:
                 return False
-            self._close_chunk()
+            self._commit()
             return True
 
     def flush(self) -> None:
-        """Close the open chunk now and hand it to the OS."""
+        """Commit now: everything written so far is in the complete file on disk."""
         with self._lock:
             if not self.closed and self._pending:
-                self._close_chunk()
+                self._commit()
 
     def close(self) -> None:
         with self._lock:
@@ -278,11 +310,12 @@ class TrialWriter:
                 return
             self.closed = True
             try:
-                self._writer.finish()
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                self._writer.add_metadata(CLOSED_METADATA, {
+                    'messages': str(sum(self.message_counts.values()))})
+                self._commit()
+                os.fsync(self._fd)
             finally:
-                self._file.close()
+                os.close(self._fd)
 
     def __enter__(self) -> TrialWriter:
         return self
@@ -290,23 +323,27 @@ class TrialWriter:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _close_chunk(self) -> None:
+    def _commit(self) -> None:
+        """Write the records since the last commit, then DataEnd, summary and footer over the
+        previous ones, in one pwrite; the next records go where this DataEnd starts."""
         self._finalize_chunk()
+        stream = self._stream
+        data_length = len(stream.pending)
+        self._writer.finish()
+        self._summary_offsets.clear()
+        buffer = memoryview(bytes(stream.pending))
+        offset = stream.committed
+        while buffer:
+            written = os.pwrite(self._fd, buffer, offset)
+            buffer, offset = buffer[written:], offset + written
+        if offset < self._file_size:  # never in practice: the summary only grows
+            os.ftruncate(self._fd, offset)
+        self._file_size = offset
+        stream.committed += data_length
+        del stream.pending[:]
         self._pending = 0
-        self._last_chunk_close = self._clock()
-        self._sync()
-
-    def _after_write(self) -> None:
-        if self._file.tell() != self._flushed_pos:  # the Writer closed a full chunk
-            self._pending = 0
-            self._last_chunk_close = self._clock()
-            self._sync()
-        elif self._clock() - self._last_chunk_close >= self._flush_interval_s:
-            self._close_chunk()
-
-    def _sync(self) -> None:
-        self._file.flush()
-        self._flushed_pos = self._file.tell()
+        self._last_commit = self._clock()
+        self.commits += 1
 
 
 # ---- reading back ----------------------------------------------------------------------------
@@ -371,7 +408,8 @@ def recover(src: Path | str, dst: Path | str, *, compression: str = 'zstd') -> R
 
 
 def is_complete(path: Path | str) -> bool:
-    """True if the file ends with an MCAP footer and magic (it was closed properly)."""
+    """True if the file ends with an MCAP footer and magic: every reader opens it as it lies
+    (closed, or cut short after a commit)."""
     path = Path(path)
     try:
         size = path.stat().st_size
@@ -383,6 +421,11 @@ def is_complete(path: Path | str) -> bool:
     except OSError:
         return False
     return tail[0] == 0x02 and tail[-8:] == b'\x89MCAP0\r\n'
+
+
+def closed_cleanly(path: Path | str) -> bool:
+    """True if the recording was closed, not cut short (it holds the CLOSED_METADATA record)."""
+    return CLOSED_METADATA in read_metadata(path)
 
 
 def read_metadata(path: Path | str) -> dict[str, dict[str, str]]:

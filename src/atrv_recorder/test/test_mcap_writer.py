@@ -7,21 +7,29 @@ type definitions come from our code; the readers decode only with the schemas we
 from __future__ import annotations
 
 import ast
+import multiprocessing
+import os
 import shutil
+import signal
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 
+from atrv_common.waiting import wait_until
 from atrv_recorder import mcap_writer
 from atrv_recorder.mcap_writer import (
+    CLOSED_METADATA,
     McapTrialError,
     MessageDefinitionError,
     QosProfile,
     TrialWriter,
+    closed_cleanly,
     field_types,
     is_complete,
     read_metadata,
@@ -230,27 +238,111 @@ def test_truncated_file_reads_up_to_its_last_complete_chunk(tmp_path):
         assert read_metadata(crashed)['trial']['gamma_rad'] == '0.0'
 
 
-def test_open_writer_file_is_readable_after_each_flush(tmp_path):
-    """No close() (as after SIGKILL): what was flushed is on disk and recoverable."""
+def _read_both(path: Path) -> dict[str, int]:
+    """topic -> message count, after checking rosbags and mcap-ros2 agree on a file as it lies."""
+    by_rosbags = read_with_rosbags(path)
+    by_mcap, _, _ = read_with_mcap_ros2(path)
+    counts = {t: len(v['messages']) for t, v in by_mcap.items()}
+    assert {t: len(v['messages']) for t, v in by_rosbags.items()} == counts
+    return counts
+
+
+def test_open_writer_file_opens_with_both_readers_after_each_commit(tmp_path):
+    """No close() (as after SIGKILL): the file holds a summary and footer after every commit,
+    so both readers open it as it lies, with what was committed."""
     now = [0.0]
     path = tmp_path / 'live.mcap'
     writer = write_trial(path, 10, flush_interval_s=0.5, clock=lambda: now[0])
-    snap = tmp_path / 'snap0.mcap'
+    snap = tmp_path / 'snap.mcap'
     shutil.copyfile(path, snap)
-    assert recover(snap, tmp_path / 'r0.mcap').messages == 0  # all still in the open chunk
+    assert is_complete(snap) and not closed_cleanly(snap)
+    assert sum(_read_both(snap).values()) == 0  # all still in the open chunk
+    assert read_metadata(snap)['trial']['door'] == 'human'
     now[0] = 0.6
     assert writer.flush_if_due()
     assert not writer.flush_if_due()  # nothing pending
     shutil.copyfile(path, snap)
-    assert recover(snap, tmp_path / 'r1.mcap').messages == 10 * len(sample(0))
+    assert _read_both(snap) == {topic: 10 for topic in sample(0)}
     msg_type, msg = sample(99)['/cmd_vel']
     now[0] = 1.2
     writer.write('/cmd_vel', bytes(TS.serialize_cdr(msg, msg_type)), 9 * 10**9)  # by interval
     shutil.copyfile(path, snap)
-    recover(snap, tmp_path / 'r2.mcap')
-    by_mcap, _, _ = read_with_mcap_ros2(tmp_path / 'r2.mcap')
+    by_mcap, _, _ = read_with_mcap_ros2(snap)
     assert by_mcap['/cmd_vel']['messages'][-1][1].linear.x == pytest.approx(9.9)
+    assert recover(snap, tmp_path / 'r.mcap').complete  # recover() still takes such a file
     writer.close()
+    assert is_complete(path) and closed_cleanly(path)
+    assert read_metadata(path)[CLOSED_METADATA]['messages'] == str(10 * len(sample(0)) + 1)
+
+
+def test_commits_overwrite_the_summary_so_the_file_grows_by_data_only(tmp_path):
+    """Commits leave no stale summaries behind: a streaming read meets one footer, at the end."""
+    now = [0.0]
+    path = tmp_path / 'commits.mcap'
+    writer = write_trial(path, 1, chunk_size_bytes=1 << 20, flush_interval_s=0.1,
+                         clock=lambda: now[0])
+    msg_type, msg = sample(1)['/cmd_vel']
+    data = bytes(TS.serialize_cdr(msg, msg_type))
+    for k in range(40):
+        now[0] += 0.15
+        writer.write('/cmd_vel', data, 2 * 10**9 + k)
+    writer.close()
+    assert writer.commits == 1 + 1 + 40 + 1  # open, trial metadata, each write, close
+    opcodes = []
+    raw = path.read_bytes()
+    pos = 8
+    while pos + 9 <= len(raw) - 8:
+        opcodes.append(raw[pos])
+        pos += 9 + int.from_bytes(raw[pos + 1:pos + 9], 'little')
+    assert pos == len(raw) - 8 and opcodes.count(0x02) == 1 and opcodes[-1] == 0x02
+    assert opcodes.count(0x0F) == 1  # one DataEnd
+    assert _read_both(path)['/cmd_vel'] == 41
+
+
+def _write_until_killed(path: str, flush_interval_s: float, ready) -> None:
+    writer = TrialWriter(path, flush_interval_s=flush_interval_s, chunk_size_bytes=1 << 20)
+    msg_type, msg = sample(3)['/joint_states']
+    writer.add_topic('/joint_states', msg_type)
+    data = bytes(TS.serialize_cdr(msg, msg_type))
+    ready.set()
+    while True:
+        writer.write('/joint_states', data, time.monotonic_ns())
+        time.sleep(0.001)
+
+
+def _committed_messages(path: Path) -> int:
+    try:
+        with open(path, 'rb') as f:
+            return make_reader(f).get_summary().statistics.message_count
+    except Exception:  # noqa: BLE001 - read while a commit is being written: try again
+        return 0
+
+
+def test_sigkilled_writer_leaves_a_file_both_readers_open_losing_under_a_flush_interval(
+        tmp_path):
+    """A real process killed while writing at 1 kHz: no recovery step, at most one flush
+    interval (plus a scheduling margin) lost."""
+    path = tmp_path / 'killed.mcap'
+    flush_interval_s = 0.2
+    ctx = multiprocessing.get_context('fork')
+    ready = ctx.Event()
+    child = ctx.Process(target=_write_until_killed, args=(str(path), flush_interval_s, ready))
+    child.start()
+    try:
+        assert ready.wait(10.0)
+        wait_until(lambda: _committed_messages(path) >= 300, 10.0,
+                   'the writer to commit 300 messages', poll_s=0.05)
+        killed_ns = time.monotonic_ns()
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.join(5.0)
+    assert child.exitcode == -signal.SIGKILL
+    assert is_complete(path) and not closed_cleanly(path)
+    counts = _read_both(path)
+    by_mcap, _, _ = read_with_mcap_ros2(path)
+    last_ns = by_mcap['/joint_states']['messages'][-1][0]
+    assert counts['/joint_states'] > 100
+    assert (killed_ns - last_ns) * 1e-9 < flush_interval_s + 0.2
 
 
 def test_core_module_is_ros_free():

@@ -21,7 +21,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from atrv_recorder.mcap_writer import is_complete, read_metadata, recover
+from atrv_recorder.mcap_writer import closed_cleanly, is_complete, read_metadata, recover
 
 DOOR_JOINTS = ('door_hinge', 'drawer_slide')
 ARM_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')  # theta4, theta3 in the paper
@@ -43,7 +43,7 @@ class Series:
 class Trial:
     path: Path
     metadata: dict[str, dict[str, str]]
-    complete: bool
+    complete: bool               # the recorder closed the file (not cut short)
     duration_s: float
     door_true: Series            # door_hinge (rad) or drawer_slide (m), from ground truth
     door_estimate: Series        # /door_opening/door_angle
@@ -53,26 +53,29 @@ class Trial:
     door_joint: str = 'door_hinge'
     events: list[tuple[float, str]] = field(default_factory=list)   # /sim/events
     base: dict[str, Series] = field(default_factory=dict)  # ground truth base_x/_y (m), _yaw
+    recovered: bool = False      # footer-less: read through recover()
 
     def event_count(self, kind: str) -> int:
         return sum(1 for _, e in self.events if e.split(':', 1)[0].strip() == kind)
 
 
 def _open_readable(path: Path) -> tuple[Path, bool, tempfile.TemporaryDirectory | None]:
+    """(a file mcap's reader opens, whether it had to be recovered, its temporary dir)."""
     if is_complete(path):
-        return path, True, None
+        return path, False, None
     tmp = tempfile.TemporaryDirectory(prefix='door_trials-')
     fixed = Path(tmp.name) / path.name
     recover(path, fixed)
-    return fixed, False, tmp
+    return fixed, True, tmp
 
 
 def load_trial(path: Path | str) -> Trial:
-    """Read the topics the metrics need; a crashed (footer-less) bag is recovered first."""
+    """Read the topics the metrics need; a footer-less bag is recovered first."""
     path = Path(path)
-    readable, complete, tmp = _open_readable(path)
+    readable, recovered, tmp = _open_readable(path)
     try:
         metadata = read_metadata(readable)
+        complete = not recovered and closed_cleanly(readable)
         door_true, door_est = Series(), Series()
         gt: dict[str, Series] = {}
         js: dict[str, Series] = {}
@@ -116,7 +119,7 @@ def load_trial(path: Path | str) -> Trial:
             {k: v for k, v in js.items() if k in ARM_JOINTS}, '/joint_states')
         base = {k: v for k, v in gt.items() if k in BASE_JOINTS}
         return Trial(path, metadata, complete, duration_s, door_true, door_est, joints, source,
-                     phases, door_joint, events, base)
+                     phases, door_joint, events, base, recovered)
     finally:
         if tmp is not None:
             tmp.cleanup()
@@ -231,7 +234,7 @@ def metrics(trial: Trial, threshold: float | None = None) -> dict[str, object]:
         'last_phase': trial.phases[-1][1] if trial.phases else '',
         'collisions': trial.event_count('collision'),
         'breakaways': trial.event_count('breakaway'),
-        'complete': 'yes' if trial.complete else 'recovered',
+        'complete': 'yes' if trial.complete else 'recovered' if trial.recovered else 'cut short',
     }
     predicted = _float(result.get(f'predicted_max_opening_{"m" if is_drawer else "rad"}'))
     row[f'predicted_max_opening_{unit}'] = _fmt(conv(predicted) if predicted is not None

@@ -97,8 +97,13 @@ def test_time_to_success_from_threshold_when_result_lacks_it(tmp_path):
 def test_crashed_bag_is_analysed_from_what_survived(tmp_path):
     bag = write_bag(tmp_path / 'c.mcap', max_rad=1.0, outcome=None, close=False)
     row = analysis.metrics(analysis.load_trial(bag))
-    assert row['complete'] == 'recovered' and row['outcome'] == 'incomplete'
+    assert row['complete'] == 'cut short' and row['outcome'] == 'incomplete'
     assert float(row['max_opening_deg']) == pytest.approx(math.degrees(1.0), abs=0.01)
+    footerless = tmp_path / 'footerless.mcap'
+    data = bag.read_bytes()
+    footerless.write_bytes(data[:len(data) - 100])  # a kill inside a commit's write
+    row = analysis.metrics(analysis.load_trial(footerless))
+    assert row['complete'] == 'recovered' and row['outcome'] == 'incomplete'
 
 
 def test_analyze_cli_writes_table_csv_and_one_png_per_figure(tmp_path, capsys):
