@@ -21,9 +21,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import Trigger
 
-from atrv_recorder.mcap_writer import is_complete, read_metadata, recover
+from atrv_recorder.mcap_writer import closed_cleanly, is_complete, read_metadata, recover
 from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
-from rosharness import INSTALL, latched_qos, wait_until
+from rosharness import INSTALL, latched_qos, wait_status, wait_until
 
 pytestmark = pytest.mark.system
 
@@ -125,7 +125,7 @@ def test_phase_driven_trial_reads_back_with_both_readers(procs, probe, tmp_path)
     inbox.wait_for(lambda m: m.data == '', 10.0, 'recording stopped after the tail',
                    after=t_before + 0.1)
     assert recorder.alive()
-    assert path.parent == tmp_path / 'bags' and is_complete(path)
+    assert path.parent == tmp_path / 'bags' and is_complete(path) and closed_cleanly(path)
 
     by_rosbags = read_with_rosbags(path)
     by_mcap, metadata, profile = read_with_mcap_ros2(path)
@@ -192,49 +192,80 @@ def test_manual_services_start_and_stop_a_recording(procs, probe, tmp_path):
         time.sleep(0.01)  # pacing a 100 Hz publisher, not synchronisation
     stack.publish('/door_opening/phase', String(data='done'))  # ignored: manual recording
     time.sleep(0.8)  # longer than tail_s: a phase-driven stop would have happened by now
-    assert not is_complete(path)
+    assert not closed_cleanly(path)
     reply = probe.call('/trial_recorder/stop', Trigger)
     assert reply.success and reply.message == str(path)
-    assert is_complete(path)
+    assert is_complete(path) and closed_cleanly(path)
     by_mcap, metadata, _ = read_with_mcap_ros2(path)
     assert metadata['trial']['trigger'] == 'service'
     assert 'outcome' not in metadata
     assert len(by_mcap['/joint_states']['messages']) == 20
 
 
-def test_sigkill_mid_trial_leaves_a_readable_file(procs, probe, tmp_path):
-    recorder = start_recorder(procs, tmp_path / 'bags', behavior_node='')
+def _committed(path: Path, topic: str) -> int:
+    """Messages of `topic` in the file as it lies, read with both readers (0 while a commit is
+    being written)."""
+    try:
+        n = len(read_with_mcap_ros2(path)[0].get(topic, {}).get('messages', []))
+        assert len(read_with_rosbags(path).get(topic, {}).get('messages', [])) == n
+        return n
+    except Exception:  # noqa: BLE001 - read during a commit's write: try again
+        return 0
+
+
+def test_sigkill_mid_trial_leaves_a_file_both_readers_open_as_it_lies(procs, probe, tmp_path):
+    recorder = start_recorder(procs, tmp_path / 'bags', behavior_node='', flush_interval_s=1.0)
     stack = FakeStack(probe)
     inbox = recording_inbox(probe)
+    diag = probe.subscribe('/diagnostics', DiagnosticArray)
     stack.wait_recorder_subscribed()
     path = Path(run_trial(stack, inbox, 120, finish=False))
+    status = wait_status(diag, 'trial_recorder', lambda s: s.message == 'recording',
+                         after=time.monotonic())
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['state'] == 'recording' and values['file'] == str(path)
+    assert int(values['messages_written']) > 0 and status.level == b'\x00'
     sent_before_wait = stack.sent['/joint_states']
-
-    def flushed_joint_states() -> int:
-        recover(path, tmp_path / 'probe.mcap')
-        return len(read_with_mcap_ros2(tmp_path / 'probe.mcap')[0]
-                   .get('/joint_states', {}).get('messages', []))
-    # the trial so far is in closed chunks on disk (flushed every flush_interval_s)
-    wait_until(lambda: flushed_joint_states() == sent_before_wait, 10.0,
-               'every /joint_states message sent so far in a closed chunk', poll_s=0.1)
+    # the trial so far is committed (summary and footer) within flush_interval_s
+    t_wait = time.monotonic()
+    wait_until(lambda: _committed(path, '/joint_states') == sent_before_wait, 5.0,
+               'every /joint_states message sent so far committed', poll_s=0.1)
+    committed_within_s = time.monotonic() - t_wait
+    stack.tick(999, 0.0)  # after the commit: may be lost
     os.kill(recorder.pid, signal.SIGKILL)
     recorder.popen.wait(timeout=5)
     assert recorder.popen.returncode == -signal.SIGKILL
-    assert not is_complete(path)
-    assert read_metadata(path)['trial']['trigger'] == 'phase'  # readable as it lies
+    assert is_complete(path) and not closed_cleanly(path)
 
-    fixed = tmp_path / 'recovered.mcap'
-    report = recover(path, fixed)
-    assert not report.complete
-    by_rosbags = read_with_rosbags(fixed)
-    by_mcap, metadata, _ = read_with_mcap_ros2(fixed)
+    by_rosbags = read_with_rosbags(path)
+    by_mcap, metadata, _ = read_with_mcap_ros2(path)
     n = len(by_mcap['/joint_states']['messages'])
     assert n == len(by_rosbags['/joint_states']['messages'])
-    # everything published more than a flush interval before the kill survived
-    assert n == sent_before_wait, (n, sent_before_wait)
+    # everything published a flush interval before the kill survived, with no recovery step
+    assert sent_before_wait <= n <= sent_before_wait + 1, (n, sent_before_wait)
+    assert committed_within_s < 1.0 + 0.5, committed_within_s
     assert metadata['trial']['trigger'] == 'phase'
+    assert read_metadata(path)['trial']['trigger'] == 'phase'
     for topic in ('/odom', '/door_opening/door_angle', '/sim/ground_truth'):
-        assert len(by_rosbags[topic]['messages']) == stack.sent[topic], topic
+        assert stack.sent[topic] - 1 <= len(by_rosbags[topic]['messages']) <= stack.sent[topic]
+    report = recover(path, tmp_path / 'recovered.mcap')  # still takes such a file
+    assert report.complete and report.messages == sum(len(v['messages'])
+                                                      for v in by_mcap.values())
+
+
+def test_a_file_that_cannot_be_created_is_an_error_on_diagnostics(procs, probe, tmp_path):
+    blocker = tmp_path / 'not_a_dir'
+    blocker.write_text('')
+    start_recorder(procs, blocker / 'bags', follow_phases=False, behavior_node='')
+    diag = probe.subscribe('/diagnostics', DiagnosticArray)
+    wait_status(diag, 'trial_recorder', lambda s: s.message == 'idle', timeout_s=15.0)
+    reply = probe.call('/trial_recorder/start', Trigger)
+    assert not reply.success
+    status = wait_status(diag, 'trial_recorder', lambda s: s.level == b'\x02',
+                         after=time.monotonic() - 0.5)
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['state'] == 'error' and status.message.startswith('error: cannot create')
+    assert str(blocker) in values['last_error'] and values['file'] == ''
 
 
 def test_bad_parameters_are_refused_by_name(procs, tmp_path):

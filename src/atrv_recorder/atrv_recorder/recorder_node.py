@@ -8,7 +8,10 @@ subscribed at once with the contract's latched QoS because they drive the record
 Latched topics' last values are written at the head of each new file.
 
 Services (std_srvs/Trigger): ~/start, ~/stop for manual recordings. The current file's path is
-latched on ~/recording (std_msgs/String, '' when idle).
+latched on ~/recording (std_msgs/String, '' when idle). Health: the status named
+`trial_recorder` on /diagnostics, at 1 Hz and on every change (`recording.RecorderHealth`):
+message recording / idle / 'error: ...', keys state, file, messages_written, last_error; a
+failed create, write, flush or close is ERROR until the next file opens.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from atrv_recorder.mcap_writer import (
 from atrv_recorder.recording import (
     START,
     STOP,
+    RecorderHealth,
     TrialControl,
     outcome_metadata,
     parse_key_values,
@@ -60,6 +64,7 @@ DEFAULT_TOPICS = [
     '/door_opening/door_angle', RESULT_TOPIC, '/arm/clutch/engaged', '/diagnostics',
     '/sim/ground_truth', '/sim/events',
 ]
+DIAGNOSTIC_NAME = 'trial_recorder'
 CONTROL_TYPES = {PHASE_TOPIC: 'std_msgs/msg/String',
                  RESULT_TOPIC: 'diagnostic_msgs/msg/DiagnosticStatus'}
 
@@ -137,6 +142,7 @@ class TrialRecorder(Node):
         self.result: DiagnosticStatus | None = None
         self.stats = {'messages': 0, 'write_errors': 0, 'files': 0, 'bad_topics': 0}
         self._warned: set[str] = set()
+        self.write_error = ''  # the current file's last failure; cleared when a file opens
         self.last_file = ''
         # Made once, so they are discovered long before a trial asks (a fresh client is rarely
         # ready at once, and its first reply can be lost).
@@ -220,8 +226,7 @@ class TrialRecorder(Node):
                 self.writer.write(topic, data, received_ns, source_ns)
                 self.stats['messages'] += 1
             except (OSError, McapTrialError) as exc:
-                self.stats['write_errors'] += 1
-                self._warn_once('write', f'write to {self.writer.path} failed: {exc}')
+                self._write_failed(f'write to {self.writer.path} failed: {exc}', 'write')
         if topic in self.latched_topics:
             self.latched[topic] = (bytes(data), received_ns, source_ns)
 
@@ -244,9 +249,9 @@ class TrialRecorder(Node):
                                       compression=self.cfg['compression'],
                                       flush_interval_s=self.cfg['flush_interval_s'])
         except (OSError, McapTrialError) as exc:
-            self.get_logger().error(f'cannot create {path}: {exc}')
-            self.stats['write_errors'] += 1
+            self._write_failed(f'cannot create {path}: {exc}')
             return ''
+        self.write_error = ''
         self.result = None
         self.stats['files'] += 1
         start_ns = at_ns if at_ns is not None else time.time_ns()
@@ -266,6 +271,7 @@ class TrialRecorder(Node):
         self._snapshot_behavior_parameters(self.writer)
         self.recording_pub.publish(String(data=str(path)))
         self.get_logger().info(f'trial {self.trial_index}: recording to {path}')
+        self._publish_diagnostics()
         return str(path)
 
     def _add_topic(self, topic: str) -> None:
@@ -293,12 +299,12 @@ class TrialRecorder(Node):
                 **{f'count:{t}': n for t, n in writer.message_counts.items()}})
             writer.close()
         except (OSError, McapTrialError) as exc:
-            self.stats['write_errors'] += 1
-            self.get_logger().error(f'closing {writer.path} failed: {exc}')
+            self._write_failed(f'closing {writer.path} failed: {exc}')
         self.last_file = str(writer.path)
         self.recording_pub.publish(String(data=''))
         self.get_logger().info(f'trial file closed: {writer.path} '
                                f'({sum(writer.message_counts.values())} messages)')
+        self._publish_diagnostics()
         return str(writer.path)
 
     def _snapshot_behavior_parameters(self, writer: TrialWriter) -> None:
@@ -352,17 +358,34 @@ class TrialRecorder(Node):
             try:
                 self.writer.flush_if_due()
             except (OSError, McapTrialError) as exc:
-                self.stats['write_errors'] += 1
-                self._warn_once('flush', f'flush of {self.writer.path} failed: {exc}')
+                self._write_failed(f'flush of {self.writer.path} failed: {exc}', 'flush')
+
+    def _write_failed(self, text: str, warn_key: str | None = None) -> None:
+        """A file could not be created, written, flushed or closed: ERROR on /diagnostics."""
+        self.stats['write_errors'] += 1
+        first = not self.write_error
+        self.write_error = text
+        if warn_key is None:
+            self.get_logger().error(text)
+        else:
+            self._warn_once(warn_key, text)
+        if first:
+            self._publish_diagnostics()
+
+    def health(self) -> RecorderHealth:
+        writer = self.writer
+        return RecorderHealth(file=str(writer.path) if writer else '',
+                              messages_written=sum(writer.message_counts.values()) if writer
+                              else 0, error=self.write_error)
 
     def _publish_diagnostics(self) -> None:
-        level = diagnostics.WARN if self.stats['write_errors'] else diagnostics.OK
-        values = {'recording': self.writer.path if self.writer else '',
+        health = self.health()
+        values = {**health.values(), 'recording': health.file,
                   # lets an orchestrator see that the phase subscription is matched
                   'last_phase': self.control.last_phase or '',
                   'subscribed_topics': len(self.subscriptions_by_topic), **self.stats}
-        msg = 'recording' if self.writer else 'idle'
-        status = diagnostics.status('trial_recorder', 'mcap', level, msg, values)
+        status = diagnostics.status(DIAGNOSTIC_NAME, 'mcap', health.level, health.message,
+                                    values)
         self.diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [status]))
 
     def _warn_once(self, key: str, text: str) -> None:

@@ -5,7 +5,8 @@ actions ('start', 'stop'). A trial starts when the phase leaves `idle` and ends 
 `done`/`aborted` and its result, whichever comes later (the tail keeps the spring-return in the
 bag). An abort publishes its result only after its clean-up (release, re-engage: seconds), so
 after the terminal phase the file stays open for the result up to `result_wait_s`. A manual
-recording (service) ignores phases until it is stopped by the service.
+recording (service) ignores phases until it is stopped by the service. `RecorderHealth` is what
+the recorder's /diagnostics status says (recording, idle or error).
 """
 
 from __future__ import annotations
@@ -117,3 +118,35 @@ def outcome_metadata(level: int, name: str, message: str,
     out['status_name'] = name
     out['status_message'] = message
     return out
+
+
+# ---- health -----------------------------------------------------------------------------------
+RECORDING, ERROR = 'recording', 'error'
+LEVEL_OK, LEVEL_ERROR = 0, 2  # diagnostic_msgs/DiagnosticStatus levels
+
+
+@dataclass(frozen=True)
+class RecorderHealth:
+    """What the recorder's /diagnostics status says. `error` is the last failure to create,
+    write or flush the current file ('' when none): the file then misses data, so the status
+    stays ERROR until the next file opens cleanly."""
+
+    file: str = ''
+    messages_written: int = 0
+    error: str = ''
+
+    @property
+    def state(self) -> str:
+        return ERROR if self.error else RECORDING if self.file else IDLE
+
+    @property
+    def level(self) -> int:
+        return LEVEL_ERROR if self.error else LEVEL_OK
+
+    @property
+    def message(self) -> str:
+        return f'{ERROR}: {self.error}' if self.error else self.state
+
+    def values(self) -> dict[str, object]:
+        return {'state': self.state, 'file': self.file,
+                'messages_written': self.messages_written, 'last_error': self.error}

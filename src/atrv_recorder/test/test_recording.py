@@ -78,3 +78,17 @@ def test_helpers_parse_and_name_and_reject_bad_input():
     assert md == {'reason': 'timeout', 'outcome': 'unknown', 'status_level': '2',
                   'status_name': 'door_opener', 'status_message': 'stuck'}
     assert re.fullmatch(r'trial_\d{8}-\d{6}_007\.mcap', recording.trial_file_name('trial', 0.0, 7))
+
+
+def test_recorder_health_says_recording_idle_or_error_with_file_and_count():
+    idle = recording.RecorderHealth()
+    assert (idle.state, idle.level, idle.message) == ('idle', 0, 'idle')
+    busy = recording.RecorderHealth(file='/bags/t.mcap', messages_written=42)
+    assert (busy.state, busy.level, busy.message) == ('recording', 0, 'recording')
+    assert busy.values() == {'state': 'recording', 'file': '/bags/t.mcap',
+                             'messages_written': 42, 'last_error': ''}
+    failed = recording.RecorderHealth(file='/bags/t.mcap', messages_written=42,
+                                      error='write failed: ENOSPC')
+    assert (failed.state, failed.level) == ('error', 2)
+    assert failed.message == 'error: write failed: ENOSPC'
+    assert recording.RecorderHealth(error='cannot create /x').state == 'error'
