@@ -67,7 +67,7 @@ def test_the_described_stack_comes_up_through_the_manager_and_opens_the_door(tmp
         bringup = stack.parts()
         assert [n.name for n in bringup.all_nodes] == [
             'sim_world', 'arm_driver', 'base_bridge', 'trial_recorder', 'door_opener',
-            'lifecycle_manager']
+            'trial_watchdog', 'lifecycle_manager']
         assert set(stack.procs) == {n.name for n in bringup.all_nodes}
         assert 'lifecycle_manager: active: arm_driver, base_bridge' in lines, lines
         for node in bringup.lifecycle_nodes:

@@ -241,8 +241,9 @@ def test_signal_mid_trial_stops_every_part(tmp_path, command, sig):
     try:
         wait_until(lambda: 'phase drive_away' in log.read_text(), 90.0, 'the trial driving')
         parts = _children(demo.pid)
-        # sim_world, arm_driver, base_bridge, trial_recorder, door_opener, lifecycle_manager
-        assert len(parts) == 6, log.read_text()
+        # sim_world, arm_driver, base_bridge, trial_recorder, door_opener, trial_watchdog,
+        # lifecycle_manager
+        assert len(parts) == 7, log.read_text()
         demo.send_signal(sig)
         status = demo.wait(timeout=60)
     finally:

@@ -51,7 +51,7 @@ ROS_FACING = {
     'atrv_sim': {'node', 'rflex_emulator_main', 'arm_emulator_main'},
     'atrv_trials': {'spun_node', 'trial_runner', 'cli_trials', 'cli'},
     'atrv_testing': set(),
-    'atrv_bringup': {'lifecycle_manager_node'},
+    'atrv_bringup': {'lifecycle_manager_node', 'trial_watchdog_node'},
     'atrv_description': set(),
 }
 # The robot runs these; none of them may need the offline tooling or the simulator.

@@ -3,7 +3,7 @@
 <package format="3">
   <name>atrv_bringup</name>
   <version>0.1.0</version>
-  <description>Bring-up of the ATRV door opener: params files, bring-up description, launch files, lifecycle manager.</description>
+  <description>Bring-up of the ATRV door opener: params files, bring-up description, launch files, lifecycle manager, trial watchdog.</description>
   <maintainer email="robotics@example.com">ATRV door-opener team</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,7 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>atrv_base_bridge</exec_depend>
   <exec_depend>atrv_common</exec_depend>

@@ -18,11 +18,12 @@ setup(
     zip_safe=True,
     maintainer='ATRV door-opener team',
     maintainer_email='robotics@example.com',
-    description='Bring-up of the ATRV door opener: params files, bring-up description, launch files, lifecycle manager.',
+    description='Bring-up of the ATRV door opener: params files, bring-up description, launch files, lifecycle manager, trial watchdog.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'lifecycle_manager = atrv_bringup.lifecycle_manager_node:main',
+            'trial_watchdog = atrv_bringup.trial_watchdog_node:main',
         ],
     },
 )

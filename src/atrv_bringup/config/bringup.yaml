@@ -35,6 +35,10 @@ nodes:
   - name: door_opener
     package: door_opening_behavior
     executable: door_opener
+  # Outlives the behaviour: latches /e_stop if door_opener dies mid-trial.
+  - name: trial_watchdog
+    package: atrv_bringup
+    executable: trial_watchdog
   - name: robot_state_publisher
     package: robot_state_publisher
     executable: robot_state_publisher

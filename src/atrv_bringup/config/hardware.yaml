@@ -116,6 +116,15 @@ door_opener:
     arm_move_duration_s: 2.0
     tick_hz: 50.0
 
+# ---- trial_watchdog (atrv_bringup) ----
+# Latches /e_stop when door_opener falls silent mid-trial (not idle/done).
+# door_opener's 'door_opener' status comes at 2 Hz: 1 s is two missed statuses.
+trial_watchdog:
+  ros__parameters:
+    liveness_timeout_s: 1.0
+    poll_period_s: 0.1
+    diagnostics_period_s: 1.0
+
 # ---- lifecycle_manager (atrv_bringup) ----
 # Configures, then activates, the lifecycle nodes of bringup.yaml's robot variant, in its order
 # (the launch file passes them as node_names); `ros2 service call /lifecycle_manager/startup

@@ -207,6 +207,17 @@ door_opener:
     # found). The robot keeps the 0.5 s default (hardware.yaml).
     odom_timeout_s: 1.0
 
+# ---- trial_watchdog (atrv_bringup) ----
+# Latches /e_stop when door_opener falls silent mid-trial (not idle/done).
+# door_opener's 'door_opener' status comes at 2 Hz. The simulated stack's two shared cores
+# stall processes for up to 0.5 s (see odom_timeout_s above): 1.5 s keeps a stall from
+# latching the e-stop; the robot keeps 1.0 s (hardware.yaml).
+trial_watchdog:
+  ros__parameters:
+    liveness_timeout_s: 1.5
+    poll_period_s: 0.1
+    diagnostics_period_s: 1.0
+
 # ---- lifecycle_manager (atrv_bringup) ----
 # bringup.yaml's sim variant; `door_trials demo` passes node_names and calls ~/startup itself.
 lifecycle_manager:

@@ -18,7 +18,7 @@ from atrv_bringup.description import (
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 BRINGUP = CONFIG / 'bringup.yaml'
-ROBOT_NODES = ['arm_driver', 'base_bridge', 'trial_recorder', 'door_opener',
+ROBOT_NODES = ['arm_driver', 'base_bridge', 'trial_recorder', 'door_opener', 'trial_watchdog',
                'robot_state_publisher']
 
 

@@ -37,6 +37,10 @@ from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
 
+# Period of the 'door_opener' status on /diagnostics: trial_watchdog judges door_opener alive
+# by its freshness (atrv_bringup.behavior_watch.BEHAVIOR_STATUS_PERIOD_S).
+STATUS_PERIOD_S = 0.5
+
 
 def _auto_or_float(name: str, text: str) -> float | None:
     if text.strip().lower() == 'auto':
@@ -149,7 +153,7 @@ class DoorOpenerNode(Node):
         self._rejected_odom = 0
         self._publish_phase()
         self.create_timer(1.0 / p['tick_hz'], self._tick)
-        self.create_timer(1.0, self._report)
+        self.create_timer(STATUS_PERIOD_S, self._report)
         self.get_logger().info(f'door_opener ready: {self._profile.name}, door at '
                                f'{self._door}, theta3_0={p["theta3_0"]}, gamma={p["gamma"]}')
 
