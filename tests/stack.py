@@ -1,5 +1,6 @@
 """The whole simulated stack for acceptance tests: sim_world + arm_driver + base_bridge +
-door_opener (+ trial_recorder), each a real process on the test's domain, from config/sim.yaml.
+door_opener (+ trial_recorder, trial_watchdog), each a real process on the test's domain,
+from config/sim.yaml.
 
 The parts' settings that must agree (the door's pose vs. the robot's spawn, the object, the
 device paths in the test's own directory) come from `trial_stack.stack_parameters`, the same
@@ -37,7 +38,8 @@ class FullStack:
              ('base_bridge', 'atrv_base_bridge'), ('door_opener', 'door_opening_behavior'))
 
     def __init__(self, procs, probe, tmp_path: Path, *, door_opener: dict | None = None,
-                 extra: dict[str, dict] | None = None, recorder: bool = False) -> None:
+                 extra: dict[str, dict] | None = None, recorder: bool = False,
+                 watchdog: bool = False) -> None:
         self.procs, self.probe, self.tmp = procs, probe, Path(tmp_path)
         overrides = {k: dict(v) for k, v in (extra or {}).items()}
         overrides.setdefault('door_opener', {}).update(door_opener or {})
@@ -45,7 +47,10 @@ class FullStack:
         if recorder:
             parts.append(('trial_recorder', 'atrv_recorder'))
             overrides.setdefault('trial_recorder', {})['output_dir'] = str(self.tmp / 'bags')
+        if watchdog:
+            parts.append(('trial_watchdog', 'atrv_bringup'))
         self.parts = parts
+        self.proc: dict[str, object] = {}
         self.params = stack_parameters(PARAMS_FILE, overrides, self.tmp / 'dev')
         self.object_name = self.params['sim_world']['object']
         profile = load_objects(CONFIG / 'doors.yaml')[self.object_name]
@@ -62,8 +67,9 @@ class FullStack:
         self.source = p.subscribe('/base/active_source', String)
         self.odom = p.subscribe('/odom', Odometry, keep=2000)
         for label, pkg in self.parts:
-            self.procs.start(pkg, label, params_file=PARAMS_FILE,
-                             ros_args=ros_param_args(self.params.get(label, {})))
+            self.proc[label] = self.procs.start(
+                pkg, label, params_file=PARAMS_FILE,
+                ros_args=ros_param_args(self.params.get(label, {})))
             if label == 'sim_world':   # the drivers open the device links at configure
                 dev = Path(self.params['sim_world']['device_dir'])
                 wait_until(lambda d=dev: all((d / n).exists() for n in ('rflex', 'can0',
