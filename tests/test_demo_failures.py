@@ -168,11 +168,12 @@ DOOR_TRIALS = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
 
 
 def make_contract_install(root: Path) -> Path:
-    """Stand-ins for sim_world, the drivers and door_opener; the real trial_recorder and
-    lifecycle manager."""
+    """Stand-ins for sim_world, the drivers, door_opener and trial_watchdog; the real
+    trial_recorder and lifecycle manager."""
     install = make_install(root, STUB_NODE)
     for pkg, exe, text in (('atrv_base_bridge', 'base_bridge', STUB_NODE),
-                           ('door_opening_behavior', 'door_opener', FAKE_BEHAVIOR)):
+                           ('door_opening_behavior', 'door_opener', FAKE_BEHAVIOR),
+                           ('atrv_bringup', 'trial_watchdog', STUB_NODE)):
         d = install / pkg / 'lib' / pkg
         d.mkdir(parents=True, exist_ok=True)
         (d / exe).write_text(text)
