@@ -4,7 +4,7 @@ A 100 Hz JointState + 50 Hz Odometry + 10 Hz DiagnosticArray stream, like a tria
 fast as possible: messages/s the writer sustains, bytes per second of trial, compression ratio,
 and the time to recover a footer-less copy. Then the cost of crash safety: the same trial with
 a flush (what bounds the loss on a SIGKILL) every trial second, as the recorder does by default,
-with the time each flush takes.
+with the time each flush takes, and how that grows over a long (600 s) recording.
 """
 
 from __future__ import annotations
@@ -87,14 +87,15 @@ def main() -> None:
         flush_cost(tmp, items)
 
 
-def write_with_flushes(path: Path, items, flush_every_s: float) -> tuple[float, list[float], int]:
+def write_with_flushes(path: Path, items, flush_every_s: float,
+                       trial_s: int = TRIAL_S) -> tuple[float, list[float], int]:
     """(write seconds without the flushes, each flush's seconds, messages) for one trial."""
     w = TrialWriter(path, chunk_size_bytes=256 * 1024, flush_interval_s=1e9)
     for topic, type_name, _, _ in items:
         w.add_topic(topic, type_name)
     flushes: list[float] = []
     n, write_s, next_flush_ns = 0, 0.0, int(flush_every_s * 1e9)
-    for k in range(TRIAL_S * 100):
+    for k in range(trial_s * 100):
         t_ns = k * 10_000_000
         t0 = time.perf_counter()
         for topic, _, payload, hz in items:
@@ -121,6 +122,12 @@ def flush_cost(tmp: str, items) -> None:
               f'{1e3 * sum(flushes) / len(flushes):5.2f} ms, max {1e3 * max(flushes):5.2f} ms, '
               f'{100 * sum(flushes) / TRIAL_S:5.3f} % of a core; '
               f'file {path.stat().st_size / 1e6:5.2f} MB')
+    # a commit rewrites the summary, which grows by one chunk index per commit
+    long_s = 600
+    _, flushes, _ = write_with_flushes(Path(tmp) / 'long.mcap', items, 1.0, long_s)
+    print(f'a {long_s} s recording, flush every 1.0 s: the first 10 flushes '
+          f'{1e3 * sum(flushes[:10]) / 10:.2f} ms each, the last 10 '
+          f'{1e3 * sum(flushes[-10:]) / 10:.2f} ms')
 
 
 if __name__ == '__main__':
