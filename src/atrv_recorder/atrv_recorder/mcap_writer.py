@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -201,6 +202,27 @@ class _CommitStream:
         pass
 
 
+class _SerializedOnce:
+    """A summary record serialized the first time it is written: every commit rewrites the
+    summary, and re-serializing each chunk index made a commit's cost grow with the file."""
+
+    def __init__(self, record) -> None:
+        self.record = record
+        self._data: bytes | None = None
+
+    def write(self, builder: RecordBuilder) -> None:
+        if self._data is None:
+            own = RecordBuilder()
+            self.record.write(own)
+            self._data = own.end()
+        builder.write(self._data)
+
+
+class _SerializedOnceList(list):
+    def append(self, record) -> None:
+        super().append(_SerializedOnce(record))
+
+
 class TrialWriter:
     """One MCAP file: topics registered on the fly, raw CDR messages, metadata records.
 
@@ -227,11 +249,12 @@ class TrialWriter:
         self._stream = _CommitStream()
         self._writer = Writer(self._stream, chunk_size=chunk_size_bytes,
                               compression=COMPRESSIONS[compression])
-        # The private calls: closing the open chunk on a timer bounds the loss when topics are
-        # slow, and finish() appends to its summary offsets; mcap 1.6's Writer has no public
-        # way to do either.
+        # The private parts of mcap 1.6's Writer (it has no public way to do these): closing the
+        # open chunk on a timer bounds the loss when topics are slow; finish() appends to its
+        # summary offsets; its chunk indexes are serialized once, not at every commit.
         self._finalize_chunk = self._writer._Writer__finalize_chunk
         self._summary_offsets = self._writer._Writer__summary_offsets
+        self._writer._Writer__chunk_indices = _SerializedOnceList()
         self._prefixes = prefixes
         self._schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
