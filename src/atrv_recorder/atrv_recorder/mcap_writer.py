@@ -348,13 +348,17 @@ class TrialWriter:
 
     def _commit(self) -> None:
         """Write the records since the last commit, then DataEnd, summary and footer over the
-        previous ones, in one pwrite; the next records go where this DataEnd starts."""
+        previous ones, in one pwrite; the next records go where this DataEnd starts. A failed
+        write keeps the records for the next commit."""
         self._finalize_chunk()
         stream = self._stream
         data_length = len(stream.pending)
-        self._writer.finish()
-        self._summary_offsets.clear()
-        buffer = memoryview(bytes(stream.pending))
+        try:
+            self._writer.finish()
+            buffer = memoryview(bytes(stream.pending))
+        finally:
+            self._summary_offsets.clear()
+            del stream.pending[data_length:]
         offset = stream.committed
         while buffer:
             written = os.pwrite(self._fd, buffer, offset)

@@ -350,3 +350,25 @@ def test_core_module_is_ros_free():
     names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     assert not {n for n in names if n.split('.')[0] in ('rclpy', 'rosbags')}
+
+
+def test_a_failed_commit_keeps_its_records_for_the_next_one(tmp_path, monkeypatch):
+    """A full disk for one commit: nothing is lost or duplicated once writing works again."""
+    path = tmp_path / 'retry.mcap'
+    writer = write_trial(path, 5, flush_interval_s=1e9)
+    real_pwrite = os.pwrite
+
+    def full_disk(*_args):
+        raise OSError(28, 'No space left on device')
+    monkeypatch.setattr(mcap_writer.os, 'pwrite', full_disk)
+    with pytest.raises(OSError):
+        writer.flush()
+    monkeypatch.setattr(mcap_writer.os, 'pwrite', real_pwrite)
+    assert _read_both(path) == {topic: 0 for topic in sample(0)}  # the last good commit
+    writer.flush()
+    assert _read_both(path) == {topic: 5 for topic in sample(0)}
+    writer.close()
+    assert _read_both(path) == {topic: 5 for topic in sample(0)} and closed_cleanly(path)
+    # no summary of the failed commit left in the data: a streaming read gets it all
+    report = recover(path, tmp_path / 'streamed.mcap')
+    assert report.complete and report.messages == 5 * len(sample(0))
