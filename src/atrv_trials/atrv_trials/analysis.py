@@ -75,7 +75,9 @@ def load_trial(path: Path | str) -> Trial:
     readable, recovered, tmp = _open_readable(path)
     try:
         metadata = read_metadata(readable)
-        complete = not recovered and closed_cleanly(readable)
+        # the recorder's own 'recording' record is written at its clean stop too (and is all
+        # that marks one in bags from before the writer marked its close)
+        complete = not recovered and (closed_cleanly(readable) or 'recording' in metadata)
         door_true, door_est = Series(), Series()
         gt: dict[str, Series] = {}
         js: dict[str, Series] = {}
