@@ -204,7 +204,8 @@ class _CommitStream:
 
 class _SerializedOnce:
     """A summary record serialized the first time it is written: every commit rewrites the
-    summary, and re-serializing each chunk index made a commit's cost grow with the file."""
+    summary, and serializing every chunk index again each time would make a commit's cost grow
+    with the file."""
 
     def __init__(self, record) -> None:
         self.record = record
