@@ -89,7 +89,8 @@ def main() -> None:
 
 def write_with_flushes(path: Path, items, flush_every_s: float,
                        trial_s: int = TRIAL_S) -> tuple[float, list[float], int]:
-    """(write seconds without the flushes, each flush's seconds, messages) for one trial."""
+    """(write CPU seconds without the flushes, each flush's CPU seconds, messages) for one
+    trial. CPU time (user + system, this thread), so the figures hold on a loaded machine."""
     w = TrialWriter(path, chunk_size_bytes=256 * 1024, flush_interval_s=1e9)
     for topic, type_name, _, _ in items:
         w.add_topic(topic, type_name)
@@ -97,17 +98,17 @@ def write_with_flushes(path: Path, items, flush_every_s: float,
     n, write_s, next_flush_ns = 0, 0.0, int(flush_every_s * 1e9)
     for k in range(trial_s * 100):
         t_ns = k * 10_000_000
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for topic, _, payload, hz in items:
             if k % (100 // hz) == 0:
                 w.write(topic, payload, t_ns)
                 n += 1
-        write_s += time.perf_counter() - t0
+        write_s += time.thread_time() - t0
         if t_ns >= next_flush_ns:
             next_flush_ns += int(flush_every_s * 1e9)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             w.flush()
-            flushes.append(time.perf_counter() - t0)
+            flushes.append(time.thread_time() - t0)
     w.close()
     return write_s, flushes, n
 
@@ -117,7 +118,7 @@ def flush_cost(tmp: str, items) -> None:
         path = Path(tmp) / f'flushed-{every_s}.mcap'
         write_s, flushes, n = write_with_flushes(path, items, every_s)
         total = write_s + sum(flushes)
-        print(f'flush every {every_s:3.1f} s: {n / total:9.0f} msg/s with flushes '
+        print(f'flush every {every_s:3.1f} s (CPU time): {n / total:9.0f} msg/s with flushes '
               f'({n / write_s:.0f} without), {len(flushes)} flushes: mean '
               f'{1e3 * sum(flushes) / len(flushes):5.2f} ms, max {1e3 * max(flushes):5.2f} ms, '
               f'{100 * sum(flushes) / TRIAL_S:5.3f} % of a core; '
