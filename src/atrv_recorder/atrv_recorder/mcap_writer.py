@@ -10,8 +10,8 @@ read them. ROS-free: the recorder node hands in raw CDR bytes and plain QoS desc
 - Crash safety: messages are grouped in modest compressed chunks; at least every
   `flush_interval_s` the open chunk is closed and written with a new summary and footer over
   the previous ones, so the file is a complete MCAP after every such commit and a SIGKILL
-  loses only what came after the last one. Only a kill inside that one write call (tens of
-  microseconds a second) can leave a footer-less file; `recover()` rewrites such a file (or
+  loses only what came after the last one. Only a kill inside that one write call (well
+  under a millisecond a second) can leave a footer-less file; `recover()` rewrites such a file (or
   one from another writer) into a complete one.
 """
 
