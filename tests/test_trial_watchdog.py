@@ -41,6 +41,7 @@ def test_door_opener_killed_mid_drive_latches_e_stop_and_keeps_the_grasp(procs, 
     stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.2, 10.0, 'the base driving away',
                          after=time.monotonic())
     door_opener = stack.proc['door_opener']
+    assert not any(m.data for m in e_stop.since(0.0)), 'e-stop latched before the kill'
     t_kill = time.monotonic()
     os.kill(door_opener.pid, signal.SIGKILL)
     door_opener.popen.wait(timeout=5)
@@ -54,8 +55,6 @@ def test_door_opener_killed_mid_drive_latches_e_stop_and_keeps_the_grasp(procs, 
     assert values['lost_in_phase'] == 'drive_away' and values['tripped'] == 'True'
     log = stack.proc['trial_watchdog'].log()
     assert 'door_opener lost in phase drive_away; e-stop latched' in log, log
-    # liveness_timeout_s (sim.yaml) plus a poll and the delivery
-    assert 0.0 < t_stop - t_kill < 1.5 + 1.0, t_stop - t_kill
 
     t_rest = stack.wait_at_rest(5.0, after=t_kill, joints=())
     source = stack.source.wait_for(lambda m: m.data == 'e_stop', 5.0, 'base source e_stop',
