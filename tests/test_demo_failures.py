@@ -168,11 +168,12 @@ DOOR_TRIALS = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
 
 
 def make_contract_install(root: Path) -> Path:
-    """Stand-ins for sim_world, the drivers and door_opener; the real trial_recorder and
-    lifecycle manager."""
+    """Stand-ins for sim_world, the drivers, door_opener and trial_watchdog; the real
+    trial_recorder and lifecycle manager."""
     install = make_install(root, STUB_NODE)
     for pkg, exe, text in (('atrv_base_bridge', 'base_bridge', STUB_NODE),
-                           ('door_opening_behavior', 'door_opener', FAKE_BEHAVIOR)):
+                           ('door_opening_behavior', 'door_opener', FAKE_BEHAVIOR),
+                           ('atrv_bringup', 'trial_watchdog', STUB_NODE)):
         d = install / pkg / 'lib' / pkg
         d.mkdir(parents=True, exist_ok=True)
         (d / exe).write_text(text)
@@ -241,8 +242,9 @@ def test_signal_mid_trial_stops_every_part(tmp_path, command, sig):
     try:
         wait_until(lambda: 'phase drive_away' in log.read_text(), 90.0, 'the trial driving')
         parts = _children(demo.pid)
-        # sim_world, arm_driver, base_bridge, trial_recorder, door_opener, lifecycle_manager
-        assert len(parts) == 6, log.read_text()
+        # sim_world, arm_driver, base_bridge, trial_recorder, door_opener, trial_watchdog,
+        # lifecycle_manager
+        assert len(parts) == 7, log.read_text()
         demo.send_signal(sig)
         status = demo.wait(timeout=60)
     finally:
