@@ -1,8 +1,11 @@
 """The arm's kinematic chain read from the URDF text, for a model built from the description
-(the simulator's arm) rather than from the lengths again. Plain XML, no URDF library."""
+(the simulator's arm) rather than from the lengths again, and the URDF's joints as transforms
+(what robot_state_publisher would broadcast, for a replay of a bag). Plain XML, no URDF
+library."""
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
@@ -62,3 +65,90 @@ def arm_chain(urdf: str) -> ArmChain:
     if link != MAGNET_LINK:
         raise ValueError(f'the chain from {ROOT_LINK} ends at {link}, not at {MAGNET_LINK}')
     return ArmChain(tuple(joints), offset)
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One joint of the URDF as a transform source: parent -> child at `origin` (xyz, rpy),
+    turned by the joint's position about `axis` when it is revolute."""
+
+    name: str
+    kind: str
+    parent: str
+    child: str
+    origin_m: Vector
+    origin_rpy: Vector
+    axis: Vector
+
+
+def urdf_joints(urdf: str) -> list[UrdfJoint]:
+    """Every joint of a URDF, in file order (what robot_state_publisher broadcasts)."""
+    out = []
+    for joint in ET.fromstring(urdf).iter('joint'):
+        origin = joint.find('origin')
+        out.append(UrdfJoint(joint.get('name'), joint.get('type'),
+                             joint.find('parent').get('link'), joint.find('child').get('link'),
+                             _vector(origin, 'xyz', '0 0 0'), _vector(origin, 'rpy', '0 0 0'),
+                             _vector(joint.find('axis'), 'xyz', '1 0 0')))
+    return out
+
+
+Quaternion = tuple[float, float, float, float]   # x, y, z, w
+
+
+def _quaternion_multiply(a: Quaternion, b: Quaternion) -> Quaternion:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _axis_angle(axis: Vector, angle_rad: float) -> Quaternion:
+    norm = math.sqrt(sum(v * v for v in axis)) or 1.0
+    s = math.sin(angle_rad / 2) / norm
+    return axis[0] * s, axis[1] * s, axis[2] * s, math.cos(angle_rad / 2)
+
+
+def _rpy(rpy: Vector) -> Quaternion:
+    roll, pitch, yaw = rpy
+    q = _axis_angle((1.0, 0.0, 0.0), roll)
+    q = _quaternion_multiply(_axis_angle((0.0, 1.0, 0.0), pitch), q)
+    return _quaternion_multiply(_axis_angle((0.0, 0.0, 1.0), yaw), q)
+
+
+def joint_transform(joint: UrdfJoint, position: float = 0.0) -> tuple[Vector, Quaternion]:
+    """The child's frame in the parent's (translation, quaternion x y z w) at `position` (rad
+    for a revolute or continuous joint; a fixed joint ignores it)."""
+    rotation = _rpy(joint.origin_rpy)
+    if joint.kind in ('revolute', 'continuous'):
+        rotation = _quaternion_multiply(rotation, _axis_angle(joint.axis, position))
+    return joint.origin_m, rotation
+
+
+def rotate(q: Quaternion, v: Vector) -> Vector:
+    """`v` rotated by the unit quaternion `q`."""
+    x, y, z, w = q
+    vx, vy, vz = v
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
+            vz + w * tz + x * ty - y * tx)
+
+
+def link_positions(joints: list[UrdfJoint], positions: dict[str, float],
+                   root: str = ROOT_LINK) -> dict[str, Vector]:
+    """Every link's origin in the root link's frame for these joint positions (a joint not in
+    `positions` at 0): forward kinematics over the tree."""
+    frames: dict[str, tuple[Vector, Quaternion]] = {root: ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))}
+    pending = list(joints)
+    while pending:
+        rest = [j for j in pending if j.parent not in frames]
+        if len(rest) == len(pending):
+            break                                   # links not connected to the root
+        for joint in (j for j in pending if j.parent in frames):
+            p_xyz, p_q = frames[joint.parent]
+            xyz, q = joint_transform(joint, positions.get(joint.name, 0.0))
+            offset = rotate(p_q, xyz)
+            frames[joint.child] = (tuple(a + b for a, b in zip(p_xyz, offset)),
+                                   _quaternion_multiply(p_q, q))
+        pending = rest
+    return {link: xyz for link, (xyz, _) in frames.items()}

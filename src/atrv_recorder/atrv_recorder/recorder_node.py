@@ -59,6 +59,8 @@ DEFAULT_TOPICS = [
     '/joint_states', '/odom', '/cmd_vel', '/teleop/cmd_vel', PHASE_TOPIC,
     '/door_opening/door_angle', RESULT_TOPIC, '/arm/clutch/engaged', '/diagnostics',
     '/sim/ground_truth', '/sim/events',
+    # what a 3D viewer needs besides the transforms (`door_trials analyze --replay` adds them)
+    '/robot_description', '/door_opening/scene',
 ]
 CONTROL_TYPES = {PHASE_TOPIC: 'std_msgs/msg/String',
                  RESULT_TOPIC: 'diagnostic_msgs/msg/DiagnosticStatus'}

@@ -14,6 +14,7 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
@@ -22,7 +23,7 @@ from atrv_common import diagnostics
 from atrv_common.node_main import run_node
 from atrv_common.ros_params import declare_params
 from atrv_sim.sim_rig import PARAM_SPECS, SimRig, rig_config_from_params
-from atrv_sim.world import BASE_JOINTS
+from atrv_sim.world import BASE_JOINTS, simulated_robot_description
 
 
 class SimWorldNode(Node):
@@ -37,6 +38,12 @@ class SimWorldNode(Node):
         self._truth_pub = self.create_publisher(JointState, '/sim/ground_truth', 10)
         self._events_pub = self.create_publisher(String, '/sim/events', 50)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # what robot_state_publisher publishes on the robot: the URDF of the simulated robot
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self._description_pub = self.create_publisher(String, '/robot_description', latched)
+        self._description_pub.publish(String(data=simulated_robot_description(
+            self.rig.config.robot)))
         self.create_subscription(JointState, '/sim/push_joint', self._on_push, 10)
         triggers = {'/sim/reset': self._reset, '/sim/fault/rflex_garbage': self._rflex_garbage,
                     '/sim/fault/can_garbage': self._can_garbage,

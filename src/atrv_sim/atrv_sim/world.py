@@ -268,10 +268,15 @@ def _add_robot(world: ET.Element, robot: RobotGeometry, physics: PhysicsConfig) 
 
 
 @functools.lru_cache(maxsize=16)
+def simulated_robot_description(robot: RobotGeometry) -> str:
+    """The URDF of the simulated robot of this geometry, with the simulated driver's limits
+    (xacro, once per geometry)."""
+    return robot_description_of(robot, driver_params=config_file(SIM_PARAMS))
+
+
 def arm_chain_of(robot: RobotGeometry) -> ArmChain:
-    """The arm's chain of the robot description for this geometry (xacro, once per geometry).
-    The driver's limits in the description are the simulated robot's; the chain ignores them."""
-    return arm_chain(robot_description_of(robot, driver_params=config_file(SIM_PARAMS)))
+    """The arm's chain of the simulated robot's description; the chain ignores the limits."""
+    return arm_chain(simulated_robot_description(robot))
 
 
 def build_mjcf(robot: RobotGeometry, obj: ObjectProfile,

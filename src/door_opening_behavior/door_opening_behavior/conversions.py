@@ -92,3 +92,32 @@ def result_status(result: TrialResult):
 def status_values(msg: Any) -> dict[str, str]:
     """DiagnosticStatus key-values as a dict (for tests and tools reading the result)."""
     return {kv.key: kv.value for kv in msg.values}
+
+
+def marker_array(markers, stamp=None, frame_id: str = 'odom'):
+    """scene.SceneMarker list -> visualization_msgs/MarkerArray; the first marker is a
+    DELETEALL, so markers a previous scene had and this one lacks disappear."""
+    from geometry_msgs.msg import Point
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    kinds = {'cube': Marker.CUBE, 'cylinder': Marker.CYLINDER, 'line_strip': Marker.LINE_STRIP,
+             'text': Marker.TEXT_VIEW_FACING}
+    out = MarkerArray()
+    clear = Marker(action=Marker.DELETEALL)
+    clear.header.frame_id = frame_id
+    out.markers.append(clear)
+    for m in markers:
+        msg = Marker(ns=m.ns, id=int(m.marker_id), type=kinds[m.kind], action=Marker.ADD,
+                     text=m.text, frame_locked=False)
+        msg.header.frame_id = frame_id
+        if stamp is not None:
+            msg.header.stamp = stamp
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
+            float(m.x_m), float(m.y_m), float(m.z_m))
+        msg.pose.orientation.z = math.sin(m.yaw_rad / 2)
+        msg.pose.orientation.w = math.cos(m.yaw_rad / 2)
+        msg.scale.x, msg.scale.y, msg.scale.z = (float(v) for v in m.scale)
+        msg.color.r, msg.color.g, msg.color.b, msg.color.a = (float(v) for v in m.rgba)
+        msg.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in m.points]
+        out.markers.append(msg)
+    return out

@@ -369,9 +369,13 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         est = estimator.estimate(mirror.motion(motion))
         return None if est is None else DoorEstimate(est.opening, mirror.joints(est.joints))
 
+    drive_path = (grasp_pose, grasp_pose.compose(Pose2D(end_m, 0.0, 0.0)))
     course = None
     if course_correction:
-        canonical_course = course_model(model, robot, estimator)
+        canonical_course, corrected = course_model(model, robot, estimator)
+        drive_path = tuple(
+            door_in_odom.compose(mirror.pose(Pose2D(*robot.base_pose(x, y, phi))))
+            for x, y, phi in corrected.path[:, 1:4])
 
         def course(motion: Pose2D, path_m: float) -> CourseStep:
             step = canonical_course(mirror.motion(motion), path_m)
@@ -387,14 +391,14 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
         arm_targets_at=None if at_grasp else arm_targets_at,
         pre_grasp_pose=None if at_grasp else pre_grasp, drive_speed_mps=drive_speed,
-        course=course)
+        course=course, drive_path=drive_path)
 
 
 def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
                  estimator: DoorEstimator):
-    """The sequencer's course callable for one trial: the corrector's next turn from the
-    estimator's latest state, and the path left before the model's corrected drive (planned
-    now, from the grasp) leaves the workspace.
+    """The sequencer's course callable for one trial (the corrector's next turn from the
+    estimator's latest state, and the path left before the model's corrected drive, planned
+    now from the grasp, leaves the workspace) and that corrected drive.
 
     It steers for the largest predicted opening, not the soonest target: the soonest path runs
     along the arm's reach, leaving no room to brake; this one keeps the workspace ahead (the
@@ -415,7 +419,7 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
         # the corrector turns onto its heading over one re-planning step of travel
         return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
                           corrected.travel_m - path_m, end)
-    return course
+    return course, corrected
 
 
 # -- the operator's start: robot placed and handle grasped by hand --------------------------------

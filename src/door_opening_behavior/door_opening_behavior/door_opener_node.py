@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from atrv_common import diagnostics
 from atrv_common.config_files import config_file_parameter
@@ -35,6 +36,7 @@ from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
 from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
+from door_opening_behavior.scene import door_in_odom_of, scene_markers
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
 
 
@@ -65,6 +67,9 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             'release_settle_s', 'odom_timeout_s', 'source_grace_s', 'progress_tolerance_m',
             'breakaway_joint_tolerance_rad')
     return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
+
+
+SCENE_RATE_HZ = 10.0
 
 
 class _Call:
@@ -150,6 +155,12 @@ class DoorOpenerNode(Node):
         self._publish_phase()
         self.create_timer(1.0 / p['tick_hz'], self._tick)
         self.create_timer(1.0, self._report)
+
+        # The trial's scene for a 3D viewer (scene.py): latched, re-sent when it changes.
+        self._scene_pub = self.create_publisher(MarkerArray, '/door_opening/scene', latched)
+        self._scene_key = None
+        self.create_timer(1.0 / SCENE_RATE_HZ, self._publish_scene)
+
         self.get_logger().info(f'door_opener ready: {self._profile.name}, door at '
                                f'{self._door}, theta3_0={p["theta3_0"]}, gamma={p["gamma"]}')
 
@@ -330,6 +341,26 @@ class DoorOpenerNode(Node):
             else str(self._attached),
             'rejected_odom': rejected, 'stalls': seq.stalls})
         self._diag_pub.publish(diagnostics.array(self.get_clock().now().to_msg(), [st]))
+
+    def _publish_scene(self) -> None:
+        try:
+            trial = self.sequencer.trial
+        except RuntimeError:        # no trial yet: nothing is planned
+            return
+        plan = trial.plan
+        key = (id(plan), None if trial.opening is None else round(trial.opening, 3),
+               round(trial.max_opening, 3))
+        if key == self._scene_key:
+            return
+        self._scene_key = key
+        door = door_in_odom_of(self._profile, self._robot_profile, plan.grasp_pose,
+                               plan.theta3_0_rad, plan.gamma_rad)
+        markers = scene_markers(self._profile, door, opening=trial.opening,
+                                drive_path=plan.drive_path,
+                                predicted_opening=plan.predicted_max_opening,
+                                reached_opening=trial.max_opening if trial.drive else None)
+        self._scene_pub.publish(conversions.marker_array(
+            markers, self.get_clock().now().to_msg()))
 
     def shutdown(self) -> None:
         """Leave the base commanded to zero whatever happens to the process."""

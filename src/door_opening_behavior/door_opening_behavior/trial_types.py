@@ -131,6 +131,9 @@ class TrialPlan:
     # Course correction: (base motion since the grasp, path driven so far) -> the next turn,
     # called right after `estimate` for the same motion; None = this plan only drives straight.
     course: Callable[[Pose2D, float], CourseStep] | None = None
+    # The planned drive-away: base_link poses in odom from the grasp to where the model's drive
+    # ends (two for the straight line, the model's corrected path for course correction).
+    drive_path: tuple[Pose2D, ...] = ()
 
 
 @dataclass(frozen=True)
