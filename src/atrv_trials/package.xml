@@ -14,6 +14,7 @@
   <exec_depend>atrv_base_bridge</exec_depend>
   <exec_depend>atrv_bringup</exec_depend>
   <exec_depend>atrv_common</exec_depend>
+  <exec_depend>atrv_description</exec_depend>
   <exec_depend>atrv_recorder</exec_depend>
   <exec_depend>atrv_sim</exec_depend>
   <exec_depend>clutch_arm_driver</exec_depend>

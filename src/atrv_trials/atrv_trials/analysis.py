@@ -338,24 +338,41 @@ class Report:
     csv_path: Path
     markdown_path: Path
     plots: list[Path]
+    replays: list[Path] = field(default_factory=list)
 
 
 def analyze(bags: Sequence[Path | str], out_dir: Path | str, *,
-            threshold_rad: float | None = None, plots: bool = True) -> Report:
+            threshold_rad: float | None = None, plots: bool = True, replay: bool = False,
+            progress: Callable[[Path], None] | None = None) -> Report:
+    """The table, and per bag (plots): the angle plot, the top-down replay GIF and the key
+    moments (replay_picture.py); `replay`: the bag's replay copy with /tf (replay.py).
+    `progress(bag)` is called after each bag."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    trials = [load_trial(b) for b in bags]
+    trials, pngs, replays = [], [], []
+    for bag in bags:
+        trial = load_trial(bag)
+        trials.append(trial)
+        if plots:
+            from atrv_trials.replay_picture import replay_pictures, trial_view
+
+            pngs.append(plot_trial(trial, out_dir / f'{trial.path.stem}_angles.png'))
+            pictures = replay_pictures(trial_view(bag, trial), out_dir)
+            pngs += [pictures.gif, pictures.key_moments]
+        if replay:
+            from atrv_trials.replay import write_replay
+
+            replays.append(write_replay(bag, out_dir / f'{trial.path.stem}_replay.mcap').path)
+        if progress is not None:
+            progress(Path(bag))
     rows = [metrics(t, threshold_rad) for t in trials]
     table = markdown_table(rows)
     md_path, csv_path = out_dir / 'trials.md', out_dir / 'trials.csv'
     md_path.write_text(table)
     csv_path.write_text(csv_text(rows))
-    pngs: list[Path] = []
-    if plots:
-        pngs = [plot_trial(t, out_dir / f'{t.path.stem}_angles.png') for t in trials]
-        if len(trials) > 1:
-            pngs.append(plot_overlay(trials, out_dir / 'door_angle_all.png'))
-    return Report(rows, table, csv_path, md_path, pngs)
+    if plots and len(trials) > 1:
+        pngs.append(plot_overlay(trials, out_dir / 'door_angle_all.png'))
+    return Report(rows, table, csv_path, md_path, pngs, replays)
 
 
 # ---- the paper's Table 2 form -----------------------------------------------------------------

@@ -22,6 +22,7 @@ from atrv_common.config_files import config_file
 from atrv_recorder.recording import TERMINAL_PHASES
 from atrv_trials import analysis
 from atrv_trials.processes import interrupts_held, interrupts_raise
+from atrv_trials.progress import Progress
 from atrv_trials.trial_stack import (
     SimStack,
     StackError,
@@ -48,7 +49,11 @@ def register(subparsers) -> None:
                    help='directory for trials.md, trials.csv and the PNGs')
     p.add_argument('--threshold-deg', type=float, default=None,
                    help='door angle counted as success, if the bag does not say')
-    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--no-plots', action='store_true',
+                   help='no angle plots, replay GIFs or key-moment pictures')
+    p.add_argument('--replay', action='store_true',
+                   help='also write each bag\'s replay copy with /tf and /tf_static '
+                        '(<bag>_replay.mcap, for Foxglove or RViz)')
     p.set_defaults(func=cmd_analyze)
 
     for name, func, text in (
@@ -72,6 +77,8 @@ def register(subparsers) -> None:
                            help='run the grid a second time with course correction on')
             p.add_argument('--table', type=Path, default=None,
                            help='also write the markdown table here (e.g. docs/sweep-human.md)')
+            p.add_argument('--no-plots', action='store_true',
+                           help='no small-multiples sheet of the poses')
             p.add_argument('--tabulate', type=Path, default=None, metavar='DIR',
                            help='run nothing: make the tables from the bags of an earlier '
                                 'sweep in DIR (give the same --door and -p as that sweep)')
@@ -85,12 +92,19 @@ def cmd_analyze(args) -> int:
         print('no such bag: ' + ', '.join(map(str, missing)), file=sys.stderr)
         return EXIT_STACK_FAILED
     threshold = math.radians(args.threshold_deg) if args.threshold_deg is not None else None
+    progress = Progress(len(args.bags))
+
+    def bag_done(bag: Path) -> None:
+        progress.step()
+        print(f'{progress.bar()}  {bag.name}', file=sys.stderr, flush=True)
     report = analysis.analyze(args.bags, args.out, threshold_rad=threshold,
-                              plots=not args.no_plots)
+                              plots=not args.no_plots, replay=args.replay, progress=bag_done)
     print(report.markdown)
     print(f'table: {report.markdown_path}\ncsv:   {report.csv_path}')
     for png in report.plots:
         print(f'plot:  {png}')
+    for copy in report.replays:
+        print(f'replay: {copy}')
     return EXIT_OK
 
 
@@ -352,11 +366,14 @@ def cmd_sweep(args) -> int:
     # the paper's poses in the object's own frame (mirrored for a left hinge)
     angles = [mirror.angle(a) for a in PAPER_ANGLES_RAD]
     entries: list[analysis.Trial | analysis.NotRun] = []
-    for course in ((False, True) if args.course_corrected else (False,)):
+    courses = (False, True) if args.course_corrected else (False,)
+    progress = Progress(len(courses) * len(angles) ** 2)
+    for course in courses:
         for theta3 in angles:
             for gamma in angles:
                 label = (f'{"cc" if course else "straight"}-t{math.degrees(theta3):.0f}-'
                          f'g{math.degrees(gamma):.0f}')
+                _print_progress(progress, label)
                 overrides = {k: dict(v) for k, v in base.items()}
                 overrides.setdefault('door_opener', {}).update({
                     OBJECT_PROFILE: args.door, THETA3_0: str(theta3), GAMMA: str(gamma),
@@ -396,4 +413,16 @@ def cmd_sweep(args) -> int:
         args.table.write_text(table)
     print('\n' + table)
     print(f'tables in {out}')
+    if not args.no_plots:
+        from atrv_trials.replay_picture import sweep_sheet
+
+        sheet = sweep_sheet(entries, out / f'sweep-{args.door}.png',
+                            title=f'sweep: {args.door}')
+        print(f'sheet:  {sheet}')
     return EXIT_OK
+
+
+def _print_progress(progress: Progress, label: str) -> None:
+    """One line before each pose of a sweep: its number, the time so far and left."""
+    print(f'[{label}] {progress.line("pose")}', flush=True)
+    progress.step()
