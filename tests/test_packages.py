@@ -36,7 +36,7 @@ PYTHON_KEYS = {
     'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2-support',
     'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
     'rosbags': 'python3-rosbags', 'catkin_pkg': 'python3-catkin-pkg',
-    'xacro': 'xacro', 'urdf_parser_py': 'urdfdom_py',
+    'xacro': 'xacro', 'urdf_parser_py': 'urdfdom_py', 'PIL': 'python3-pil',
 }
 ROS_MODULES = {'rclpy', 'rcl_interfaces', 'lifecycle_msgs', 'std_srvs', 'ament_index_python',
                'launch', 'launch_ros'}
@@ -63,7 +63,7 @@ RUNTIME = ('atrv_common', 'atrv_base_bridge', 'clutch_arm_driver', 'door_opening
 # package does not depend on it.
 BROUGHT_UP = {'atrv_bringup': 'robot', 'atrv_trials': 'sim'}
 OFFLINE = ('matplotlib', 'mcap', 'mcap_ros2', 'mujoco', 'atrv_sim', 'atrv_trials',
-           'atrv_testing', 'rosbags')
+           'atrv_testing', 'rosbags', 'PIL')
 
 
 def _ros_message_packages() -> set[str]:
@@ -269,7 +269,8 @@ def test_ros_free_cores_import_without_rclpy(name):
                if p.stem not in ROS_FACING[name] and p.stem != '__init__']
     assert modules, name
     blocked = {'rclpy', 'rcl_interfaces', 'lifecycle_msgs', 'std_srvs', 'std_msgs',
-               'sensor_msgs', 'geometry_msgs', 'nav_msgs', 'diagnostic_msgs', 'trajectory_msgs'}
+               'sensor_msgs', 'geometry_msgs', 'nav_msgs', 'diagnostic_msgs', 'trajectory_msgs',
+               'visualization_msgs'}
     result = _import_blocking(modules, blocked)
     assert result.returncode == 0, result.stdout + result.stderr
 

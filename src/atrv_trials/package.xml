@@ -23,9 +23,11 @@
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <test_depend>atrv_testing</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>
 

@@ -16,7 +16,14 @@ from urdf_parser_py.urdf import URDF
 
 from atrv_common.config_files import config_file, package_share_dir
 from atrv_common.profiles import load_object, load_robot_geometry, read_ros_parameters
-from atrv_description.chain import ArmChain, ArmJoint, arm_chain
+from atrv_description.chain import (
+    ArmChain,
+    ArmJoint,
+    arm_chain,
+    joint_transform,
+    link_positions,
+    urdf_joints,
+)
 from atrv_description.urdf import (
     ARM_JOINTS,
     PACKAGE,
@@ -267,6 +274,32 @@ def test_the_arm_targets_door_opener_commands_put_the_magnet_on_the_plate(door):
         base = plan.grasp_pose.compose(motion)
         assert magnet_in_odom(base, estimate.joints) == pytest.approx(
             in_odom(_plate(profile, estimate.opening)), abs=1e-6)
+
+
+def _matrix(quaternion) -> np.ndarray:
+    x, y, z, w = quaternion
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_the_urdfs_joints_as_transforms_agree_with_urdf_parser_py():
+    """What a replay broadcasts on /tf (joint_transform per joint) and the forward kinematics
+    over them (link_positions) are the URDF's, read independently by urdf_parser_py."""
+    joints = urdf_joints(TEXT)
+    assert [(j.name, j.kind, j.parent, j.child) for j in joints] == CHAIN
+    rng = np.random.default_rng(11)
+    for q in rng.uniform(-2.0, 2.0, (20, 3)):
+        positions = dict(zip(ARM_JOINTS, q))
+        poses = link_poses(ROBOT, positions)
+        found = link_positions(joints, positions)
+        for link in ('arm_mount_link', 'arm_link', 'wrist_link', 'hand_link', 'magnet_link'):
+            assert found[link] == pytest.approx(_at(poses, link), abs=1e-9), link
+        for joint in joints:
+            xyz, quaternion = joint_transform(joint, positions.get(joint.name, 0.0))
+            expected = np.linalg.inv(poses[joint.parent]) @ poses[joint.child]
+            assert xyz == pytest.approx(expected[:3, 3], abs=1e-9)
+            assert _matrix(quaternion) == pytest.approx(expected[:3, :3], abs=1e-9)
 
 
 # ---- MuJoCo ---------------------------------------------------------------------------------

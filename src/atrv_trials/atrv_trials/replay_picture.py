@@ -345,19 +345,23 @@ def frame_times(view: TrialView, max_frames: int = MAX_FRAMES) -> list[float]:
     spread evenly over the approach and the end."""
     start, end = view.span_s()
     window = analysis.drive_window(view.trial)
+    lo = hi = start
     dense: list[float] = []
     if window is not None:
-        release_end = next((t for t, p in view.trial.phases if t > window[1]), window[1])
-        lo, hi = max(start, window[0] - 0.3), min(end, release_end if math.isfinite(
-            release_end) else end)
+        release_end = next((t for t, p in view.trial.phases if t > window[1]), end)
+        lo, hi = max(start, window[0] - 0.3), min(end, release_end)
         n = min(max_frames // 2, int((hi - lo) / MIN_FRAME_STEP_S) + 1) if hi > lo else 0
         dense = [lo + i * (hi - lo) / max(1, n - 1) for i in range(n)]
+    if not dense:
+        lo = hi = start
+    outside = (lo - start) + (end - hi)
     rest = max(2, max_frames - len(dense))
-    step = max(MIN_FRAME_STEP_S, (end - start) / max(1, rest - 1))
-    sparse = [start + i * step for i in range(int((end - start) / step) + 1)]
-    if dense:
-        sparse = [t for t in sparse if not dense[0] <= t <= dense[-1]]
-    return sorted(sparse + dense)
+    step = max(MIN_FRAME_STEP_S, outside / max(1, rest - 1))
+    sparse = [start + i * step for i in range(int((lo - start) / step) + 1)
+              if start + i * step < lo or not dense]
+    sparse += [end - i * step for i in range(int((end - hi) / step) + 1)
+               if end - i * step > hi]
+    return sorted({round(t, 3) for t in sparse + dense})
 
 
 @dataclass(frozen=True)
