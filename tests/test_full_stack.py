@@ -111,6 +111,44 @@ def test_demo_opens_the_human_door_end_to_end(tmp_path):
     assert crossed - t_drive <= time_to_success + 0.3, (crossed - t_drive, time_to_success)
     print(f'demo: drive_away to eq. 9 (ground truth) {crossed - t_drive:.2f} s, '
           f'reported {time_to_success:.2f} s, peak {math.degrees(peak):.1f} deg')
+    _check_replay_ready(bag, out, tmp_path / 'replay', door_trials)
+
+
+def _check_replay_ready(bag: Path, out: Path, replay_dir: Path, door_trials: Path) -> None:
+    """The demo's bag as a 3D viewer needs it: the URDF and door_opener's scene recorded,
+    the demo's top-down replay pictures made, and `analyze --replay` adding the transforms in
+    a copy that rosbags decodes in full."""
+    from PIL import Image
+
+    gif, stills = out / f'{bag.stem}_replay.gif', out / f'{bag.stem}_key_moments.png'
+    with Image.open(gif) as image:
+        assert image.n_frames >= 40 and image.size[0] >= 400, (image.n_frames, image.size)
+    assert stills.stat().st_size > 10_000
+    t0 = time.monotonic()
+    result = subprocess.run([str(door_trials), 'analyze', str(bag), '--out', str(replay_dir),
+                             '--replay', '--no-plots'], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert '1/1 bags' in result.stderr, result.stderr
+    copy = read_with_rosbags(replay_dir / f'{bag.stem}_replay.mcap')
+    print(f'analyze --replay: {time.monotonic() - t0:.1f} s')
+    urdf = copy['/robot_description']['messages'][-1][1].data
+    assert '<robot name="atrv"' in urdf and 'wrist_yaw_joint' in urdf
+    frames = {(tf.header.frame_id, tf.child_frame_id)
+              for _, msg in copy['/tf']['messages'] for tf in msg.transforms}
+    assert frames == {('odom', 'base_link'), ('arm_mount_link', 'arm_link'),
+                      ('arm_link', 'wrist_link'), ('wrist_link', 'hand_link')}, frames
+    static = {tf.child_frame_id for _, msg in copy['/tf_static']['messages']
+              for tf in msg.transforms}
+    assert static == {'arm_mount_link', 'magnet_link'}
+    scenes = copy['/door_opening/scene']['messages']
+    assert copy['/door_opening/scene']['type'] == 'visualization_msgs/msg/MarkerArray'
+    last = {m.ns: m for m in scenes[-1][1].markers if m.ns}
+    assert {'hinge', 'wall', 'leaf', 'planned_path', 'predicted_opening',
+            'reached_opening'} <= set(last), sorted(last)
+    # the scene's door is where door_opener was told it is (config/sim.yaml: 1.0, -1.5, 0)
+    assert (last['hinge'].pose.position.x, last['hinge'].pose.position.y) == pytest.approx(
+        (1.0, -1.5), abs=1e-6)
 
 
 # The 30 kg cage leaf pulled at the full 1 m/s loads the magnet to 118-147 N (sim_world's
