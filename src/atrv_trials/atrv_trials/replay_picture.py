@@ -274,7 +274,7 @@ def write_gif(fig, moving: Sequence, update, times: Sequence[float], path: Path,
     # one palette for all frames (the last shows every artist), so each frame stores only
     # what changed since the one before
     palette = frames[-1].quantize(colors=48)
-    frames = [f.quantize(palette=palette) for f in frames]
+    frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     frames[0].save(path, save_all=True, append_images=frames[1:],
                    duration=int(round(1000 / fps)), loop=0)
 
