@@ -35,6 +35,8 @@ nodes:
   - name: door_opener
     package: door_opening_behavior
     executable: door_opener
+  # Publishes /robot_description. In the simulated stack without it, sim_world publishes the
+  # description of the robot it simulates on the same topic.
   - name: robot_state_publisher
     package: robot_state_publisher
     executable: robot_state_publisher

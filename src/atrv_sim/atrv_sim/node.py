@@ -3,7 +3,9 @@
 ROS mapping only (the rig is atrv_sim.sim_rig): parameters -> SimRigConfig; /sim/ground_truth
 (JointState: base_x, base_y, base_yaw in the door frame, the arm joints, door_hinge or
 drawer_slide; positions and velocities), /sim/events (String `kind: detail`, from the physics
-thread through a queue), /diagnostics (real-time factor, overruns, emulator counters),
+thread through a queue), /robot_description (the simulated robot's URDF, latched, as
+robot_state_publisher publishes the robot's), /diagnostics (real-time factor, overruns, emulator
+counters),
 /sim/push_joint, /sim/reset and the fault services of CONTRACTS.md.
 """
 
