@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from rosbags.typesys import Stores, get_typestore
 
 from atrv_recorder.mcap_writer import TrialWriter
@@ -111,8 +112,10 @@ def test_analyze_cli_writes_table_csv_and_one_png_per_figure(tmp_path, capsys):
     lines = (out / 'trials.csv').read_text().splitlines()
     assert len(lines) == 3 and lines[0].startswith('bag,')
     pngs = sorted(p.name for p in out.glob('*.png'))
-    assert pngs == ['door_angle_all.png', 't1_angles.png', 't2_angles.png']
+    assert pngs == ['door_angle_all.png', 't1_angles.png', 't1_key_moments.png',
+                    't2_angles.png', 't2_key_moments.png']
     assert all((out / p).read_bytes()[:4] == b'\x89PNG' for p in pngs)
+    assert sorted(p.name for p in out.glob('*.gif')) == ['t1_replay.gif', 't2_replay.gif']
 
 
 def test_sweep_table_compares_the_model_at_the_driven_travel(tmp_path):
@@ -253,3 +256,7 @@ def test_sweep_tabulate_rebuilds_the_table_from_earlier_bags_without_running(tmp
     assert text.count('no bag for this pose') == 8            # reachable, not in the folder
     assert text.count('cannot be reached') == 7               # as a real sweep would say
     assert (bags / 'sweep-human.csv').is_file()
+    printed = capsys.readouterr().out
+    assert '[straight-t0-g0] pose 1 of 16, ' in printed and 'pose 16 of 16' in printed
+    with Image.open(bags / 'sweep-human.png') as sheet:     # 4 x 4 panels, one per pose
+        assert sheet.size[0] > 500 and 0.8 < sheet.size[0] / sheet.size[1] < 1.25
