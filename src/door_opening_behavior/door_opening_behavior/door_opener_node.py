@@ -353,12 +353,16 @@ class DoorOpenerNode(Node):
         if key == self._scene_key:
             return
         self._scene_key = key
-        door = door_in_odom_of(self._profile, self._robot_profile, plan.grasp_pose,
-                               plan.theta3_0_rad, plan.gamma_rad)
-        markers = scene_markers(self._profile, door, opening=trial.opening,
-                                drive_path=plan.drive_path,
-                                predicted_opening=plan.predicted_max_opening,
-                                reached_opening=trial.max_opening if trial.drive else None)
+        try:
+            door = door_in_odom_of(self._profile, self._robot_profile, plan.grasp_pose,
+                                   plan.theta3_0_rad, plan.gamma_rad)
+            markers = scene_markers(self._profile, door, opening=trial.opening,
+                                    drive_path=plan.drive_path,
+                                    predicted_opening=plan.predicted_max_opening,
+                                    reached_opening=trial.max_opening if trial.drive else None)
+        except (ValueError, ArithmeticError) as exc:   # a picture must never stop a trial
+            self.get_logger().warn(f'no scene for this trial: {exc}', once=True)
+            return
         self._scene_pub.publish(conversions.marker_array(
             markers, self.get_clock().now().to_msg()))
 
