@@ -14,6 +14,7 @@
   <exec_depend>atrv_base_bridge</exec_depend>
   <exec_depend>atrv_bringup</exec_depend>
   <exec_depend>atrv_common</exec_depend>
+  <exec_depend>atrv_description</exec_depend>
   <exec_depend>atrv_recorder</exec_depend>
   <exec_depend>atrv_sim</exec_depend>
   <exec_depend>clutch_arm_driver</exec_depend>
@@ -22,9 +23,11 @@
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <test_depend>atrv_testing</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>
 

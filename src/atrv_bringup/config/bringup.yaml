@@ -39,6 +39,8 @@ nodes:
   - name: trial_watchdog
     package: atrv_bringup
     executable: trial_watchdog
+  # Publishes /robot_description. In the simulated stack without it, sim_world publishes the
+  # description of the robot it simulates on the same topic.
   - name: robot_state_publisher
     package: robot_state_publisher
     executable: robot_state_publisher

@@ -63,6 +63,8 @@ DEFAULT_TOPICS = [
     '/joint_states', '/odom', '/cmd_vel', '/teleop/cmd_vel', PHASE_TOPIC,
     '/door_opening/door_angle', RESULT_TOPIC, '/arm/clutch/engaged', '/diagnostics',
     '/sim/ground_truth', '/sim/events',
+    # what a 3D viewer needs besides the transforms (`door_trials analyze --replay` adds them)
+    '/robot_description', '/door_opening/scene',
 ]
 DIAGNOSTIC_NAME = 'trial_recorder'
 CONTROL_TYPES = {PHASE_TOPIC: 'std_msgs/msg/String',
