@@ -3,7 +3,8 @@
 Lifecycle (rclpy.lifecycle), each callback returning SUCCESS or FAILURE:
 - configure: validate parameters (an invalid one fails, naming it), open the rFLEX port (a
   missing device fails with the path), request reports; create topics and the resend timer;
-- activate: release the brake and start driving from the command mux;
+- activate: release the brake (not while the e-stop or a bumper latch holds) and start driving
+  from the command mux;
 - deactivate: zero set point and brake on; commands are ignored;
 - cleanup / shutdown: the full rFLEX stop sequence, port closed.
 With `autostart: true` the node configures and activates itself (there is no lifecycle manager
@@ -48,6 +49,7 @@ class BaseBridgeNode(LifecycleNode):
         self.param_error: ParameterError | None = None
         try:
             self.params = declare_params(self, SPECS)
+            controller_config(self.params)
         except ParameterError as exc:
             self.param_error = exc
         self.lifecycle_state = 'unconfigured'
@@ -56,6 +58,7 @@ class BaseBridgeNode(LifecycleNode):
         self.link: RflexLink | None = None
         self._entities: list = []
         self._last_source = ''
+        self._last_bumper: bool | None = None
         self._last_rx_errors = 0
         period = self.params['diagnostics_period_s'] if self.params else 1.0
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -90,6 +93,7 @@ class BaseBridgeNode(LifecycleNode):
         self._odom_pub = self.create_lifecycle_publisher(Odometry, '/odom', 10)
         self._source_pub = self.create_lifecycle_publisher(String, '/base/active_source',
                                                            LATCHED)
+        self._bumper_pub = self.create_lifecycle_publisher(Bool, '/base/bumper', LATCHED)
         self._entities = [
             self.create_subscription(Twist, '/cmd_vel', self._on_autonomy, COMMAND_QOS),
             self.create_subscription(Twist, '/teleop/cmd_vel', self._on_teleop, COMMAND_QOS),
@@ -108,11 +112,14 @@ class BaseBridgeNode(LifecycleNode):
         return TransitionCallbackReturn.FAILURE
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """SUCCESS: brake released, the mux drives from now on."""
+        """SUCCESS: the mux drives from now on; the brake is released unless the e-stop or a
+        bumper latch holds the base."""
         self.controller.activate()
         self.lifecycle_state = 'active'
         self._last_source = ''
-        self.get_logger().info('active: driving')
+        self._last_bumper = None
+        self.get_logger().info('active: driving' if not self.controller.holding()
+                               else 'active: held by the e-stop / bumper latch, brake on')
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -152,7 +159,7 @@ class BaseBridgeNode(LifecycleNode):
             else:
                 self.destroy_subscription(entity)
         self._entities = []
-        for name in ('_odom_pub', '_source_pub'):
+        for name in ('_odom_pub', '_source_pub', '_bumper_pub'):
             pub = getattr(self, name, None)
             if pub is not None:
                 self.destroy_lifecycle_publisher(pub)
@@ -190,12 +197,23 @@ class BaseBridgeNode(LifecycleNode):
         out = controller.tick()
         if self.lifecycle_state == 'active':
             self._publish_source(out.source)
+            self._publish_bumper(controller.bumper_pressed())
 
     def _publish_source(self, source: str) -> None:
         pub = getattr(self, '_source_pub', None)
         if pub is not None and source != self._last_source and self.lifecycle_state == 'active':
             self._last_source = source
             pub.publish(String(data=source))
+
+    def _publish_bumper(self, pressed: bool) -> None:
+        pub = getattr(self, '_bumper_pub', None)
+        if pub is not None and pressed != self._last_bumper:
+            self._last_bumper = pressed
+            pub.publish(Bool(data=pressed))
+            if pressed:
+                self.get_logger().warn('bumper pressed' + (
+                    ': base stopped, latched until /e_stop false with the bumper clear'
+                    if self.params['bumper_latch'] and self.params['bumper_stop'] else ''))
 
     def _publish_odom(self, est: OdometryEstimate) -> None:
         """Called on the link's reader thread for each completed report period."""
@@ -236,6 +254,9 @@ class BaseBridgeNode(LifecycleNode):
             new_errors, self._last_rx_errors = rx_errors - self._last_rx_errors, rx_errors
             age = controller.report_age_s()
             values['report_age_s'] = 'never' if age is None else f'{age:.3f}'
+            gap_s, rflex_gap_s = controller.take_report_gaps()
+            values['report_gap_max_s'] = f'{gap_s:.3f}'
+            values['rflex_report_gap_max_s'] = f'{rflex_gap_s:.3f}'
             if not link.connected:
                 level, message = diagnostics.ERROR, f"rFLEX port down: {stats['last_error']}"
             elif self.lifecycle_state == 'active' and (age is None or
@@ -243,6 +264,8 @@ class BaseBridgeNode(LifecycleNode):
                 level, message = diagnostics.ERROR, 'no odometry reports from the rFLEX'
             elif new_errors > 0:
                 level, message = diagnostics.WARN, f'{new_errors} bad bytes/frames on the line'
+            elif controller.bumper_latched:
+                level, message = diagnostics.WARN, 'bumper latched: release /e_stop to clear'
             elif controller.state.brake_on and self.lifecycle_state == 'active':
                 level, message = diagnostics.WARN, 'brake on'
         status = diagnostics.status('base_bridge: rflex', hardware_id, level, message, values)

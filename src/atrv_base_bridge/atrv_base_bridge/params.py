@@ -8,7 +8,7 @@ from atrv_base_bridge.controller import ControllerConfig
 from atrv_base_bridge.conversions import RflexScale
 from atrv_base_bridge.mux import MuxConfig
 from atrv_base_bridge.odometry import OdometryConfig
-from atrv_common.params import ParamSpec
+from atrv_common.params import ParameterError, ParamSpec
 
 U32 = 2**32 - 1
 
@@ -69,13 +69,45 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('odom_max_jump_rad', 'double', 0.5,
               'a per-report bearing step above this is rejected', min=0.001, max=10.0),
     ParamSpec('odom_stale_s', 'double', 0.5,
-              'no report for this long is a diagnostics error', min=0.05, max=10.0),
+              'no report for this long is a lost link: zero at the e-stop deceleration, '
+              'source link_lost, a diagnostics error', min=0.05, max=10.0),
+    ParamSpec('e_stop_decel_mps2', 'double', 1.5,
+              'e-stop / bumper / lost-link stop: zero commanded at this deceleration '
+              '(>= max_accel_mps2)', min=0.05, max=10.0),
+    ParamSpec('e_stop_turn_decel_radps2', 'double', 3.0,
+              'the same for rotation (>= max_turn_accel_radps2)', min=0.05, max=20.0),
+    ParamSpec('e_stop_brake_timeout_s', 'double', 1.5,
+              'the brake is set once odometry says the base is still, at the latest this long '
+              'after the stop began (>= max_speed_mps / e_stop_decel_mps2)', min=0.0,
+              max=10.0),
+    ParamSpec('bumper_stop', 'bool', True,
+              'a pressed bumper (DIO 0x40) stops the base as the e-stop does'),
+    ParamSpec('bumper_latch', 'bool', True,
+              'a bumper stop holds until /e_stop is released with the bumper clear '
+              '(false: until the bumper lets go)'),
     ParamSpec('diagnostics_period_s', 'double', 1.0, '/diagnostics publish period',
               min=0.05, max=10.0),
 )
 
 
+def _check_stop_limits(values: dict[str, Any]) -> None:
+    """An e-stop may not brake more gently than normal driving, nor set the brake before the
+    ramp could have stopped the base from full speed."""
+    for decel, accel in (('e_stop_decel_mps2', 'max_accel_mps2'),
+                         ('e_stop_turn_decel_radps2', 'max_turn_accel_radps2')):
+        if values[decel] < values[accel]:
+            raise ParameterError(decel, f'{values[decel]} is below {accel} '
+                                 f'({values[accel]}): an e-stop must stop faster than driving')
+    ramp_s = values['max_speed_mps'] / values['e_stop_decel_mps2']
+    if values['e_stop_brake_timeout_s'] < ramp_s:
+        raise ParameterError('e_stop_brake_timeout_s',
+                             f"{values['e_stop_brake_timeout_s']} s is shorter than the "
+                             f'{ramp_s:.2f} s the ramp takes from max_speed_mps')
+
+
 def controller_config(values: dict[str, Any]) -> ControllerConfig:
+    """The core's config; raises ParameterError when the stop limits do not fit together."""
+    _check_stop_limits(values)
     return ControllerConfig(
         scale=RflexScale(values['distance_units_per_m'], values['angle_units_per_rad']),
         mux=MuxConfig(
@@ -98,4 +130,10 @@ def controller_config(values: dict[str, Any]) -> ControllerConfig:
         rot_torque_raw=values['rot_torque'],
         zero_speed_workaround=values['zero_speed_workaround'],
         tx_stuffing=values['tx_stuffing'],
+        e_stop_decel_mps2=values['e_stop_decel_mps2'],
+        e_stop_turn_decel_radps2=values['e_stop_turn_decel_radps2'],
+        e_stop_brake_timeout_s=values['e_stop_brake_timeout_s'],
+        bumper_stop=values['bumper_stop'],
+        bumper_latch=values['bumper_latch'],
+        link_lost_s=values['odom_stale_s'],
     )

@@ -112,18 +112,177 @@ def test_e_stop_sends_zero_immediately_and_latches():
     link.sent.clear()
     ctl.set_e_stop(True)
     assert velocity(link.axis_commands()[0]) == 0.0
-    assert codec.brake(True) in link.sent          # held by the brake, not the decel ramp
     clock.t += 0.05
     ctl.command(TELEOP, 0.4, 0.0)
     ctl.tick()
     assert all(a.speed_raw == 0 for a in link.axis_commands())
     assert ctl.last_output.source == 'e_stop'
+    clock.t += CFG.e_stop_brake_timeout_s
+    ctl.tick()
     link.sent.clear()
     ctl.set_e_stop(False)
     assert codec.brake(False) in link.sent
     clock.t += 0.05
     ctl.command(TELEOP, 0.4, 0.0)
     assert ctl.last_output.source == TELEOP
+
+
+def _period(ctl, clock, distance_m, v_mps, dt_s=0.1):
+    """One report period of the rFLEX: translation then rotation, `dt_s` after the last."""
+    clock.t += dt_s
+    ts = int(clock.t * 1000)
+    ctl.on_packet(codec.motor_report(MotorReport(0, ts, 0, SCALE.distance_raw(distance_m),
+                                                 SCALE.distance_raw(v_mps), 0, 0)))
+    ctl.on_packet(codec.motor_report(MotorReport(0, ts, 1, 0, 0, 0, 0)))
+
+
+def _brakes(link):
+    return [p for p in link.sent if p in (codec.brake(True), codec.brake(False))]
+
+
+def test_e_stop_ramps_at_the_e_stop_deceleration_and_brakes_once_odometry_is_still():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    ctl.command(AUTONOMY, 0.4, 0.0)
+    _period(ctl, clock, 0.0, 0.4)
+    link.sent.clear()
+    ctl.set_e_stop(True)
+    trans = link.axis_commands()[0]
+    assert trans.speed_raw == 0
+    assert trans.accel_raw == SCALE.distance_raw(CFG.e_stop_decel_mps2)  # the stop's ramp
+    assert _brakes(link) == []            # never the brake on a base that may still move
+    distance = 0.0
+    for v in (0.3, 0.15, 0.05):           # decelerating: no brake yet
+        distance += v * 0.1
+        _period(ctl, clock, distance, v)
+        ctl.tick()
+        assert _brakes(link) == [] and ctl.last_output.source == 'e_stop'
+    _period(ctl, clock, distance, 0.0)    # still
+    ctl.tick()
+    assert _brakes(link) == [codec.brake(True)]
+    assert ctl.stop_record.brake_reason == 'stopped'
+    for _ in range(5):
+        clock.t += 0.05
+        ctl.tick()
+    assert _brakes(link) == [codec.brake(True)], 'set once'
+    assert all(a.speed_raw == 0 and a.accel_raw in (SCALE.distance_raw(1.5),
+                                                    SCALE.angle_raw(3.0))
+               for a in link.axis_commands())
+
+
+def test_e_stop_brakes_after_the_timeout_when_odometry_never_says_still():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    t0 = clock.t
+    ctl.set_e_stop(True)
+    while clock.t - t0 < CFG.e_stop_brake_timeout_s - 0.06:
+        _period(ctl, clock, clock.t, 0.5, dt_s=0.05)   # still moving (a base that coasts)
+        ctl.tick()
+        assert codec.brake(True) not in link.sent
+    clock.t = t0 + CFG.e_stop_brake_timeout_s
+    ctl.tick()
+    assert codec.brake(True) in link.sent
+    assert ctl.stop_record.brake_reason == 'timeout'
+    assert ctl.status()['last_stop_brake_after_s'] == f'{CFG.e_stop_brake_timeout_s:.3f}'
+
+
+def test_brake_stays_set_while_e_stop_latched_through_activate_and_reconnect():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    ctl.set_e_stop(True)
+    clock.t += CFG.e_stop_brake_timeout_s
+    ctl.tick()
+    ctl.deactivate()
+    link.sent.clear()
+    ctl.activate()
+    assert _brakes(link) == [codec.brake(True)]
+    ctl.on_connect()
+    assert codec.brake(False) not in link.sent
+    clock.t += 0.05
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == 'e_stop'
+    link.sent.clear()
+    ctl.set_e_stop(False)
+    assert _brakes(link) == [codec.brake(False)]
+    link.sent.clear()
+    ctl.on_connect()
+    assert _brakes(link) == [codec.brake(False)]
+
+
+def _bumper(ctl, state):
+    ctl.on_packet(codec.dio_report(codec.DioReport(0, 0x40, state, update=True)))
+
+
+def test_bumper_stops_and_latches_until_e_stop_release_with_bumper_clear():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    _bumper(ctl, 0x0001)
+    clock.t += 0.05
+    link.sent.clear()
+    assert ctl.tick().source == 'bumper'
+    assert link.axis_commands()[0].speed_raw == 0
+    assert link.axis_commands()[0].accel_raw == SCALE.distance_raw(CFG.e_stop_decel_mps2)
+    assert ctl.bumper_latched and ctl.status()['bumpers'] == '0x0001'
+    _period(ctl, clock, 0.0, 0.0)
+    ctl.tick()
+    assert codec.brake(True) in link.sent
+    _bumper(ctl, 0)                       # let go: still latched
+    clock.t += 0.05
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == 'bumper'
+    _bumper(ctl, 0x0002)
+    ctl.set_e_stop(False)                 # pressed again: the release does not clear it
+    assert ctl.bumper_latched
+    _bumper(ctl, 0)
+    link.sent.clear()
+    ctl.set_e_stop(False)
+    assert not ctl.bumper_latched and _brakes(link) == [codec.brake(False)]
+    clock.t += 0.05
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == AUTONOMY
+
+
+def test_unlatched_bumper_holds_only_while_pressed_and_can_be_ignored():
+    cfg = ControllerConfig(mux=CFG.mux, bumper_latch=False)
+    ctl, link, clock, _ = make(cfg)
+    ctl.activate()
+    _bumper(ctl, 1)
+    clock.t += 0.05
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == 'bumper' and not ctl.bumper_latched
+    _bumper(ctl, 0)
+    clock.t += 0.05
+    assert ctl.tick().source == 'none'    # the command before the let-go is forgotten
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == AUTONOMY
+    ctl, link, clock, _ = make(ControllerConfig(mux=CFG.mux, bumper_stop=False))
+    ctl.activate()
+    _bumper(ctl, 1)
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    clock.t += 0.05
+    assert ctl.tick().source == AUTONOMY and ctl.status()['bumpers'] == '0x0001'
+
+
+def test_lost_reports_or_port_stop_the_base_as_link_lost_until_reports_return():
+    ctl, link, clock, _ = make()
+    ctl.activate()
+    _period(ctl, clock, 0.0, 0.0)
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    clock.t += CFG.link_lost_s + 0.01      # no report since
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    link.sent.clear()
+    assert ctl.tick().source == 'link_lost'
+    assert link.axis_commands()[0].speed_raw == 0
+    assert link.axis_commands()[0].accel_raw == SCALE.distance_raw(CFG.e_stop_decel_mps2)
+    assert codec.brake(True) not in link.sent
+    _period(ctl, clock, 0.0, 0.0, dt_s=0.0)
+    assert ctl.tick().source == 'none'     # back, but nothing from before the loss resumes
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    assert ctl.tick().source == AUTONOMY
+    link.connected = False
+    assert ctl.tick().source == 'link_lost'
+    assert ctl.status()['link_losses'] == 2
 
 
 def test_rejected_command_is_counted_and_not_sent():

@@ -34,3 +34,14 @@ def test_every_spec_has_a_description_and_numeric_range():
         assert spec.description
         if spec.type in ('int', 'double'):
             assert spec.min is not None or spec.choices, spec.name
+
+
+@pytest.mark.parametrize('name,value', [('e_stop_decel_mps2', 0.5),
+                                        ('e_stop_turn_decel_radps2', 2.0),
+                                        ('e_stop_brake_timeout_s', 0.2)])
+def test_stop_limits_that_do_not_fit_the_drive_limits_are_named(name, value):
+    values = validate(SPECS, {'max_accel_mps2': 0.7, 'max_turn_accel_radps2': 2.6,
+                              'max_speed_mps': 0.5, name: value})
+    with pytest.raises(ParameterError) as info:
+        controller_config(values)
+    assert info.value.name == name
