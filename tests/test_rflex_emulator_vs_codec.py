@@ -13,12 +13,18 @@ import pytest
 from atrv_base_bridge import codec
 from atrv_base_bridge.codec import (
     AxisCommand,
+    DioReport,
     JoystickState,
     MotorReport,
     StreamDecoder,
     SysStatus,
 )
+from atrv_base_bridge.controller import BaseController, ControllerConfig
+from atrv_base_bridge.conversions import RflexScale
+from atrv_base_bridge.link import RflexLink
+from atrv_base_bridge.mux import AUTONOMY, MuxConfig
 from atrv_common.waiting import wait_until
+from atrv_sim.plant import KinematicBase
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
 
@@ -41,6 +47,9 @@ class RecordingPlant:
     def wheel_odometry(self):
         with self.lock:
             return self.distance_m, self.bearing_rad
+
+    def bumpers(self):
+        return 0
 
 
 class Host:
@@ -214,3 +223,120 @@ def test_joystick_override_drives_and_host_moves_are_ignored(rig):
     assert emu.snapshot()['target_v_mps'] == pytest.approx(0.2)
     emu.set_joystick(False)
     wait_until(lambda: plant.v == 0.0, 2.0, 'stopped when let go')
+
+
+@pytest.mark.parametrize('stops', [True, False])
+def test_brake_stops_a_moving_base_or_only_disables_the_drive(tmp_path, stops):
+    device = PtyDevice(tmp_path / 'rflex')
+    plant = RecordingPlant()
+    emu = RflexEmulator(device, plant, RflexEmulatorConfig(
+        distance_units_per_m=90810.0, command_timeout_s=5.0, brake_stops_motion=stops,
+        coast_decel_mps2=0.5))
+    emu.start()
+    host = Host(tmp_path / 'rflex')
+    try:
+        host.send(codec.brake(False))
+        host.send(REFERENCE_EXAMPLE)      # 0.5 m/s at 0.7 m/s^2
+        wait_until(lambda: plant.v > 0.45, 3.0, 'at speed')
+        host.send(codec.brake(True))
+        wait_until(lambda: emu.snapshot()['brake_on'], 2.0, 'brake on')
+        host.send(REFERENCE_EXAMPLE)      # the brake wins over a move command
+        braked = time.monotonic()
+        if stops:
+            wait_until(lambda: plant.v == 0.0, 0.2, 'stopped by the brake')
+        else:
+            time.sleep(0.2)               # observation window: coasting, not stopped
+            assert 0.2 < plant.v < 0.5
+            wait_until(lambda: plant.v == 0.0, 2.0, 'rolled out')
+            assert time.monotonic() - braked > 0.6   # 0.5 m/s at 0.5 m/s^2: about 1 s
+    finally:
+        host.close()
+        emu.stop()
+        device.close()
+
+
+def test_bumpers_reported_over_dio_and_updated_when_they_change(rig):
+    emu, plant, host, _ = rig
+    host.send(codec.dio_reports_request(100000))
+    host.wait_for(lambda m: isinstance(m, DioReport) and m.address == 0x40 and m.state == 0,
+                  2.0, 'bumper report, nothing pressed')
+    emu.set_bumpers(1)
+    (update,) = host.wait_for(lambda m: isinstance(m, DioReport) and m.update, 2.0,
+                              'DIO_UPDATE on the change')
+    assert update.state == 1
+    host.wait_for(lambda m: isinstance(m, DioReport) and not m.update and m.state == 1, 2.0,
+                  'the periodic report says pressed too')
+    assert emu.snapshot()['bumpers'] == 1
+
+
+class _Stepper:
+    """Steps a KinematicBase at 200 Hz and, on the same thread as the node's timers would,
+    offers `v_mps` from autonomy and ticks the controller at 20 Hz; `e_stop` is applied there."""
+
+    def __init__(self, plant, controller):
+        self.plant, self.controller = plant, controller
+        self.v_mps = 0.0
+        self.e_stop = False
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        last = next_tick = time.monotonic()
+        e_stopped = False
+        while not self.stop.wait(0.005):
+            now = time.monotonic()
+            self.plant.step(now - last)
+            last = now
+            if self.e_stop != e_stopped:
+                e_stopped = self.e_stop
+                self.controller.set_e_stop(e_stopped)
+            if now >= next_tick:
+                self.controller.command(AUTONOMY, self.v_mps, 0.0)
+                self.controller.tick()
+                next_tick += 0.05
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(2.0)
+
+
+@pytest.mark.parametrize('stops', [True, False])
+def test_bridge_e_stop_ramps_the_base_down_then_brakes_whatever_the_brake_does(tmp_path, stops):
+    """The controller (over RflexLink) and the emulator on a pty: an e-stop at 1 m/s stops the
+    base at the e-stop deceleration and the brake comes only once it is still, so whether the
+    brake stops or only lets the base coast makes no difference."""
+    scale = RflexScale(143214.0, 37781.0)
+    device = PtyDevice(tmp_path / 'rflex')
+    plant = KinematicBase()
+    emu = RflexEmulator(device, plant, RflexEmulatorConfig(brake_stops_motion=stops,
+                                                           coast_decel_mps2=0.3))
+    config = ControllerConfig(scale=scale, mux=MuxConfig(max_speed_mps=1.0, max_accel_mps2=1.0),
+                              e_stop_decel_mps2=2.0)
+    controller = BaseController(config)
+    link = RflexLink(str(tmp_path / 'rflex'), on_packet=controller.on_packet,
+                     on_connect=controller.on_connect)
+    controller.attach(link)
+    emu.start()
+    link.open()
+    controller.activate()
+    stepper = _Stepper(plant, controller)
+    try:
+        wait_until(lambda: not emu.snapshot()['brake_on'], 2.0, 'brake released')
+        stepper.v_mps = 1.0
+        wait_until(lambda: emu.snapshot()['applied_v_mps'] > 0.99, 3.0, 'at 1 m/s')
+        at_stop = plant.wheel_odometry()[0]
+        t0 = time.monotonic()
+        stepper.e_stop = True
+        wait_until(lambda: emu.snapshot()['brake_on'], 3.0, 'the brake, once stopped')
+        brake_s = time.monotonic() - t0
+        assert emu.snapshot()['applied_v_mps'] == 0.0 and controller.stop_record.brake_reason \
+            == 'stopped'
+        travelled = plant.wheel_odometry()[0] - at_stop
+        assert travelled < 0.25 + 0.1        # 1 m/s at 2 m/s^2: 0.25 m (+ a report's delay)
+        assert 0.4 < brake_s < 1.0           # 0.5 s ramp, then a still report
+    finally:
+        stepper.close()
+        link.close()
+        emu.stop()
+        device.close()

@@ -36,6 +36,12 @@ base_bridge:
     odom_max_jump_m: 0.5
     odom_max_jump_rad: 0.5
     odom_stale_s: 0.5
+    # stops (e-stop, bumper, lost link): zero at this deceleration, then the brake once still
+    e_stop_decel_mps2: 1.5
+    e_stop_turn_decel_radps2: 3.0
+    e_stop_brake_timeout_s: 1.5
+    bumper_stop: true
+    bumper_latch: true
     diagnostics_period_s: 1.0
 
 # ---- arm_driver (clutch_arm_driver) ----

@@ -37,6 +37,12 @@ base_bridge:
     odom_max_jump_m: 0.5
     odom_max_jump_rad: 0.5
     odom_stale_s: 0.5
+    # stops (e-stop, bumper, lost link): zero at this deceleration, then the brake once still
+    e_stop_decel_mps2: 1.5
+    e_stop_turn_decel_radps2: 3.0
+    e_stop_brake_timeout_s: 1.5
+    bumper_stop: true
+    bumper_latch: true
     diagnostics_period_s: 1.0
 
 # ---- rflex_emulator (atrv_sim) ----
@@ -50,6 +56,9 @@ rflex_emulator:
     battery_volts: 26.4
     brake_on_at_start: true
     stuff_replies: true
+    brake_stops_motion: true    # false: the brake only disables the drive, the base coasts
+    coast_decel_mps2: 0.5
+    coast_decel_radps2: 1.0
     plant_rate_hz: 200.0
     ground_truth_rate_hz: 20.0
     garbage_bytes: 64
@@ -155,7 +164,17 @@ sim_world:
     battery_volts: 26.4
     brake_on_at_start: true
     stuff_replies: true
+    brake_stops_motion: true    # false: the brake only disables the drive, the base coasts
+    coast_decel_mps2: 0.5
+    coast_decel_radps2: 1.0
     garbage_bytes: 64
+    # wheel odometry of the skid-steer base: encoders over-read distance and turn by these
+    # fractions, plus noise (1 sigma after 1 m / 1 rad)
+    wheel_slip_fraction: 0.0
+    yaw_slip_fraction: 0.0
+    encoder_noise_m_per_sqrt_m: 0.0
+    encoder_noise_rad_per_sqrt_rad: 0.0
+    odometry_noise_seed: 1
     max_vel_radps: [1.0, 1.2, 1.2]
     max_acc_radps2: [2.0, 2.5, 2.5]
     min_pos_rad: [-3.0, -3.0, -2.1]

@@ -45,6 +45,7 @@ class SimWorldNode(Node):
                     '/sim/fault/can_port': self.rig.can_port,
                     '/sim/fault/rflex_drop_replies': self.rig.rflex_drop_replies,
                     '/sim/fault/rflex_joystick': self.rig.rflex_joystick,
+                    '/sim/fault/rflex_bumper': self.rig.rflex_bumper,
                     '/sim/fault/stuck_pin': self.rig.stuck_pin,
                     '/sim/fault/silent_module': self._silent_module,
                     '/sim/fault/weak_magnet': self.rig.weak_magnet}

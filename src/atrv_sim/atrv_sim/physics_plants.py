@@ -9,6 +9,7 @@ mjData and never waits for more than a copy. Set points take effect at the next 
 from __future__ import annotations
 
 import math
+import random
 import threading
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -23,8 +24,14 @@ if TYPE_CHECKING:
 
 
 class MujocoBasePlant(StepHook):
-    """Skid-steer base: forward speed and yaw rate through velocity servos in the body frame;
-    wheel odometry integrates the body-frame forward speed and yaw rate (no wheel slip model).
+    """Skid-steer base: forward speed and yaw rate through velocity servos in the body frame.
+
+    Wheel odometry integrates the body-frame forward speed and yaw rate as wheel encoders would
+    see them on a skid-steer: the wheels turn more than the base moves (`wheel_slip_fraction`
+    of the distance, `yaw_slip_fraction` of the turn: tyres scrub sideways when a skid-steer
+    turns), plus encoder noise growing with the square root of the travel
+    (`encoder_noise_m_per_sqrt_m`, `encoder_noise_rad_per_sqrt_rad`; seeded, so a run repeats).
+    Bumpers: bit 0 while the base's front half touches the environment, bit 1 the rear half.
     """
 
     def __init__(self, world: World) -> None:
@@ -33,9 +40,16 @@ class MujocoBasePlant(StepHook):
         self._w_radps = 0.0
         self._distance_m = 0.0
         self._bearing_rad = 0.0
+        self._bumpers = 0
         m = world.model
         self._act = {n: int(m.actuator(n).id) for n in ('drive', 'lateral', 'turn')}
         self._yaw_dof = world.vadr('base_yaw')
+        cfg = world.physics
+        self._slip = 1.0 + cfg.wheel_slip_fraction
+        self._yaw_slip = 1.0 + cfg.yaw_slip_fraction
+        self._noise_m = cfg.encoder_noise_m_per_sqrt_m
+        self._noise_rad = cfg.encoder_noise_rad_per_sqrt_rad
+        self._rng = random.Random(cfg.odometry_noise_seed)
 
     # -- BasePlant -------------------------------------------------------------------------
     def drive(self, v_mps: float, w_radps: float) -> None:
@@ -48,14 +62,24 @@ class MujocoBasePlant(StepHook):
         with self._lock:
             return self._distance_m, self._bearing_rad
 
+    def bumpers(self) -> int:
+        with self._lock:
+            return self._bumpers
+
     def step(self, dt_s: float) -> None:
         """No-op: the world steps the physics."""
 
     # -- physics thread ---------------------------------------------------------------------
+    def set_touching(self, bits: int) -> None:
+        with self._lock:
+            self._bumpers = bits
+
     def reset(self, world: World) -> None:
         with self._lock:
             self._v_mps = self._w_radps = 0.0
             self._distance_m = self._bearing_rad = 0.0
+            self._bumpers = 0
+        self._rng.seed(world.physics.odometry_noise_seed)
 
     def before_step(self, world: World) -> None:
         with self._lock:
@@ -67,11 +91,15 @@ class MujocoBasePlant(StepHook):
 
     def after_step(self, world: World) -> None:
         d = world.data
-        forward = float(d.actuator_velocity[self._act['drive']])
-        turn = float(d.qvel[self._yaw_dof])
+        step_m = float(d.actuator_velocity[self._act['drive']]) * world.dt_s * self._slip
+        turn_rad = float(d.qvel[self._yaw_dof]) * world.dt_s * self._yaw_slip
+        if self._noise_m and step_m:
+            step_m += self._rng.gauss(0.0, self._noise_m * math.sqrt(abs(step_m)))
+        if self._noise_rad and turn_rad:
+            turn_rad += self._rng.gauss(0.0, self._noise_rad * math.sqrt(abs(turn_rad)))
         with self._lock:
-            self._distance_m += forward * world.dt_s
-            self._bearing_rad += turn * world.dt_s
+            self._distance_m += step_m
+            self._bearing_rad += turn_rad
 
 
 class MujocoArmPlant(StepHook):

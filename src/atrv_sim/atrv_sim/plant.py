@@ -23,6 +23,9 @@ class BasePlant(Protocol):
     def wheel_odometry(self) -> tuple[float, float]:
         """Cumulative (distance_m, bearing_rad) as the wheel encoders measure it."""
 
+    def bumpers(self) -> int:
+        """Bumper switches pressed now: bit 0 front, bit 1 rear."""
+
 
 class ArmPlant(Protocol):
     """The arm's joints, clutches and magnet as the PowerCube modules and the I/O board see them.
@@ -68,6 +71,10 @@ class KinematicBase:
         self.bearing_rad = 0.0
         self.x_m = 0.0
         self.y_m = 0.0
+        self.bumper_bits = 0   # what the base touches (bit 0 front, 1 rear); set by a test
+
+    def bumpers(self) -> int:
+        return self.bumper_bits
 
     def drive(self, v_mps: float, w_radps: float) -> None:
         with self._lock:

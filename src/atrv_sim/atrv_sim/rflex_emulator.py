@@ -6,10 +6,16 @@ What the firmware does, as far as the host can tell (docs/hardware-protocols.md)
   the reference's example packet bytes in their tests;
 - MOT_AXIS_SET_DIR sets a per-axis target; the applied velocity ramps toward it at the
   commanded acceleration and goes to `plant.drive(v, w)` every cycle;
-- its own failsafe: no move command for `command_timeout_s` -> target zero;
-- brake: set/release by command (on at power-up); while on, the plant gets zero;
+- its own failsafe: no move command for `command_timeout_s` -> target zero, reached at the
+  last commanded acceleration (the interval and ramp are undocumented; these are our guesses);
+- brake: set/release by command (on at power-up). What the real brake does to a moving base is
+  not documented, so its meaning is configurable: `brake_stops_motion` true, it stops the base
+  at once (the plant gets zero); false, it only disables the drive and the base coasts down at
+  `coast_decel_mps2` / `coast_decel_radps2`. Either way commands do not drive while it is on;
 - MOT_SYSTEM_REPORT_REQ: one report per requested axis every period, translation first,
-  positions from `plant.wheel_odometry()`; DIO_REPORTS_REQ: bumper reports; SYS_STATUS poll:
+  positions from `plant.wheel_odometry()`; DIO_REPORTS_REQ: bumper reports (address 0x40,
+  bit 0 front, bit 1 rear: the plant's `bumpers()` if it has one, or'd with `set_bumpers`), a
+  DIO_UPDATE at once when the state changes; SYS_STATUS poll:
   timestamp, battery, brake; JSTK_GET_STATE: the joystick (x, y in thousandths of full
   deflection, buttons).
 - joystick override (`set_joystick`): while its button 0 is held the joystick drives and host
@@ -29,6 +35,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+from atrv_common.params import ParamSpec
 from atrv_sim.plant import BasePlant
 from atrv_sim.pty_device import PtyDevice
 from atrv_sim.workers import Workers
@@ -45,7 +52,10 @@ class _Op:
     MOT_AXIS_SET_DIR, MOT_SET_DEFAULTS, MOT_BRAKE_SET, MOT_BRAKE_RELEASE = 7, 10, 11, 12
     MOT_SYSTEM_REPORT, MOT_SYSTEM_REPORT_REQ = 33, 34
     SONAR_RUN = 0
-    DIO_REPORTS_REQ, DIO_REPORT = 0, 1
+    DIO_REPORTS_REQ, DIO_REPORT, DIO_UPDATE = 0, 1, 3
+
+
+_BUMPER_ADDRESS = 0x40
 
 
 @dataclass(frozen=True)
@@ -63,6 +73,26 @@ class RflexEmulatorConfig:
     # the joystick's full deflection (x turns, y drives)
     joystick_full_speed_mps: float = 0.5
     joystick_full_turn_radps: float = 1.0
+    brake_stops_motion: bool = True
+    coast_decel_mps2: float = 0.5
+    coast_decel_radps2: float = 1.0
+
+
+# The brake's parameters, shared by the nodes that run this emulator.
+RFLEX_BRAKE_PARAM_SPECS = (
+    ParamSpec('brake_stops_motion', 'bool', True,
+              "the rFLEX brake stops a moving base at once (true) or only disables the drive "
+              "so the base coasts (false): the reference does not say which"),
+    ParamSpec('coast_decel_mps2', 'double', 0.5,
+              'deceleration of a base coasting with the drive disabled', min=0.01, max=10.0),
+    ParamSpec('coast_decel_radps2', 'double', 1.0, 'the same for turning', min=0.01,
+              max=20.0),
+)
+
+
+def rflex_brake_config(values: dict) -> dict:
+    """RflexEmulatorConfig keyword arguments from the RFLEX_BRAKE_PARAM_SPECS values."""
+    return {spec.name: values[spec.name] for spec in RFLEX_BRAKE_PARAM_SPECS}
 
 
 @dataclass
@@ -84,6 +114,9 @@ class RflexEmulatorStats:
     garbage_injected: int = 0
     port_closures: int = 0
     brake_on: bool = True
+    brake_stops_motion: bool = True
+    bumpers: int = 0
+    dio_updates: int = 0
     port_open: bool = True
     target_v_mps: float = 0.0
     target_w_radps: float = 0.0
@@ -179,7 +212,8 @@ class RflexEmulator:
     on_command: CommandListener | None = None
 
     def __post_init__(self) -> None:
-        self.stats = RflexEmulatorStats(brake_on=self.config.brake_on_at_start)
+        self.stats = RflexEmulatorStats(brake_on=self.config.brake_on_at_start,
+                                        brake_stops_motion=self.config.brake_stops_motion)
         self._reader = _HostFrameReader(self.stats)
         self._axes = (_Axis(accel=self.config.default_accel_mps2),
                       _Axis(accel=self.config.default_accel_radps2))
@@ -197,6 +231,7 @@ class RflexEmulator:
         self._drop_replies = False
         self._seq = 0
         self._joystick = (0.0, 0.0)   # (forward, turn) deflection in [-1, 1]
+        self._forced_bumpers = 0
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> None:
@@ -224,6 +259,11 @@ class RflexEmulator:
             if not override:
                 for axis in self._axes:
                     axis.target = 0.0
+
+    def set_bumpers(self, state: int) -> None:
+        """Bumper bits held pressed from outside (a test's finger), or'd with the plant's."""
+        with self._lock:
+            self._forced_bumpers = int(state) & 0xFFFF
 
     def close_port(self) -> None:
         with self._lock:
@@ -273,11 +313,17 @@ class RflexEmulator:
             self.stats.failsafe_stops += 1
             for axis in self._axes:
                 axis.target = 0.0
-        for axis in self._axes:
+        coast = (self.config.coast_decel_mps2, self.config.coast_decel_radps2)
+        for axis, coast_decel in zip(self._axes, coast):
             if self.stats.brake_on:
-                axis.applied = 0.0
-                continue
-            limit = axis.accel * max(0.0, dt)
+                axis.target = 0.0
+                if self.config.brake_stops_motion:
+                    axis.applied = 0.0
+                    continue
+                rate = coast_decel   # drive disabled: the base rolls out
+            else:
+                rate = axis.accel
+            limit = rate * max(0.0, dt)
             axis.applied += max(-limit, min(limit, axis.target - axis.applied))
         trans, rot = self._axes
         self.plant.drive(trans.applied, rot.applied)
@@ -286,10 +332,20 @@ class RflexEmulator:
         if self._report_period_s > 0 and now >= self._next_report_s:
             self._next_report_s = max(self._next_report_s + self._report_period_s, now)
             self._send_reports()
+        bumpers = self._bumpers()
+        changed = bumpers != self.stats.bumpers
+        self.stats.bumpers = bumpers
+        if self._dio_period_s > 0 and changed:
+            self.stats.dio_updates += 1
+            self._reply(_Op.DIO, _Op.DIO_UPDATE,
+                        struct.pack('>IBH', self._timestamp_ms(), _BUMPER_ADDRESS, bumpers))
         if self._dio_period_s > 0 and now >= self._next_dio_s:
             self._next_dio_s = max(self._next_dio_s + self._dio_period_s, now)
             self._reply(_Op.DIO, _Op.DIO_REPORT,
-                        struct.pack('>IBH', self._timestamp_ms(), 0x40, 0))
+                        struct.pack('>IBH', self._timestamp_ms(), _BUMPER_ADDRESS, bumpers))
+
+    def _bumpers(self) -> int:
+        return self.plant.bumpers() | self._forced_bumpers
 
     def _reply(self, port: int, opcode: int, data: bytes) -> bool:
         if self._drop_replies:

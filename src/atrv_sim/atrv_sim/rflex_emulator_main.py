@@ -6,8 +6,8 @@ Publishes /sim/ground_truth (JointState base_x, base_y, base_yaw), /sim/events, 
 received, as a JointState with names (translation, rotation), velocity (m/s, rad/s) and the
 receive time in the stamp, so tests can check from ROS what actually reached the "hardware".
 Fault services: /sim/fault/rflex_garbage (Trigger), /sim/fault/rflex_port,
-/sim/fault/rflex_drop_replies and /sim/fault/rflex_joystick (SetBool; the override button held,
-stick centred).
+/sim/fault/rflex_drop_replies, /sim/fault/rflex_joystick (SetBool; the override button held,
+stick centred) and /sim/fault/rflex_bumper (SetBool; the front bumper held pressed).
 """
 
 from __future__ import annotations
@@ -29,7 +29,12 @@ from atrv_common.params import ParamSpec
 from atrv_common.ros_params import declare_params
 from atrv_sim.plant import KinematicBase
 from atrv_sim.pty_device import PtyDevice
-from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
+from atrv_sim.rflex_emulator import (
+    RFLEX_BRAKE_PARAM_SPECS,
+    RflexEmulator,
+    RflexEmulatorConfig,
+    rflex_brake_config,
+)
 
 SPECS = (
     ParamSpec('device_dir', 'string', '/tmp/atrv_sim/default', 'directory of the device links'),
@@ -44,6 +49,7 @@ SPECS = (
     ParamSpec('battery_volts', 'double', 26.4, 'battery voltage reported', min=0.0, max=60.0),
     ParamSpec('brake_on_at_start', 'bool', True, 'brake engaged at power-up'),
     ParamSpec('stuff_replies', 'bool', True, 'byte-stuff the packets the controller sends'),
+    *RFLEX_BRAKE_PARAM_SPECS,
     ParamSpec('plant_rate_hz', 'double', 200.0, 'kinematic base step rate', min=10.0,
               max=2000.0),
     ParamSpec('ground_truth_rate_hz', 'double', 20.0, '/sim/ground_truth rate', min=1.0,
@@ -66,7 +72,8 @@ class RflexEmulatorNode(Node):
             distance_units_per_m=p['distance_units_per_m'],
             angle_units_per_rad=p['angle_units_per_rad'],
             command_timeout_s=p['command_timeout_s'], battery_volts=p['battery_volts'],
-            brake_on_at_start=p['brake_on_at_start'], stuff_replies=p['stuff_replies'])
+            brake_on_at_start=p['brake_on_at_start'], stuff_replies=p['stuff_replies'],
+            **rflex_brake_config(p))
         self._setpoint_pub = self.create_publisher(JointState, '/sim/rflex/setpoint', 50)
         self._truth_pub = self.create_publisher(JointState, '/sim/ground_truth', 10)
         self._events_pub = self.create_publisher(String, '/sim/events', 10)
@@ -77,6 +84,7 @@ class RflexEmulatorNode(Node):
         self.create_service(SetBool, '/sim/fault/rflex_port', self._port)
         self.create_service(SetBool, '/sim/fault/rflex_drop_replies', self._drop)
         self.create_service(SetBool, '/sim/fault/rflex_joystick', self._joystick)
+        self.create_service(SetBool, '/sim/fault/rflex_bumper', self._bumper)
         self.create_timer(1.0 / p['ground_truth_rate_hz'], self._publish_truth)
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
         self._stop = threading.Event()
@@ -130,6 +138,12 @@ class RflexEmulatorNode(Node):
         self.emulator.set_joystick(bool(req.data))
         self._event(f"fault: rflex joystick {'held' if req.data else 'let go'}")
         resp.success, resp.message = True, 'held' if req.data else 'let go'
+        return resp
+
+    def _bumper(self, req, resp):
+        self.emulator.set_bumpers(1 if req.data else 0)
+        self._event(f"fault: rflex bumper {'pressed' if req.data else 'released'}")
+        resp.success, resp.message = True, 'pressed' if req.data else 'released'
         return resp
 
     def _drop(self, req, resp):

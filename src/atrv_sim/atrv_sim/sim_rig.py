@@ -28,7 +28,12 @@ from atrv_sim.powercube_emulator import (
     PowerCubeModuleConfig,
 )
 from atrv_sim.pty_device import PtyDevice
-from atrv_sim.rflex_emulator import RflexEmulator, RflexEmulatorConfig
+from atrv_sim.rflex_emulator import (
+    RFLEX_BRAKE_PARAM_SPECS,
+    RflexEmulator,
+    RflexEmulatorConfig,
+    rflex_brake_config,
+)
 from atrv_sim.slcan_adapter import SlcanAdapter
 from atrv_sim.world import (
     ARM_JOINTS,
@@ -178,6 +183,11 @@ class SimRig:
         self.rflex.set_joystick(held)
         self.world.emit('fault', f"rflex joystick {'held' if held else 'let go'}")
 
+    def rflex_bumper(self, pressed: bool) -> None:
+        """Hold the front bumper pressed (as if the base touched something), or let it go."""
+        self.rflex.set_bumpers(1 if pressed else 0)
+        self.world.emit('fault', f"rflex bumper {'pressed' if pressed else 'released'}")
+
     def rflex_drop_replies(self, drop: bool) -> None:
         self.rflex.set_drop_replies(drop)
         self.world.emit('fault', f"rflex replies {'dropped' if drop else 'restored'}")
@@ -267,8 +277,22 @@ PARAM_SPECS = [
     ParamSpec('battery_volts', 'double', 26.4, 'battery voltage reported', min=0.0, max=60.0),
     ParamSpec('brake_on_at_start', 'bool', True, 'brake engaged at power-up'),
     ParamSpec('stuff_replies', 'bool', True, 'byte-stuff the packets the controller sends'),
+    *RFLEX_BRAKE_PARAM_SPECS,
     ParamSpec('garbage_bytes', 'int', 64, 'bytes per /sim/fault/rflex_garbage', min=1,
               max=4096),
+    # wheel odometry of the skid-steer base
+    ParamSpec('wheel_slip_fraction', 'double', 0.0,
+              'wheel encoders over-read the distance travelled by this fraction',
+              min=-0.5, max=0.5),
+    ParamSpec('yaw_slip_fraction', 'double', 0.0,
+              'wheel encoders over-read the turn by this fraction (skid-steer tyres scrub)',
+              min=-0.5, max=1.0),
+    ParamSpec('encoder_noise_m_per_sqrt_m', 'double', 0.0,
+              'distance noise, 1 sigma after 1 m of travel', min=0.0, max=0.1),
+    ParamSpec('encoder_noise_rad_per_sqrt_rad', 'double', 0.0,
+              'bearing noise, 1 sigma after 1 rad of turn', min=0.0, max=0.2),
+    ParamSpec('odometry_noise_seed', 'int', 1, 'seed of the encoder noise', min=0,
+              max=2**31 - 1),
     # PowerCube modules (their own limits; ids, bit rate and pins: driver_params_file)
     ParamSpec('max_vel_radps', 'double_array', list(ArmBusConfig.max_vel_radps), 'MaxVel'),
     ParamSpec('max_acc_radps2', 'double_array', list(ArmBusConfig.max_acc_radps2), 'MaxAcc'),
@@ -310,7 +334,11 @@ def rig_config_from_params(p: dict, argv: Sequence[str] = ()) -> SimRigConfig:
         PhysicsConfig(), timestep_s=p['timestep_s'], breakaway_force_n=p['breakaway_force_n'],
         breakaway_torque_nm=p['breakaway_torque_nm'],
         weak_magnet_factor=p['weak_magnet_factor'], pin_travel_s=p['pin_travel_s'],
-        lock_tolerance_rad=p['lock_tolerance_rad'])
+        lock_tolerance_rad=p['lock_tolerance_rad'],
+        wheel_slip_fraction=p['wheel_slip_fraction'], yaw_slip_fraction=p['yaw_slip_fraction'],
+        encoder_noise_m_per_sqrt_m=p['encoder_noise_m_per_sqrt_m'],
+        encoder_noise_rad_per_sqrt_rad=p['encoder_noise_rad_per_sqrt_rad'],
+        odometry_noise_seed=p['odometry_noise_seed'])
     if p['start_mode'] == 'grasp':
         start = grasp_start_pose(robot, obj, p['start_theta3_rad'], p['start_gamma_rad'])
     else:
@@ -324,7 +352,7 @@ def rig_config_from_params(p: dict, argv: Sequence[str] = ()) -> SimRigConfig:
         distance_units_per_m=p['distance_units_per_m'],
         angle_units_per_rad=p['angle_units_per_rad'], command_timeout_s=p['command_timeout_s'],
         battery_volts=p['battery_volts'], brake_on_at_start=p['brake_on_at_start'],
-        stuff_replies=p['stuff_replies'])
+        stuff_replies=p['stuff_replies'], **rflex_brake_config(p))
     return SimRigConfig(
         robot=robot, obj=obj, arm=arm, device_dir=p['device_dir'],
         rflex_device_name=p['rflex_device_name'], can_device_name=p['can_device_name'],

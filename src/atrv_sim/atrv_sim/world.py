@@ -90,6 +90,13 @@ class PhysicsConfig:
     weak_magnet_factor: float = 0.1
     breakaway_filter_s: float = 0.01      # low-pass so a one-step solver spike does not count
     # Masses robot.yaml does not give (the sim's own estimates of the ATRV and the arm).
+    # Wheel odometry of the skid-steer base (MujocoBasePlant): encoders over-read the distance
+    # and the turn by these fractions, plus noise growing with the square root of the travel.
+    wheel_slip_fraction: float = 0.0
+    yaw_slip_fraction: float = 0.0
+    encoder_noise_m_per_sqrt_m: float = 0.0
+    encoder_noise_rad_per_sqrt_rad: float = 0.0
+    odometry_noise_seed: int = 1
     base_mass_kg: float = 118.0
     arm_link_mass_kg: float = 2.5
     wrist_mass_kg: float = 1.8
@@ -506,12 +513,14 @@ class World:
                 self._check_contacts()
             elif self._contacts_now:
                 self._contacts_now.clear()
+                self.base.set_touching(0)
             if self.steps % self._snapshot_every == 0:
                 self._take_snapshot()
 
     def _check_contacts(self) -> None:
         d = self.data
         now: set[tuple[str, str]] = set()
+        bumpers = 0
         for i in range(d.ncon):
             c = d.contact[i]
             a, b = self._geom_part[c.geom1], self._geom_part[c.geom2]
@@ -519,10 +528,21 @@ class World:
                 a, b = b, a
             if b in self._robot_parts and a not in self._robot_parts:
                 now.add((a, b))
+                if b == 'base':
+                    bumpers |= self._bumper_bit(c.pos)
+        self.base.set_touching(bumpers)
         for pair in now - self._contacts_now:
             self.collisions.add(pair)
             self.emit('collision', f'{pair[0]} {pair[1]}')
         self._contacts_now = now
+
+    def _bumper_bit(self, point: np.ndarray) -> int:
+        """1 (front bumper) when `point` lies ahead of the base's centre, else 2 (rear)."""
+        q = self.data.qpos
+        yaw = float(q[self._qadr['base_yaw']])
+        ahead = (math.cos(yaw) * (point[0] - q[self._qadr['base_x']])
+                 + math.sin(yaw) * (point[1] - q[self._qadr['base_y']]))
+        return 1 if ahead >= 0.0 else 2
 
     def _take_snapshot(self) -> None:
         q, v = self.data.qpos, self.data.qvel

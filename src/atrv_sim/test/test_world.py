@@ -263,3 +263,40 @@ def test_plants_are_safe_to_call_from_emulator_threads_while_stepping():
     assert not errors
     distance, _ = world.base.wheel_odometry()
     assert distance > 0.05
+
+
+def test_base_touching_the_wall_presses_the_front_bumper():
+    """Base in front of the wall, facing it: driving forward presses the front bumper,
+    reversing away lets it go (the arm, at the rear, would touch the wall before the base)."""
+    from atrv_sim.world import StartPose
+
+    world = World(ROBOT, HUMAN, start=StartPose(2.0, 1.0, -math.pi / 2))
+    assert world.base.bumpers() == 0
+    for v, bit in ((0.5, 1), (-0.5, 0)):
+        world.base.drive(v, 0.0)
+        world.step(3000)
+        world.base.drive(0.0, 0.0)
+        world.step(50)
+        assert world.base.bumpers() == bit, f'after {v} m/s'
+    assert ('wall', 'base') in world.collisions
+
+
+def test_wheel_odometry_over_reads_by_the_slip_and_noise_is_seeded():
+    physics = PhysicsConfig(wheel_slip_fraction=0.05, yaw_slip_fraction=0.2,
+                            encoder_noise_m_per_sqrt_m=0.01, odometry_noise_seed=7)
+    readings = []
+    for _ in range(2):
+        world = World(ROBOT, HUMAN, physics, start=grasp_start_pose(ROBOT, HUMAN, 0.0, 0.0))
+        world.arm.set_magnet(False)
+        y0 = world.snapshot()['base_y'][0]
+        world.base.drive(0.5, 0.0)
+        world.step(1000)
+        world.base.drive(0.0, 0.5)
+        world.step(1000)
+        true_m = abs(world.snapshot()['base_y'][0] - y0)
+        distance_m, bearing_rad = world.base.wheel_odometry()
+        readings.append((distance_m, bearing_rad))
+        turned = world.snapshot()['base_yaw'][0] - math.pi / 2
+        assert distance_m == pytest.approx(1.05 * true_m, abs=0.03)
+        assert bearing_rad == pytest.approx(1.2 * turned, rel=0.02)
+    assert readings[0] == readings[1], 'the same seed, the same noise'
