@@ -52,11 +52,16 @@ def stamp_s(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def bridge_status(msg: DiagnosticArray):
+def bridge_status(msg: DiagnosticArray, name: str = 'base_bridge: rflex'):
     for st in msg.status:
-        if st.name == 'base_bridge: rflex':
+        if st.name == name:
             return st.level[0], st.message, {kv.key: kv.value for kv in st.values}
     return None
+
+
+def emulator_brake_on(msg: DiagnosticArray) -> bool | None:
+    st = bridge_status(msg, 'rflex_emulator')
+    return None if st is None else st[2]['brake_on'] == 'True'
 
 
 class Repeater:
@@ -91,6 +96,7 @@ class Rig:
         self.truth = probe.subscribe('/sim/ground_truth', JointState)
         self.setpoint = probe.subscribe('/sim/rflex/setpoint', JointState)
         self.source = probe.subscribe('/base/active_source', String, latched_qos())
+        self.bumper = probe.subscribe('/base/bumper', Bool, latched_qos())
         self.diag = probe.subscribe('/diagnostics', DiagnosticArray, keep=200)
         self.cmd = probe.publisher('/cmd_vel', Twist)
         self.teleop = probe.publisher('/teleop/cmd_vel', Twist)
@@ -351,12 +357,14 @@ def test_garbage_and_vanishing_port_no_crash_odometry_resumes(rig):
     rig.odom.wait_for(lambda m: True, 2.0, 'odometry after garbage', after=time.monotonic())
 
     req = SetBool.Request(data=False)
+    t_closing = time.monotonic()
     assert rig.probe.call('/sim/fault/rflex_port', SetBool, req).success
     t_closed = time.monotonic()
     down = rig.diag.wait_for(
         lambda m: bridge_status(m) and bridge_status(m)[2].get('connected') == 'False',
         5.0, 'the bridge reporting the port down', after=t_closed)
     assert bridge_status(down)[0] == 2  # ERROR
+    rig.wait_source('link_lost', 2.0, after=t_closing)
     assert rig.alive()
     assert rig.probe.call('/sim/fault/rflex_port', SetBool, SetBool.Request(data=True)).success
     t_open = time.monotonic()
@@ -369,3 +377,67 @@ def test_garbage_and_vanishing_port_no_crash_odometry_resumes(rig):
     p1 = rig.wait_still().pose.pose.position
     assert math.hypot(p1.x - p0.x, p1.y - p0.y) > 0.05, 'driving works after the reconnect'
     assert rig.alive()
+
+
+def test_e_stop_brakes_once_still_and_the_brake_survives_a_reconnect(rig):
+    autonomy = Repeater(rig.cmd, 0.4, 0.0)
+    try:
+        rig.setpoint.wait_for(lambda m: m.velocity[0] > 0.3, 3.0, 'driving')
+        t_stop = time.monotonic()
+        rig.e_stop.publish(Bool(data=True))
+        rig.diag.wait_for(lambda m: emulator_brake_on(m), 4.0, 'the brake set', after=t_stop)
+        braked = rig.diag.wait_for(
+            lambda m: bridge_status(m) and bridge_status(m)[2]['last_stop_cause'] == 'e_stop'
+            and bridge_status(m)[2]['last_stop_brake_reason'] != 'none', 3.0,
+            'how the brake came', after=t_stop)
+        assert bridge_status(braked)[2]['last_stop_brake_reason'] == 'stopped'
+        ramp = [m.velocity for t, m in rig.setpoint.stamped_since(t_stop)]
+        assert ramp and all(v == [0.0, 0.0] for v in map(list, ramp))
+        assert rig.probe.call('/sim/fault/rflex_port', SetBool, SetBool.Request(data=False))
+        assert rig.probe.call('/sim/fault/rflex_port', SetBool, SetBool.Request(data=True))
+        t_open = time.monotonic()
+        rig.diag.wait_for(
+            lambda m: bridge_status(m) and bridge_status(m)[2].get('connected') == 'True'
+            and bridge_status(m)[2]['link_lost'] == 'False', 6.0, 'reconnected', after=t_open)
+        after = rig.diag.wait_for(lambda m: emulator_brake_on(m) is not None, 3.0,
+                                  'the emulator after the reconnect', after=time.monotonic())
+        assert emulator_brake_on(after), 'a reconnect must not release a latched brake'
+        assert rig.source.latest().data == 'e_stop'
+        t_release = time.monotonic()
+        rig.e_stop.publish(Bool(data=False))
+        rig.diag.wait_for(lambda m: emulator_brake_on(m) is False, 3.0, 'the brake released',
+                          after=t_release)
+        rig.wait_source('autonomy', 3.0, after=t_release)
+    finally:
+        autonomy.stop()
+        rig.e_stop.publish(Bool(data=False))
+    rig.wait_still()
+
+
+def test_bumper_stops_latches_publishes_and_is_cleared_by_the_e_stop_release(rig):
+    autonomy = Repeater(rig.cmd, 0.2, 0.0)
+    try:
+        rig.wait_source('autonomy', 3.0)
+        t_bump = time.monotonic()
+        assert rig.probe.call('/sim/fault/rflex_bumper', SetBool, SetBool.Request(data=True))
+        rig.wait_source('bumper', 1.0, after=t_bump)
+        rig.bumper.wait_for(lambda m: m.data, 1.0, '/base/bumper pressed', after=t_bump)
+        rig.setpoint.wait_for(lambda m: m.velocity[0] == 0.0, 0.5, 'zero', after=t_bump)
+        assert rig.probe.call('/sim/fault/rflex_bumper', SetBool, SetBool.Request(data=False))
+        t_let_go = time.monotonic()
+        rig.bumper.wait_for(lambda m: not m.data, 1.0, '/base/bumper let go', after=t_let_go)
+        latched = rig.diag.wait_for(
+            lambda m: bridge_status(m) and bridge_status(m)[2]['bumpers'] == '0x0000', 3.0,
+            'the bridge seeing the bumper clear', after=t_let_go)
+        assert bridge_status(latched)[2]['bumper_latched'] == 'True'
+        assert bridge_status(latched)[0] == 1 and 'bumper' in bridge_status(latched)[1]
+        held = rig.setpoint.since(t_let_go)
+        assert held and all(m.velocity[0] == 0.0 for m in held), 'latched after the let-go'
+        assert rig.source.latest().data == 'bumper'
+        t_release = time.monotonic()
+        rig.e_stop.publish(Bool(data=False))
+        rig.wait_source('autonomy', 3.0, after=t_release)
+    finally:
+        autonomy.stop()
+        rig.probe.call('/sim/fault/rflex_bumper', SetBool, SetBool.Request(data=False))
+    rig.wait_still()
