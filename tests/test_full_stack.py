@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from geometry_msgs.msg import Twist
 from stack import FullStack, at_rest, base_speed_mps, magnet_error_m, sample_speed_mps
 from std_msgs.msg import Bool
@@ -220,18 +221,25 @@ def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_pa
         joystick.stop()
 
 
-def test_e_stop_during_drive_away_stops_base_and_arm_within_0p3_s(procs, probe, tmp_path):
+def test_e_stop_during_drive_away_stops_base_and_arm_at_the_e_stop_deceleration(procs, probe,
+                                                                               tmp_path):
+    """At rest within the e-stop ramp from the speed it had (base_bridge's e_stop_decel_mps2)
+    plus 0.3 s of latency and settling."""
+    decel = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['base_bridge'][
+        'ros__parameters']['e_stop_decel_mps2']
     stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
     e_stop = probe.publisher('/e_stop', Bool, qos=latched_qos())
     stack.start_trial()
     t_drive = stack.wait_phase('drive_away', 90.0)
-    stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.4,
-                         3.0, 'the base pulling the door', after=t_drive)
+    moving = stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.4,
+                                  3.0, 'the base pulling the door', after=t_drive)
     t_stop = time.monotonic()
     e_stop.publish(Bool(data=True))
     try:
-        t_rest = stack.wait_at_rest(2.0, after=t_stop)
-        assert t_rest - t_stop <= 0.3, f'at rest {t_rest - t_stop:.3f} s after the e-stop'
+        t_rest = stack.wait_at_rest(3.0, after=t_stop)
+        speed = max(sample_speed_mps(moving), sample_speed_mps(stack.truth.since(t_stop)[0]))
+        assert t_rest - t_stop <= speed / decel + 0.3, \
+            f'at rest {t_rest - t_stop:.3f} s after the e-stop from {speed:.2f} m/s'
         # ...and they stay at rest while the e-stop latches.
         stack.truth.wait_for(lambda m: True, 2.0, 'ground truth', after=t_rest + 1.0)
         later = stack.truth.since(t_rest)

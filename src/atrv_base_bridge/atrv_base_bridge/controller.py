@@ -73,8 +73,8 @@ class ControllerConfig:
     rot_torque_raw: int = 35000
     zero_speed_workaround: bool = False
     tx_stuffing: bool = True
-    e_stop_decel_mps2: float = 1.5
-    e_stop_turn_decel_radps2: float = 3.0
+    e_stop_decel_mps2: float = 2.0
+    e_stop_turn_decel_radps2: float = 4.0
     e_stop_brake_timeout_s: float = 1.5
     # odometry below both, on a report after the stop began, counts as stopped
     stopped_speed_mps: float = 0.02

@@ -71,10 +71,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('odom_stale_s', 'double', 0.5,
               'no report for this long is a lost link: zero at the e-stop deceleration, '
               'source link_lost, a diagnostics error', min=0.05, max=10.0),
-    ParamSpec('e_stop_decel_mps2', 'double', 1.5,
+    ParamSpec('e_stop_decel_mps2', 'double', 2.0,
               'e-stop / bumper / lost-link stop: zero commanded at this deceleration '
               '(>= max_accel_mps2)', min=0.05, max=10.0),
-    ParamSpec('e_stop_turn_decel_radps2', 'double', 3.0,
+    ParamSpec('e_stop_turn_decel_radps2', 'double', 4.0,
               'the same for rotation (>= max_turn_accel_radps2)', min=0.05, max=20.0),
     ParamSpec('e_stop_brake_timeout_s', 'double', 1.5,
               'the brake is set once odometry says the base is still, at the latest this long '

@@ -165,8 +165,8 @@ def test_e_stop_ramps_at_the_e_stop_deceleration_and_brakes_once_odometry_is_sti
         clock.t += 0.05
         ctl.tick()
     assert _brakes(link) == [codec.brake(True)], 'set once'
-    assert all(a.speed_raw == 0 and a.accel_raw in (SCALE.distance_raw(1.5),
-                                                    SCALE.angle_raw(3.0))
+    assert all(a.speed_raw == 0 and a.accel_raw in (SCALE.distance_raw(2.0),
+                                                    SCALE.angle_raw(4.0))
                for a in link.axis_commands())
 
 

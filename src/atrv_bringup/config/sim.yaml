@@ -38,8 +38,8 @@ base_bridge:
     odom_max_jump_rad: 0.5
     odom_stale_s: 0.5
     # stops (e-stop, bumper, lost link): zero at this deceleration, then the brake once still
-    e_stop_decel_mps2: 1.5
-    e_stop_turn_decel_radps2: 3.0
+    e_stop_decel_mps2: 2.0
+    e_stop_turn_decel_radps2: 4.0
     e_stop_brake_timeout_s: 1.5
     bumper_stop: true
     bumper_latch: true
