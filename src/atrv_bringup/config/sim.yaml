@@ -36,7 +36,9 @@ base_bridge:
     base_frame: base_link
     odom_max_jump_m: 0.5
     odom_max_jump_rad: 0.5
-    odom_stale_s: 0.5
+    # a lost link (no rFLEX report this long) stops the base; on the simulated stack the
+    # emulator's reports pause up to ~0.5 s when the machine is overloaded (bench_odom_timing)
+    odom_stale_s: 1.0
     # stops (e-stop, bumper, lost link): zero at this deceleration, then the brake once still
     e_stop_decel_mps2: 2.0
     e_stop_turn_decel_radps2: 4.0

@@ -128,10 +128,12 @@ class SimWorldNode(Node):
         loop, world = self.rig.loop, self.rig.world
         rtf = loop.sample_real_time_factor()
         values = {'real_time_factor': f'{rtf:.3f}', 'overruns': loop.overruns,
+                  'physics_loop_gap_max_s': f'{loop.gaps.take():.3f}',
                   'sim_time_s': f'{world.time_s:.3f}', 'object': self.rig.config.obj.name,
                   'grasp_attached': world.arm.grasp_attached()}
         if self.rig.rflex is not None:
             values.update({f'rflex_{k}': v for k, v in self.rig.rflex.snapshot().items()})
+            values['rflex_loop_gap_max_s'] = f'{self.rig.rflex.loop_gaps.take():.3f}'
             values.update({f'can_{k}': v for k, v in self.rig.cubes.stats.items()})
             values.update({f'firmata_{k}': v for k, v in self.rig.board.stats.items()})
         level = diagnostics.OK if rtf > 0.9 or world.time_s < 1.0 else diagnostics.WARN

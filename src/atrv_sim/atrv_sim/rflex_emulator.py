@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass, field
 from atrv_common.params import ParamSpec
 from atrv_sim.plant import BasePlant
 from atrv_sim.pty_device import PtyDevice
-from atrv_sim.workers import Workers
+from atrv_sim.workers import GapMeter, Workers
 
 _ESC, _STX, _ETX = 0x1B, 0x02, 0x03
 
@@ -220,6 +220,7 @@ class RflexEmulator:
         self._lock = threading.RLock()
         self._workers = Workers()
         self._stop = self._workers.stop_event
+        self.loop_gaps = GapMeter()   # the firmware loop's longest pause (cycle_s nominal)
         self._t0 = time.monotonic()
         self._last_move_s = -math.inf
         self._failsafe_tripped = True
@@ -289,6 +290,7 @@ class RflexEmulator:
         while not self._stop.is_set():
             data = self.device.read(timeout_s=self.config.cycle_s)
             now = self._now()
+            self.loop_gaps.note(now)
             with self._lock:
                 if data:
                     self.stats.bytes_rx += len(data)

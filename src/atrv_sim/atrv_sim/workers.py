@@ -38,3 +38,21 @@ class Workers:
             if thread is not threading.current_thread():
                 thread.join(timeout=timeout_s)
         self._threads.clear()
+
+
+class GapMeter:
+    """The longest wall-clock gap between a loop's iterations since the last `take()`: a
+    thread that was not scheduled (a loaded machine, the GIL) shows here."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+        self._max = 0.0
+
+    def note(self, now_s: float) -> None:
+        if self._last is not None:
+            self._max = max(self._max, now_s - self._last)
+        self._last = now_s
+
+    def take(self) -> float:
+        value, self._max = self._max, 0.0
+        return value

@@ -43,7 +43,7 @@ from atrv_common.profiles import DOOR, DRAWER, ObjectProfile, RobotGeometry
 from atrv_description.chain import ArmChain, ArmJoint, arm_chain
 from atrv_description.urdf import ARM_JOINTS, robot_description_of
 from atrv_sim.arm_wiring import SIM_PARAMS
-from atrv_sim.workers import Workers
+from atrv_sim.workers import GapMeter, Workers
 
 CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
 BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')
@@ -579,6 +579,7 @@ class RealTimeLoop:
         self.max_lag_s = max_lag_s
         self.lock = lock or threading.Lock()
         self.overruns = 0
+        self.gaps = GapMeter()
         self._workers = Workers()
         self._stop = self._workers.stop_event
         self._wall0 = 0.0
@@ -612,6 +613,7 @@ class RealTimeLoop:
         self._sample = (self._wall0, self.world.steps_total)
         origin_wall, origin_sim = self._wall0, self._sim0
         while not self._stop.is_set():
+            self.gaps.note(time.monotonic())
             target = origin_sim + (time.monotonic() - origin_wall) * self.rate
             behind = target - self.world.time_s
             if behind > self.max_lag_s:
