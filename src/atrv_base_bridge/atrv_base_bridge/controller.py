@@ -20,7 +20,8 @@ Safety rules that live here:
 - no report from the rFLEX for `link_lost_s` (or the port down) is a lost link: zero at the
   e-stop deceleration and the source `link_lost` until reports return; what was commanded
   before is forgotten;
-- deactivate sends zero and sets the brake; shutdown runs the reference's full stop sequence;
+- deactivate stops the base the same way (zero at the e-stop deceleration, then the brake);
+  shutdown runs the reference's full stop sequence (brake at once: the port closes next);
 - joystick override (JSTK_GET_STATE polled, button bit 0): the rFLEX then ignores the host, so
   the bridge sends zero and reports the source 'joystick' until `teleop_hold_s` after the
   button is let go; autonomy cannot take the base back before that.
@@ -231,10 +232,14 @@ class BaseController:
         self.active = True
 
     def deactivate(self) -> None:
-        """Stop the base and hold it with the brake; commands are ignored until activate."""
+        """Stop the base as the e-stop does (the brake follows in `tick`); commands are ignored
+        until activate."""
         self.active = False
-        self._send_zero(self.clock())
-        self._set_brake(True)
+        now = self.clock()
+        self.mux.stop(now)
+        if not self._brake_set:
+            self._begin_stop('deactivate', now)
+        self._send_setpoint(MuxOutput('none', 0.0, 0.0), now, stopping=True)
 
     def shutdown(self) -> None:
         """Reference §3.4: zero speed, defaults, reports off, DIO off, sonar off, brake on."""
@@ -361,6 +366,7 @@ class BaseController:
         now = self.clock()
         cfg = self.config
         if not self.active:
+            self._maybe_brake(now)    # after a deactivate: once still, or at the timeout
             return self.mux.stop(now)
         self._update_bumper(now)
         self._update_link(now)

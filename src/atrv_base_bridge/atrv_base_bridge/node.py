@@ -5,7 +5,7 @@ Lifecycle (rclpy.lifecycle), each callback returning SUCCESS or FAILURE:
   missing device fails with the path), request reports; create topics and the resend timer;
 - activate: release the brake (not while the e-stop or a bumper latch holds) and start driving
   from the command mux;
-- deactivate: zero set point and brake on; commands are ignored;
+- deactivate: zero at the e-stop deceleration, the brake once still; commands are ignored;
 - cleanup / shutdown: the full rFLEX stop sequence, port closed.
 With `autostart: true` the node configures and activates itself (there is no lifecycle manager
 here); otherwise drive it through /base_bridge/change_state.
@@ -123,11 +123,12 @@ class BaseBridgeNode(LifecycleNode):
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """SUCCESS: zero set point sent and brake set."""
+        """SUCCESS: zero sent at the e-stop deceleration; the brake follows once the base is
+        still (or after e_stop_brake_timeout_s)."""
         self.controller.deactivate()
         self._publish_source('none')  # while the lifecycle publisher is still enabled
         self.lifecycle_state = 'inactive'
-        self.get_logger().info('inactive: base stopped, brake on')
+        self.get_logger().info('inactive: base stopping, brake once still')
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -301,7 +301,21 @@ def test_deactivate_and_shutdown_leave_base_stopped_and_braked():
     link.sent.clear()
     ctl.deactivate()
     assert all(a.speed_raw == 0 for a in link.axis_commands())
-    assert link.opcodes()[-1] == (codec.MOT, codec.MOT_BRAKE_SET)
+    assert link.axis_commands()[0].accel_raw == SCALE.distance_raw(CFG.e_stop_decel_mps2)
+    assert _brakes(link) == []                    # not on a base that may still move
+    clock.t += 0.05
+    ctl.command(AUTONOMY, 0.3, 0.0)
+    ctl.tick()
+    assert link.axis_commands()[2:] == [] and _brakes(link) == []
+    _period(ctl, clock, 0.0, 0.0)                 # still
+    ctl.tick()
+    assert _brakes(link) == [codec.brake(True)]
+    ctl.activate()
+    link.sent.clear()
+    ctl.deactivate()
+    clock.t += CFG.e_stop_brake_timeout_s         # no odometry: the timeout
+    ctl.tick()
+    assert _brakes(link) == [codec.brake(True)]
     link.sent.clear()
     ctl.shutdown()
     ops = link.opcodes()
