@@ -391,8 +391,9 @@ def test_e_stop_brakes_once_still_and_the_brake_survives_a_reconnect(rig):
             and bridge_status(m)[2]['last_stop_brake_reason'] != 'none', 3.0,
             'how the brake came', after=t_stop)
         assert bridge_status(braked)[2]['last_stop_brake_reason'] == 'stopped'
-        ramp = [m.velocity for t, m in rig.setpoint.stamped_since(t_stop)]
-        assert ramp and all(v == [0.0, 0.0] for v in map(list, ramp))
+        sent = [list(m.velocity) for m in rig.setpoint.since(t_stop)]
+        after_zero = sent[sent.index([0.0, 0.0]):]    # what was in flight before may precede
+        assert after_zero and all(v == [0.0, 0.0] for v in after_zero)
         assert rig.probe.call('/sim/fault/rflex_port', SetBool, SetBool.Request(data=False))
         assert rig.probe.call('/sim/fault/rflex_port', SetBool, SetBool.Request(data=True))
         t_open = time.monotonic()
