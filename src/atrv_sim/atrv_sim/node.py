@@ -55,6 +55,7 @@ class SimWorldNode(Node):
                     '/sim/fault/can_port': self.rig.can_port,
                     '/sim/fault/rflex_drop_replies': self.rig.rflex_drop_replies,
                     '/sim/fault/rflex_joystick': self.rig.rflex_joystick,
+                    '/sim/fault/rflex_bumper': self.rig.rflex_bumper,
                     '/sim/fault/stuck_pin': self.rig.stuck_pin,
                     '/sim/fault/silent_module': self._silent_module,
                     '/sim/fault/weak_magnet': self.rig.weak_magnet}
@@ -141,10 +142,12 @@ class SimWorldNode(Node):
         loop, world = self.rig.loop, self.rig.world
         rtf = loop.sample_real_time_factor()
         values = {'real_time_factor': f'{rtf:.3f}', 'overruns': loop.overruns,
+                  'physics_loop_gap_max_s': f'{loop.gaps.take():.3f}',
                   'sim_time_s': f'{world.time_s:.3f}', 'object': self.rig.config.obj.name,
                   'grasp_attached': world.arm.grasp_attached()}
         if self.rig.rflex is not None:
             values.update({f'rflex_{k}': v for k, v in self.rig.rflex.snapshot().items()})
+            values['rflex_loop_gap_max_s'] = f'{self.rig.rflex.loop_gaps.take():.3f}'
             values.update({f'can_{k}': v for k, v in self.rig.cubes.stats.items()})
             values.update({f'firmata_{k}': v for k, v in self.rig.board.stats.items()})
         level = diagnostics.OK if rtf > 0.9 or world.time_s < 1.0 else diagnostics.WARN
