@@ -20,7 +20,9 @@
 #                             which theta3, theta4 and gamma change sign (door_opening_behavior
 #                             hinge.py). door_opener's door pose is this frame's pose in odom.
 #   opens_toward              pull: the door swings toward the robot (the only case modelled)
-#   stop_angle_rad            hinge stop: the door cannot open further (<= pi)
+#   stop_angle_rad            hinge stop: the door cannot open further (<= pi). The leaf lies flat
+#                             on the wall face at pi; 175 deg is past every straight-drive
+#                             prediction of the paper's objects (at most 149 deg, human door)
 #   mass_kg                   door leaf / drawer mass (sim)
 #   damping                   door: hinge damping N m s/rad; drawer: slide damping N s/m (sim)
 #   closer_stiffness          door: closer spring N m/rad toward shut; drawer: N/m (0 = none) (sim)
@@ -41,7 +43,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.094395        # 120 deg
+      stop_angle_rad: 3.054326        # 175 deg: 5 deg short of the wall face
       mass_kg: 3.0
       damping: 0.2
       closer_stiffness: 0.0
@@ -59,7 +61,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.094395        # 120 deg
+      stop_angle_rad: 3.054326        # 175 deg: 5 deg short of the wall face
       mass_kg: 20.0
       damping: 1.0
       closer_stiffness: 0.0
@@ -77,7 +79,7 @@
       knob_m: 0.03
       hinge_side: left
       opens_toward: pull
-      stop_angle_rad: 2.094395        # 120 deg
+      stop_angle_rad: 3.054326        # 175 deg: 5 deg short of the wall face
       mass_kg: 20.0
       damping: 1.0
       closer_stiffness: 0.0
@@ -95,7 +97,7 @@
       knob_m: 0.03
       hinge_side: right
       opens_toward: pull
-      stop_angle_rad: 2.094395        # 120 deg
+      stop_angle_rad: 3.054326        # 175 deg: 5 deg short of the wall face
       mass_kg: 30.0
       damping: 2.0
       closer_stiffness: 0.0
