@@ -114,6 +114,10 @@ door_opener:
     approach_heading_tolerance_rad: 0.01
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
+    # the straight drive-away stops this short of the kinematic limit: the odometry's error
+    # over a drive of 1-2 m (tyre slip, calibration) and the arm's slop; the simulator's exact
+    # odometry takes the default 2 mm
+    workspace_margin_m: 0.03
     tick_hz: 50.0
 
 # ---- lifecycle_manager (atrv_bringup) ----

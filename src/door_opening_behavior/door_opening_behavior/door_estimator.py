@@ -381,7 +381,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     return TrialPlan(
         object_name=profile.name, opening_unit=unit, theta3_0_rad=mirror.angle(theta3_0_rad),
         gamma_rad=mirror.angle(gamma_rad), grasp_pose=grasp_pose, arm_targets=arm,
-        success_target=target, estimate=estimate, travel_ok=travel_ok,
+        success_target=target, estimate=estimate, travel_ok=travel_ok, straight_end_m=end_m,
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',

@@ -63,7 +63,7 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             'grasp_timeout_s', 'disengage_timeout_s', 'drive_away_timeout_s',
             'release_timeout_s', 'reengage_timeout_s', 'abort_cleanup_timeout_s',
             'release_settle_s', 'odom_timeout_s', 'source_grace_s', 'progress_tolerance_m',
-            'breakaway_joint_tolerance_rad')
+            'breakaway_joint_tolerance_rad', 'workspace_margin_m', 'workspace_creep_mps')
     return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
 
 

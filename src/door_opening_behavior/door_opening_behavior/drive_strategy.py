@@ -34,10 +34,17 @@ class DriveStrategy(ABC):
         """Called on every drive_away tick, right after the plan's estimate for `motion` (base
         motion since the grasp, in the base frame at the grasp; `path_m` driven so far)."""
 
+    def room_m(self, motion: Pose2D, path_m: float) -> float | None:
+        """Travel left to the workspace limit along the drive, for a speed planned from it
+        (`Braking.approach_speed_mps`); None: this strategy only says when to brake
+        (`limit_reason`)."""
+        return None
+
     @abstractmethod
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
         """Why the drive must begin braking now, `margin_m` being the travel a stop from the
-        current speed still takes; None while there is room."""
+        current speed still takes (with `room_m`, the stop's margin short of the limit); None
+        while there is room."""
 
     @abstractmethod
     def turn_rate_radps(self, speed_mps: float) -> float:
@@ -49,6 +56,10 @@ class StraightLine(DriveStrategy):
 
     def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
         pass
+
+    def room_m(self, motion: Pose2D, path_m: float) -> float | None:
+        end = self.plan.straight_end_m
+        return None if end is None else end - motion.x_m
 
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
         if self.plan.travel_ok(motion.x_m + margin_m):
@@ -77,6 +88,9 @@ class CourseCorrection(StraightLine):
 
     def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
         self._step = None if estimate is None else self.plan.course(motion, path_m)
+
+    def room_m(self, motion: Pose2D, path_m: float) -> float | None:
+        return None
 
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
         step = self._step

@@ -358,7 +358,8 @@ class DriveAway(PhaseHandler):
             origin=obs.odom.pose, start_s=obs.now_s,
             braking=Braking(cfg.drive_accel_mps2, cfg.workspace_lookahead_s,
                             cfg.base_response_time_s, cfg.settled_speed_mps,
-                            cfg.brake_timeout_s),
+                            cfg.brake_timeout_s, cfg.workspace_margin_m,
+                            cfg.workspace_creep_mps, cfg.workspace_settle_s),
             breakaway=BreakawayDetector(
                 ProgressModel(cfg.base_response_time_s, cfg.progress_tolerance_m,
                               cfg.progress_tolerance_fraction),
@@ -392,12 +393,16 @@ class DriveAway(PhaseHandler):
         if breakaway:
             ctx.abort_trial(breakaway, obs)
             return
+        room = strategy.room_m(motion, travel)
         if not braking.active:
-            why = strategy.limit_reason(motion, travel,
-                                        braking.stopping_margin_m(drive.speed_mps))
+            margin = (braking.stopping_margin_m(drive.speed_mps) if room is None
+                      else braking.workspace_margin_m)
+            why = strategy.limit_reason(motion, travel, margin)
             if why:
                 braking.begin(obs.now_s, why)
-        drive.speed_mps = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s)
+        limit = math.inf if room is None else braking.approach_speed_mps(room)
+        drive.speed_mps = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s,
+                                                 limit)
         ctx.robot.drive(drive.speed_mps, strategy.turn_rate_radps(drive.speed_mps))
         if not braking.active:
             trial.waiting_for = 'the success target or the workspace limit'

@@ -116,6 +116,8 @@ class TrialPlan:
     estimate: Callable[[Pose2D], DoorEstimate | None]
     # Would a straight drive of this many metres still keep the arm in its workspace?
     travel_ok: Callable[[float], bool]
+    # Where that straight drive leaves the workspace (m); None: travel_ok alone says.
+    straight_end_m: float | None = None
     predicted_max_opening: float | None = None
     predicted_success: bool | None = None
     planned_by: str = 'parameters'
@@ -173,6 +175,12 @@ class SequencerConfig:
     breakaway_joint_tolerance_rad: float = math.radians(10.0)
     breakaway_samples: int = 3
     workspace_lookahead_s: float = 0.1
+    # The straight drive's speed is planned to stop this short of the workspace limit (the
+    # estimate's uncertainty), its last centimetres closing with time constant
+    # workspace_settle_s, creeping at no less than workspace_creep_mps until it is there.
+    workspace_margin_m: float = 0.002
+    workspace_settle_s: float = 0.5
+    workspace_creep_mps: float = 0.005
     course_max_turn_rate_radps: float = 1.0
 
     def __post_init__(self) -> None:
