@@ -21,6 +21,7 @@ import yaml
 from atrv_common.config_files import config_file
 from atrv_recorder.recording import TERMINAL_PHASES
 from atrv_trials import analysis
+from atrv_trials.paper_procedure_cli import add_paper_procedure_arguments, cmd_sweep_paper
 from atrv_trials.processes import interrupts_held, interrupts_raise
 from atrv_trials.trial_stack import (
     SimStack,
@@ -56,7 +57,9 @@ def register(subparsers) -> None:
             ('sweep', cmd_sweep, "the paper's 16 trials (theta3(0) x gamma) for one object")):
         p = subparsers.add_parser(name, help=text)
         p.add_argument('--door', default='human' if name == 'demo' else None,
-                       required=name == 'sweep', help='object name from config/doors.yaml')
+                       help='object name from config/doors.yaml' + (
+                           ' (required; --procedure paper: default all four of the paper)'
+                           if name == 'sweep' else ''))
         p.add_argument('--out', type=Path, default=None,
                        help='directory for bags, logs, plots (default trials/<name>-<time>)')
         p.add_argument('--trial-timeout-s', type=float, default=120.0)
@@ -75,6 +78,7 @@ def register(subparsers) -> None:
             p.add_argument('--tabulate', type=Path, default=None, metavar='DIR',
                            help='run nothing: make the tables from the bags of an earlier '
                                 'sweep in DIR (give the same --door and -p as that sweep)')
+            add_paper_procedure_arguments(p)
         p.set_defaults(func=func)
 
 
@@ -336,6 +340,12 @@ def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analys
 
 @_stops_stack_on_signal
 def cmd_sweep(args) -> int:
+    if args.procedure == 'paper':
+        return cmd_sweep_paper(args)
+    if not args.door:
+        print('door_trials sweep: --door is required (but for --procedure paper)',
+              file=sys.stderr)
+        return EXIT_STACK_FAILED
     from door_opening_behavior.door_estimator import unreachable_reason
     from door_opening_behavior.hinge import hinge_mirror
     from door_opening_behavior.kinematics import model_for

@@ -38,7 +38,14 @@ from door_opening_behavior.conversions import (
 )
 from door_opening_behavior.corrected import CourseCorrector, corrected_drive
 from door_opening_behavior.hinge import hinge_mirror
-from door_opening_behavior.kinematics import DoorModel, DrawerModel, RobotProfile, model_for
+from door_opening_behavior.kinematics import (
+    LIMIT_ARM_FOLDED,
+    LIMIT_ARM_STRETCHED,
+    DoorModel,
+    DrawerModel,
+    RobotProfile,
+    model_for,
+)
 from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 
 # A jump of the estimate larger than this between ticks means the IK switched branch or the
@@ -125,6 +132,71 @@ def grasp_arm_angles(model: DoorModel | DrawerModel, robot: RobotProfile, base_i
     if abs(tilt) > max_tilt_rad:
         return None
     return theta3, theta4, tilt
+
+
+def _grasp_wrist(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_door: Pose2D,
+                 near: tuple[float, float], max_tilt_rad: float
+                 ) -> tuple[tuple[float, float, float], tuple[float, float]] | None:
+    """(platform pose, theta3 axis position) of the arm re-aimed at the shut handle from this
+    base pose (`grasp_arm_angles`), all in the object's frame; None where it cannot reach."""
+    sol = grasp_arm_angles(model, robot, base_in_door, near, max_tilt_rad)
+    if sol is None:
+        return None
+    theta3, _theta4, tilt = sol
+    px, py, phi = robot.platform_pose(base_in_door.x_m, base_in_door.y_m, base_in_door.yaw_rad)
+    t23 = theta3 + tilt
+    a = model.arm.arm_m
+    return (px, py, phi), (px + a * math.sin(t23), py - a * math.cos(t23))
+
+
+def _workspace_exit_m(model: DoorModel | DrawerModel, platform: tuple[float, float, float],
+                      wrist: tuple[float, float], limit: str) -> float | None:
+    """First travel of a straight drive along the platform's heading where the arm, its theta3
+    axis held to the object at `wrist`, stretches out (or folds back: `limit`)."""
+    px, py, phi = platform
+    ux, uy = -math.sin(phi), math.cos(phi)
+    a = model.arm.arm_m
+    if model.kind == 'drawer':
+        if abs(ux) < 1e-12:
+            return None
+        cands = [(wrist[0] + side * a - px) / ux for side in (1.0, -1.0)]
+    else:
+        r1 = math.hypot(*wrist)
+        radius = r1 + a if limit == LIMIT_ARM_STRETCHED else abs(r1 - a)
+        along = px * ux + py * uy
+        disc = along * along - (px * px + py * py - radius * radius)
+        if disc < 0.0:
+            return None
+        root = math.sqrt(disc)
+        cands = [-along - root, -along + root]
+    ahead = [c for c in cands if c > 1e-9]
+    return min(ahead) if ahead else None
+
+
+def straight_end_from_grasp(model: DoorModel | DrawerModel, robot: RobotProfile,
+                            theta3_0_rad: float, gamma_rad: float, base_in_door: Pose2D,
+                            max_tilt_rad: float) -> float:
+    """Travel to the end of the straight drive from where the base really grasped.
+
+    The approach stops within its tolerances of the planned grasp pose and the arm re-aims the
+    magnet from there, so the chain the drive pulls is not quite the planned one: a degree of
+    heading moves the human door's arm-stretched end by some 2.5 cm. Where the arm stretching out
+    or folding back ends the planned drive, its end moves by what the annulus exit moves between
+    the planned and the real grasp; any other end (door stop, drawer end, closing) stays."""
+    pred = model.predict_straight(theta3_0_rad, gamma_rad)
+    if pred.limit not in (LIMIT_ARM_STRETCHED, LIMIT_ARM_FOLDED):
+        return pred.travel_m
+    near = (theta3_0_rad, gamma_rad - theta3_0_rad)
+    px, py, phi = model.start_pose(theta3_0_rad, gamma_rad)
+    planned = _grasp_wrist(model, robot, Pose2D(*robot.base_pose(px, py, phi)), near, math.pi)
+    real = _grasp_wrist(model, robot, base_in_door, near, max_tilt_rad)
+    if planned is None or real is None:
+        return pred.travel_m
+    exit_planned = _workspace_exit_m(model, *planned, pred.limit)
+    exit_real = _workspace_exit_m(model, *real, pred.limit)
+    if exit_planned is None or exit_real is None:
+        return pred.travel_m
+    return max(0.0, pred.travel_m + exit_real - exit_planned)
 
 
 def pre_grasp_standoff_m(robot: RobotProfile, grasp_base_in_door: Pose2D, *,
@@ -365,6 +437,11 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         sol = grasp_arm_angles(model, robot, base_in_door, nominal, max_hand_tilt_rad)
         return None if sol is None else mirror.joints(paper_to_joints(sol[0], sol[1]))
 
+    def straight_end_at(base_in_odom: Pose2D) -> float:
+        base_in_door = mirror.pose(base_in_odom.relative_to(door_in_odom))
+        return straight_end_from_grasp(model, robot, theta3_0_rad, gamma_rad, base_in_door,
+                                       max_hand_tilt_rad)
+
     def estimate(motion: Pose2D) -> DoorEstimate | None:
         est = estimator.estimate(mirror.motion(motion))
         return None if est is None else DoorEstimate(est.opening, mirror.joints(est.joints))
@@ -382,6 +459,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         object_name=profile.name, opening_unit=unit, theta3_0_rad=mirror.angle(theta3_0_rad),
         gamma_rad=mirror.angle(gamma_rad), grasp_pose=grasp_pose, arm_targets=arm,
         success_target=target, estimate=estimate, travel_ok=travel_ok, straight_end_m=end_m,
+        straight_end_at=straight_end_at,
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',

@@ -34,6 +34,9 @@ class DriveStrategy(ABC):
         """Called on every drive_away tick, right after the plan's estimate for `motion` (base
         motion since the grasp, in the base frame at the grasp; `path_m` driven so far)."""
 
+    def start(self, grasp_pose: Pose2D) -> None:  # noqa: B027 (optional hook)
+        """Called as the drive begins, with base_link in odom where the base really grasped."""
+
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
         """Travel left to the workspace limit along the drive, for a speed planned from it
         (`Braking.approach_speed_mps`); None: this strategy only says when to brake
@@ -54,17 +57,28 @@ class DriveStrategy(ABC):
 class StraightLine(DriveStrategy):
     """The paper's drive: straight ahead until the plan's straight-drive workspace ends."""
 
+    def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
+        super().__init__(plan, config)
+        self._end_m = plan.straight_end_m
+
     def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
         pass
 
+    def start(self, grasp_pose: Pose2D) -> None:
+        if self.plan.straight_end_at is not None:
+            self._end_m = self.plan.straight_end_at(grasp_pose)
+
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
-        end = self.plan.straight_end_m
-        return None if end is None else end - motion.x_m
+        return None if self._end_m is None else self._end_m - motion.x_m
 
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
-        if self.plan.travel_ok(motion.x_m + margin_m):
+        room = self.room_m(motion, path_m)
+        if (self.plan.travel_ok(motion.x_m + margin_m) if room is None
+                else room > margin_m):
             return None
         why = f' ({self.plan.limit_reason})' if self.plan.limit_reason else ''
+        if room is not None and self._end_m != self.plan.straight_end_m:
+            why += f', {self._end_m:.3f} m from the grasp the base took'
         return (f'kinematic limit{why}: braking {path_m:.3f} m into the drive to stay inside '
                 'the arm workspace')
 

@@ -365,6 +365,7 @@ class DriveAway(PhaseHandler):
                               cfg.progress_tolerance_fraction),
                 JointAgreement(cfg.breakaway_joint_tolerance_rad, cfg.breakaway_samples)))
         trial.opening = 0.0
+        trial.strategy.start(obs.odom.pose)
         if obs.grasp_attached is None:
             trial.notes.append('no grasp sensor: a breakaway is detected only from progress '
                                'mismatch, visible joints or pins re-locking')

@@ -118,6 +118,9 @@ class TrialPlan:
     travel_ok: Callable[[float], bool]
     # Where that straight drive leaves the workspace (m); None: travel_ok alone says.
     straight_end_m: float | None = None
+    # The same from where the base really grasped (base_link in odom): the end the straight
+    # drive's speed is planned to; None: straight_end_m.
+    straight_end_at: Callable[[Pose2D], float] | None = None
     predicted_max_opening: float | None = None
     predicted_success: bool | None = None
     planned_by: str = 'parameters'

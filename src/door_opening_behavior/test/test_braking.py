@@ -6,6 +6,7 @@ import pytest
 
 from door_opening_behavior.braking import (
     Braking,
+    approach_speed_mps,
     next_speed_mps,
     stopping_margin_m,
     stopping_speed_mps,
@@ -88,3 +89,68 @@ def test_the_speed_rule_on_arrays_is_the_scalar_rule_elementwise():
         assert list(got) == [next_speed_mps(float(v), 1.0, braking, 0.02) for v in speeds]
         assert list(stopping_margin_m(speeds, 0.7, 0.25)) == [
             stopping_margin_m(float(v), 0.7, 0.25) for v in speeds]
+
+
+# -- the planned approach to the workspace limit ------------------------------------------------
+def approach(top, *, margin=0.002, creep=0.005, settle=0.5, lag_s=0.0, end_m=1.0, dt=0.02,
+             accel=0.5):
+    """A base that follows the command `lag_s` late, driven by the planned speed from the room
+    it measures now; returns where it comes to rest and the speeds commanded."""
+    b = Braking(accel, 0.1, 0.15, 0.01, 3.0, margin, creep, settle)
+    s, v, queue, commanded = 0.0, 0.0, [0.0] * int(round(lag_s / dt)), []
+    for _ in range(5000):
+        room = end_m - s
+        if not b.active and room <= b.workspace_margin_m:
+            b.begin(0.0, 'kinematic limit')
+        v = b.next_speed_mps(v, top, dt, b.approach_speed_mps(room))
+        commanded.append(v)
+        queue.append(v)
+        s += queue.pop(0) * dt
+        if b.active and v == 0.0 and all(q == 0.0 for q in queue):
+            break
+    return s, commanded
+
+
+@pytest.mark.parametrize('top', [1.0, 0.3])
+@pytest.mark.parametrize('lag_s', [0.0, 0.1, 0.2])
+def test_the_planned_approach_stops_within_a_millimetre_of_the_margin(top, lag_s):
+    end_m, margin = 1.0, 0.002
+    s, commanded = approach(top, margin=margin, lag_s=lag_s, end_m=end_m)
+    # rest at the margin, overshooting it by no more than the creep speed over the lag and a tick
+    assert end_m - margin - 0.001 <= s <= end_m - margin + 0.005 * (lag_s + 2 * 0.02)
+    assert s < end_m
+    assert 0.5 * top < max(commanded) <= top
+
+
+def test_a_stop_triggered_once_at_the_stopping_distance_ends_well_short_of_it():
+    """What the planned approach replaces: braking at full deceleration from the moment the
+    stopping margin (which counts 0.25 s of lag) reaches the limit stops a prompt base some
+    7 cm short at 0.3 m/s."""
+    b, end_m, dt, s, v = make(accel=0.5), 1.0, 0.02, 0.0, 0.0
+    for k in range(2000):
+        if not b.active and s + b.stopping_margin_m(v) > end_m:
+            b.begin(k * dt, 'kinematic limit')
+        v = b.next_speed_mps(v, 0.3, dt)
+        s += v * dt
+        if b.active and v == 0.0:
+            break
+    assert end_m - s > 0.05
+    assert end_m - approach(0.3)[0] < 0.003
+
+
+def test_approach_speed_is_the_stopping_speed_far_out_then_room_over_settle_then_creep():
+    # far from the limit: what stops in time at the deceleration after the lag
+    assert approach_speed_mps(1.0, 0.5, 0.25, 0.005, 0.5) == pytest.approx(
+        stopping_speed_mps(1.0, 0.5, 0.25))
+    # the last centimetres close exponentially: room / settle
+    assert approach_speed_mps(0.02, 0.5, 0.25, 0.005, 0.5) == pytest.approx(0.04)
+    # never slower than the creep speed while room is left, zero once none is
+    assert approach_speed_mps(0.0005, 0.5, 0.25, 0.005, 0.5) == 0.005
+    assert approach_speed_mps(0.0, 0.5, 0.25, 0.005, 0.5) == 0.0
+    assert approach_speed_mps(-0.01, 0.5, 0.25, 0.005, 0.5) == 0.0
+
+
+def test_the_speed_limit_caps_the_ramp_even_before_braking():
+    b = make()
+    assert b.next_speed_mps(0.5, 1.0, 0.02, limit_mps=0.3) == 0.3
+    assert b.next_speed_mps(0.1, 1.0, 0.02, limit_mps=0.3) == pytest.approx(0.12)

@@ -48,6 +48,22 @@ def test_straight_line_brakes_once_the_margin_reaches_the_workspace_end():
     assert s.turn_rate_radps(1.0) == 0.0
 
 
+def test_straight_line_plans_its_room_from_the_end_the_real_grasp_gives():
+    plan = dataclasses.replace(fake_plan(end_m=1.0), straight_end_m=1.0,
+                               straight_end_at=lambda grasp: 0.9 + grasp.x_m)
+    s = StraightLine(plan, SequencerConfig())
+    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.7)       # before the drive: the plan's end
+    s.start(Pose2D(-0.05, 0.0, 0.0))
+    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.55)
+    assert s.limit_reason(AHEAD, 0.3, margin_m=0.5) is None
+    why = s.limit_reason(AHEAD, 0.3, margin_m=0.6)
+    assert why.startswith('kinematic limit (fake limit), 0.850 m from the grasp the base took')
+    assert StraightLine(fake_plan(), SequencerConfig()).room_m(AHEAD, 0.3) is None
+    step = CourseStep(curvature_per_m=0.0, room_m=0.4, limit='fake stop')
+    assert CourseCorrection(dataclasses.replace(plan, course=lambda m, p: step),
+                            SequencerConfig()).room_m(AHEAD, 0.3) is None
+
+
 def test_top_speed_is_the_lower_of_the_config_and_the_plan():
     cfg = SequencerConfig(drive_speed_mps=0.8)
     assert StraightLine(fake_plan(), cfg).top_speed_mps() == 0.8

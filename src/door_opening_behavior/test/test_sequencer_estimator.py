@@ -13,7 +13,9 @@ from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import (
     DoorEstimator,
     drive_time_s,
+    grasp_arm_angles,
     plan_trial,
+    straight_end_from_grasp,
     unreachable_reason,
 )
 from door_opening_behavior.kinematics import load_robot, model_for
@@ -161,3 +163,31 @@ def test_course_correction_never_pushes_the_door_past_shut(theta3_deg, gamma_deg
     _, _, outputs, result = _in_process_trial(theta3_deg, gamma_deg, True)
     lowest = min(out.opening for _, out in outputs if out.opening is not None)
     assert lowest >= -1e-6, f'estimate {math.degrees(lowest):.3f} deg ({result.outcome})'
+
+
+@pytest.mark.parametrize('name,theta3_deg,gamma_deg', [('human', 30, 30), ('human', 60, 0),
+                                                       ('cabinet', 0, 30)])
+def test_straight_end_from_the_real_grasp(name, theta3_deg, gamma_deg):
+    """At the planned grasp the end is the prediction's; from a base a few millimetres off, the
+    re-aimed arm's wrist is held where the magnet put it, and the end is where the platform gets
+    out of that wrist's reach: a + the wrist's distance from the hinge."""
+    model = model_for(OBJECTS[name], ROBOT.arm)
+    theta3, gamma = math.radians(theta3_deg), math.radians(gamma_deg)
+    pred = model.predict_straight(theta3, gamma)
+    px, py, phi = model.start_pose(theta3, gamma)
+    planned = Pose2D(*ROBOT.base_pose(px, py, phi))
+    assert straight_end_from_grasp(model, ROBOT, theta3, gamma, planned, 0.26) == \
+        pytest.approx(pred.travel_m, abs=1e-9)
+    for dx, dy, dyaw in ((0.005, 0.0, 0.0), (0.0, -0.004, 0.0), (0.0, 0.0, 0.01)):
+        base = Pose2D(planned.x_m + dx, planned.y_m + dy, planned.yaw_rad + dyaw)
+        end = straight_end_from_grasp(model, ROBOT, theta3, gamma, base, 0.26)
+        assert end != pytest.approx(pred.travel_m, abs=1e-4)
+        assert abs(end - pred.travel_m) < 0.05
+        theta3_real, _theta4, tilt = grasp_arm_angles(model, ROBOT, base,
+                                                      (theta3, gamma - theta3), 0.26)
+        qx, qy, heading = ROBOT.platform_pose(base.x_m, base.y_m, base.yaw_rad)
+        wrist = (qx + ROBOT.arm.arm_m * math.sin(theta3_real + tilt),
+                 qy - ROBOT.arm.arm_m * math.cos(theta3_real + tilt))
+        reach = math.hypot(*wrist) + ROBOT.arm.arm_m
+        at_end = (qx - end * math.sin(heading), qy + end * math.cos(heading))
+        assert math.hypot(*at_end) == pytest.approx(reach, abs=1e-4)
