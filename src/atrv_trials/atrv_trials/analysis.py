@@ -208,6 +208,17 @@ def drive_travel_m(trial: Trial) -> float | None:
     return math.hypot(x1 - x0, y1 - y0)
 
 
+def drive_start_base(trial: Trial) -> tuple[float, float, float] | None:
+    """Ground-truth base_link (x, y, yaw) in the door frame as drive_away began: the grasp the
+    base really took."""
+    window = drive_window(trial)
+    series = [trial.base.get(k) for k in ('base_x', 'base_y', 'base_yaw')]
+    if window is None or any(s is None for s in series):
+        return None
+    values = [_value_at(s, window[0]) for s in series]
+    return None if None in values else (values[0], values[1], values[2])
+
+
 def metrics(trial: Trial, threshold: float | None = None) -> dict[str, object]:
     """One table row. Door angles in degrees; a drawer's opening stays in metres (_m)."""
     is_drawer = trial.door_joint == 'drawer_slide'
@@ -377,6 +388,11 @@ class ModelReference:
     straight: dict[PoseKey, bool]
     corrected: dict[PoseKey, bool]
     opening_after: Callable[[float, float, float], float | None] | None = None
+    # (theta3_0, gamma, base_link (x, y, yaw) in the door frame at the start of the drive,
+    # travel_m) -> (travel left to the straight drive's end from that real grasp in m, the
+    # same as the opening it leaves, measured on the planned pose's approach to its limit)
+    short_of_real_limit: Callable[[float, float, tuple[float, float, float], float],
+                                  tuple[float, float] | None] | None = None
 
 
 @dataclass(frozen=True)
@@ -449,6 +465,11 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
                                                         else math.degrees(value))
             deviation = None if at_travel is None or simulated is None else simulated - at_travel
             short = None if at_travel is None or predicted is None else predicted - at_travel
+            real_short = None
+            start = drive_start_base(entry)
+            if model is not None and model.short_of_real_limit is not None and \
+                    pose is not None and travel is not None and start is not None:
+                real_short = model.short_of_real_limit(pose[0], pose[1], start, travel)
             outcome = entry.metadata.get('outcome', {})
             course = trial_course_correction(entry)
             during = [e for t, e in entry.events if window is not None
@@ -460,6 +481,10 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
                 f'predicted_{unit}': _fmt(predicted), 'travel_m': _fmt(travel, 3),
                 f'at_travel_{unit}': _fmt(at_travel), f'simulated_{unit}': _fmt(simulated),
                 f'deviation_{unit}': _fmt(deviation), f'short_of_limit_{unit}': _fmt(short),
+                'short_of_real_limit_m': _fmt(None if real_short is None else real_short[0], 4),
+                f'short_of_real_limit_{unit}': _fmt(
+                    None if real_short is None else (real_short[1] if is_drawer
+                                                     else math.degrees(real_short[1]))),
                 'events': ''.join(('C' * ('collision' in kinds), 'B' * ('breakaway' in kinds))),
                 'outcome': m['outcome'],
                 'note': '' if drove and m['outcome'] != 'aborted' else str(
@@ -486,6 +511,10 @@ _SWEEP_LEGEND = (
     "- deviation = simulated - at_travel: the model's error",
     '- short_of_limit = predicted - at_travel: how far short of the kinematic limit the '
     'behaviour stopped (it brakes to stay inside the arm workspace)',
+    "- short_of_real_limit: the same from the grasp the base really took (the approach stops "
+    "within millimetres of the planned pose and the arm re-aims, which moves the limit by up "
+    "to centimetres): the travel left to that limit (m) and the opening it leaves on the "
+    "model's approach to its limit",
     '- events while driving: C = contact of the robot with the door or the wall, B = grasp '
     'breakaway',
     '- not run: door_opener refused the pose; the note says why',
@@ -530,6 +559,12 @@ def sweep_markdown(object_name: str, entries: Sequence[Trial | NotRun], *,
     if shorts:
         lines.append(f'- short of the kinematic limit: {min(shorts):.2f} to {max(shorts):.2f} '
                      f'{unit} (the behaviour brakes to stop inside the arm workspace)')
+    real = values(f'short_of_real_limit_{unit}', None)
+    real_m = values('short_of_real_limit_m', None)
+    if real:
+        lines.append(f'- short of the kinematic limit from the grasp the base took: '
+                     f'{min(real):.2f} to {max(real):.2f} {unit} ({min(real_m) * 1000:.1f} to '
+                     f'{max(real_m) * 1000:.1f} mm of travel)')
     not_run = [r for r in rows if r['outcome'] == 'not run']
     if not_run:
         lines.append(f'- not run: {len(not_run)} of {len(rows)} poses (the base cannot reach '

@@ -302,11 +302,13 @@ def sweep_object(door: str, opener: dict[str, object]):
         config_file('robot.yaml', opener.get('robot_file') or None))
 
 
-def model_reference(profile, model) -> analysis.ModelReference:
+def model_reference(profile, model, robot) -> analysis.ModelReference:
     """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
     and its straight-drive opening; `model` is `profile`'s. Poses are the object's own (a
     left-hinged door's mirrored, as door_opener takes and reports them)."""
     from door_opening_behavior import corrected, kinematics
+    from door_opening_behavior.approach import Pose2D
+    from door_opening_behavior.door_estimator import straight_end_from_grasp
     from door_opening_behavior.hinge import hinge_mirror
 
     mirror = hinge_mirror(profile)
@@ -318,11 +320,21 @@ def model_reference(profile, model) -> analysis.ModelReference:
     def opening_after(theta3_0: float, gamma: float, travel_m: float) -> float | None:
         joints = model.opening_after(mirror.angle(theta3_0), mirror.angle(gamma), travel_m)
         return None if joints is None else joints[0]
+
+    def short_of_real_limit(theta3_0: float, gamma: float, base: tuple[float, float, float],
+                            travel_m: float) -> tuple[float, float] | None:
+        t3, g = mirror.angle(theta3_0), mirror.angle(gamma)
+        end = straight_end_from_grasp(model, mirror.robot(robot), t3, g,
+                                      mirror.pose(Pose2D(*base)), math.pi)
+        left = end - travel_m
+        pred = model.predict_straight(t3, g)
+        joints = model.opening_after(t3, g, max(0.0, pred.travel_m - max(0.0, left)))
+        return None if joints is None else (left, pred.max_opening - joints[0])
     return analysis.ModelReference(
         kinematics.success_threshold(profile),
         {key(r.theta3_0_rad, r.gamma_rad): bool(r.straight.success) for r in rows},
         {key(r.theta3_0_rad, r.gamma_rad): bool(r.corrected.success) for r in rows},
-        opening_after)
+        opening_after, short_of_real_limit)
 
 
 def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analysis.Trial]:
@@ -394,7 +406,7 @@ def cmd_sweep(args) -> int:
                     return _stack_failed(exc)
                 print(f'[{label}] outcome {run.outcome}: {run.bag}', flush=True)
                 entries.append(analysis.load_trial(run.bag))
-    reference = model_reference(profile, model)
+    reference = model_reference(profile, model, robot)
     table = analysis.sweep_markdown(args.door, entries, command=sweep_command(args),
                                     model=reference)
     out.mkdir(parents=True, exist_ok=True)

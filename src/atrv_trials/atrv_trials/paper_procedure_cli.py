@@ -26,14 +26,13 @@ def add_paper_procedure_arguments(parser) -> None:
 
 
 def _command(args, speed: float) -> str:
+    """The command line that regenerates the table (without where it is written)."""
     words = ['door_trials', 'sweep', '--procedure', 'paper']
     if args.door:
         words += ['--door', args.door]
     words += ['--speed-mps', f'{speed:g}']
     if args.check_speed_mps:
         words += ['--check-speed-mps', f'{args.check_speed_mps:g}']
-    if args.table:
-        words += ['--table', str(args.table)]
     return ' '.join(shlex.quote(w) for w in words)
 
 

@@ -198,7 +198,7 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
     from door_opening_behavior import kinematics
 
     profile, robot = sweep_object('human', {})
-    ref = model_reference(profile, kinematics.model_for(profile, robot.arm))
+    ref = model_reference(profile, kinematics.model_for(profile, robot.arm), robot)
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
@@ -220,7 +220,7 @@ def test_sweep_model_reference_of_the_left_door_is_keyed_by_its_own_angles():
     refs = {}
     for name in ('human', 'human_left'):
         profile, robot = sweep_object(name, {})
-        refs[name] = model_reference(profile, model_for(profile, robot.arm))
+        refs[name] = model_reference(profile, model_for(profile, robot.arm), robot)
     right, left = refs['human'], refs['human_left']
     assert left.straight == {(-t or 0, -g or 0): ok for (t, g), ok in right.straight.items()}
     assert left.corrected == {(-t or 0, -g or 0): ok for (t, g), ok in right.corrected.items()}

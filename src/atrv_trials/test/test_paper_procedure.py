@@ -9,6 +9,7 @@ import pytest
 
 from atrv_common.profiles import load_objects, load_robot_geometry
 from atrv_trials.paper_procedure import (
+    PAPER_SPEED_MPS,
     PaperCase,
     object_table,
     paper_markdown,
@@ -21,8 +22,7 @@ from door_opening_behavior.kinematics import load_robot, model_for
 ROBOT = load_robot_geometry()
 OBJECTS = load_objects()
 ARM = load_robot().arm
-DRAWER_BOUND_M = 0.005
-SPEED_MPS = 0.05       # the test's; the table runs at 0.02
+DRAWER_BOUND_M = 0.025     # the table's stated bound for the drawer
 
 
 @pytest.mark.parametrize('name,theta3_deg,gamma_deg', [
@@ -31,7 +31,7 @@ def test_one_pose_per_object_matches_the_model(name, theta3_deg, gamma_deg):
     obj = OBJECTS[name]
     model = model_for(obj, ARM)
     case = run_case(ROBOT, obj, model, math.radians(theta3_deg), math.radians(gamma_deg),
-                    speed_mps=SPEED_MPS)
+                    speed_mps=PAPER_SPEED_MPS)
     assert not case.not_run and not case.collided, case
     assert case.end in ('breakaway', 'stall', 'travel')
     assert not case.premature

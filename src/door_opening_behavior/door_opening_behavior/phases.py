@@ -18,7 +18,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping
 from typing import ClassVar
 
-from door_opening_behavior.approach import ApproachPath, Stage
+from door_opening_behavior.approach import ApproachPath, Pose2D, Stage
 from door_opening_behavior.braking import Braking
 from door_opening_behavior.breakaway import (
     BreakawayDetector,
@@ -394,11 +394,14 @@ class DriveAway(PhaseHandler):
         if breakaway:
             ctx.abort_trial(breakaway, obs)
             return
-        room = strategy.room_m(motion, travel)
+        # where the base may be by now: odometry a late sample behind, at the commanded speed
+        late_s = max(0.0, obs.now_s - obs.odom.received_s)
+        reach = Pose2D(motion.x_m + drive.speed_mps * late_s, motion.y_m, motion.yaw_rad)
+        room = strategy.room_m(reach, travel)
         if not braking.active:
             margin = (braking.stopping_margin_m(drive.speed_mps) if room is None
                       else braking.workspace_margin_m)
-            why = strategy.limit_reason(motion, travel, margin)
+            why = strategy.limit_reason(motion if room is None else reach, travel, margin)
             if why:
                 braking.begin(obs.now_s, why)
         limit = math.inf if room is None else braking.approach_speed_mps(room)

@@ -195,3 +195,37 @@ def test_each_trial_gets_its_own_strategy_instance(registered):
         run(seq, robot)
     assert strategies[0] is not strategies[1]
     assert all(isinstance(s, ConstantSlow) for s in strategies)
+
+
+class LateOdometry(FakeRobot):
+    """Odometry that stops coming for `gap_s` once the base is within `from_end_m` of 1 m
+    from the fake plan's grasp pose."""
+
+    gap_s = 0.7
+    from_end_m = 0.03
+
+    def observe(self):
+        obs = super().observe()
+        if not hasattr(self, '_late'):
+            self._late = None
+        ahead = self.pose.relative_to(fake_plan().grasp_pose).x_m
+        if self._late is None and ahead > 1.0 - self.from_end_m:
+            self._late = (self.now_s, obs.odom)
+        if self._late is not None and self.now_s - self._late[0] < self.gap_s:
+            obs = dataclasses.replace(obs, odom=self._late[1])
+        return obs
+
+
+@pytest.mark.parametrize('robot_cls', [FakeRobot, LateOdometry])
+def test_the_straight_drive_stops_its_margin_short_of_the_end_even_on_late_odometry(robot_cls):
+    plan = dataclasses.replace(fake_plan(end_m=1.0, target=5.0), straight_end_m=1.0)
+    robot = robot_cls(base_lag_s=0.05)
+    cfg = SequencerConfig(drive_speed_mps=0.5, drive_accel_mps2=0.5, odom_timeout_s=1.0,
+                          drive_away_timeout_s=30.0)
+    seq = Sequencer(cfg)
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    _outputs, result = run(seq, robot)
+    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
+    assert result.outcome == 'failure' and result.reason.startswith('kinematic limit')
+    assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0
