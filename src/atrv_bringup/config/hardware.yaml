@@ -116,7 +116,7 @@ door_opener:
     arm_move_duration_s: 2.0
     # the straight drive-away stops this short of the kinematic limit: the odometry's error
     # over a drive of 1-2 m (tyre slip, calibration) and the arm's slop; the simulator's exact
-    # odometry takes the default 1 mm
+    # odometry takes the default 0.5 mm
     workspace_margin_m: 0.03
     tick_hz: 50.0
 

@@ -71,9 +71,9 @@ PARAMS = [
     ParamSpec('progress_tolerance_m', D, 0.15, 'stall/breakaway: travel mismatch allowed',
               min=0.01, max=2.0),
     ParamSpec('breakaway_joint_tolerance_rad', D, 0.17, '', min=0.01, max=1.5),
-    ParamSpec('workspace_margin_m', D, 0.001, 'the straight drive-away plans its speed to stop '
+    ParamSpec('workspace_margin_m', D, 0.0005, 'the straight drive-away plans its speed to stop '
               'this short of the kinematic limit (odometry and model error)', min=0.0, max=0.5),
-    ParamSpec('workspace_creep_mps', D, 0.005, 'least speed of that approach until it is there',
+    ParamSpec('workspace_creep_mps', D, 0.01, 'least speed of that approach until it is there',
               min=0.001, max=0.1),
     ParamSpec('tick_hz', D, 50.0, 'sequencer rate', min=5.0, max=500.0),
 ]

@@ -181,9 +181,9 @@ class SequencerConfig:
     # The straight drive's speed is planned to stop this short of the workspace limit (the
     # estimate's uncertainty), its last centimetres closing with time constant
     # workspace_settle_s, creeping at no less than workspace_creep_mps until it is there.
-    workspace_margin_m: float = 0.001
+    workspace_margin_m: float = 0.0005
     workspace_settle_s: float = 0.5
-    workspace_creep_mps: float = 0.005
+    workspace_creep_mps: float = 0.01
     course_max_turn_rate_radps: float = 1.0
 
     def __post_init__(self) -> None:
