@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from atrv_common.profiles import ObjectProfile, RobotGeometry
+from atrv_sim.world import PhysicsConfig
 from atrv_trials.sim_validation import PAPER_SIM_DEVIATION_DEG, straight_pull
 from door_opening_behavior.kinematics import DoorModel, DrawerModel, RobotProfile, model_for
 
@@ -28,6 +29,9 @@ PAPER_SPEED_MPS = 0.02
 # A release this much travel before the model's limit counts as premature (the world's
 # stretched arm gives a few millimetres past the model's before the magnet lets go).
 PREMATURE_TRAVEL_M = 0.01
+# The paper gives no simulated drawer figure; the bound its model is held to here: about 4 % of
+# the drawer's 57.8 cm travel (an arm nearly square to the slide makes the worst cases).
+DRAWER_BOUND_M = 0.025
 
 
 @dataclass(frozen=True)
@@ -150,7 +154,7 @@ def _num(value: float | None, scale: float, digits: int = 2) -> str:
 
 
 def summary_line(s: ErrorSummary) -> str:
-    paper = ('' if s.paper_max is None else
+    paper = (f' (bound {DRAWER_BOUND_M * 100:.1f} cm)' if s.paper_max is None else
              f" (the paper's Table 2: {s.paper_max:.1f} / {s.paper_std:.1f} deg)")
     return (f'- {s.object_name}: max |error| {s.max_abs:.2f} {s.unit}, std {s.std:.2f} {s.unit} '
             f'over {s.count} collision-free poses{paper}; {s.collided} with contact (*), '
@@ -200,6 +204,12 @@ def paper_markdown(results: dict[str, list[PaperCase]], *, command: str, speed_m
              *_LEGEND, '']
     if speed_check:
         lines += [speed_check, '']
+    physics = PhysicsConfig()
+    lines += [f'Much slower than this the simulated base cannot end the procedure as the paper\'s '
+              f'did: its velocity servo ({physics.drive_gain_ns_per_m:.0f} N s/m) pushes with '
+              f'at most {physics.drive_gain_ns_per_m * 0.01:.0f} N at 0.01 m/s, less than the '
+              f"magnet's {physics.breakaway_force_n:.0f} N, so at the stretched arm the grasp "
+              'need not let go and the base drags the object on.', '']
     lines += ['## Summary (collision-free poses)', '']
     lines += [summary_line(summarize(cases)) for cases in results.values()]
     for name, cases in results.items():

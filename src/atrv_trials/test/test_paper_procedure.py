@@ -9,6 +9,7 @@ import pytest
 
 from atrv_common.profiles import load_objects, load_robot_geometry
 from atrv_trials.paper_procedure import (
+    DRAWER_BOUND_M,
     PAPER_SPEED_MPS,
     PaperCase,
     object_table,
@@ -22,7 +23,6 @@ from door_opening_behavior.kinematics import load_robot, model_for
 ROBOT = load_robot_geometry()
 OBJECTS = load_objects()
 ARM = load_robot().arm
-DRAWER_BOUND_M = 0.025     # the table's stated bound for the drawer
 
 
 @pytest.mark.parametrize('name,theta3_deg,gamma_deg', [
