@@ -380,9 +380,16 @@ class DriveAway(PhaseHandler):
         travel = drive.path_m
         est = plan.estimate(motion)
         strategy.update(motion, travel, est)
+        # where the base may be by now: odometry a late sample behind, at the commanded speed
+        late_s = max(0.0, obs.now_s - obs.odom.received_s)
+        reach = Pose2D(motion.x_m + drive.speed_mps * late_s, motion.y_m, motion.yaw_rad)
+        room = strategy.room_m(reach, travel)
         if est is None:
-            braking.begin(obs.now_s, f'the kinematics has no solution {travel:.3f} m into the '
-                                     'drive (the arm cannot still hold the handle there)')
+            # the estimate's chain is the planned grasp's; a drive planned to the limit of the
+            # grasp the base took (room) goes on past where that chain ends, to its own limit
+            if room is None:
+                braking.begin(obs.now_s, f'the kinematics has no solution {travel:.3f} m into '
+                                         'the drive (the arm cannot still hold the handle there)')
         else:
             trial.opening = est.opening
             trial.max_opening = max(trial.max_opening, est.opening)
@@ -394,10 +401,6 @@ class DriveAway(PhaseHandler):
         if breakaway:
             ctx.abort_trial(breakaway, obs)
             return
-        # where the base may be by now: odometry a late sample behind, at the commanded speed
-        late_s = max(0.0, obs.now_s - obs.odom.received_s)
-        reach = Pose2D(motion.x_m + drive.speed_mps * late_s, motion.y_m, motion.yaw_rad)
-        room = strategy.room_m(reach, travel)
         if not braking.active:
             margin = (braking.stopping_margin_m(drive.speed_mps) if room is None
                       else braking.workspace_margin_m)

@@ -229,3 +229,21 @@ def test_the_straight_drive_stops_its_margin_short_of_the_end_even_on_late_odome
     travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
     assert result.outcome == 'failure' and result.reason.startswith('kinematic limit')
     assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0
+
+
+def test_a_drive_to_the_real_grasps_limit_goes_on_where_the_planned_chain_has_no_solution():
+    """The estimate runs on the planned grasp's chain, which ends at 0.9 m; the grasp the base
+    took reaches 1.0 m: the drive goes on to that limit rather than stopping at 0.9."""
+    plan = dataclasses.replace(
+        fake_plan(end_m=0.9, target=5.0), straight_end_m=0.9,
+        straight_end_at=lambda grasp: 1.0,
+        estimate=lambda m: None if m.x_m > 0.9 else DoorEstimate(opening=RAD_PER_M * m.x_m))
+    robot = FakeRobot(base_lag_s=0.05)
+    cfg = SequencerConfig(drive_speed_mps=0.5, drive_accel_mps2=0.5, drive_away_timeout_s=30.0)
+    seq = Sequencer(cfg)
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    _outputs, result = run(seq, robot)
+    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
+    assert result.reason.startswith('kinematic limit (fake limit), 1.000 m from the grasp')
+    assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0
