@@ -113,8 +113,8 @@ def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, target=2.2, 
                       accel_mps2=accel, success_target=target)
     bot = WorldRobot(world)
     bot.step()
-    seq = Sequencer(SequencerConfig(drive_speed_mps=speed, drive_accel_mps2=accel,
-                                    drive_away_timeout_s=30.0, odom_timeout_s=1.0, **config))
+    config = {'drive_away_timeout_s': 30.0, 'odom_timeout_s': 1.0, **config}
+    seq = Sequencer(SequencerConfig(drive_speed_mps=speed, drive_accel_mps2=accel, **config))
     seq.setup(bot)
     ok, msg = seq.start(plan, bot.observe())
     assert ok, msg
