@@ -18,7 +18,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping
 from typing import ClassVar
 
-from door_opening_behavior.approach import ApproachPath, Stage
+from door_opening_behavior.approach import ApproachPath, Pose2D, Stage
 from door_opening_behavior.braking import Braking
 from door_opening_behavior.breakaway import (
     BreakawayDetector,
@@ -358,12 +358,14 @@ class DriveAway(PhaseHandler):
             origin=obs.odom.pose, start_s=obs.now_s,
             braking=Braking(cfg.drive_accel_mps2, cfg.workspace_lookahead_s,
                             cfg.base_response_time_s, cfg.settled_speed_mps,
-                            cfg.brake_timeout_s),
+                            cfg.brake_timeout_s, cfg.workspace_margin_m,
+                            cfg.workspace_creep_mps, cfg.workspace_settle_s),
             breakaway=BreakawayDetector(
                 ProgressModel(cfg.base_response_time_s, cfg.progress_tolerance_m,
                               cfg.progress_tolerance_fraction),
                 JointAgreement(cfg.breakaway_joint_tolerance_rad, cfg.breakaway_samples)))
         trial.opening = 0.0
+        trial.strategy.start(obs.odom.pose)
         if obs.grasp_attached is None:
             trial.notes.append('no grasp sensor: a breakaway is detected only from progress '
                                'mismatch, visible joints or pins re-locking')
@@ -378,9 +380,16 @@ class DriveAway(PhaseHandler):
         travel = drive.path_m
         est = plan.estimate(motion)
         strategy.update(motion, travel, est)
+        # where the base may be by now: odometry a late sample behind, at the commanded speed
+        late_s = max(0.0, obs.now_s - obs.odom.received_s)
+        reach = Pose2D(motion.x_m + drive.speed_mps * late_s, motion.y_m, motion.yaw_rad)
+        room = strategy.room_m(reach, travel)
         if est is None:
-            braking.begin(obs.now_s, f'the kinematics has no solution {travel:.3f} m into the '
-                                     'drive (the arm cannot still hold the handle there)')
+            # the estimate's chain is the planned grasp's; a drive planned to the limit of the
+            # grasp the base took (room) goes on past where that chain ends, to its own limit
+            if room is None:
+                braking.begin(obs.now_s, f'the kinematics has no solution {travel:.3f} m into '
+                                         'the drive (the arm cannot still hold the handle there)')
         else:
             trial.opening = est.opening
             trial.max_opening = max(trial.max_opening, est.opening)
@@ -393,11 +402,14 @@ class DriveAway(PhaseHandler):
             ctx.abort_trial(breakaway, obs)
             return
         if not braking.active:
-            why = strategy.limit_reason(motion, travel,
-                                        braking.stopping_margin_m(drive.speed_mps))
+            margin = (braking.stopping_margin_m(drive.speed_mps) if room is None
+                      else braking.workspace_margin_m)
+            why = strategy.limit_reason(motion if room is None else reach, travel, margin)
             if why:
                 braking.begin(obs.now_s, why)
-        drive.speed_mps = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s)
+        limit = math.inf if room is None else braking.approach_speed_mps(room)
+        drive.speed_mps = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s,
+                                                 limit)
         ctx.robot.drive(drive.speed_mps, strategy.turn_rate_radps(drive.speed_mps))
         if not braking.active:
             trial.waiting_for = 'the success target or the workspace limit'

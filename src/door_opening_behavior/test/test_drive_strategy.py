@@ -48,6 +48,22 @@ def test_straight_line_brakes_once_the_margin_reaches_the_workspace_end():
     assert s.turn_rate_radps(1.0) == 0.0
 
 
+def test_straight_line_plans_its_room_from_the_end_the_real_grasp_gives():
+    plan = dataclasses.replace(fake_plan(end_m=1.0), straight_end_m=1.0,
+                               straight_end_at=lambda grasp: 0.9 + grasp.x_m)
+    s = StraightLine(plan, SequencerConfig())
+    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.7)       # before the drive: the plan's end
+    s.start(Pose2D(-0.05, 0.0, 0.0))
+    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.55)
+    assert s.limit_reason(AHEAD, 0.3, margin_m=0.5) is None
+    why = s.limit_reason(AHEAD, 0.3, margin_m=0.6)
+    assert why.startswith('kinematic limit (fake limit), 0.850 m from the grasp the base took')
+    assert StraightLine(fake_plan(), SequencerConfig()).room_m(AHEAD, 0.3) is None
+    step = CourseStep(curvature_per_m=0.0, room_m=0.4, limit='fake stop')
+    assert CourseCorrection(dataclasses.replace(plan, course=lambda m, p: step),
+                            SequencerConfig()).room_m(AHEAD, 0.3) is None
+
+
 def test_top_speed_is_the_lower_of_the_config_and_the_plan():
     cfg = SequencerConfig(drive_speed_mps=0.8)
     assert StraightLine(fake_plan(), cfg).top_speed_mps() == 0.8
@@ -179,3 +195,55 @@ def test_each_trial_gets_its_own_strategy_instance(registered):
         run(seq, robot)
     assert strategies[0] is not strategies[1]
     assert all(isinstance(s, ConstantSlow) for s in strategies)
+
+
+class LateOdometry(FakeRobot):
+    """Odometry that stops coming for `gap_s` once the base is within `from_end_m` of 1 m
+    from the fake plan's grasp pose."""
+
+    gap_s = 0.7
+    from_end_m = 0.03
+
+    def observe(self):
+        obs = super().observe()
+        if not hasattr(self, '_late'):
+            self._late = None
+        ahead = self.pose.relative_to(fake_plan().grasp_pose).x_m
+        if self._late is None and ahead > 1.0 - self.from_end_m:
+            self._late = (self.now_s, obs.odom)
+        if self._late is not None and self.now_s - self._late[0] < self.gap_s:
+            obs = dataclasses.replace(obs, odom=self._late[1])
+        return obs
+
+
+@pytest.mark.parametrize('robot_cls', [FakeRobot, LateOdometry])
+def test_the_straight_drive_stops_its_margin_short_of_the_end_even_on_late_odometry(robot_cls):
+    plan = dataclasses.replace(fake_plan(end_m=1.0, target=5.0), straight_end_m=1.0)
+    robot = robot_cls(base_lag_s=0.05)
+    cfg = SequencerConfig(drive_speed_mps=0.5, drive_accel_mps2=0.5, odom_timeout_s=1.0,
+                          drive_away_timeout_s=30.0)
+    seq = Sequencer(cfg)
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    _outputs, result = run(seq, robot)
+    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
+    assert result.outcome == 'failure' and result.reason.startswith('kinematic limit')
+    assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0
+
+
+def test_a_drive_to_the_real_grasps_limit_goes_on_where_the_planned_chain_has_no_solution():
+    """The estimate runs on the planned grasp's chain, which ends at 0.9 m; the grasp the base
+    took reaches 1.0 m: the drive goes on to that limit rather than stopping at 0.9."""
+    plan = dataclasses.replace(
+        fake_plan(end_m=0.9, target=5.0), straight_end_m=0.9,
+        straight_end_at=lambda grasp: 1.0,
+        estimate=lambda m: None if m.x_m > 0.9 else DoorEstimate(opening=RAD_PER_M * m.x_m))
+    robot = FakeRobot(base_lag_s=0.05)
+    cfg = SequencerConfig(drive_speed_mps=0.5, drive_accel_mps2=0.5, drive_away_timeout_s=30.0)
+    seq = Sequencer(cfg)
+    seq.setup(robot)
+    assert seq.start(plan, robot.observe())[0]
+    _outputs, result = run(seq, robot)
+    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
+    assert result.reason.startswith('kinematic limit (fake limit), 1.000 m from the grasp')
+    assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0
