@@ -12,24 +12,35 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from door_opening_behavior.trial_state import AbortStage, PhaseContext
+from door_opening_behavior.trial_state import AbortStage, PhaseContext, why_not_stopped
 from door_opening_behavior.trial_types import Observation
 
 StageHandler = Callable[[PhaseContext, Observation, bool], AbortStage | None]
 
 
 def _drain(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
-    """A request still in flight (say, magnet on) must land before we undo it."""
+    """A request still in flight (say, magnet on) must land before we undo it; with the arm
+    driver gone it never will."""
     trial = ctx.trial
-    if trial.pending is not None and not trial.pending.done() and not late:
+    gone = obs.health.arm_driver_gone
+    in_flight = trial.pending is not None and not trial.pending.done()
+    if in_flight and not late and gone is None:
         return None
-    if trial.pending is not None and not trial.pending.done():
-        trial.unresolved.append('a service call never answered')
+    if in_flight:
+        trial.unresolved.append('a service call never answered'
+                                + (f' ({gone})' if gone else ''))
     trial.pending = None
+    if gone is not None and (trial.arm.grasp_on or trial.arm.clutch_opened):
+        # calls to a driver that is gone hang until their timeout and change nothing
+        trial.unresolved.append(f'magnet and clutches left as the arm driver last had them '
+                                f'({gone}): nothing sent')
+        return AbortStage.FINISH
     return AbortStage.RELEASE
 
 
 def _release(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | None:
+    """The grasp rule: let go only once fresh odometry confirms the base stopped, never under
+    an e-stop; past the clean-up timeout the grasp is held and the result says why."""
     trial = ctx.trial
     if not trial.arm.grasp_on:
         return AbortStage.REENGAGE
@@ -38,6 +49,13 @@ def _release(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | No
         # free joints back and the door swing on.
         trial.notes.append('grasp held: the e-stop latches the robot in place')
         trial.unresolved.append('gripper still attached (held during e-stop)')
+        return AbortStage.REENGAGE
+    if not trial.base_stopped(ctx.config, obs):
+        if not late:
+            return None
+        why = why_not_stopped(ctx.config, obs)
+        trial.notes.append(f'grasp held: the base was never confirmed stopped ({why})')
+        trial.unresolved.append('gripper still attached (base not confirmed stopped)')
         return AbortStage.REENGAGE
     trial.request(ctx.robot.set_gripper_attached(False))
     return AbortStage.RELEASING
@@ -66,9 +84,10 @@ def _reengage(ctx: PhaseContext, obs: Observation, late: bool) -> AbortStage | N
     trial = ctx.trial
     if obs.clutch_engaged is True and not trial.arm.clutch_opened:
         return AbortStage.FINISH
-    if obs.e_stop and trial.arm.grasp_on:
-        trial.unresolved.append('clutches left open: the e-stop holds the grasp, and the pins '
-                                'lock only once the joints are back')
+    if trial.arm.grasp_on and trial.arm.clutch_opened:
+        held_by = 'the e-stop holds the grasp' if obs.e_stop else 'the grasp is held'
+        trial.unresolved.append(f'clutches left open: {held_by}, and the pins lock only once '
+                                'the joints are back')
         return AbortStage.FINISH
     trial.request(ctx.robot.set_clutch_engaged(True))
     trial.last_failure = ''

@@ -26,7 +26,12 @@ from door_opening_behavior.breakaway import (
     ProgressModel,
     grasp_lost,
 )
-from door_opening_behavior.trial_state import DriveState, PhaseContext, TrialState
+from door_opening_behavior.trial_state import (
+    DriveState,
+    PhaseContext,
+    TrialState,
+    why_not_stopped,
+)
 from door_opening_behavior.trial_types import (
     ACTIVE,
     DoorEstimate,
@@ -388,7 +393,8 @@ class DriveAway(PhaseHandler):
                 drive.success_s = obs.now_s - drive.start_s
                 drive.grasp_held_at_success = obs.grasp_attached is True
                 braking.begin(obs.now_s, 'success target reached')
-        breakaway = self._breakaway(trial, drive, obs, est, travel, dt_s)
+        late = obs.now_s - obs.odom.received_s > ctx.config.odom_late_s
+        breakaway = self._breakaway(trial, drive, obs, est, travel, dt_s, late)
         if breakaway:
             ctx.abort_trial(breakaway, obs)
             return
@@ -397,8 +403,13 @@ class DriveAway(PhaseHandler):
                                         braking.stopping_margin_m(drive.speed_mps))
             if why:
                 braking.begin(obs.now_s, why)
-        drive.speed_mps = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s)
+        speed = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s)
+        # late odometry: no faster than now until the base link answers again (or is lost)
+        drive.speed_mps = min(speed, drive.speed_mps) if late else speed
         ctx.robot.drive(drive.speed_mps, strategy.turn_rate_radps(drive.speed_mps))
+        if late:
+            trial.waiting_for = 'odometry (late)'
+            return
         if not braking.active:
             trial.waiting_for = 'the success target or the workspace limit'
             return
@@ -413,9 +424,14 @@ class DriveAway(PhaseHandler):
             ctx.enter_phase(Phase.RELEASE, obs)
 
     def _breakaway(self, trial: TrialState, drive: DriveState, obs: Observation,
-                   est: DoorEstimate | None, travel_m: float, dt_s: float) -> str | None:
-        odometry_current = True
-        if trial.rebase_progress:
+                   est: DoorEstimate | None, travel_m: float, dt_s: float,
+                   late: bool) -> str | None:
+        odometry_current = not late
+        if late:
+            # a base link that went quiet is not a stall: the odometry says nothing new, so
+            # judge nothing by it, and take up the drive from it once it answers again
+            trial.rebase_progress = True
+        elif trial.rebase_progress:
             if obs.odom.received_s < trial.resumed_s:
                 odometry_current = False     # no odometry from after our stall yet
             else:
@@ -433,19 +449,24 @@ class DriveAway(PhaseHandler):
 
 
 class Release(PhaseHandler):
-    """Magnet off; the springs return the free joints."""
+    """Magnet off once the base is confirmed stopped (the grasp rule); the springs return the
+    free joints."""
 
     phase = Phase.RELEASE
 
     def timeout_s(self, config: SequencerConfig) -> float:
         return config.release_timeout_s
 
-    def enter(self, ctx: PhaseContext, obs: Observation) -> None:
-        ctx.trial.request(ctx.robot.set_gripper_attached(False))
-
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial = ctx.trial
         ctx.stop_base()
+        if not trial.arm.release_asked:
+            if not trial.base_stopped(ctx.config, obs):
+                trial.waiting_for = ('the base confirmed stopped before releasing the grasp ('
+                                     f'{why_not_stopped(ctx.config, obs)})')
+                return
+            trial.arm.release_asked = True
+            trial.request(ctx.robot.set_gripper_attached(False))
         if trial.pending is not None:
             if not _answer_accepted(ctx, obs, 'the gripper to release', 'release failed'):
                 return

@@ -127,6 +127,12 @@ class Sequencer:
             return 'e-stop is active'
         if obs.active_source in HELD_BY_OTHERS:
             return f'base is held by {obs.active_source}'
+        health = obs.health
+        if health.held_by is not None:
+            return (f'base is held by {health.held_by}: the {health.held_by} hold keeps '
+                    f'autonomy out for {health.hold_left_s:.1f} s more')
+        if health.trial_fault is not None:
+            return f'not ready: {health.trial_fault}'
         return None
 
     def start(self, plan: TrialPlan, obs: Observation) -> tuple[bool, str]:
@@ -193,6 +199,8 @@ class Sequencer:
         finished_before = self.last_result
         if self.phase in ACTIVE and gap > self.config.odom_timeout_s / 2:
             self._note_stall(gap, now)
+        if self.busy:
+            self._note_recorder(obs)
         if self.phase is Phase.ABORTED and self.busy:
             tick_abort(self, obs)
         elif self.phase in ACTIVE:
@@ -224,6 +232,8 @@ class Sequencer:
         cfg, hold = self.config, self.trial.hold
         if obs.e_stop:
             return 'e-stop active'
+        if obs.health.trial_fault is not None:
+            return obs.health.trial_fault
         if self.phase in HOLDS_BASE:
             src = obs.active_source
             if src == 'autonomy':
@@ -242,10 +252,13 @@ class Sequencer:
             elif hold.asked_s is not None and obs.now_s - hold.asked_s > cfg.source_grace_s:
                 return (f'base bridge did not select autonomy within {cfg.source_grace_s:.1f} s '
                         f'(active source {src!r})')
-        if self.phase in MOVES_BASE and self._odom_lost(obs):
+        needs_odom = self.phase in MOVES_BASE or (self.phase is Phase.RELEASE
+                                                   and self.trial.arm.grasp_on)
+        if needs_odom and self._odom_lost(obs):
             last = ('none received' if obs.odom is None
                     else f'last {obs.now_s - obs.odom.received_s:.2f} s ago')
-            return f'odometry lost (no /odom within {cfg.odom_timeout_s:.2f} s; {last})'
+            return (f'lost base link: odometry lost (no /odom within '
+                    f'{cfg.odom_timeout_s:.2f} s; {last})')
         return None
 
     def _odom_lost(self, obs: Observation) -> bool:
@@ -258,6 +271,14 @@ class Sequencer:
         """
         timeout_s = self.config.odom_timeout_s
         return not obs.odom_fresh(timeout_s) and obs.now_s - self.trial.resumed_s > timeout_s
+
+    def _note_recorder(self, obs: Observation) -> None:
+        """A recorder that stopped is noted once, not a reason to abort: the drive is safer
+        finished (or aborted for its own reasons) than cut short for a missing record."""
+        trial = self.trial
+        if obs.health.recorder is not None and not trial.recorder_noted:
+            trial.recorder_noted = True
+            trial.notes.append(f'{obs.health.recorder} in {self.phase.value}')
 
     def _note_stall(self, gap_s: float, now_s: float) -> None:
         trial = self.trial

@@ -41,6 +41,7 @@ class ArmState:
     """What we did to the arm and gripper."""
 
     grasp_on: bool = False          # we asked for the magnet and have not released it
+    release_asked: bool = False     # the magnet-off request went out (the base was stopped)
     clutch_opened: bool = False     # we retracted the pins and have not re-engaged them
     moving: bool = False            # a move is in flight (an abort halts it)
     targets: dict[str, float] | None = None   # the grasp angles commanded (None: the plan's)
@@ -109,6 +110,22 @@ class TrialState:
     notes: list[str] = field(default_factory=list)
     unresolved: list[str] = field(default_factory=list)
     finished_s: float | None = None
+    stopped_since_s: float | None = None   # fresh odometry has shown the base still since
+    recorder_noted: bool = False
+
+    def base_stopped(self, config: SequencerConfig, obs: Observation) -> bool:
+        """The grasp rule's test: odometry no older than `odom_late_s` has shown the base
+        below the stopped speeds for `stopped_dwell_s`. Never true without fresh odometry."""
+        odom = obs.odom
+        still = (odom is not None and obs.now_s - odom.received_s <= config.odom_late_s
+                 and abs(odom.speed_mps) <= config.stopped_speed_mps
+                 and abs(odom.turn_rate_radps) <= config.stopped_turn_rate_radps)
+        if not still:
+            self.stopped_since_s = None
+            return False
+        if self.stopped_since_s is None:
+            self.stopped_since_s = obs.now_s
+        return obs.now_s - self.stopped_since_s >= config.stopped_dwell_s
 
     def request(self, request: Request) -> None:
         self.pending = request
@@ -137,6 +154,18 @@ class TrialState:
         """Nothing in flight, the last answer was a refusal, and `retry_s` has passed since."""
         return (self.pending is None and bool(self.last_failure)
                 and now_s - self.stamp_s >= retry_s)
+
+
+def why_not_stopped(config: SequencerConfig, obs: Observation) -> str:
+    """What keeps the base from being confirmed stopped (for waits and the result)."""
+    odom = obs.odom
+    if odom is None:
+        return 'no odometry received'
+    age_s = obs.now_s - odom.received_s
+    if age_s > config.odom_late_s:
+        return f'no fresh odometry (last /odom {age_s:.2f} s ago)'
+    return (f'odometry says {odom.speed_mps:.3f} m/s, {odom.turn_rate_radps:.3f} rad/s '
+            '(or not still for long enough yet)')
 
 
 class PhaseContext(Protocol):

@@ -11,6 +11,7 @@ from enum import StrEnum
 from typing import Protocol
 
 from door_opening_behavior.approach import ApproachConfig, Pose2D
+from door_opening_behavior.input_watch import HEALTHY, InputHealth
 
 # /base/active_source values that mean someone else holds the base
 HELD_BY_OTHERS = ('teleop', 'joystick', 'e_stop')
@@ -55,6 +56,7 @@ class Observation:
     active_source: str | None = None
     e_stop: bool | None = None
     grasp_attached: bool | None = None            # contact sensor; None: no sensor / not heard
+    health: InputHealth = HEALTHY                 # the inputs' liveness (input_watch.py)
 
     def odom_fresh(self, timeout_s: float) -> bool:
         return self.odom is not None and self.now_s - self.odom.received_s <= timeout_s
@@ -158,6 +160,13 @@ class SequencerConfig:
     release_settle_s: float = 0.5
     reengage_retry_s: float = 0.5
     settled_speed_mps: float = 0.01
+    # The grasp rule: the magnet is released only once odometry no older than odom_late_s has
+    # shown the base below these speeds for stopped_dwell_s. Older odometry is late: the drive
+    # then neither speeds up nor judges its progress by it.
+    odom_late_s: float = 0.3
+    stopped_speed_mps: float = 0.02
+    stopped_turn_rate_radps: float = 0.05
+    stopped_dwell_s: float = 0.3
     settled_turn_rate_radps: float = 0.02
     odom_timeout_s: float = 0.5
     source_grace_s: float = 1.0

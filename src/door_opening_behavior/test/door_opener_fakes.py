@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.input_watch import HEALTHY, InputHealth
 from door_opening_behavior.sequencer import Observation, OdomSample
 
 JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
@@ -59,6 +60,7 @@ class FakeRobot:
     odom_alive: bool = True
     grasp_sensor: bool = True         # the driver publishes /arm/gripper/attached
     grasp_lost: bool = False          # the magnet holds nothing (breakaway / weak magnet)
+    health: InputHealth = HEALTHY     # what door_opener's input watch reports
     now_s: float = 0.0
     ticks: int = 0
 
@@ -69,6 +71,7 @@ class FakeRobot:
         self.cmd_log: list[tuple[float, float, float]] = []   # (t, v, w) of every command
         self.arm_cmd_log: list[dict[str, float]] = []
         self.calls: list[tuple[str, object]] = []
+        self.gripper_log: list[tuple[float, bool, float, float]] = []   # (t, on, v, w) per call
         self.joint = {j: 0.0 for j in JOINTS}
         self.joint_target = dict(self.joint)
         self.clutch_engaged = True
@@ -110,6 +113,7 @@ class FakeRobot:
 
     def set_gripper_attached(self, attached: bool) -> FakeRequest:
         self.calls.append(('gripper', attached))
+        self.gripper_log.append((self.now_s, attached, self.v, self.w))
         if self.e_stop:   # as the arm driver: the latch holds the magnet as it is
             return FakeRequest(self, False, E_STOP_REFUSAL, self.service_delay_ticks)
         if self.gripper_fails:
@@ -169,7 +173,8 @@ class FakeRobot:
                   else None),
             joints=joints, clutch_engaged=self.clutch_engaged,
             active_source=self.active_source, e_stop=self.e_stop,
-            grasp_attached=(self.magnet and not self.grasp_lost) if self.grasp_sensor else None)
+            grasp_attached=(self.magnet and not self.grasp_lost) if self.grasp_sensor else None,
+            health=self.health)
 
     def nonzero_commands_after(self, t_s: float) -> list[tuple[float, float, float]]:
         return [c for c in self.cmd_log if c[0] > t_s and (c[1] != 0.0 or c[2] != 0.0)]

@@ -277,13 +277,22 @@ def test_frozen_odometry_without_a_stall_aborts_after_the_timeout():
     run(seq, robot, until=_until_phase(Phase.DRIVE_AWAY))
     frozen = robot.observe().odom
     t_frozen = robot.now_s
-    outputs = []
-    while seq.last_result is None and robot.now_s - t_frozen < 2.0:
+    while seq.phase is not Phase.ABORTED and robot.now_s - t_frozen < 2.0:
         robot.step(0.02)
-        outputs.append(seq.tick(dataclasses.replace(robot.observe(), odom=frozen)))
+        seq.tick(dataclasses.replace(robot.observe(), odom=frozen))
+    reason = seq.trial.abort.reason
+    assert reason.startswith('lost base link: odometry lost') and 'last 0.5' in reason, reason
+    assert seq.stalls == 0
+    # no fresh odometry, so the base is never confirmed stopped: the grasp is held
+    while seq.last_result is None and robot.now_s - t_frozen < 15.0:
+        robot.step(0.02)
+        seq.tick(dataclasses.replace(robot.observe(), odom=frozen))
     result = seq.last_result
-    assert result is not None and 'odometry lost' in result.reason, result
-    assert 'last 0.5' in result.reason and seq.stalls == 0
+    assert result.reason == reason and result.aborted_in == 'drive_away', result
+    assert ('gripper', False) not in robot.calls and robot.magnet
+    assert any(n.startswith('grasp held: the base was never confirmed stopped (no fresh '
+                            'odometry') for n in result.notes), result.notes
+    assert 'gripper still attached (base not confirmed stopped)' in result.unresolved
 
 
 def test_stall_is_detected_from_progress_mismatch():
