@@ -115,6 +115,7 @@ door_opener:
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     tick_hz: 50.0
+    teleop_hold_s: 2.0          # base_bridge's teleop_hold_s above
 
 # ---- lifecycle_manager (atrv_bringup) ----
 # Configures, then activates, the lifecycle nodes of bringup.yaml's robot variant, in its order

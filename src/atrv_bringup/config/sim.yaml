@@ -206,6 +206,9 @@ door_opener:
     # (10 Hz) has been seen to pause for 0.5 s there with every process running (cause not
     # found). The robot keeps the 0.5 s default (hardware.yaml).
     odom_timeout_s: 1.0
+    # likewise for the arm driver's 125 Hz /joint_states (arm driver gone after this long)
+    joint_states_timeout_s: 1.0
+    teleop_hold_s: 2.0          # base_bridge's teleop_hold_s above
 
 # ---- lifecycle_manager (atrv_bringup) ----
 # bringup.yaml's sim variant; `door_trials demo` passes node_names and calls ~/startup itself.

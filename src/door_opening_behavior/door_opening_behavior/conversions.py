@@ -89,6 +89,12 @@ def result_status(result: TrialResult):
     return msg
 
 
+def status_level(msg: Any) -> int:
+    """A DiagnosticStatus's level as an int (rclpy gives the byte field as bytes)."""
+    level = msg.level
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
 def status_values(msg: Any) -> dict[str, str]:
     """DiagnosticStatus key-values as a dict (for tests and tools reading the result)."""
     return {kv.key: kv.value for kv in msg.values}

@@ -33,6 +33,7 @@ from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
+from door_opening_behavior.input_watch import ATTACHED, JOINT_STATES, InputWatch, WatchConfig
 from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
@@ -63,8 +64,17 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             'grasp_timeout_s', 'disengage_timeout_s', 'drive_away_timeout_s',
             'release_timeout_s', 'reengage_timeout_s', 'abort_cleanup_timeout_s',
             'release_settle_s', 'odom_timeout_s', 'source_grace_s', 'progress_tolerance_m',
-            'breakaway_joint_tolerance_rad')
+            'breakaway_joint_tolerance_rad', 'odom_late_s', 'stopped_speed_mps',
+            'stopped_turn_rate_radps', 'stopped_dwell_s')
     return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
+
+
+def build_watch_config(p: dict[str, Any]) -> WatchConfig:
+    """Node parameters -> the input watch's WatchConfig (pure)."""
+    keys = ('joint_states_timeout_s', 'attached_timeout_s', 'diagnostics_timeout_s',
+            'recorder_timeout_s', 'teleop_hold_s')
+    # the sequencer's rule for a stall of this process (a tick later than half the timeout)
+    return WatchConfig(stall_gap_s=p['odom_timeout_s'] / 2, **{k: p[k] for k in keys})
 
 
 class _Call:
@@ -118,6 +128,7 @@ class DoorOpenerNode(Node):
         self._source: str | None = None
         self._e_stop: bool | None = None
         self._attached: bool | None = None      # None: no grasp sensor heard from
+        self._watch = InputWatch(build_watch_config(p))
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
@@ -138,6 +149,7 @@ class DoorOpenerNode(Node):
         self.create_subscription(Bool, '/arm/gripper/attached', self._on_attached, latched)
         self.create_subscription(String, '/base/active_source', self._on_source, 10)
         self.create_subscription(Bool, '/e_stop', self._on_e_stop, latched)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
         self.create_service(Trigger, '/door_opening/start', self._on_start)
         self.create_service(Trigger, '/door_opening/start_from_grasp', self._on_start_from_grasp)
         self.create_service(Trigger, '/door_opening/abort', self._on_abort)
@@ -183,20 +195,33 @@ class DoorOpenerNode(Node):
 
     def _on_joints(self, msg: JointState) -> None:
         joints = conversions.joint_state_to_dict(msg)
+        now = self._now_s()
         with self._lock:
             self._joints = {**(self._joints or {}), **joints}
+            self._watch.heard(JOINT_STATES, now)
 
     def _on_clutch(self, msg: Bool) -> None:
         with self._lock:
             self._clutch = bool(msg.data)
 
     def _on_attached(self, msg: Bool) -> None:
+        now = self._now_s()
         with self._lock:
             self._attached = bool(msg.data)
+            self._watch.heard(ATTACHED, now)
 
     def _on_source(self, msg: String) -> None:
+        now = self._now_s()
         with self._lock:
             self._source = msg.data
+            self._watch.source(msg.data, now)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        now = self._now_s()
+        with self._lock:
+            for st in msg.status:
+                self._watch.status(st.name, conversions.status_level(st), st.message,
+                                   conversions.status_values(st), now)
 
     def _on_e_stop(self, msg: Bool) -> None:
         with self._lock:
@@ -204,10 +229,12 @@ class DoorOpenerNode(Node):
 
     def _observe(self) -> Observation:
         with self._lock:
-            return Observation(now_s=self._now_s(), odom=self._odom,
+            now = self._now_s()
+            return Observation(now_s=now, odom=self._odom,
                                joints=dict(self._joints) if self._joints else None,
                                clutch_engaged=self._clutch, active_source=self._source,
-                               e_stop=self._e_stop, grasp_attached=self._attached)
+                               e_stop=self._e_stop, grasp_attached=self._attached,
+                               health=self._watch.health(now))
 
     def _on_start(self, request, response):
         try:

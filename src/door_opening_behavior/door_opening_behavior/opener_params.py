@@ -68,6 +68,24 @@ PARAMS = [
               max=5.0),
     ParamSpec('source_grace_s', D, 1.0, 'time for the base bridge to select autonomy',
               min=0.1, max=10.0),
+    ParamSpec('odom_late_s', D, 0.3, 'odometry older than this is late: the drive-away does '
+              'not speed up or judge progress by it, and it cannot confirm the base stopped',
+              min=0.05, max=5.0),
+    ParamSpec('stopped_speed_mps', D, 0.02, 'the grasp rule: the magnet is released only once '
+              'fresh odometry shows the base below this speed', min=0.001, max=0.2),
+    ParamSpec('stopped_turn_rate_radps', D, 0.05, 'and below this turn rate', min=0.001,
+              max=0.5),
+    ParamSpec('stopped_dwell_s', D, 0.3, 'and for this long', min=0.0, max=5.0),
+    ParamSpec('joint_states_timeout_s', D, 0.5, 'no /joint_states for this long: arm driver '
+              'gone', min=0.05, max=10.0),
+    ParamSpec('attached_timeout_s', D, 3.0, 'no /arm/gripper/attached (republished every '
+              'second) for this long: arm driver gone', min=0.5, max=30.0),
+    ParamSpec('diagnostics_timeout_s', D, 3.0, "no /diagnostics status from arm_driver or "
+              "base_bridge for this long: that driver is gone", min=0.5, max=30.0),
+    ParamSpec('recorder_timeout_s', D, 3.0, 'no trial_recorder status for this long: recorder '
+              'stopped (noted in the result; the trial goes on)', min=0.5, max=30.0),
+    ParamSpec('teleop_hold_s', D, 2.0, "as base_bridge's: a start is refused until this long "
+              'after teleop (or the joystick) was last the active source', min=0.0, max=30.0),
     ParamSpec('progress_tolerance_m', D, 0.15, 'stall/breakaway: travel mismatch allowed',
               min=0.01, max=2.0),
     ParamSpec('breakaway_joint_tolerance_rad', D, 0.17, '', min=0.01, max=1.5),
