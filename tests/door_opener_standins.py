@@ -3,10 +3,11 @@
 The door_opener node is tested on its own against these: real services
 (/arm/clutch/set_engaged, /arm/gripper/set_attached, /arm/halt) and real topics (/odom,
 /base/active_source, /arm/clutch/engaged latched, /joint_states with NaN for free joints,
-/arm/gripper/attached latched as the grasp-contact sensor reports it) offered by the test process
-over DDS. The base is a kinematic unicycle integrating /cmd_vel (the mux: teleop or e-stop wins
-over autonomy); the arm ramps to /arm/command targets and refuses to move with a clutch open. They
-are boundary doubles: the behaviour under test only ever talks to the drivers through these names.
+/arm/gripper/attached latched as the grasp-contact sensor reports it, on a change and every
+second) offered by the test process over DDS. The base is a kinematic unicycle integrating
+/cmd_vel (the mux: teleop or e-stop wins over autonomy); the arm ramps to /arm/command targets
+and refuses to move with a clutch open. They are boundary doubles: the behaviour under test
+only ever talks to the drivers through these names.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 from rosharness import latched_qos, wait_until
 
 JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
+ATTACHED_REPUBLISH_S = 1.0
 
 
 class StandInDrivers:
@@ -47,6 +49,7 @@ class StandInDrivers:
         self.refuse_reengage = False
         self._dt = 1.0 / rate_hz
         self._last = time.monotonic()
+        self._attached_t = -math.inf
         self.odom_pub = node.create_publisher(Odometry, '/odom', 10)
         self.js_pub = node.create_publisher(JointState, '/joint_states', 10)
         self.source_pub = node.create_publisher(String, '/base/active_source', 10)
@@ -144,6 +147,9 @@ class StandInDrivers:
         self.odom_pub.publish(odom)
         self.js_pub.publish(js)
         self.source_pub.publish(String(data=src))
+        if self.attached_pub is not None and now - self._attached_t >= ATTACHED_REPUBLISH_S:
+            self._attached_t = now      # as the arm driver: republished every second
+            self.attached_pub.publish(Bool(data=self.magnet))
 
     # -- test helpers --------------------------------------------------------------------------
     def nonzero_after(self, t_monotonic: float) -> list[tuple[float, float, float]]:
