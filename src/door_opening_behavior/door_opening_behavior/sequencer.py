@@ -15,9 +15,18 @@ Safety rules the code is built around:
 - Every phase has a timeout and a precondition checked on entry; a failure aborts.
 - The moment the base's active source stops being `autonomy` while we hold the base, or an
   e-stop is seen, we stop commanding motion and abort with that reason.
+- The inputs are watched (`input_watch.py`, in `Observation.health`): a lost base link, the
+  arm driver gone or an arm fault (CAN interface, module, I/O bridge) aborts any active phase
+  on the tick it is seen, and the abort names that first cause; a recorder that stopped is
+  noted in the result. A trial is refused while any of them, or the teleop hold, is in force.
+- The grasp rule: the magnet is released only once odometry no older than `odom_late_s` has
+  shown the base still for `stopped_dwell_s`, never while the e-stop latches; without fresh
+  odometry the grasp is held, and the result says so. Late odometry (older than
+  `odom_late_s`, not yet lost) is no stall either: the drive neither speeds up nor judges its
+  progress by it.
 - Aborting commands zero velocity at once and on every tick after, halts an arm move in
-  flight, releases the grasp (or holds it while an e-stop latches a rigid arm), tries to
-  re-engage the clutches, and lists whatever it could not do in the result.
+  flight, releases the grasp by the grasp rule, tries to re-engage the clutches (nothing is
+  sent to an arm driver that is gone), and lists whatever it could not do in the result.
 - Success is claimed only when the kinematic estimate passed the target during a drive-away
   that finished without an abort. Any abort reports `aborted`, never success.
 - The grasp: with a grasp-contact sensor (`Observation.grasp_attached` not None) the grasp
@@ -29,8 +38,10 @@ Safety rules the code is built around:
 The parts: the data types in `trial_types.py`; one trial's state in `trial_state.py` (fresh per
 trial); the phases, one handler class each, in `phases.py`; the abort clean-up stages in
 `abort_cleanup.py`; how the base drives away in `drive_strategy.py` (straight line, course
-correction), with `braking.py` and `breakaway.py`. This module is the engine: start, abort,
-the tick with the rules every phase shares (external stops, timeouts, stalls), and the result.
+correction), with `braking.py` and `breakaway.py`; the inputs' liveness in `input_watch.py`
+(the node feeds it). This module is the engine: start, abort,
+the tick with the rules every phase shares (external stops, input faults, timeouts, stalls),
+and the result.
 """
 
 from __future__ import annotations

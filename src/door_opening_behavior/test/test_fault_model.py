@@ -149,3 +149,14 @@ def test_the_first_cause_is_kept_when_more_follow():
     robot.e_stop = True
     _, result = run(seq, robot)
     assert result.reason == 'CAN interface lost (x)' and result.aborted_in == 'drive_away'
+
+
+def test_an_arm_fault_in_position_arm_aborts_at_once_naming_it_not_a_timeout():
+    seq, robot = started()
+    run(seq, robot, until=_until(Phase.POSITION_ARM))
+    robot.health = InputHealth(arm_fault='CAN interface lost (arm_driver: CAN bus: x)')
+    t_fault = robot.now_s
+    _, result = run(seq, robot)
+    assert result.reason.startswith('CAN interface lost'), result
+    assert result.aborted_in == 'position_arm' and result.trial_s < t_fault + 1.0
+    assert ('halt', None) in robot.calls
