@@ -27,3 +27,12 @@ def test_a_typo_in_the_section_is_named():
     values = {'drive_sped_mps': 0.5}
     with pytest.raises(ParameterError, match='drive_sped_mps'):
         validate(PARAMS, values)
+
+
+@pytest.mark.parametrize('name', ['sim.yaml', 'hardware.yaml'])
+def test_the_teleop_hold_door_opener_waits_out_is_the_bridges(name):
+    """door_opener refuses a start for teleop_hold_s after teleop; shorter than the bridge's
+    hold, a start would be accepted and then find autonomy still held out."""
+    cfg = yaml.safe_load((CONFIG / name).read_text())
+    opener = validate(PARAMS, cfg['door_opener']['ros__parameters'])
+    assert opener['teleop_hold_s'] == cfg['base_bridge']['ros__parameters']['teleop_hold_s']

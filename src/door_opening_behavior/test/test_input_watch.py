@@ -123,3 +123,11 @@ def test_the_teleop_hold_lasts_from_teleop_until_its_hold_after_it():
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match='joint_states_timeout_s'):
         WatchConfig(joint_states_timeout_s=-1.0)
+
+
+def test_a_status_level_reads_as_rclpy_gives_it_and_as_an_int():
+    from types import SimpleNamespace
+
+    from door_opening_behavior.conversions import status_level
+    assert status_level(SimpleNamespace(level=b'\x02')) == ERROR
+    assert status_level(SimpleNamespace(level=1)) == WARN
