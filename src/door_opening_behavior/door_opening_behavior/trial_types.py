@@ -13,8 +13,9 @@ from typing import Protocol
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.input_watch import HEALTHY, InputHealth
 
-# /base/active_source values that mean someone else holds the base
-HELD_BY_OTHERS = ('teleop', 'joystick', 'e_stop')
+# /base/active_source values that mean someone else holds the base ('bumper': a bridge that
+# stops and latches on a bumper contact)
+HELD_BY_OTHERS = ('teleop', 'joystick', 'e_stop', 'bumper')
 
 
 class Phase(StrEnum):

@@ -160,3 +160,11 @@ def test_an_arm_fault_in_position_arm_aborts_at_once_naming_it_not_a_timeout():
     assert result.reason.startswith('CAN interface lost'), result
     assert result.aborted_in == 'position_arm' and result.trial_s < t_fault + 1.0
     assert ('halt', None) in robot.calls
+
+
+def test_a_bumper_stop_reported_by_the_bridge_aborts_at_once_naming_it():
+    seq, robot = driving()
+    robot.active_source = 'bumper'
+    out = seq.tick(robot.observe())
+    assert out.phase is Phase.ABORTED
+    assert seq.trial.abort.reason.startswith('bumper took over the base'), seq.trial.abort
