@@ -188,8 +188,11 @@ def _bag(folder: Path, timeout_s: float = 6.0) -> str:
         except Exception as exc:  # still being written, or unreadable: say which
             last[0] = f'{type(exc).__name__}: {exc}'
             return False
+        if '/door_opening/result' not in topics:   # closed only after the result
+            last[0] = f'readable, no result yet ({len(topics)} topics)'
+            return False
         last[0] = f'readable ({len(topics)} topics)'
-        return '/door_opening/result' in topics
+        return True
     try:
         wait_until(readable, timeout_s, 'the bag readable', poll_s=0.5)
     except (AssertionError, WaitTimeout):
