@@ -90,6 +90,10 @@ def sim_switch(service: str, value: bool) -> Callable[[FullStack], None]:
 def start_under_teleop_hold(stack: FullStack) -> str:
     """Teleop drives (a zero twist) until the bridge selects it, then lets go: while its hold
     lasts (2 s, as the bridge's), the start is refused, saying teleop, and nothing starts."""
+    # door_opener must have heard the bridge for a while (matched, odometry flowing) to know
+    # of the teleop at all: /odom at the probe for 2 s
+    t_first, _ = stack.odom.wait_for_stamped(lambda m: True, 30.0, '/odom')
+    stack.odom.wait_for(lambda m: True, 5.0, '/odom for 2 s', after=t_first + 2.0)
     pub = stack.probe.publisher('/teleop/cmd_vel', Twist)
     t0 = time.monotonic()
 
@@ -99,7 +103,13 @@ def start_under_teleop_hold(stack: FullStack) -> str:
     wait_until(teleop_selected, 15.0, 'teleop selected', poll_s=0.05)
     stack.source.wait_for(lambda m: m.data != 'teleop', 3.0, 'teleop let go',
                           after=time.monotonic())
-    reply = stack.probe.call(START, Trigger, timeout_s=5.0)
+    replies = []
+
+    def answered() -> bool:
+        replies.append(stack.probe.call(START, Trigger, timeout_s=5.0))
+        return replies[-1].success or not replies[-1].message.startswith(NOT_READY)
+    wait_until(answered, 2.0, 'a start refused for more than readiness', poll_s=0.1)
+    reply = replies[-1]
     assert not reply.success and 'teleop' in reply.message, reply.message
     assert stack.phases.latest().data == 'idle'
     return reply.message
