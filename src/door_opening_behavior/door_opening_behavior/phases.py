@@ -426,10 +426,11 @@ class DriveAway(PhaseHandler):
     def _breakaway(self, trial: TrialState, drive: DriveState, obs: Observation,
                    est: DoorEstimate | None, travel_m: float, dt_s: float,
                    late: bool) -> str | None:
-        odometry_current = not late
-        if late:
-            # a base link that went quiet is not a stall: the odometry says nothing new, so
-            # judge nothing by it, and take up the drive from it once it answers again
+        odometry_current = not late and obs.active_source == 'autonomy'
+        if not odometry_current:
+            # A base link that went quiet, or a bridge that stopped following our commands
+            # (source 'none': they reached it late), is no stall of the door: judge nothing by
+            # the odometry meanwhile, and take up the drive from it once both are back.
             trial.rebase_progress = True
         elif trial.rebase_progress:
             if obs.odom.received_s < trial.resumed_s:

@@ -168,3 +168,16 @@ def test_a_bumper_stop_reported_by_the_bridge_aborts_at_once_naming_it():
     out = seq.tick(robot.observe())
     assert out.phase is Phase.ABORTED
     assert seq.trial.abort.reason.startswith('bumper took over the base'), seq.trial.abort
+
+
+def test_a_bridge_that_drops_our_commands_for_a_moment_is_no_stall():
+    """Our commands reach the bridge late (a loaded machine): it selects 'none' and stops the
+    base for 0.8 s, then follows again. The progress model, which counted the commanded speed,
+    must not call that a stall or breakaway."""
+    seq, robot = driving(drive_speed_mps=1.0)
+    robot.bridge_lost, robot.active_source = True, 'none'
+    run(seq, robot, max_s=0.8)
+    assert seq.phase is Phase.DRIVE_AWAY and abs(robot.v) < 0.2
+    robot.bridge_lost = False
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
