@@ -39,7 +39,7 @@ START = '/door_opening/start_from_grasp'
 NOT_READY = ('not ready', 'no /odom', 'no plan from the grasp: arm joint angles unknown')
 INJECT_AT_MPS = 0.3
 STOPPED_MPS = 0.02
-CLEANUP_TIMEOUT_S = 3.0      # door_opener's abort_cleanup_timeout_s in the matrix
+CLEANUP_TIMEOUT_S = 5.0      # door_opener's abort_cleanup_timeout_s in the matrix
 
 
 @dataclass(frozen=True)
