@@ -30,8 +30,21 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+# A stamp at most this much older than its arrival is the bridge's clock (the same machine's):
+# odometry is then as old as its stamp. Otherwise (no stamp, another clock) it is as old as its
+# arrival.
+MAX_STAMP_LAG_S = 2.0
+
+
 def odom_to_sample(msg: Any, received_s: float) -> OdomSample | None:
-    """nav_msgs/Odometry -> OdomSample; None if any used field is not finite."""
+    """nav_msgs/Odometry -> OdomSample; None if any used field is not finite.
+
+    Its time is the message's stamp when that is plausible: a sample that waited in a queue
+    (this process starved on a loaded machine) is as old as what it says, not fresh."""
+    stamp = msg.header.stamp
+    stamp_s = stamp.sec + stamp.nanosec * 1e-9
+    if 0.0 <= received_s - stamp_s <= MAX_STAMP_LAG_S:
+        received_s = stamp_s
     p = msg.pose.pose.position
     q = msg.pose.pose.orientation
     t = msg.twist.twist

@@ -131,3 +131,20 @@ def test_a_status_level_reads_as_rclpy_gives_it_and_as_an_int():
     from door_opening_behavior.conversions import status_level
     assert status_level(SimpleNamespace(level=b'\x02')) == ERROR
     assert status_level(SimpleNamespace(level=1)) == WARN
+
+
+def _odom(stamp_s: float):
+    from types import SimpleNamespace as NS
+    sec = int(stamp_s)
+    return NS(header=NS(stamp=NS(sec=sec, nanosec=int((stamp_s - sec) * 1e9))),
+              pose=NS(pose=NS(position=NS(x=1.0, y=2.0, z=0.0),
+                              orientation=NS(x=0.0, y=0.0, z=0.0, w=1.0))),
+              twist=NS(twist=NS(linear=NS(x=0.5), angular=NS(z=0.0))))
+
+
+def test_odometry_is_as_old_as_its_stamp_when_the_stamp_is_this_clocks():
+    from door_opening_behavior.conversions import odom_to_sample
+    assert odom_to_sample(_odom(99.6), 100.0).received_s == pytest.approx(99.6)
+    # no stamp, or another machine's clock: as old as its arrival
+    assert odom_to_sample(_odom(0.0), 100.0).received_s == 100.0
+    assert odom_to_sample(_odom(100.5), 100.0).received_s == 100.0
