@@ -128,6 +128,7 @@ door_opener:
     # odometry takes the default 0.5 mm
     workspace_margin_m: 0.03
     tick_hz: 50.0
+    teleop_hold_s: 2.0          # base_bridge's teleop_hold_s above
 
 # ---- trial_watchdog (atrv_bringup) ----
 # Latches /e_stop when door_opener falls silent mid-trial (not idle/done).

@@ -15,9 +15,18 @@ Safety rules the code is built around:
 - Every phase has a timeout and a precondition checked on entry; a failure aborts.
 - The moment the base's active source stops being `autonomy` while we hold the base, or an
   e-stop is seen, we stop commanding motion and abort with that reason.
+- The inputs are watched (`input_watch.py`, in `Observation.health`): a lost base link, the
+  arm driver gone or an arm fault (CAN interface, module, I/O bridge) aborts any active phase
+  on the tick it is seen, and the abort names that first cause; a recorder that stopped is
+  noted in the result. A trial is refused while any of them, or the teleop hold, is in force.
+- The grasp rule: the magnet is released only once odometry no older than `odom_late_s` has
+  shown the base still for `stopped_dwell_s`, never while the e-stop latches; without fresh
+  odometry the grasp is held, and the result says so. Late odometry (older than
+  `odom_late_s`, not yet lost) is no stall either: the drive neither speeds up nor judges its
+  progress by it.
 - Aborting commands zero velocity at once and on every tick after, halts an arm move in
-  flight, releases the grasp (or holds it while an e-stop latches a rigid arm), tries to
-  re-engage the clutches, and lists whatever it could not do in the result.
+  flight, releases the grasp by the grasp rule, tries to re-engage the clutches (nothing is
+  sent to an arm driver that is gone), and lists whatever it could not do in the result.
 - Success is claimed only when the kinematic estimate passed the target during a drive-away
   that finished without an abort. Any abort reports `aborted`, never success.
 - The grasp: with a grasp-contact sensor (`Observation.grasp_attached` not None) the grasp
@@ -29,8 +38,10 @@ Safety rules the code is built around:
 The parts: the data types in `trial_types.py`; one trial's state in `trial_state.py` (fresh per
 trial); the phases, one handler class each, in `phases.py`; the abort clean-up stages in
 `abort_cleanup.py`; how the base drives away in `drive_strategy.py` (straight line, course
-correction), with `braking.py` and `breakaway.py`. This module is the engine: start, abort,
-the tick with the rules every phase shares (external stops, timeouts, stalls), and the result.
+correction), with `braking.py` and `breakaway.py`; the inputs' liveness in `input_watch.py`
+(the node feeds it). This module is the engine: start, abort,
+the tick with the rules every phase shares (external stops, input faults, timeouts, stalls),
+and the result.
 """
 
 from __future__ import annotations
@@ -127,6 +138,12 @@ class Sequencer:
             return 'e-stop is active'
         if obs.active_source in HELD_BY_OTHERS:
             return f'base is held by {obs.active_source}'
+        health = obs.health
+        if health.held_by is not None:
+            return (f'base is held by {health.held_by}: the {health.held_by} hold keeps '
+                    f'autonomy out for {health.hold_left_s:.1f} s more')
+        if health.trial_fault is not None:
+            return f'not ready: {health.trial_fault}'
         return None
 
     def start(self, plan: TrialPlan, obs: Observation) -> tuple[bool, str]:
@@ -193,6 +210,8 @@ class Sequencer:
         finished_before = self.last_result
         if self.phase in ACTIVE and gap > self.config.odom_timeout_s / 2:
             self._note_stall(gap, now)
+        if self.busy:
+            self._note_recorder(obs)
         if self.phase is Phase.ABORTED and self.busy:
             tick_abort(self, obs)
         elif self.phase in ACTIVE:
@@ -224,6 +243,8 @@ class Sequencer:
         cfg, hold = self.config, self.trial.hold
         if obs.e_stop:
             return 'e-stop active'
+        if obs.health.trial_fault is not None:
+            return obs.health.trial_fault
         if self.phase in HOLDS_BASE:
             src = obs.active_source
             if src == 'autonomy':
@@ -242,10 +263,13 @@ class Sequencer:
             elif hold.asked_s is not None and obs.now_s - hold.asked_s > cfg.source_grace_s:
                 return (f'base bridge did not select autonomy within {cfg.source_grace_s:.1f} s '
                         f'(active source {src!r})')
-        if self.phase in MOVES_BASE and self._odom_lost(obs):
+        needs_odom = self.phase in MOVES_BASE or (self.phase is Phase.RELEASE
+                                                   and self.trial.arm.grasp_on)
+        if needs_odom and self._odom_lost(obs):
             last = ('none received' if obs.odom is None
                     else f'last {obs.now_s - obs.odom.received_s:.2f} s ago')
-            return f'odometry lost (no /odom within {cfg.odom_timeout_s:.2f} s; {last})'
+            return (f'lost base link: odometry lost (no /odom within '
+                    f'{cfg.odom_timeout_s:.2f} s; {last})')
         return None
 
     def _odom_lost(self, obs: Observation) -> bool:
@@ -258,6 +282,14 @@ class Sequencer:
         """
         timeout_s = self.config.odom_timeout_s
         return not obs.odom_fresh(timeout_s) and obs.now_s - self.trial.resumed_s > timeout_s
+
+    def _note_recorder(self, obs: Observation) -> None:
+        """A recorder that stopped is noted once, not a reason to abort: the drive is safer
+        finished (or aborted for its own reasons) than cut short for a missing record."""
+        trial = self.trial
+        if obs.health.recorder is not None and not trial.recorder_noted:
+            trial.recorder_noted = True
+            trial.notes.append(f'{obs.health.recorder} in {self.phase.value}')
 
     def _note_stall(self, gap_s: float, now_s: float) -> None:
         trial = self.trial
