@@ -69,12 +69,7 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
         runner.node.create_subscription(JointState, '/sim/ground_truth', on_truth, 100)
         runner.node.create_subscription(String, '/door_opening/phase', on_phase, _LATCHED)
         stack.start(runner.is_up, runner.startup)
-        deadline = time.monotonic() + 60.0
-        while True:
-            ok, message = runner.start_trial()
-            if ok or not message.startswith('not ready') or time.monotonic() > deadline:
-                break
-            time.sleep(0.2)
+        ok, message = runner.start_trial_when_ready(60.0)
         if not ok:
             raise StackError('door_opener', f'refused: {message}')
         t_start = time.monotonic()

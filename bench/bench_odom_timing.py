@@ -96,12 +96,7 @@ def main() -> int:
             runner.node.create_subscription(Odometry, '/odom', on_odom, 100)
             runner.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
             stack.start(runner.is_up, runner.startup)
-            deadline = time.monotonic() + 60.0
-            while True:
-                ok, message = runner.start_trial()
-                if ok or not message.startswith('not ready') or time.monotonic() > deadline:
-                    break
-                time.sleep(0.2)
+            ok, message = runner.start_trial_when_ready(60.0)
             if not ok:
                 raise StackError('door_opener', f'refused: {message}')
             t_start = time.monotonic()

@@ -23,7 +23,7 @@ from std_srvs.srv import SetBool, Trigger
 from atrv_common.node_main import run_node
 from atrv_common.params import ParameterError, ParamSpec
 from atrv_common.ros_params import declare_params
-from atrv_sim.arm_wiring import WIRING_PARAM_SPECS, wiring_from_params
+from atrv_sim.arm_wiring import ARM_DEVICE_PARAM_SPECS, WIRING_PARAM_SPECS, wiring_from_params
 from atrv_sim.firmata_emulator import FirmataEmulator
 from atrv_sim.plant import KinematicArm
 from atrv_sim.powercube_emulator import (
@@ -51,14 +51,7 @@ PARAM_SPECS = [
     ParamSpec('spring_time_constant_s', 'double', 0.3, 'torsion spring return lag', min=0.01),
     ParamSpec('step_rate_hz', 'double', 200.0, 'plant step rate', min=10.0, max=2000.0),
     ParamSpec('ground_truth_rate_hz', 'double', 50.0, '/sim/ground_truth rate', min=1.0),
-    ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
-              'the module /sim/fault/silent_module silences'),
-    ParamSpec('module_watchdog_timeout_s', 'double', 0.25,
-              'a module whose watchdog is armed stops this long after the last refresh',
-              min=0.01, max=10.0),
-    ParamSpec('firmata_boot_s', 'double', 2.0,
-              'the Firmata board resets when its port is opened and boots this long '
-              '(bootloader + version blink; an Arduino takes 1-3 s)', min=0.0, max=10.0),
+    *ARM_DEVICE_PARAM_SPECS,
 ]
 
 

@@ -24,6 +24,18 @@ DRIVER_SECTION = 'arm_driver'
 SIM_PARAMS = 'sim.yaml'
 
 # The parameters of sim_world and arm_emulator that say where the wiring is.
+# The emulated devices' own behaviour (not wiring), the same in sim_world and arm_emulator.
+ARM_DEVICE_PARAM_SPECS = [
+    ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
+              'the module /sim/fault/silent_module silences'),
+    ParamSpec('module_watchdog_timeout_s', 'double', 0.25,
+              'a module whose watchdog is armed stops this long after the last refresh',
+              min=0.01, max=10.0),
+    ParamSpec('firmata_boot_s', 'double', 2.0,
+              'the Firmata board resets when its port is opened and boots this long '
+              '(bootloader + version blink; an Arduino takes 1-3 s)', min=0.0, max=10.0),
+]
+
 WIRING_PARAM_SPECS = [
     ParamSpec('driver_params_file', 'string', '',
               'params file whose arm driver section wires the PowerCube modules and the Firmata '

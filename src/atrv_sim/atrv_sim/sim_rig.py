@@ -20,7 +20,12 @@ from pathlib import Path
 from atrv_common.config_files import config_file_parameter
 from atrv_common.params import ParameterError, ParamSpec
 from atrv_common.profiles import ObjectProfile, RobotGeometry, load_object, load_robot_geometry
-from atrv_sim.arm_wiring import WIRING_PARAM_SPECS, ArmWiring, wiring_from_params
+from atrv_sim.arm_wiring import (
+    ARM_DEVICE_PARAM_SPECS,
+    WIRING_PARAM_SPECS,
+    ArmWiring,
+    wiring_from_params,
+)
 from atrv_sim.firmata_emulator import FirmataEmulator
 from atrv_sim.powercube_emulator import (
     PowerCubeEmulator,
@@ -309,14 +314,7 @@ PARAM_SPECS = [
     ParamSpec('max_pos_rad', 'double_array', list(ArmBusConfig.max_pos_rad), 'soft limit'),
     ParamSpec('homing_vel_radps', 'double', 0.6, 'homing speed', min=0.01),
     ParamSpec('homed_at_start', 'bool', False, 'modules report homed at power-on'),
-    ParamSpec('module_watchdog_timeout_s', 'double', 0.25,
-              'a module whose watchdog is armed stops this long after the last refresh',
-              min=0.01, max=10.0),
-    ParamSpec('firmata_boot_s', 'double', 2.0,
-              'the Firmata board resets when its port is opened and boots this long '
-              '(bootloader + version blink; an Arduino takes 1-3 s)', min=0.0, max=10.0),
-    ParamSpec('silent_module_joint', 'string', 'wrist_yaw_joint',
-              'the module /sim/fault/silent_module silences'),
+    *ARM_DEVICE_PARAM_SPECS,
 ]
 
 

@@ -196,16 +196,16 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
             raise StackError('trial_recorder', 'never reported the current phase: its '
                              '/door_opening/phase subscription did not match in time')
         time.sleep(0.1)
-    said = ''
-    while True:
+    said = ['']
+
+    def waiting(message: str) -> None:
         stack.check_alive()
-        ok, message = runner.start_trial()
-        if ok or not message.startswith('not ready') or time.monotonic() > ready_deadline:
-            break
-        if message != said:
+        if message != said[0]:
             print(f'[{label}] waiting: {message}', flush=True)
-            said = message
-        time.sleep(0.2)
+            said[0] = message
+    stack.check_alive()
+    ok, message = runner.start_trial_when_ready(max(0.0, ready_deadline - time.monotonic()),
+                                                waiting)
     if not ok:
         raise TrialRefused(message)
     t0 = time.monotonic()

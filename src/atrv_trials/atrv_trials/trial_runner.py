@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -121,6 +122,21 @@ class TrialRunner(SpunNode):
         if began:
             return True, f'(reply lost; door_opener went to {began[0]!r})'
         return False, '/door_opening/start did not answer'
+
+    def start_trial_when_ready(self, ready_timeout_s: float,
+                               on_wait: Callable[[str], None] | None = None,
+                               poll_s: float = 0.2) -> tuple[bool, str]:
+        """start_trial, asked again while door_opener answers 'not ready: ...' (its inputs are
+        still coming up) for at most ready_timeout_s; any other answer is final. on_wait hears
+        each 'not ready' answer (e.g. to check the stack is alive and say why it waits)."""
+        deadline = time.monotonic() + ready_timeout_s
+        while True:
+            ok, message = self.start_trial()
+            if ok or not message.startswith('not ready') or time.monotonic() > deadline:
+                return ok, message
+            if on_wait is not None:
+                on_wait(message)
+            time.sleep(poll_s)
 
     def snapshot(self) -> tuple[str | None, float | None]:
         with self.lock:
