@@ -39,7 +39,10 @@ from atrv_trials.trial_stack import (
 from door_opening_behavior.kinematics import success_threshold
 
 
-def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
+def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, object]:
+    """One trial on a fresh stack: the result's figures, plus `phases` (each phase entered,
+    with its wall-clock time since the start service answered) and `success_truth_s` (the
+    ground truth passing the target, since the start)."""
     repo = Path.cwd()
     params_file = config_file('sim.yaml')
     params = stack_parameters(params_file, {'door_opener': {'object_profile': name}},
@@ -71,13 +74,13 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
         stack.start(runner.is_up, runner.startup)
         deadline = time.monotonic() + 60.0
         while True:
+            t_start = time.monotonic()
             ok, message = runner.start_trial()
             if ok or not message.startswith('not ready') or time.monotonic() > deadline:
                 break
             time.sleep(0.2)
         if not ok:
             raise StackError('door_opener', f'refused: {message}')
-        t_start = time.monotonic()
         while runner.result_stamp <= t_start:
             stack.check_alive()
             if time.monotonic() - t_start > timeout_s:
@@ -89,6 +92,7 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
             t_drive = next(t for t, p in phases if t >= t_start and p == 'drive_away')
             crossed = next((t for t, v in truth if t >= t_drive and v >= target), math.nan)
             peak = max(v for t, v in truth if t >= t_start)
+            entered = [(t - t_start, p) for t, p in phases if t >= t_start]
         unit = 'm' if profile.kind == 'drawer' else 'rad'
         return {'object': name, 'outcome': kv['outcome'], 'planned': message,
                 'to_success_truth_s': crossed - t_drive,
@@ -97,7 +101,8 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, float | str]:
                 'trial_s': t_result - t_start, 'trial_reported_s': float(kv['trial_s']),
                 'peak_truth': peak, 'max_estimate': float(kv[f'max_opening_{unit}']),
                 'predicted_max': float(kv[f'predicted_max_opening_{unit}'] or 'nan'),
-                'target': target, 'unit': unit}
+                'target': target, 'unit': unit, 'phases': entered,
+                'success_truth_s': crossed - t_start}
     finally:
         if runner is not None:
             runner.close()

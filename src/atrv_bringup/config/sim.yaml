@@ -192,9 +192,11 @@ door_opener:
     drive_speed_mps: 1.0
     drive_accel_mps2: 1.0
     course_correction: false
-    approach_speed_mps: 0.4
-    approach_accel_mps2: 0.5
-    approach_turn_rate_radps: 0.6
+    # the approach at base_bridge's limits above (its turn acceleration a little below)
+    approach_speed_mps: 1.0
+    approach_accel_mps2: 1.0
+    approach_turn_rate_radps: 1.0
+    approach_turn_accel_radps2: 2.5
     # position_arm re-aims the magnet at the handle from where the base stopped; that takes up
     # about a centimetre at the planner's grasp poses (docs/robot-setup.md)
     approach_position_tolerance_m: 0.005

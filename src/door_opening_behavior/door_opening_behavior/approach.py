@@ -1,10 +1,14 @@
-"""Skid-steer approach: turn in place, drive straight, turn in place, closed on odometry.
+"""Skid-steer approach to a goal pose, closed on odometry.
 
-A skid-steer base cannot move sideways, so the only honest way to reach a pose is to point at
-it, drive there, and turn to the final heading. Each stage runs on the measured pose (odometry
-feedback), not on dead reckoning of our own commands: the drive stage steers back onto the line
-and the final check re-plans when the base ended off target. Speeds follow a trapezoid with the
-configured acceleration, so the controller can stop at the goal without overshooting.
+A skid-steer base cannot move sideways. Two ways to reach a pose are here:
+- `SmoothApproach` (the trial's): one path planned from the start pose, a turn in place to a
+  chosen heading, then Dubins segments (arc, straight, arc of a bounded radius, driven forward
+  or backing up) onto the goal's line and a straight last stretch along it into the goal. The
+  path is followed at the speed, turn rate and acceleration limits (slower only where an arc's
+  curvature needs it and while braking into the goal), steering on the measured pose.
+- `TurnDriveTurn` / `ApproachPath`: point at the goal, drive there, turn to its heading.
+Each runs on the measured pose (odometry feedback), not on dead reckoning of our own commands,
+and re-plans from where the base stopped when it ended off target.
 
 Pure: no ROS, no clock; the caller passes the pose and the tick length.
 """
@@ -12,7 +16,8 @@ Pure: no ROS, no clock; the caller passes the pose and the tick length.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from enum import StrEnum
 
 from door_opening_behavior.braking import ramp, stopping_speed_mps
@@ -79,6 +84,23 @@ class ApproachConfig:
     # ApproachPath without an explicit pre-goal: the last `standoff_m` into the goal is a
     # straight drive along the goal's heading.
     standoff_m: float = 0.0
+    # SmoothApproach: the tightest arc (m), the straight last stretch along the goal's line (m),
+    # the headings tried for the first turn in place (every `start_heading_step_rad`), the
+    # speed floor of the braking into the goal, and the path sampling for planning and tracking.
+    path_radius_m: float = 0.5
+    final_straight_m: float = 0.5
+    start_heading_step_rad: float = math.radians(5.0)
+    path_sample_m: float = 0.01
+    # Tracking: steer to a heading atan(lateral_gain * lateral error) back onto the path.
+    lateral_gain_per_m: float = 4.0
+    path_heading_gain_per_s: float = 3.0
+    # Intermediate turns in place end this close to the path's heading (the tracker takes up
+    # the rest); a cusp counts as reached this close.
+    path_heading_tolerance_rad: float = math.radians(2.0)
+    cusp_tolerance_m: float = 0.02
+    transition_heading_rad: float = 0.05
+    # the feed-forward curvature is the path's this long ahead (the base's turn rate lags)
+    curvature_lookahead_s: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ('max_speed_mps', 'max_accel_mps2', 'max_turn_rate_radps',
@@ -298,3 +320,371 @@ class ApproachPath:
             self._at_waypoint = True
             return DriveCommand(0.0, 0.0, Stage.WAYPOINT)
         return cmd
+
+
+# -- the smooth approach ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Segment:
+    """One piece of a path from `start`: a turn in place by `turn_rad` (`direction` 0), or a
+    drive of `length_m` forward (`direction` 1) or backing up (-1) with the heading turning by
+    `curvature_per_m` (CCW positive) per metre driven."""
+
+    start: Pose2D
+    direction: int
+    length_m: float = 0.0
+    curvature_per_m: float = 0.0
+    turn_rad: float = 0.0
+
+    def pose_at(self, s_m: float) -> Pose2D:
+        """The pose `s_m` into a drive (clamped to the segment); a turn's end for a turn."""
+        if self.direction == 0:
+            return Pose2D(self.start.x_m, self.start.y_m,
+                          wrap_angle(self.start.yaw_rad + self.turn_rad))
+        s = min(max(s_m, 0.0), self.length_m)
+        k = self.curvature_per_m
+        travel0 = self.start.yaw_rad + (math.pi if self.direction < 0 else 0.0)
+        if abs(k) < 1e-9:
+            dx, dy = s * math.cos(travel0), s * math.sin(travel0)
+        else:
+            dx = (math.sin(travel0 + k * s) - math.sin(travel0)) / k
+            dy = -(math.cos(travel0 + k * s) - math.cos(travel0)) / k
+        return Pose2D(self.start.x_m + dx, self.start.y_m + dy,
+                      wrap_angle(self.start.yaw_rad + k * s))
+
+    @property
+    def end(self) -> Pose2D:
+        return self.pose_at(self.length_m)
+
+
+def _mod2pi(angle_rad: float) -> float:
+    return angle_rad % (2.0 * math.pi)
+
+
+def _dubins_words(x0: float, y0: float, h0: float, x1: float, y1: float, h1: float,
+                  radius_m: float) -> list[list[tuple[float, float]]]:
+    """The four arc-straight-arc Dubins paths (LSL, RSR, LSR, RSL) of a forward car from
+    (x0, y0, heading h0) to (x1, y1, h1), each as [(length_m, curvature_per_m)] * 3."""
+    r, k = radius_m, 1.0 / radius_m
+    out = []
+
+    def centre(x, y, h, side):   # side +1: left (CCW) circle, -1: right
+        return x - side * r * math.sin(h), y + side * r * math.cos(h)
+
+    for a, b in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        c0, c1 = centre(x0, y0, h0, a), centre(x1, y1, h1, b)
+        dx, dy = c1[0] - c0[0], c1[1] - c0[1]
+        dist = math.hypot(dx, dy)
+        theta_c = math.atan2(dy, dx)
+        if a == b:
+            straight, theta = dist, theta_c
+        else:
+            if dist < 2.0 * r:
+                continue
+            straight = math.sqrt(max(0.0, dist * dist - 4.0 * r * r))
+            theta = theta_c + a * math.atan2(2.0 * r, straight)
+        first = _mod2pi(a * (theta - h0))
+        last = _mod2pi(b * (h1 - theta))
+        out.append([(r * first, a * k), (straight, 0.0), (r * last, b * k)])
+    return out
+
+
+def _turn_time_s(angle_rad: float, cfg: ApproachConfig) -> float:
+    a = abs(angle_rad)
+    if a < 1e-9:
+        return 0.0
+    w, alpha = cfg.max_turn_rate_radps, cfg.max_turn_accel_radps2
+    if a < w * w / alpha:
+        return 2.0 * math.sqrt(a / alpha)
+    return a / w + w / alpha
+
+
+def path_time_s(path: list[Segment], cfg: ApproachConfig) -> float:
+    """A quick estimate of the time to drive `path` (for ranking candidates): turns at the turn
+    rate limit, drives at the speed or the arc's turn rate limit, a start and a stop for every
+    run of drives in one direction."""
+    total, last_dir = 0.0, 0
+    for seg in path:
+        if seg.direction == 0:
+            total += _turn_time_s(seg.turn_rad, cfg)
+            last_dir = 0
+            continue
+        if seg.length_m <= 1e-9:
+            continue
+        v = cfg.max_speed_mps
+        if abs(seg.curvature_per_m) > 1e-9:
+            v = min(v, cfg.max_turn_rate_radps / abs(seg.curvature_per_m))
+        total += seg.length_m / v
+        if seg.direction != last_dir:
+            total += cfg.max_speed_mps / cfg.max_accel_mps2 * (1.0 + 1.0 / cfg.brake_fraction)
+        last_dir = seg.direction
+    return total
+
+
+def path_poses(path: list[Segment], step_m: float, step_rad: float = 0.1):
+    """Poses along the path, every `step_m` of a drive and `step_rad` of a turn."""
+    for seg in path:
+        if seg.direction == 0:
+            n = max(1, int(math.ceil(abs(seg.turn_rad) / step_rad)))
+            for i in range(n + 1):
+                yield Pose2D(seg.start.x_m, seg.start.y_m,
+                             wrap_angle(seg.start.yaw_rad + seg.turn_rad * i / n))
+        else:
+            n = max(1, int(math.ceil(seg.length_m / step_m)))
+            for i in range(n + 1):
+                yield seg.pose_at(seg.length_m * i / n)
+
+
+def plan_smooth_path(start: Pose2D, goal: Pose2D, config: ApproachConfig | None = None,
+                     clear: Callable[[Pose2D], bool] | None = None,
+                     final_direction: int = -1, max_candidates: int = 60
+                     ) -> list[Segment] | None:
+    """The quickest path (by `path_time_s`) from `start` to `goal` of the form: a turn in place
+    to one of the tried headings, Dubins arc-straight-arc driven forward or backing up to the
+    start of the last stretch, a straight `final_straight_m` into the goal along its heading
+    (`final_direction` -1: backing up, the rear first). `clear(pose)`: whether the base may be
+    at a pose (every pose along the path is checked); None if none of the `max_candidates`
+    quickest is clear."""
+    cfg = config or ApproachConfig()
+    lead = goal.compose(Pose2D(-final_direction * cfg.final_straight_m, 0.0, 0.0))
+    final = Segment(lead, final_direction, cfg.final_straight_m)
+    n = max(1, int(round(2.0 * math.pi / cfg.start_heading_step_rad)))
+    candidates: list[tuple[float, list[Segment]]] = []
+    for i in range(n):
+        turn = wrap_angle(2.0 * math.pi * i / n)
+        heading = wrap_angle(start.yaw_rad + turn)
+        for direction in (1, -1):
+            flip = math.pi if direction < 0 else 0.0
+            for word in _dubins_words(start.x_m, start.y_m, heading + flip, lead.x_m, lead.y_m,
+                                      goal.yaw_rad + flip, cfg.path_radius_m):
+                path = [Segment(start, 0, turn_rad=turn)] if abs(turn) > 1e-9 else []
+                pose = Pose2D(start.x_m, start.y_m, heading)
+                for length, curvature in word:
+                    if length > 1e-6:
+                        path.append(Segment(pose, direction, length, curvature))
+                        pose = path[-1].end
+                if pose.distance_to(lead) > 1e-3 or \
+                        abs(wrap_angle(pose.yaw_rad - lead.yaw_rad)) > 1e-3:
+                    continue              # not a solution (numerically degenerate word)
+                path.append(final)
+                candidates.append((path_time_s(path, cfg), path))
+    candidates.sort(key=lambda c: c[0])
+    if clear is not None and not (clear(goal) and clear(lead)):
+        return None
+    for _, path in candidates[:max_candidates]:
+        if clear is None or all(clear(p) for p in path_poses(path, 0.02)):
+            return path
+    return None
+
+
+@dataclass
+class _Run:
+    """Consecutive drives in one direction, sampled for tracking: s, pose, curvature, and the
+    top speed there (the arcs' turn rate limit, reached and left at the acceleration limit;
+    braking into the run's end is the tracker's)."""
+
+    direction: int
+    s: list[float] = field(default_factory=list)
+    poses: list[Pose2D] = field(default_factory=list)
+    curvature: list[float] = field(default_factory=list)
+    speed: list[float] = field(default_factory=list)
+
+    @property
+    def length_m(self) -> float:
+        return self.s[-1] if self.s else 0.0
+
+
+def _sample_run(segments: list[Segment], cfg: ApproachConfig) -> _Run:
+    run = _Run(segments[0].direction)
+    offset = 0.0
+    for seg in segments:
+        n = max(1, int(math.ceil(seg.length_m / cfg.path_sample_m)))
+        for i in range(0 if not run.s else 1, n + 1):
+            s = seg.length_m * i / n
+            run.s.append(offset + s)
+            run.poses.append(seg.pose_at(s))
+            run.curvature.append(seg.curvature_per_m)
+        offset += seg.length_m
+    limit = []
+    for k in run.curvature:
+        v = cfg.max_speed_mps
+        if abs(k) > 1e-9:
+            v = min(v, cfg.max_turn_rate_radps / abs(k))
+        limit.append(v)
+    # where the curvature changes the turn rate must follow at its acceleration limit: slow
+    # down so that the heading lags the path by no more than `transition_heading_rad` there
+    for i in range(1, len(limit)):
+        jump = abs(run.curvature[i] - run.curvature[i - 1])
+        if jump > 1e-9:
+            v = math.sqrt(2.0 * cfg.max_turn_accel_radps2 * cfg.transition_heading_rad) / jump
+            limit[i - 1] = min(limit[i - 1], v)
+            limit[i] = min(limit[i], v)
+    # the limits may not be left faster than the acceleration allows
+    for i in range(1, len(limit)):
+        ds = run.s[i] - run.s[i - 1]
+        limit[i] = min(limit[i], math.sqrt(limit[i - 1] ** 2 + 2 * cfg.max_accel_mps2 * ds))
+    for i in range(len(limit) - 2, -1, -1):
+        ds = run.s[i + 1] - run.s[i]
+        limit[i] = min(limit[i], math.sqrt(limit[i + 1] ** 2 + 2 * cfg.max_accel_mps2 * ds))
+    run.speed = limit
+    return run
+
+
+class SmoothApproach:
+    """Follow a `plan_smooth_path` path into `goal` on the measured pose; same `update()`
+    interface as TurnDriveTurn. A turn in place runs to within `path_heading_tolerance_rad`; a
+    run of drives tracks the sampled path (feed-forward curvature, steering onto the path)
+    at its speed profile and ends at rest at its end. At the goal, a heading still off is
+    turned in place; a position still off re-plans from there (`max_replans`)."""
+
+    def __init__(self, goal: Pose2D, path: list[Segment], config: ApproachConfig | None = None,
+                 clear: Callable[[Pose2D], bool] | None = None) -> None:
+        self.goal = goal
+        self.config = config or ApproachConfig()
+        self.clear = clear
+        self.path = path
+        self.replans = 0
+        self.failure = ''
+        self.stage = Stage.TURN_TO_PATH
+        self._v = 0.0
+        self._w = 0.0
+        self._last_pose: Pose2D | None = None
+        self._load(path)
+
+    def _load(self, path: list[Segment]) -> None:
+        """Split the path into steps: turns in place, and runs of drives in one direction."""
+        self._steps: list[Segment | _Run] = []
+        group: list[Segment] = []
+        for seg in path:
+            if seg.direction != 0 and group and group[0].direction == seg.direction:
+                group.append(seg)
+                continue
+            if group:
+                self._steps.append(group)
+                group = []
+            if seg.direction == 0:
+                self._steps.append(seg)
+            else:
+                group = [seg]
+        if group:
+            self._steps.append(group)
+        self._steps = [_sample_run(st, self.config) if isinstance(st, list) else st
+                       for st in self._steps]
+        self._step = 0
+        self._index = 0
+        self._ending = False
+
+    def _moving(self, pose: Pose2D, dt_s: float, moving: bool | None) -> bool:
+        cfg = self.config
+        if moving is None and self._last_pose is not None and dt_s > 0.0:
+            moving = (self._last_pose.distance_to(pose) > cfg.rest_speed_mps * dt_s
+                      or abs(wrap_angle(pose.yaw_rad - self._last_pose.yaw_rad))
+                      > cfg.rest_turn_rate_radps * dt_s)
+        self._last_pose = pose
+        return bool(moving)
+
+    def _stop(self) -> DriveCommand:
+        self._v, self._w = 0.0, 0.0
+        return DriveCommand(0.0, 0.0, self.stage)
+
+    def update(self, pose: Pose2D, dt_s: float, moving: bool | None = None) -> DriveCommand:
+        cfg = self.config
+        dt_s = max(0.0, dt_s)
+        moving = self._moving(pose, dt_s, moving)
+        if self.stage in (Stage.DONE, Stage.FAILED):
+            return self._stop()
+        if self._step >= len(self._steps):
+            return self._at_goal(pose, moving, dt_s)
+        step = self._steps[self._step]
+        if isinstance(step, Segment):
+            self.stage = Stage.TURN_TO_PATH
+            err = wrap_angle(step.pose_at(0.0).yaw_rad - pose.yaw_rad)
+            if abs(err) <= cfg.path_heading_tolerance_rad:
+                self._next_step()
+                return self.update(pose, 0.0, moving)
+            self._v = ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
+            self._w = self._turn_rate_toward(err, dt_s)
+            return DriveCommand(self._v, self._w, self.stage)
+        return self._track(step, pose, moving, dt_s)
+
+    def _next_step(self) -> None:
+        self._step += 1
+        self._index = 0
+        self._ending = False
+
+    def _turn_rate_toward(self, err: float, dt_s: float) -> float:
+        cfg = self.config
+        mag = _stopping_profile(abs(err), cfg.max_turn_rate_radps, cfg.max_turn_accel_radps2,
+                                cfg.min_turn_rate_radps)
+        return ramp(self._w, math.copysign(mag, err), cfg.max_turn_accel_radps2 * dt_s)
+
+    def _track(self, run: _Run, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:
+        cfg = self.config
+        self.stage = Stage.DRIVE
+        final = self._step == len(self._steps) - 1
+        if self._ending:
+            if moving:
+                self._v = ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
+                self._w = ramp(self._w, 0.0, cfg.max_turn_accel_radps2 * dt_s)
+                return DriveCommand(self._v, self._w, self.stage)
+            self._next_step()
+            return self.update(pose, 0.0, moving)
+        # nearest sample ahead of the last one (the path never doubles back within a run)
+        lo, hi = self._index, min(len(run.s), self._index + int(0.5 / cfg.path_sample_m) + 2)
+        best = min(range(lo, hi), key=lambda i: run.poses[i].distance_to(pose))
+        self._index = best
+        ref = run.poses[best]
+        travel = ref.yaw_rad + (math.pi if run.direction < 0 else 0.0)
+        ux, uy = math.cos(travel), math.sin(travel)
+        dx, dy = pose.x_m - ref.x_m, pose.y_m - ref.y_m
+        lateral = -uy * dx + ux * dy             # left of the travel direction
+        ahead = ux * dx + uy * dy
+        remaining = run.length_m - run.s[best] - ahead
+        stop_at = min(0.4 * cfg.position_tolerance_m, 0.002) if final else cfg.cusp_tolerance_m
+        if remaining <= stop_at:
+            self._ending = True
+            return self._track(run, pose, moving, dt_s)
+        heading_err = wrap_angle(pose.yaw_rad - ref.yaw_rad)
+        speed = _stopping_profile(remaining, run.speed[best], cfg.max_accel_mps2
+                                  * (cfg.brake_fraction if final else 1.0),
+                                  cfg.min_speed_mps, cfg.response_lag_s)
+        speed *= max(0.25, 1.0 - abs(heading_err) / 0.5)
+        speed = max(speed, cfg.min_speed_mps)
+        self._v = ramp(self._v, run.direction * speed, cfg.max_accel_mps2 * dt_s)
+        u = abs(self._v)
+        ahead_i = min(len(run.s) - 1, best + int(u * cfg.curvature_lookahead_s
+                                                 / cfg.path_sample_m))
+        curvature = sum(run.curvature[best:ahead_i + 1]) / (ahead_i + 1 - best)
+        wanted = math.atan(cfg.lateral_gain_per_m * lateral)
+        w = curvature * u - cfg.path_heading_gain_per_s * (heading_err + wanted)
+        w = max(-cfg.max_turn_rate_radps, min(cfg.max_turn_rate_radps, w))
+        self._w = ramp(self._w, w, cfg.max_turn_accel_radps2 * dt_s)
+        return DriveCommand(self._v, self._w, self.stage)
+
+    def _at_goal(self, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:
+        cfg = self.config
+        self.stage = Stage.TURN_TO_GOAL
+        if moving:
+            return self._stop()
+        off_m = pose.distance_to(self.goal)
+        err = wrap_angle(self.goal.yaw_rad - pose.yaw_rad)
+        if off_m > cfg.position_tolerance_m:
+            self.replans += 1
+            if self.replans > cfg.max_replans:
+                self.stage = Stage.FAILED
+                self.failure = (f'approach gave up after {cfg.max_replans} re-plans '
+                                f'({off_m:.3f} m from the goal)')
+                return self._stop()
+            path = plan_smooth_path(pose, self.goal, cfg, self.clear)
+            if path is None:
+                self.stage = Stage.FAILED
+                self.failure = f'no clear path from {off_m:.3f} m off the goal'
+                return self._stop()
+            self.path = path
+            self._load(path)
+            return self._stop()
+        if abs(err) <= cfg.heading_tolerance_rad:
+            self.stage = Stage.DONE
+            return self._stop()
+        self._v = 0.0
+        self._w = self._turn_rate_toward(err, dt_s)
+        return DriveCommand(0.0, self._w, self.stage)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -223,6 +223,28 @@ def unreachable_reason(model: DoorModel | DrawerModel, robot: RobotProfile,
     return None
 
 
+def approach_clearance(robot: RobotProfile, arm_angles: list[tuple[float, float]], *,
+                       base_clearance_m: float = 0.05, arm_clearance_m: float = 0.01
+                       ) -> Callable[[Pose2D], bool]:
+    """Whether a base_link pose in the door frame keeps the base rectangle `base_clearance_m`
+    and the arm (its elbow and magnet, at each of `arm_angles` = (theta3, theta4)) at least
+    `arm_clearance_m` in front of the wall plane y = 0 (the shut door lies in it)."""
+    a, h = robot.arm.arm_m, robot.arm.hand_m
+
+    def clear(base: Pose2D) -> bool:
+        px, py, phi = robot.platform_pose(base.x_m, base.y_m, base.yaw_rad)
+        if float(np.min(robot.footprint(px, py, phi)[..., 1])) < base_clearance_m:
+            return False
+        for theta3, theta4 in arm_angles:
+            arm = phi - theta4
+            wy = py - a * math.cos(arm)
+            my = wy - h * math.cos(arm - theta3)
+            if min(wy, my) < arm_clearance_m:
+                return False
+        return True
+    return clear
+
+
 def _turn_radius_m(robot: RobotProfile, clearance_m: float = 0.15) -> float:
     """Radius the robot sweeps turning in place with the arm at home (straight back)."""
     a = robot.arm.arm_m + robot.arm.hand_m
@@ -365,6 +387,12 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         sol = grasp_arm_angles(model, robot, base_in_door, nominal, max_hand_tilt_rad)
         return None if sol is None else mirror.joints(paper_to_joints(sol[0], sol[1]))
 
+    canonical_clear = approach_clearance(robot, [(0.0, 0.0), (nominal[0] / 2, nominal[1] / 2),
+                                                 nominal])
+
+    def approach_clear(base_in_odom: Pose2D) -> bool:
+        return canonical_clear(mirror.pose(base_in_odom.relative_to(door_in_odom)))
+
     def estimate(motion: Pose2D) -> DoorEstimate | None:
         est = estimator.estimate(mirror.motion(motion))
         return None if est is None else DoorEstimate(est.opening, mirror.joints(est.joints))
@@ -387,6 +415,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
         arm_targets_at=None if at_grasp else arm_targets_at,
         pre_grasp_pose=None if at_grasp else pre_grasp, drive_speed_mps=drive_speed,
+        approach_clear=None if at_grasp else approach_clear,
         course=course)
 
 

@@ -55,6 +55,7 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
     approach = ApproachConfig(
         max_speed_mps=p['approach_speed_mps'], max_accel_mps2=p['approach_accel_mps2'],
         max_turn_rate_radps=p['approach_turn_rate_radps'],
+        max_turn_accel_radps2=p['approach_turn_accel_radps2'],
         position_tolerance_m=p['approach_position_tolerance_m'],
         heading_tolerance_rad=p['approach_heading_tolerance_rad'],
         standoff_m=p['approach_standoff_m'])

@@ -41,6 +41,8 @@ PARAMS = [
     ParamSpec('approach_speed_mps', D, 0.3, 'approach top speed', min=0.01, max=1.0),
     ParamSpec('approach_accel_mps2', D, 0.5, 'approach acceleration', min=0.01, max=1.0),
     ParamSpec('approach_turn_rate_radps', D, 0.6, 'approach turn rate', min=0.01, max=2.0),
+    ParamSpec('approach_turn_accel_radps2', D, 1.0, 'approach turn acceleration', min=0.01,
+              max=5.0),
     ParamSpec('approach_position_tolerance_m', D, 0.005, 'the approach ends this close to the '
               'grasp pose (re-plans beyond twice it); the re-aim takes up about 1 cm',
               min=0.002, max=0.2),

@@ -18,7 +18,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping
 from typing import ClassVar
 
-from door_opening_behavior.approach import ApproachPath, Stage
+from door_opening_behavior.approach import ApproachPath, SmoothApproach, Stage, plan_smooth_path
 from door_opening_behavior.braking import Braking
 from door_opening_behavior.breakaway import (
     BreakawayDetector,
@@ -139,7 +139,10 @@ def _arm_at_rest(trial: TrialState, config: SequencerConfig, obs: Observation) -
 
 # -- the phases ----------------------------------------------------------------------------------
 class Approach(PhaseHandler):
-    """Drive to the grasp pose; at the pre-grasp pose on the way, bring the arm out."""
+    """Drive to the grasp pose. Along a smooth path (`SmoothApproach`, when the plan can check
+    the path's clearance and a clear one exists) the arm goes out to its grasp angles at once,
+    while the base drives; otherwise along turn-drive-turn legs (`ApproachPath`) with a stop
+    at the pre-grasp pose to bring the arm out."""
 
     phase = Phase.APPROACH
 
@@ -160,12 +163,26 @@ class Approach(PhaseHandler):
         return None
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
-        trial = ctx.trial
-        trial.approach = ApproachPath(trial.plan.grasp_pose, ctx.config.approach,
-                                      pre_goal=trial.plan.pre_grasp_pose)
+        trial, cfg, plan = ctx.trial, ctx.config, ctx.trial.plan
+        path = None
+        if plan.approach_clear is not None:
+            path = plan_smooth_path(obs.odom.pose, plan.grasp_pose, cfg.approach,
+                                    plan.approach_clear)
+        if path is None:
+            trial.approach = ApproachPath(plan.grasp_pose, cfg.approach,
+                                          pre_goal=plan.pre_grasp_pose)
+            return
+        trial.approach = SmoothApproach(plan.grasp_pose, path, cfg.approach,
+                                        plan.approach_clear)
+        ctx.robot.move_arm(dict(plan.arm_targets), cfg.arm_move_duration_s)
+        trial.arm.moving = trial.arm.out = True
+        trial.arm.out_s = obs.now_s
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial, approach = ctx.trial, ctx.trial.approach
+        if isinstance(approach, SmoothApproach):
+            self._tick_smooth(ctx, obs, dt_s)
+            return
         if approach.stage is Stage.WAYPOINT:
             self._tick_waypoint(ctx, obs)
             return
@@ -185,6 +202,30 @@ class Approach(PhaseHandler):
         ctx.stop_base()
         trial.waiting_for = 'the base to come to rest at the grasp pose'
         if _settled(ctx.config, obs):
+            ctx.enter_phase(Phase.POSITION_ARM, obs)
+
+    def _tick_smooth(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        """Follow the path; position_arm once the base rests at the grasp pose and the arm,
+        sent out at the start, is at its grasp angles."""
+        cfg, trial, approach = ctx.config, ctx.trial, ctx.trial.approach
+        if approach.stage is not Stage.DONE:
+            cmd = approach.update(obs.odom.pose, dt_s, moving=not _settled(cfg, obs))
+            if cmd.stage is Stage.FAILED:
+                ctx.abort_trial(approach.failure, obs)
+                return
+            if cmd.stage is not Stage.DONE:
+                trial.waiting_for = f'the grasp pose ({cmd.stage.value})'
+                ctx.robot.drive(cmd.speed_mps, cmd.turn_rate_radps)
+                return
+        ctx.stop_base()
+        err = _arm_error(trial, cfg, obs)
+        at_rest = _arm_at_rest(trial, cfg, obs)
+        if err is not None:
+            trial.waiting_for = f'the arm out at the grasp angles ({err})'
+            return
+        trial.arm.moving = not at_rest
+        trial.waiting_for = 'the base to come to rest at the grasp pose'
+        if _settled(cfg, obs):
             ctx.enter_phase(Phase.POSITION_ARM, obs)
 
     def _tick_waypoint(self, ctx: PhaseContext, obs: Observation) -> None:
@@ -232,8 +273,9 @@ class PositionArm(PhaseHandler):
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
         # The approach stops within its tolerance, the magnet grasps within millimetres: aim the
-        # arm at the handle from the pose the base actually reached.
-        plan = ctx.trial.plan
+        # arm at the handle from the pose the base actually reached. An arm already there (to
+        # `reaim_skip_rad`) is not moved again; a small re-aim takes a short ramp.
+        cfg, plan = ctx.config, ctx.trial.plan
         targets = dict(plan.arm_targets)
         if plan.arm_targets_at is not None:
             corrected = plan.arm_targets_at(obs.odom.pose)
@@ -244,7 +286,17 @@ class PositionArm(PhaseHandler):
                 return
             targets.update(corrected)
         ctx.trial.arm.targets = targets
-        ctx.robot.move_arm(targets, ctx.config.arm_move_duration_s)
+        joints = obs.joints or {}
+        off = [abs(joints[n] - t) if known(joints.get(n)) else math.inf
+               for n, t in targets.items()]
+        largest = max(off, default=0.0)
+        if largest <= cfg.reaim_skip_rad:
+            return
+        duration = cfg.arm_move_duration_s
+        if math.isfinite(largest):
+            duration = min(duration, max(cfg.reaim_min_duration_s,
+                                         largest / cfg.reaim_speed_radps))
+        ctx.robot.move_arm(targets, duration)
         ctx.trial.arm.moving = True
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
@@ -290,6 +342,9 @@ class Grasp(PhaseHandler):
                                     'grasp failed'):
                 return
             trial.stamp_s = obs.now_s
+        if obs.grasp_attached is True:    # the sensor confirms: no fixed wait
+            ctx.enter_phase(Phase.DISENGAGE, obs)
+            return
         trial.waiting_for = 'the grasp to settle'
         if obs.now_s - trial.stamp_s < ctx.config.grasp_settle_s:
             return

@@ -126,6 +126,9 @@ class TrialPlan:
     # Where the approach stops to bring the arm out before the straight last stretch into
     # grasp_pose (base_link in odom, on grasp_pose's line); None = config.approach.standoff_m.
     pre_grasp_pose: Pose2D | None = None
+    # Whether the base (base_link in odom) may stand here on the approach with the arm anywhere
+    # between home and arm_targets: clear of the wall and the shut object; None = unchecked.
+    approach_clear: Callable[[Pose2D], bool] | None = None
     # Drive-away top speed the planner chose (<= config.drive_speed_mps); None = the config's.
     drive_speed_mps: float | None = None
     # Course correction: (base motion since the grasp, path driven so far) -> the next turn,
@@ -151,6 +154,11 @@ class SequencerConfig:
     reengage_timeout_s: float = 10.0
     abort_cleanup_timeout_s: float = 10.0
     arm_move_duration_s: float = 2.0
+    # position_arm's re-aim: no move when every joint is this close to its corrected angle;
+    # otherwise a ramp at about `reaim_speed_radps`, no shorter than `reaim_min_duration_s`
+    reaim_skip_rad: float = 0.002
+    reaim_speed_radps: float = 0.4
+    reaim_min_duration_s: float = 0.3
     joint_tolerance_rad: float = math.radians(1.5)
     grasp_settle_s: float = 0.2
     arm_settle_s: float = 0.2             # the arm still (within arm_rest_rad) before grasping

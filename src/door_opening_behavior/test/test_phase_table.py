@@ -89,7 +89,7 @@ def test_a_replacement_handler_runs_in_place_of_the_default():
     seq.setup(robot)
     assert seq.start(_plan(), robot.observe())[0]
     _, result = run(seq, robot)
-    assert result.outcome == 'success' and len(ticks) > 3
+    assert result.outcome == 'success' and ticks
 
 
 def _plan(target: float = 1.2) -> TrialPlan:

@@ -69,8 +69,9 @@ def test_happy_path_runs_every_phase_in_order_and_succeeds():
     # Accelerating at 1 m/s^2 to 0.6 m takes ~1.1 s (plus a tick or two of latency).
     assert 1.0 < result.time_to_success_s < 1.3
     assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
-    # out to the grasp angles at the pre-grasp waypoint, then position_arm (no re-aim here)
-    assert robot.arm_cmd_log == [TARGETS, TARGETS]
+    # out to the grasp angles at the pre-grasp waypoint; position_arm finds it there (no
+    # re-aim in this plan) and does not move it again
+    assert robot.arm_cmd_log == [TARGETS]
     assert [c for c in robot.calls if c[0] != 'halt'] == [
         ('gripper', True), ('clutch', False), ('gripper', False), ('clutch', True)]
     kv = result.key_values()
@@ -332,7 +333,9 @@ def test_breakaway_after_the_target_is_never_reported_as_success():
 
 
 def test_abort_service_during_position_arm_halts_the_arm():
-    seq, robot = started()
+    reaimed = {**TARGETS, 'base_yaw_joint': TARGETS['base_yaw_joint'] + 0.1}
+    plan = dataclasses.replace(make_plan(), arm_targets_at=lambda base: reaimed)
+    seq, robot = started(plan=plan)
     run(seq, robot, until=_until_phase(Phase.POSITION_ARM))
     ok, _ = seq.request_abort('abort requested', robot.observe())
     assert ok
