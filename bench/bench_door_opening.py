@@ -94,7 +94,8 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, object]:
             peak = max(v for t, v in truth if t >= t_start)
             entered = [(t - t_start, p) for t, p in phases if t >= t_start]
         unit = 'm' if profile.kind == 'drawer' else 'rad'
-        return {'object': name, 'outcome': kv['outcome'], 'planned': message,
+        return {'object': name, 'outcome': kv['outcome'], 'reason': kv['reason'],
+                'planned': message,
                 'to_success_truth_s': crossed - t_drive,
                 'to_success_reported_s': float(kv['time_to_success_s'] or 'nan'),
                 'drive_away_s': float(kv['drive_away_s'] or 'nan'),

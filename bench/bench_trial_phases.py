@@ -58,7 +58,7 @@ def main() -> int:
             print(f"#{i}: {r['outcome']}; " + ', '.join(f'{p} {row[p]:.2f}' for p in PHASES
                                                        if p in row), flush=True)
             if r['outcome'] != 'success':
-                print(f'#{i}: not a success', file=sys.stderr)
+                print(f"#{i}: not a success: {r['reason']}", file=sys.stderr)
     print(f'\n{args.object} door, simulated stack, wall clock, {len(rows)} trials')
     print(f'{"":38} {"median_s":>9} {"max_s":>7}')
     for key in PHASES + tuple(GOALS_S):

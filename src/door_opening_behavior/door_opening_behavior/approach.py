@@ -87,8 +87,8 @@ class ApproachConfig:
     # SmoothApproach: the tightest arc (m), the straight last stretch along the goal's line (m),
     # the headings tried for the first turn in place (every `start_heading_step_rad`), the
     # speed floor of the braking into the goal, and the path sampling for planning and tracking.
-    path_radius_m: float = 0.5
-    final_straight_m: float = 0.5
+    path_radius_m: float = 0.7
+    final_straight_m: float = 0.3
     start_heading_step_rad: float = math.radians(5.0)
     path_sample_m: float = 0.01
     # Tracking: steer to a heading atan(lateral_gain * lateral error) back onto the path.
@@ -98,7 +98,7 @@ class ApproachConfig:
     # the rest); a cusp counts as reached this close.
     path_heading_tolerance_rad: float = math.radians(2.0)
     cusp_tolerance_m: float = 0.02
-    transition_heading_rad: float = 0.05
+    transition_heading_rad: float = 0.1
     # the feed-forward curvature is the path's this long ahead (the base's turn rate lags)
     curvature_lookahead_s: float = 0.3
 
@@ -639,7 +639,9 @@ class SmoothApproach:
         lateral = -uy * dx + ux * dy             # left of the travel direction
         ahead = ux * dx + uy * dy
         remaining = run.length_m - run.s[best] - ahead
-        stop_at = min(0.4 * cfg.position_tolerance_m, 0.002) if final else cfg.cusp_tolerance_m
+        # stop where the base, still answering the last commands, coasts to the end
+        stop_at = (min(0.4 * cfg.position_tolerance_m, 0.002) if final
+                   else cfg.cusp_tolerance_m) + 0.5 * abs(self._v) * cfg.response_lag_s
         if remaining <= stop_at:
             self._ending = True
             return self._track(run, pose, moving, dt_s)
@@ -660,6 +662,17 @@ class SmoothApproach:
         self._w = ramp(self._w, w, cfg.max_turn_accel_radps2 * dt_s)
         return DriveCommand(self._v, self._w, self.stage)
 
+    def _nudge(self, pose: Pose2D) -> list[Segment] | None:
+        """On the goal's line (within the position tolerance sideways and the path's heading
+        tolerance) but short of the goal or past it: a straight drive along the line onto it."""
+        cfg = self.config
+        rel = pose.relative_to(self.goal)
+        if abs(rel.y_m) > cfg.position_tolerance_m or \
+                abs(rel.yaw_rad) > cfg.path_heading_tolerance_rad or \
+                abs(rel.x_m) > cfg.final_straight_m:
+            return None
+        return [Segment(pose, -1 if rel.x_m > 0 else 1, abs(rel.x_m))]
+
     def _at_goal(self, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:
         cfg = self.config
         self.stage = Stage.TURN_TO_GOAL
@@ -674,7 +687,7 @@ class SmoothApproach:
                 self.failure = (f'approach gave up after {cfg.max_replans} re-plans '
                                 f'({off_m:.3f} m from the goal)')
                 return self._stop()
-            path = plan_smooth_path(pose, self.goal, cfg, self.clear)
+            path = self._nudge(pose) or plan_smooth_path(pose, self.goal, cfg, self.clear)
             if path is None:
                 self.stage = Stage.FAILED
                 self.failure = f'no clear path from {off_m:.3f} m off the goal'

@@ -506,8 +506,11 @@ class Release(PhaseHandler):
                 return
             trial.arm.grasp_on = False
             trial.stamp_s = obs.now_s
+        # The arm driver's re-engage waits for the springs and the pins itself: with a grasp
+        # sensor reporting the magnet off, it is asked at once, else after the settle time.
         trial.waiting_for = 'the springs to return the joints'
-        if obs.now_s - trial.stamp_s >= ctx.config.release_settle_s:
+        if obs.grasp_attached is False or \
+                obs.now_s - trial.stamp_s >= ctx.config.release_settle_s:
             ctx.enter_phase(Phase.REENGAGE, obs)
 
 

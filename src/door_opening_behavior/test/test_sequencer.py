@@ -165,8 +165,10 @@ def test_e_stop_with_rigid_arm_holds_the_grasp_and_reports_it():
 
 def test_e_stop_after_the_release_names_the_refused_reengage_unresolved():
     """Grasp released, pins still out when the e-stop latches: the arm driver refuses to
-    re-engage, so the clean-up retries until its timeout and names the refusal."""
-    seq, robot = started()
+    re-engage, so the clean-up retries until its timeout and names the refusal. (Without a
+    grasp sensor the release waits out its settle time with the magnet off and the pins out;
+    with one, re-engaging begins as soon as it reads the magnet off.)"""
+    seq, robot = started(robot=FakeRobot(grasp_sensor=False))
     run(seq, robot, until=_until_phase(Phase.RELEASE))
     run(seq, robot, until=lambda out: not robot.magnet)
     run(seq, robot, max_s=0.1)
