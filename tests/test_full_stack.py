@@ -109,6 +109,12 @@ def test_demo_opens_the_human_door_end_to_end(tmp_path):
     t_drive = next(t for t, m in phases if m.data == 'drive_away') * 1e-9
     crossed = next(t * 1e-9 for t, pos in truth if pos['door_hinge'] >= target)
     assert crossed - t_drive <= time_to_success + 0.3, (crossed - t_drive, time_to_success)
+    # The approach, at the base's limits with the arm going out, never touched the wall or
+    # the door (sim_world's contact events).
+    t_arm = next(t for t, m in phases if m.data == 'position_arm')
+    touched = [m.data for t, m in topics.get('/sim/events', {}).get('messages', [])
+               if t <= t_arm and m.data.split(':', 1)[0].strip() == 'collision']
+    assert not touched, touched
     print(f'demo: drive_away to eq. 9 (ground truth) {crossed - t_drive:.2f} s, '
           f'reported {time_to_success:.2f} s, peak {math.degrees(peak):.1f} deg')
 

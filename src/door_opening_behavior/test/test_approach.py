@@ -1,4 +1,5 @@
-"""Turn-drive-turn approach on a simulated unicycle with odometry feedback (pure, no ROS)."""
+"""The approach on a simulated unicycle with odometry feedback (pure, no ROS): turn-drive-turn
+and the smooth path."""
 
 import math
 
@@ -6,7 +7,18 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from door_opening_behavior.approach import ApproachConfig, Pose2D, Stage, TurnDriveTurn, wrap_angle
+from door_opening_behavior.approach import (
+    ApproachConfig,
+    Pose2D,
+    Segment,
+    SmoothApproach,
+    Stage,
+    TurnDriveTurn,
+    path_poses,
+    path_time_s,
+    plan_smooth_path,
+    wrap_angle,
+)
 
 
 def drive(ctrl, pose, *, dt=0.02, max_s=60.0, drift_radps=0.0, slip=1.0):
@@ -89,3 +101,89 @@ def test_any_start_reaches_any_goal(x, y, yaw, gyaw):
     assert cmd.stage is Stage.DONE
     assert pose.distance_to(goal) <= 0.04
     assert abs(wrap_angle(pose.yaw_rad - gyaw)) <= math.radians(1.0) + 1e-9
+
+
+# -- the smooth approach ---------------------------------------------------------------------------
+SMOOTH = ApproachConfig(max_speed_mps=1.0, max_accel_mps2=1.0, max_turn_rate_radps=1.0,
+                        max_turn_accel_radps2=2.5, position_tolerance_m=0.005,
+                        heading_tolerance_rad=0.01)
+
+
+def lagged_drive(ctrl, pose, *, lag_s=0.15, slip=0.97, dt=0.02, max_s=40.0):
+    """A base answering the commands with a first-order lag, covering `slip` of the commanded
+    distance and turning (2 - slip) of the commanded angle; the controller sees the true pose.
+    Returns the final pose, the last command, the time and the poses on the way."""
+    v = w = t = 0.0
+    poses = []
+    while t < max_s:
+        cmd = ctrl.update(pose, dt, moving=abs(v) > 0.01 or abs(w) > 0.02)
+        if cmd.finished:
+            return pose, cmd, t, poses
+        assert abs(cmd.speed_mps) <= ctrl.config.max_speed_mps + 1e-9
+        assert abs(cmd.turn_rate_radps) <= ctrl.config.max_turn_rate_radps + 1e-9
+        v += (cmd.speed_mps - v) * min(1.0, dt / lag_s)
+        w += (cmd.turn_rate_radps - w) * min(1.0, dt / lag_s)
+        pose = Pose2D(pose.x_m + v * dt * math.cos(pose.yaw_rad) * slip,
+                      pose.y_m + v * dt * math.sin(pose.yaw_rad) * slip,
+                      pose.yaw_rad + w * dt * (2.0 - slip))
+        poses.append(pose)
+        t += dt
+    raise AssertionError(f'approach did not finish in {max_s} s (stage {ctrl.stage})')
+
+
+def test_the_planned_path_ends_on_the_goal_with_a_straight_last_stretch_backing_up():
+    goal = Pose2D(1.2, -0.9, math.radians(168.0))
+    path = plan_smooth_path(Pose2D(0.0, 0.0, 0.0), goal, SMOOTH)
+    end = path[-1].end
+    assert end.distance_to(goal) < 1e-6 and abs(wrap_angle(end.yaw_rad - goal.yaw_rad)) < 1e-6
+    last = path[-1]
+    assert last.direction == -1 and last.curvature_per_m == 0.0
+    assert last.length_m == pytest.approx(SMOOTH.final_straight_m)
+    # no arc tighter than the configured radius, at most one turn in place (the first step)
+    for seg in path:
+        assert abs(seg.curvature_per_m) <= 1.0 / SMOOTH.path_radius_m + 1e-9
+    assert all(seg.direction != 0 for seg in path[1:])
+
+
+def test_the_planner_keeps_every_pose_of_the_path_where_clear_allows():
+    start, goal = Pose2D(0.0, 0.0, 0.0), Pose2D(1.2, -0.9, math.radians(168.0))
+    quickest = plan_smooth_path(start, goal, SMOOTH)
+    poses = list(path_poses(quickest, 0.02))
+    obstacle = poses[len(poses) // 2]          # something standing on the quickest path
+
+    def clear(pose):
+        return pose.distance_to(obstacle) > 0.15
+
+    path = plan_smooth_path(start, goal, SMOOTH, clear)
+    assert path is not None and path != quickest
+    assert all(clear(p) for p in path_poses(path, 0.01))
+    assert path_time_s(path, SMOOTH) >= path_time_s(quickest, SMOOTH)
+    # nothing clear at the goal itself: no path
+    assert plan_smooth_path(start, goal, SMOOTH, lambda p: p.distance_to(goal) > 0.1) is None
+
+
+@pytest.mark.parametrize('lag_s', [0.05, 0.15])
+def test_the_smooth_approach_reaches_the_goal_within_tolerance_on_a_lagging_slipping_base(lag_s):
+    goal = Pose2D(1.2, -0.9, math.radians(168.0))
+    path = plan_smooth_path(Pose2D(0.0, 0.0, 0.0), goal, SMOOTH)
+    ctrl = SmoothApproach(goal, path, SMOOTH)
+    pose, cmd, t, poses = lagged_drive(ctrl, Pose2D(0.0, 0.0, 0.0), lag_s=lag_s)
+    assert cmd.stage is Stage.DONE
+    assert pose.distance_to(goal) <= SMOOTH.position_tolerance_m
+    assert abs(wrap_angle(pose.yaw_rad - goal.yaw_rad)) <= SMOOTH.heading_tolerance_rad
+    # it followed the plan: never far from the planned path
+    planned = list(path_poses(path, 0.01))
+    worst = max(min(p.distance_to(q) for q in planned) for p in poses[::10])
+    assert worst < 0.1, worst
+    assert t < 1.5 * path_time_s(path, SMOOTH), (t, path_time_s(path, SMOOTH))
+
+
+def test_a_stop_short_on_the_goal_line_is_nudged_in_along_the_line():
+    goal = Pose2D(0.0, 0.0, 0.0)
+    short = Pose2D(0.02, 0.001, 0.002)     # backing in, 2 cm short, on the line
+    ctrl = SmoothApproach(goal, [Segment(short, -1, 0.0)], SMOOTH)
+    cmd = ctrl.update(short, 0.02, moving=False)
+    cmd = ctrl.update(short, 0.02, moving=False)
+    assert ctrl.replans == 1 and len(ctrl.path) == 1 and ctrl.path[0].direction == -1
+    pose, cmd, *_ = lagged_drive(ctrl, short)
+    assert cmd.stage is Stage.DONE and pose.distance_to(goal) <= SMOOTH.position_tolerance_m

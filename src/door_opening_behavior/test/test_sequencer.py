@@ -12,7 +12,7 @@ import math
 import pytest
 from door_opener_fakes import FakeRobot, run
 
-from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.approach import Pose2D, SmoothApproach
 from door_opening_behavior.sequencer import (
     CourseStep,
     DoorEstimate,
@@ -557,3 +557,17 @@ def test_stall_is_still_caught_from_progress_with_a_sensor():
     robot.step = stuck_step
     _, result = run(seq, robot)
     assert 'progress mismatch' in result.reason and result.outcome == 'aborted'
+
+
+def test_a_smooth_approach_brings_the_arm_out_while_the_base_drives_and_does_not_move_it_again():
+    """With a plan that can check the approach's clearance, the arm is sent to its grasp angles
+    as the approach begins; position_arm finds it there and sends nothing more."""
+    plan = dataclasses.replace(make_plan(), approach_clear=lambda pose: True)
+    seq, robot = started(plan=plan)
+    assert isinstance(seq.trial.approach, SmoothApproach)
+    assert seq.phase is Phase.APPROACH and robot.arm_cmd_log == [TARGETS]
+    run(seq, robot, until=_until_phase(Phase.POSITION_ARM))
+    assert robot.pose.distance_to(plan.grasp_pose) <= seq.config.approach.position_tolerance_m
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+    assert robot.arm_cmd_log == [TARGETS]
