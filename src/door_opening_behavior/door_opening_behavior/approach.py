@@ -674,12 +674,18 @@ class SmoothApproach:
         return [Segment(pose, -1 if rel.x_m > 0 else 1, abs(rel.x_m))]
 
     def _at_goal(self, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:
+        """Judged at rest: a position off re-plans; a heading off turns in place, without
+        waiting for rest again until the heading is within tolerance."""
         cfg = self.config
+        err = wrap_angle(self.goal.yaw_rad - pose.yaw_rad)
+        turning = self.stage is Stage.TURN_TO_GOAL and self._w != 0.0
         self.stage = Stage.TURN_TO_GOAL
+        if turning and abs(err) > cfg.heading_tolerance_rad:
+            self._w = self._turn_rate_toward(err, dt_s)
+            return DriveCommand(0.0, self._w, self.stage)
         if moving:
             return self._stop()
         off_m = pose.distance_to(self.goal)
-        err = wrap_angle(self.goal.yaw_rad - pose.yaw_rad)
         if off_m > cfg.position_tolerance_m:
             self.replans += 1
             if self.replans > cfg.max_replans:

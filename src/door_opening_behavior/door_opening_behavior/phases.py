@@ -222,6 +222,10 @@ class Approach(PhaseHandler):
         at_rest = _arm_at_rest(trial, cfg, obs)
         if err is not None:
             trial.waiting_for = f'the arm out at the grasp angles ({err})'
+            if obs.now_s - trial.arm.out_s > cfg.position_arm_timeout_s:
+                ctx.abort_trial(f'position_arm timed out after {cfg.position_arm_timeout_s:.1f} '
+                                f's of the approach waiting for the arm out at the grasp angles '
+                                f'({err})', obs)
             return
         trial.arm.moving = not at_rest
         trial.waiting_for = 'the base to come to rest at the grasp pose'

@@ -187,3 +187,13 @@ def test_a_stop_short_on_the_goal_line_is_nudged_in_along_the_line():
     assert ctrl.replans == 1 and len(ctrl.path) == 1 and ctrl.path[0].direction == -1
     pose, cmd, *_ = lagged_drive(ctrl, short)
     assert cmd.stage is Stage.DONE and pose.distance_to(goal) <= SMOOTH.position_tolerance_m
+
+
+def test_a_heading_off_at_the_goal_is_turned_out_in_one_go():
+    goal = Pose2D(0.0, 0.0, 0.0)
+    there = Pose2D(0.001, 0.0, 0.05)
+    ctrl = SmoothApproach(goal, [Segment(there, -1, 0.0)], SMOOTH)
+    pose, cmd, t, poses = lagged_drive(ctrl, there)
+    assert cmd.stage is Stage.DONE
+    assert abs(wrap_angle(pose.yaw_rad - goal.yaw_rad)) <= SMOOTH.heading_tolerance_rad
+    assert t < 2.0
