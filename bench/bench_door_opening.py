@@ -89,7 +89,8 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, object]:
         t_result = runner.result_stamp
         kv = {v.key: v.value for v in runner.result.values}
         with lock:
-            t_drive = next(t for t, p in phases if t >= t_start and p == 'drive_away')
+            t_drive = next((t for t, p in phases if t >= t_start and p == 'drive_away'),
+                           math.inf)
             crossed = next((t for t, v in truth if t >= t_drive and v >= target), math.nan)
             peak = max(v for t, v in truth if t >= t_start)
             entered = [(t - t_start, p) for t, p in phases if t >= t_start]

@@ -11,6 +11,7 @@ opening, and start to `done` (pins re-engaged). Goals: <= 10 s, <= 1.3 s, <= 14 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import tempfile
@@ -39,14 +40,20 @@ def main() -> int:
     ap.add_argument('--trials', type=int, default=5)
     ap.add_argument('--object', default='human')
     ap.add_argument('--timeout-s', type=float, default=150.0)
+    ap.add_argument('--stack-retries', type=int, default=2)
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory(prefix='bench_trial_phases_') as tmp:
         for i in range(args.trials):
-            try:
-                r = one_trial(args.object, Path(tmp) / str(i), args.timeout_s)
-            except StackError as exc:
-                print(f'#{i}: stack failed: {exc}', file=sys.stderr)
+            for attempt in range(args.stack_retries + 1):
+                try:
+                    r = one_trial(args.object, Path(tmp) / f'{i}-{attempt}', args.timeout_s)
+                    break
+                except StackError as exc:
+                    # a stack that did not come up ran no trial (a loaded machine: homing or
+                    # an activation timing out); another one is brought up
+                    print(f'#{i}: stack failed: {exc}', file=sys.stderr)
+            else:
                 return 2
             entered = r['phases']
             done = next((t for t, p in entered if p in ('done', 'aborted')), float('nan'))
@@ -62,7 +69,7 @@ def main() -> int:
     print(f'\n{args.object} door, simulated stack, wall clock, {len(rows)} trials')
     print(f'{"":38} {"median_s":>9} {"max_s":>7}')
     for key in PHASES + tuple(GOALS_S):
-        values = [r[key] for r in rows if key in r]
+        values = [r[key] for r in rows if key in r and math.isfinite(r[key])]
         if not values:
             continue
         goal = f'   (goal <= {GOALS_S[key]:.1f} s)' if key in GOALS_S else ''

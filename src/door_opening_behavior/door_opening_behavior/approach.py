@@ -620,7 +620,7 @@ class SmoothApproach:
     def _track(self, run: _Run, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:
         cfg = self.config
         self.stage = Stage.DRIVE
-        final = self._step == len(self._steps) - 1
+        final = not any(isinstance(st, _Run) for st in self._steps[self._step + 1:])
         if self._ending:
             if moving:
                 self._v = ramp(self._v, 0.0, cfg.max_accel_mps2 * dt_s)
@@ -673,6 +673,28 @@ class SmoothApproach:
             return None
         return [Segment(pose, -1 if rel.x_m > 0 else 1, abs(rel.x_m))]
 
+    def _back_in_again(self, pose: Pose2D) -> list[Segment] | None:
+        """Near the goal but off its line: drive out `final_straight_m` along the heading, turn
+        in place toward the goal, drive straight in and turn to its heading (clear permitting).
+        A Dubins re-plan would loop around; this stays on the last stretch."""
+        cfg = self.config
+        rel = pose.relative_to(self.goal)
+        if math.hypot(rel.x_m, rel.y_m) > cfg.final_straight_m / 2 or \
+                abs(rel.yaw_rad) > math.radians(20.0):
+            return None
+        out = Segment(pose, 1, cfg.final_straight_m)
+        lead = out.end
+        back = wrap_angle(math.atan2(self.goal.y_m - lead.y_m, self.goal.x_m - lead.x_m)
+                          + math.pi)
+        turn_in = Segment(lead, 0, turn_rad=wrap_angle(back - lead.yaw_rad))
+        drive_in = Segment(turn_in.end, -1, lead.distance_to(self.goal))
+        turn_goal = Segment(drive_in.end, 0,
+                            turn_rad=wrap_angle(self.goal.yaw_rad - back))
+        path = [out, turn_in, drive_in, turn_goal]
+        if self.clear is not None and not all(self.clear(p) for p in path_poses(path, 0.02)):
+            return None
+        return path
+
     def _at_goal(self, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:
         """Judged at rest: a position off re-plans; a heading off turns in place, without
         waiting for rest again until the heading is within tolerance."""
@@ -693,7 +715,8 @@ class SmoothApproach:
                 self.failure = (f'approach gave up after {cfg.max_replans} re-plans '
                                 f'({off_m:.3f} m from the goal)')
                 return self._stop()
-            path = self._nudge(pose) or plan_smooth_path(pose, self.goal, cfg, self.clear)
+            path = (self._nudge(pose) or self._back_in_again(pose)
+                    or plan_smooth_path(pose, self.goal, cfg, self.clear))
             if path is None:
                 self.stage = Stage.FAILED
                 self.failure = f'no clear path from {off_m:.3f} m off the goal'

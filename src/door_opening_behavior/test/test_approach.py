@@ -197,3 +197,15 @@ def test_a_heading_off_at_the_goal_is_turned_out_in_one_go():
     assert cmd.stage is Stage.DONE
     assert abs(wrap_angle(pose.yaw_rad - goal.yaw_rad)) <= SMOOTH.heading_tolerance_rad
     assert t < 2.0
+
+
+def test_a_stop_off_the_goal_line_drives_out_and_backs_in_again():
+    goal = Pose2D(0.0, 0.0, 0.0)
+    off = Pose2D(0.004, 0.008, 0.01)        # 8 mm to the side of the line
+    ctrl = SmoothApproach(goal, [Segment(off, -1, 0.0)], SMOOTH, clear=lambda p: p.y_m > -0.05)
+    ctrl.update(off, 0.02, moving=False)
+    ctrl.update(off, 0.02, moving=False)
+    assert ctrl.replans == 1 and ctrl.path[0].direction == 1      # out along the heading first
+    pose, cmd, *_ = lagged_drive(ctrl, off)
+    assert cmd.stage is Stage.DONE and pose.distance_to(goal) <= SMOOTH.position_tolerance_m
+    assert abs(wrap_angle(pose.yaw_rad - goal.yaw_rad)) <= SMOOTH.heading_tolerance_rad
