@@ -691,7 +691,11 @@ class SmoothApproach:
         turn_goal = Segment(drive_in.end, 0,
                             turn_rad=wrap_angle(self.goal.yaw_rad - back))
         path = [out, turn_in, drive_in, turn_goal]
-        if self.clear is not None and not all(self.clear(p) for p in path_poses(path, 0.02)):
+        # Where the base stands now is not judged (it may already be inside the margin it
+        # was to keep); driving out along the heading leads it back the way it came in.
+        ahead = [out.pose_at(s) for s in (0.05, out.length_m / 2)]
+        if self.clear is not None and not all(
+                self.clear(p) for p in ahead + list(path_poses(path[1:], 0.02))):
             return None
         return path
 
