@@ -547,6 +547,8 @@ class SmoothApproach:
         self.stage = Stage.TURN_TO_PATH
         self._v = 0.0
         self._w = 0.0
+        self._boost = 0.0            # extra turn rate of the heading fix at the goal
+        self._last_err = 0.0
         self._last_pose: Pose2D | None = None
         self._load(path)
 
@@ -707,8 +709,18 @@ class SmoothApproach:
         turning = self.stage is Stage.TURN_TO_GOAL and self._w != 0.0
         self.stage = Stage.TURN_TO_GOAL
         if turning and abs(err) > cfg.heading_tolerance_rad:
+            # a base that does not answer the smallest turn rate (tyre friction) gets more,
+            # growing while the heading error stays, back to none when the error turns round
+            if err * self._last_err <= 0.0:
+                self._boost = 0.0
+            self._boost += cfg.min_turn_rate_radps * dt_s
+            self._last_err = err
             self._w = self._turn_rate_toward(err, dt_s)
+            self._w = math.copysign(max(abs(self._w), min(cfg.max_turn_rate_radps,
+                                                          cfg.min_turn_rate_radps
+                                                          + self._boost)), err)
             return DriveCommand(0.0, self._w, self.stage)
+        self._boost, self._last_err = 0.0, 0.0
         if moving:
             return self._stop()
         off_m = pose.distance_to(self.goal)

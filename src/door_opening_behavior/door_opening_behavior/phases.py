@@ -137,6 +137,18 @@ def _arm_at_rest(trial: TrialState, config: SequencerConfig, obs: Observation) -
     return obs.now_s - arm.rest_since_s >= config.arm_settle_s
 
 
+def _resend_if_ignored(ctx: PhaseContext, obs: Observation) -> None:
+    """The arm, short of its targets, has not moved for `arm_resend_s` since the last move was
+    sent (the driver refused it: a module that did not answer in time): send it again."""
+    cfg, trial, arm = ctx.config, ctx.trial, ctx.trial.arm
+    if obs.now_s - arm.rest_since_s >= cfg.arm_resend_s and \
+            obs.now_s - arm.sent_s >= cfg.arm_resend_s:
+        ctx.robot.move_arm(dict(_grasp_targets(trial)), cfg.arm_move_duration_s)
+        arm.moving = True
+        arm.sent_s = obs.now_s
+        trial.notes.append('arm move sent again: the arm had not moved')
+
+
 # -- the phases ----------------------------------------------------------------------------------
 class Approach(PhaseHandler):
     """Drive to the grasp pose. Along a smooth path (`SmoothApproach`, when the plan can check
@@ -176,7 +188,7 @@ class Approach(PhaseHandler):
                                         plan.approach_clear)
         ctx.robot.move_arm(dict(plan.arm_targets), cfg.arm_move_duration_s)
         trial.arm.moving = trial.arm.out = True
-        trial.arm.out_s = obs.now_s
+        trial.arm.out_s = trial.arm.sent_s = obs.now_s
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial, approach = ctx.trial, ctx.trial.approach
@@ -222,6 +234,7 @@ class Approach(PhaseHandler):
         at_rest = _arm_at_rest(trial, cfg, obs)
         if err is not None:
             trial.waiting_for = f'the arm out at the grasp angles ({err})'
+            _resend_if_ignored(ctx, obs)
             if obs.now_s - trial.arm.out_s > cfg.position_arm_timeout_s:
                 ctx.abort_trial(f'position_arm timed out after {cfg.position_arm_timeout_s:.1f} '
                                 f's of the approach waiting for the arm out at the grasp angles '
@@ -302,6 +315,7 @@ class PositionArm(PhaseHandler):
                                          largest / cfg.reaim_speed_radps))
         ctx.robot.move_arm(targets, duration)
         ctx.trial.arm.moving = True
+        ctx.trial.arm.sent_s = obs.now_s
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial = ctx.trial
@@ -315,6 +329,7 @@ class PositionArm(PhaseHandler):
             trial.waiting_for = 'the arm to come to rest at the grasp angles'
         else:
             trial.waiting_for = f'the arm at the grasp angles ({err})'
+            _resend_if_ignored(ctx, obs)
 
 
 class Grasp(PhaseHandler):

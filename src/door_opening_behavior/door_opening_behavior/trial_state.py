@@ -46,6 +46,7 @@ class ArmState:
     targets: dict[str, float] | None = None   # the grasp angles commanded (None: the plan's)
     out: bool = False               # brought out to the grasp angles at the pre-grasp pose
     out_s: float = 0.0
+    sent_s: float = 0.0             # the last move was sent
     rest_ref: dict[str, float | None] | None = None   # joints when they last moved
     rest_since_s: float = 0.0
 

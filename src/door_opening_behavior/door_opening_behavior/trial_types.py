@@ -159,6 +159,8 @@ class SequencerConfig:
     reaim_skip_rad: float = 0.002
     reaim_speed_radps: float = 0.4
     reaim_min_duration_s: float = 0.3
+    # a move the arm has not followed for this long is sent again (a refused command)
+    arm_resend_s: float = 1.5
     joint_tolerance_rad: float = math.radians(1.5)
     grasp_settle_s: float = 0.2
     arm_settle_s: float = 0.2             # the arm still (within arm_rest_rad) before grasping

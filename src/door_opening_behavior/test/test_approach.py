@@ -209,3 +209,18 @@ def test_a_stop_off_the_goal_line_drives_out_and_backs_in_again():
     pose, cmd, *_ = lagged_drive(ctrl, off)
     assert cmd.stage is Stage.DONE and pose.distance_to(goal) <= SMOOTH.position_tolerance_m
     assert abs(wrap_angle(pose.yaw_rad - goal.yaw_rad)) <= SMOOTH.heading_tolerance_rad
+
+
+def test_a_base_that_does_not_answer_the_smallest_turn_rate_still_gets_its_heading():
+    goal = Pose2D(0.0, 0.0, 0.0)
+    there = Pose2D(0.0, 0.0, 0.03)
+    ctrl = SmoothApproach(goal, [Segment(there, -1, 0.0)], SMOOTH)
+    pose, t = there, 0.0
+    while t < 10.0:
+        cmd = ctrl.update(pose, 0.02, moving=False)
+        if cmd.finished:
+            break
+        w = cmd.turn_rate_radps if abs(cmd.turn_rate_radps) > 0.12 else 0.0   # stiction
+        pose = Pose2D(0.0, 0.0, pose.yaw_rad + w * 0.02)
+        t += 0.02
+    assert cmd.stage is Stage.DONE and t < 5.0, (cmd.stage, t)

@@ -571,3 +571,22 @@ def test_a_smooth_approach_brings_the_arm_out_while_the_base_drives_and_does_not
     _, result = run(seq, robot)
     assert result.outcome == 'success', result
     assert robot.arm_cmd_log == [TARGETS]
+
+
+def test_an_arm_move_the_driver_did_not_follow_is_sent_again():
+    class Deaf(FakeRobot):
+        ignored = 1                 # moves dropped, as a driver refusing a command would
+
+        def move_arm(self, positions_rad, duration_s):
+            if self.ignored:
+                self.ignored -= 1
+                self.arm_cmd_log.append(dict(positions_rad))
+                return
+            super().move_arm(positions_rad, duration_s)
+    robot = Deaf()
+    plan = dataclasses.replace(make_plan(), approach_clear=lambda pose: True)
+    seq, _ = started(robot=robot, plan=plan)
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+    assert robot.arm_cmd_log == [TARGETS, TARGETS]
+    assert any('sent again' in n for n in result.notes), result.notes
