@@ -56,7 +56,7 @@ def main() -> int:
             else:
                 return 2
             entered = r['phases']
-            done = next((t for t, p in entered if p in ('done', 'aborted')), float('nan'))
+            done = next((t for t, p in entered if p == 'done'), float('nan'))
             row = phase_durations(entered)
             row['start -> success opening'] = r['success_truth_s']
             row['drive_away start -> success opening'] = r['to_success_truth_s']
