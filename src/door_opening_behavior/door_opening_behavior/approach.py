@@ -137,6 +137,15 @@ def _stopping_profile(remaining: float, v_max: float, accel: float, v_min: float
     return max(v_min, min(v_max, stopping_speed_mps(remaining, accel, lag_s)))
 
 
+def _turn_profile(remaining_rad: float, cfg: ApproachConfig) -> float:
+    """Turn rate from which the base still stops within `remaining_rad`, counting its response
+    lag (a turn braked without it overshoots by the lag times the rate, and a tolerance
+    smaller than that is never met)."""
+    return _stopping_profile(remaining_rad, cfg.max_turn_rate_radps,
+                             cfg.max_turn_accel_radps2 * cfg.brake_fraction,
+                             cfg.min_turn_rate_radps, cfg.response_lag_s)
+
+
 class TurnDriveTurn:
     """Drive a skid-steer base from wherever it is to `goal` (same frame as the poses given)."""
 
@@ -186,8 +195,7 @@ class TurnDriveTurn:
     # -- control ---------------------------------------------------------------------------
     def _turn_toward(self, heading_err: float, dt_s: float) -> float:
         cfg = self.config
-        mag = _stopping_profile(abs(heading_err), cfg.max_turn_rate_radps,
-                                cfg.max_turn_accel_radps2, cfg.min_turn_rate_radps)
+        mag = _turn_profile(abs(heading_err), cfg)
         return ramp(self._w, math.copysign(mag, heading_err), cfg.max_turn_accel_radps2 * dt_s)
 
     def update(self, pose: Pose2D, dt_s: float, moving: bool | None = None) -> DriveCommand:
@@ -615,8 +623,7 @@ class SmoothApproach:
 
     def _turn_rate_toward(self, err: float, dt_s: float) -> float:
         cfg = self.config
-        mag = _stopping_profile(abs(err), cfg.max_turn_rate_radps, cfg.max_turn_accel_radps2,
-                                cfg.min_turn_rate_radps)
+        mag = _turn_profile(abs(err), cfg)
         return ramp(self._w, math.copysign(mag, err), cfg.max_turn_accel_radps2 * dt_s)
 
     def _track(self, run: _Run, pose: Pose2D, moving: bool, dt_s: float) -> DriveCommand:

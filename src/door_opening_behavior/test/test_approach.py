@@ -224,3 +224,14 @@ def test_a_base_that_does_not_answer_the_smallest_turn_rate_still_gets_its_headi
         pose = Pose2D(0.0, 0.0, pose.yaw_rad + w * 0.02)
         t += 0.02
     assert cmd.stage is Stage.DONE and t < 5.0, (cmd.stage, t)
+
+
+@pytest.mark.parametrize('turn_accel', [1.0, 2.5])
+def test_turn_drive_turn_meets_its_heading_tolerance_on_a_lagging_base(turn_accel):
+    cfg = ApproachConfig(max_speed_mps=1.0, max_accel_mps2=1.0, max_turn_rate_radps=1.0,
+                         max_turn_accel_radps2=turn_accel, position_tolerance_m=0.005,
+                         heading_tolerance_rad=0.01)
+    goal = Pose2D(0.5, -0.5, 1.6)
+    pose, cmd, t, _ = lagged_drive(TurnDriveTurn(goal, cfg), Pose2D(0.0, 0.0, 0.0), lag_s=0.2,
+                                   slip=1.0)
+    assert cmd.stage is Stage.DONE and t < 15.0, t
