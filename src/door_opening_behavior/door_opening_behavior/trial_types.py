@@ -156,7 +156,7 @@ class SequencerConfig:
     arm_move_duration_s: float = 2.0
     # position_arm's re-aim: no move when every joint is this close to its corrected angle;
     # otherwise a ramp at about `reaim_speed_radps`, no shorter than `reaim_min_duration_s`
-    reaim_skip_rad: float = 0.002
+    reaim_skip_rad: float = 0.0005
     reaim_speed_radps: float = 0.4
     reaim_min_duration_s: float = 0.3
     # a move the arm has not followed for this long is sent again (a refused command)
