@@ -18,7 +18,13 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping
 from typing import ClassVar
 
-from door_opening_behavior.approach import ApproachPath, Pose2D, Stage
+from door_opening_behavior.approach import (
+    ApproachPath,
+    Pose2D,
+    SmoothApproach,
+    Stage,
+    plan_smooth_path,
+)
 from door_opening_behavior.braking import Braking
 from door_opening_behavior.breakaway import (
     BreakawayDetector,
@@ -142,9 +148,24 @@ def _arm_at_rest(trial: TrialState, config: SequencerConfig, obs: Observation) -
     return obs.now_s - arm.rest_since_s >= config.arm_settle_s
 
 
+def _resend_if_ignored(ctx: PhaseContext, obs: Observation) -> None:
+    """The arm, short of its targets, has not moved for `arm_resend_s` since the last move was
+    sent (the driver refused it: a module that did not answer in time): send it again."""
+    cfg, trial, arm = ctx.config, ctx.trial, ctx.trial.arm
+    if obs.now_s - arm.rest_since_s >= cfg.arm_resend_s and \
+            obs.now_s - arm.sent_s >= cfg.arm_resend_s:
+        ctx.robot.move_arm(dict(_grasp_targets(trial)), cfg.arm_move_duration_s)
+        arm.moving = True
+        arm.sent_s = obs.now_s
+        trial.notes.append('arm move sent again: the arm had not moved')
+
+
 # -- the phases ----------------------------------------------------------------------------------
 class Approach(PhaseHandler):
-    """Drive to the grasp pose; at the pre-grasp pose on the way, bring the arm out."""
+    """Drive to the grasp pose. Along a smooth path (`SmoothApproach`, when the plan can check
+    the path's clearance and a clear one exists) the arm goes out to its grasp angles at once,
+    while the base drives; otherwise along turn-drive-turn legs (`ApproachPath`) with a stop
+    at the pre-grasp pose to bring the arm out."""
 
     phase = Phase.APPROACH
 
@@ -165,12 +186,26 @@ class Approach(PhaseHandler):
         return None
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
-        trial = ctx.trial
-        trial.approach = ApproachPath(trial.plan.grasp_pose, ctx.config.approach,
-                                      pre_goal=trial.plan.pre_grasp_pose)
+        trial, cfg, plan = ctx.trial, ctx.config, ctx.trial.plan
+        path = None
+        if plan.approach_clear is not None:
+            path = plan_smooth_path(obs.odom.pose, plan.grasp_pose, cfg.approach,
+                                    plan.approach_clear)
+        if path is None:
+            trial.approach = ApproachPath(plan.grasp_pose, cfg.approach,
+                                          pre_goal=plan.pre_grasp_pose)
+            return
+        trial.approach = SmoothApproach(plan.grasp_pose, path, cfg.approach,
+                                        plan.approach_clear)
+        ctx.robot.move_arm(dict(plan.arm_targets), cfg.arm_move_duration_s)
+        trial.arm.moving = trial.arm.out = True
+        trial.arm.out_s = trial.arm.sent_s = obs.now_s
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial, approach = ctx.trial, ctx.trial.approach
+        if isinstance(approach, SmoothApproach):
+            self._tick_smooth(ctx, obs, dt_s)
+            return
         if approach.stage is Stage.WAYPOINT:
             self._tick_waypoint(ctx, obs)
             return
@@ -190,6 +225,35 @@ class Approach(PhaseHandler):
         ctx.stop_base()
         trial.waiting_for = 'the base to come to rest at the grasp pose'
         if _settled(ctx.config, obs):
+            ctx.enter_phase(Phase.POSITION_ARM, obs)
+
+    def _tick_smooth(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        """Follow the path; position_arm once the base rests at the grasp pose and the arm,
+        sent out at the start, is at its grasp angles."""
+        cfg, trial, approach = ctx.config, ctx.trial, ctx.trial.approach
+        if approach.stage is not Stage.DONE:
+            cmd = approach.update(obs.odom.pose, dt_s, moving=not _settled(cfg, obs))
+            if cmd.stage is Stage.FAILED:
+                ctx.abort_trial(approach.failure, obs)
+                return
+            if cmd.stage is not Stage.DONE:
+                trial.waiting_for = f'the grasp pose ({cmd.stage.value})'
+                ctx.robot.drive(cmd.speed_mps, cmd.turn_rate_radps)
+                return
+        ctx.stop_base()
+        err = _arm_error(trial, cfg, obs)
+        at_rest = _arm_at_rest(trial, cfg, obs)
+        if err is not None:
+            trial.waiting_for = f'the arm out at the grasp angles ({err})'
+            _resend_if_ignored(ctx, obs)
+            if obs.now_s - trial.arm.out_s > cfg.position_arm_timeout_s:
+                ctx.abort_trial(f'position_arm timed out after {cfg.position_arm_timeout_s:.1f} '
+                                f's of the approach waiting for the arm out at the grasp angles '
+                                f'({err})', obs)
+            return
+        trial.arm.moving = not at_rest
+        trial.waiting_for = 'the base to come to rest at the grasp pose'
+        if _settled(cfg, obs):
             ctx.enter_phase(Phase.POSITION_ARM, obs)
 
     def _tick_waypoint(self, ctx: PhaseContext, obs: Observation) -> None:
@@ -237,8 +301,9 @@ class PositionArm(PhaseHandler):
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
         # The approach stops within its tolerance, the magnet grasps within millimetres: aim the
-        # arm at the handle from the pose the base actually reached.
-        plan = ctx.trial.plan
+        # arm at the handle from the pose the base actually reached. An arm already there (to
+        # `reaim_skip_rad`) is not moved again; a small re-aim takes a short ramp.
+        cfg, plan = ctx.config, ctx.trial.plan
         targets = dict(plan.arm_targets)
         if plan.arm_targets_at is not None:
             corrected = plan.arm_targets_at(obs.odom.pose)
@@ -249,8 +314,19 @@ class PositionArm(PhaseHandler):
                 return
             targets.update(corrected)
         ctx.trial.arm.targets = targets
-        ctx.robot.move_arm(targets, ctx.config.arm_move_duration_s)
+        joints = obs.joints or {}
+        off = [abs(joints[n] - t) if known(joints.get(n)) else math.inf
+               for n, t in targets.items()]
+        largest = max(off, default=0.0)
+        if largest <= cfg.reaim_skip_rad:
+            return
+        duration = cfg.arm_move_duration_s
+        if math.isfinite(largest):
+            duration = min(duration, max(cfg.reaim_min_duration_s,
+                                         largest / cfg.reaim_speed_radps))
+        ctx.robot.move_arm(targets, duration)
         ctx.trial.arm.moving = True
+        ctx.trial.arm.sent_s = obs.now_s
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial = ctx.trial
@@ -264,6 +340,7 @@ class PositionArm(PhaseHandler):
             trial.waiting_for = 'the arm to come to rest at the grasp angles'
         else:
             trial.waiting_for = f'the arm at the grasp angles ({err})'
+            _resend_if_ignored(ctx, obs)
 
 
 class Grasp(PhaseHandler):
@@ -295,6 +372,9 @@ class Grasp(PhaseHandler):
                                     'grasp failed'):
                 return
             trial.stamp_s = obs.now_s
+        if obs.grasp_attached is True:    # the sensor confirms: no fixed wait
+            ctx.enter_phase(Phase.DISENGAGE, obs)
+            return
         trial.waiting_for = 'the grasp to settle'
         if obs.now_s - trial.stamp_s < ctx.config.grasp_settle_s:
             return
@@ -484,8 +564,11 @@ class Release(PhaseHandler):
                 return
             trial.arm.grasp_on = False
             trial.stamp_s = obs.now_s
+        # The arm driver's re-engage waits for the springs and the pins itself: with a grasp
+        # sensor reporting the magnet off, it is asked at once, else after the settle time.
         trial.waiting_for = 'the springs to return the joints'
-        if obs.now_s - trial.stamp_s >= ctx.config.release_settle_s:
+        if obs.grasp_attached is False or \
+                obs.now_s - trial.stamp_s >= ctx.config.release_settle_s:
             ctx.enter_phase(Phase.REENGAGE, obs)
 
 

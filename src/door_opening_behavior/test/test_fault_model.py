@@ -156,10 +156,15 @@ def test_an_arm_fault_in_position_arm_aborts_at_once_naming_it_not_a_timeout():
     run(seq, robot, until=_until(Phase.POSITION_ARM))
     robot.health = InputHealth(arm_fault='CAN interface lost (arm_driver: CAN bus: x)')
     t_fault = robot.now_s
+    moving = seq.trial.arm.moving
+    arm_cmds = len(robot.arm_cmd_log)
     _, result = run(seq, robot)
     assert result.reason.startswith('CAN interface lost'), result
     assert result.aborted_in == 'position_arm' and result.trial_s < t_fault + 1.0
-    assert ('halt', None) in robot.calls
+    # a move in flight is halted; none is sent after the fault
+    assert (('halt', None) in robot.calls) == moving
+    assert len(robot.arm_cmd_log) == arm_cmds
+    assert not any(c == ('clutch', False) or c == ('gripper', True) for c in robot.calls)
 
 
 def test_a_bumper_stop_reported_by_the_bridge_aborts_at_once_naming_it():

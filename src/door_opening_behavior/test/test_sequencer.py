@@ -12,7 +12,7 @@ import math
 import pytest
 from door_opener_fakes import FakeRobot, run
 
-from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.approach import Pose2D, SmoothApproach
 from door_opening_behavior.sequencer import (
     CourseStep,
     DoorEstimate,
@@ -69,8 +69,9 @@ def test_happy_path_runs_every_phase_in_order_and_succeeds():
     # Accelerating at 1 m/s^2 to 0.6 m takes ~1.1 s (plus a tick or two of latency).
     assert 1.0 < result.time_to_success_s < 1.3
     assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and not robot.magnet
-    # out to the grasp angles at the pre-grasp waypoint, then position_arm (no re-aim here)
-    assert robot.arm_cmd_log == [TARGETS, TARGETS]
+    # out to the grasp angles at the pre-grasp waypoint; position_arm finds it there (no
+    # re-aim in this plan) and does not move it again
+    assert robot.arm_cmd_log == [TARGETS]
     assert [c for c in robot.calls if c[0] != 'halt'] == [
         ('gripper', True), ('clutch', False), ('gripper', False), ('clutch', True)]
     kv = result.key_values()
@@ -164,8 +165,10 @@ def test_e_stop_with_rigid_arm_holds_the_grasp_and_reports_it():
 
 def test_e_stop_after_the_release_names_the_refused_reengage_unresolved():
     """Grasp released, pins still out when the e-stop latches: the arm driver refuses to
-    re-engage, so the clean-up retries until its timeout and names the refusal."""
-    seq, robot = started()
+    re-engage, so the clean-up retries until its timeout and names the refusal. (Without a
+    grasp sensor the release waits out its settle time with the magnet off and the pins out;
+    with one, re-engaging begins as soon as it reads the magnet off.)"""
+    seq, robot = started(robot=FakeRobot(grasp_sensor=False))
     run(seq, robot, until=_until_phase(Phase.RELEASE))
     run(seq, robot, until=lambda out: not robot.magnet)
     run(seq, robot, max_s=0.1)
@@ -341,7 +344,9 @@ def test_breakaway_after_the_target_is_never_reported_as_success():
 
 
 def test_abort_service_during_position_arm_halts_the_arm():
-    seq, robot = started()
+    reaimed = {**TARGETS, 'base_yaw_joint': TARGETS['base_yaw_joint'] + 0.1}
+    plan = dataclasses.replace(make_plan(), arm_targets_at=lambda base: reaimed)
+    seq, robot = started(plan=plan)
     run(seq, robot, until=_until_phase(Phase.POSITION_ARM))
     ok, _ = seq.request_abort('abort requested', robot.observe())
     assert ok
@@ -561,3 +566,36 @@ def test_stall_is_still_caught_from_progress_with_a_sensor():
     robot.step = stuck_step
     _, result = run(seq, robot)
     assert 'progress mismatch' in result.reason and result.outcome == 'aborted'
+
+
+def test_a_smooth_approach_brings_the_arm_out_while_the_base_drives_and_does_not_move_it_again():
+    """With a plan that can check the approach's clearance, the arm is sent to its grasp angles
+    as the approach begins; position_arm finds it there and sends nothing more."""
+    plan = dataclasses.replace(make_plan(), approach_clear=lambda pose: True)
+    seq, robot = started(plan=plan)
+    assert isinstance(seq.trial.approach, SmoothApproach)
+    assert seq.phase is Phase.APPROACH and robot.arm_cmd_log == [TARGETS]
+    run(seq, robot, until=_until_phase(Phase.POSITION_ARM))
+    assert robot.pose.distance_to(plan.grasp_pose) <= seq.config.approach.position_tolerance_m
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+    assert robot.arm_cmd_log == [TARGETS]
+
+
+def test_an_arm_move_the_driver_did_not_follow_is_sent_again():
+    class Deaf(FakeRobot):
+        ignored = 1                 # moves dropped, as a driver refusing a command would
+
+        def move_arm(self, positions_rad, duration_s):
+            if self.ignored:
+                self.ignored -= 1
+                self.arm_cmd_log.append(dict(positions_rad))
+                return
+            super().move_arm(positions_rad, duration_s)
+    robot = Deaf()
+    plan = dataclasses.replace(make_plan(), approach_clear=lambda pose: True)
+    seq, _ = started(robot=robot, plan=plan)
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+    assert robot.arm_cmd_log == [TARGETS, TARGETS]
+    assert any('sent again' in n for n in result.notes), result.notes
