@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
@@ -66,6 +66,7 @@ class FullStack:
         self.engaged = p.subscribe('/arm/clutch/engaged', Bool, latched_qos())
         self.source = p.subscribe('/base/active_source', String)
         self.odom = p.subscribe('/odom', Odometry, keep=2000)
+        self.diagnostics = p.subscribe('/diagnostics', DiagnosticArray, keep=2000)
         for label, pkg in self.parts:
             self.proc[label] = self.procs.start(
                 pkg, label, params_file=PARAMS_FILE,
@@ -78,6 +79,14 @@ class FullStack:
         for label, _ in self.parts:
             p.wait_for_node('/' + label, timeout_s=timeout_s)
         self.phases.wait_for(lambda m: m.data == 'idle', timeout_s, 'door_opener idle')
+        if any(label == 'trial_recorder' for label, _ in self.parts):
+            # the recorder follows the phases: a trial started before its subscription matched
+            # would go unrecorded (it reports the phase it last received on /diagnostics)
+            self.diagnostics.wait_for(
+                lambda m: any(s.name == 'trial_recorder' and
+                              {kv.key: kv.value for kv in s.values}.get('last_phase') == 'idle'
+                              for s in m.status),
+                timeout_s, 'trial_recorder following /door_opening/phase')
         return self
 
     def start_trial(self, ready_timeout_s: float = 60.0) -> str:

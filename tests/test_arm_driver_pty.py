@@ -170,8 +170,9 @@ def test_firmata_link_pins_and_reconnect(sim):
         wait_until(lambda: not link.connected, 3, 'link notices the unplug')
         sim['plant'].set_magnet(False)
         sim['io_dev'].reopen()
-        wait_until(lambda: link.connected and sim['plant'].magnet_on, 5, 'outputs restored')
-        assert link.ready and sim['board'].stats['resets'] == 3   # power-up, 2 opens
+        # the outputs are restored during the set-up, ready follows once every pin reported
+        wait_until(lambda: link.ready and sim['plant'].magnet_on, 5, 'outputs restored, ready')
+        assert link.connected and sim['board'].stats['resets'] == 3   # power-up, 2 opens
         with pytest.raises(ValueError):
             link.digital_write(BASE_LOCK, True)  # an input pin
     finally:

@@ -15,6 +15,7 @@ import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from door_opener_standins import StandInDrivers, start
+from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool, String
 
 from atrv_common.profiles import load_objects
@@ -76,9 +77,18 @@ def test_grasp_lost_in_drive_away_aborts_after_a_successful_trial(procs, probe, 
     assert kv['outcome'] == 'success', kv
     assert 'no grasp sensor' not in kv['notes'], kv
 
-    # 2: the plate slips off the magnet mid drive-away; nothing else betrays it.
+    # 2: the plate slips off the magnet mid drive-away; nothing else betrays it. The stand-in
+    # base is put back at the start pose, and the trial starts once /odom says so (a start on
+    # the old odometry would plan its approach from where the first drive ended).
+    odom = probe.subscribe('/odom', Odometry)
     with drivers.lock:
         drivers.x, drivers.y, drivers.yaw = pose.x_m, pose.y_m, pose.yaw_rad
+    t_moved = time.monotonic()
+    for _ in range(3):
+        t_moved = odom.wait_for_stamped(
+            lambda m: abs(m.pose.pose.position.x - pose.x_m) < 1e-3
+            and abs(m.pose.pose.position.y - pose.y_m) < 1e-3,
+            5.0, '/odom at the start pose again', after=t_moved + 1e-6)[0]
     t1 = time.monotonic()
     start(probe)
     phases.wait_for(lambda m: m.data == 'drive_away', 30.0, 'drive_away', after=t1)

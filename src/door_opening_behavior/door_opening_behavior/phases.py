@@ -188,7 +188,11 @@ class Approach(PhaseHandler):
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
         trial, cfg, plan = ctx.trial, ctx.config, ctx.trial.plan
         path = None
-        if plan.approach_clear is not None:
+        # A base already at the grasp pose (an operator put it there, or a trial starts where
+        # the last one was set up) only turns in place if need be: a smooth path would drive
+        # out and back in along the last stretch.
+        there = obs.odom.pose.distance_to(plan.grasp_pose) <= cfg.approach.position_tolerance_m
+        if plan.approach_clear is not None and not there:
             path = plan_smooth_path(obs.odom.pose, plan.grasp_pose, cfg.approach,
                                     plan.approach_clear)
         if path is None:

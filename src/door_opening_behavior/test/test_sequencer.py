@@ -599,3 +599,12 @@ def test_an_arm_move_the_driver_did_not_follow_is_sent_again():
     assert result.outcome == 'success', result
     assert robot.arm_cmd_log == [TARGETS, TARGETS]
     assert any('sent again' in n for n in result.notes), result.notes
+
+
+def test_a_base_already_at_the_grasp_pose_does_not_drive_out_and_back_in():
+    plan = dataclasses.replace(make_plan(), approach_clear=lambda pose: True)
+    robot = FakeRobot(pose=plan.grasp_pose)
+    seq, robot = started(robot, plan)
+    run(seq, robot, until=lambda out: out.phase is Phase.POSITION_ARM)
+    assert all(abs(v) < 1e-9 for _, v, _ in robot.cmd_log), 'the base drove'
+    assert robot.pose.distance_to(plan.grasp_pose) < 1e-6
