@@ -95,6 +95,30 @@ def test_broken_arm_driver_fails_the_demo_naming_it(tmp_path, arm_driver, expect
         wait_until(lambda pid=pid: not _alive(pid), 10.0, f'{pid_file.name} (pid {pid}) ended')
 
 
+def test_sweep_tries_a_fresh_stack_before_it_gives_up_on_a_pose(tmp_path):
+    """A stack that fails for the pose's first reachable trial is brought up again, once per
+    --stack-attempts, each with logs of its own; then the sweep stops naming the part."""
+    pid_dir = tmp_path / 'pids'
+    pid_dir.mkdir()
+    install = make_install(tmp_path, CRASHING)
+    door_trials = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / 'door_trials'
+    out = tmp_path / 'out'
+    result = subprocess.run(
+        [str(door_trials), 'sweep', '--door', 'human', '--install', str(install), '--out',
+         str(out), '--startup-timeout-s', '4', '--stack-attempts', '2', '--no-plots'],
+        cwd=REPO_ROOT, capture_output=True, text=True, timeout=120,
+        env={**os.environ, 'STUB_PID_DIR': str(pid_dir)})
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert 'trying a fresh stack (attempt 2 of 2)' in result.stdout, result.stdout
+    assert result.stdout.count('trying a fresh stack') == 1, result.stdout
+    assert 'FAILED: arm_driver:' in result.stderr and 'cannot open CAN adapter' in result.stderr
+    logs = sorted(d.name for d in (out / 'logs').iterdir())
+    assert len(logs) == 2 and logs[1] == logs[0] + '-attempt2', logs
+    for pid_file in pid_dir.iterdir():
+        pid = int(pid_file.read_text())
+        wait_until(lambda pid=pid: not _alive(pid), 10.0, f'{pid_file.name} (pid {pid}) ended')
+
+
 def test_analyze_missing_bag_is_a_clear_error(tmp_path):
     door_trials = INSTALL / 'atrv_trials' / 'lib' / 'atrv_trials' / \
         'door_trials'

@@ -8,6 +8,7 @@ when SIGINT or SIGTERM ended the run (the stack's processes are stopped first).
 
 from __future__ import annotations
 
+import argparse
 import functools
 import math
 import shlex
@@ -82,6 +83,9 @@ def register(subparsers) -> None:
                            help='also write the markdown table here (e.g. docs/sweep-human.md)')
             p.add_argument('--no-plots', action='store_true',
                            help='no small-multiples sheet of the poses')
+            p.add_argument('--stack-attempts', type=_at_least_one, default=2, metavar='N',
+                           help='fresh stacks to try for a pose whose stack fails (to come '
+                                'up, or mid-trial) before the sweep gives up (default 2)')
             p.add_argument('--tabulate', type=Path, default=None, metavar='DIR',
                            help='run nothing: make the tables from the bags of an earlier '
                                 'sweep in DIR (give the same --door and -p as that sweep)')
@@ -364,6 +368,32 @@ def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analys
     return found
 
 
+def _at_least_one(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be 1 or more, not {value}')
+    return value
+
+
+def _run_pose(args, out: Path, overrides: dict[str, dict[str, object]], label: str) -> TrialRun:
+    """One pose's trial, on up to `--stack-attempts` fresh stacks: on a loaded machine a stack
+    can fail to come up (or a part die) for reasons of the machine, not of the pose. A refusal
+    is door_opener's answer about the pose and is not retried; the last failure is raised."""
+    attempt = 1
+    while True:
+        try:
+            return run_trial_on_fresh_stack(
+                args, out, overrides, label if attempt == 1 else f'{label}-attempt{attempt}')
+        except TrialRefused:
+            raise
+        except StackError as exc:
+            if attempt >= args.stack_attempts:
+                raise
+            attempt += 1
+            print(f'[{label}] stack failed ({exc.part}: {exc.reason}); trying a fresh stack '
+                  f'(attempt {attempt} of {args.stack_attempts})', flush=True)
+
+
 @_stops_stack_on_signal
 def cmd_sweep(args) -> int:
     if args.procedure == 'paper':
@@ -414,7 +444,7 @@ def cmd_sweep(args) -> int:
                         theta3, gamma, f'no bag for this pose in {args.tabulate}', course))
                     continue
                 try:
-                    run = run_trial_on_fresh_stack(args, out, overrides, label)
+                    run = _run_pose(args, out, overrides, label)
                 except TrialRefused as exc:
                     print(f'[{label}] not run: {exc.reason}', flush=True)
                     entries.append(analysis.NotRun(theta3, gamma, exc.refusal, course))
