@@ -72,13 +72,8 @@ def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, object]:
         runner.node.create_subscription(JointState, '/sim/ground_truth', on_truth, 100)
         runner.node.create_subscription(String, '/door_opening/phase', on_phase, _LATCHED)
         stack.start(runner.is_up, runner.startup)
-        deadline = time.monotonic() + 60.0
-        while True:
-            t_start = time.monotonic()
-            ok, message = runner.start_trial()
-            if ok or not message.startswith('not ready') or time.monotonic() > deadline:
-                break
-            time.sleep(0.2)
+        ok, message = runner.start_trial_when_ready(60.0)
+        t_start = runner.start_asked_s
         if not ok:
             raise StackError('door_opener', f'refused: {message}')
         while runner.result_stamp <= t_start:

@@ -200,13 +200,14 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
             raise StackError('trial_recorder', 'never reported the current phase: its '
                              '/door_opening/phase subscription did not match in time')
         time.sleep(0.1)
-    said = ['']
+    said = ''
 
     def waiting(message: str) -> None:
+        nonlocal said
         stack.check_alive()
-        if message != said[0]:
+        if message != said:
             print(f'[{label}] waiting: {message}', flush=True)
-            said[0] = message
+            said = message
     stack.check_alive()
     ok, message = runner.start_trial_when_ready(max(0.0, ready_deadline - time.monotonic()),
                                                 waiting)

@@ -32,6 +32,7 @@ class TrialRunner(SpunNode):
         self.recording: str | None = None
         self.recording_history: list[str] = []
         self.recorder_phase: str | None = None   # the phase the recorder last received
+        self.start_asked_s = 0.0                  # monotonic time of the last start call
         n = self.node
         n.create_subscription(String, '/door_opening/phase', self._on_phase, _LATCHED)
         n.create_subscription(Float64, '/door_opening/door_angle', self._on_angle, 10)
@@ -114,6 +115,7 @@ class TrialRunner(SpunNode):
         by the phase: door_opener leaves 'idle' only for a trial it accepted."""
         with self.lock:
             seen = len(self.phase_history)
+        self.start_asked_s = time.monotonic()
         reply = self.call_service(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
         if reply is not None:
             return bool(reply.success), reply.message

@@ -470,7 +470,7 @@ class DriveAway(PhaseHandler):
         est = plan.estimate(motion)
         strategy.update(motion, travel, est)
         # where the base may be by now: odometry a late sample behind, at the commanded speed
-        late_s = max(0.0, obs.now_s - obs.odom.received_s)
+        late_s = max(0.0, obs.odom_age_s)
         reach = Pose2D(motion.x_m + drive.speed_mps * late_s, motion.y_m, motion.yaw_rad)
         room = strategy.room_m(reach, travel)
         if est is None:
@@ -486,7 +486,7 @@ class DriveAway(PhaseHandler):
                 drive.success_s = obs.now_s - drive.start_s
                 drive.grasp_held_at_success = obs.grasp_attached is True
                 braking.begin(obs.now_s, 'success target reached')
-        late = obs.now_s - obs.odom.received_s > ctx.config.odom_late_s
+        late = late_s > ctx.config.odom_late_s
         breakaway = self._breakaway(trial, drive, obs, est, travel, dt_s, late)
         if breakaway:
             ctx.abort_trial(breakaway, obs)

@@ -267,7 +267,7 @@ class Sequencer:
                                                    and self.trial.arm.grasp_on)
         if needs_odom and self._odom_lost(obs):
             last = ('none received' if obs.odom is None
-                    else f'last {obs.now_s - obs.odom.received_s:.2f} s ago')
+                    else f'last {obs.odom_age_s:.2f} s ago')
             return (f'lost base link: odometry lost (no /odom within '
                     f'{cfg.odom_timeout_s:.2f} s; {last})')
         return None

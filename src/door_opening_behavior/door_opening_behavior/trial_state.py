@@ -118,7 +118,7 @@ class TrialState:
         """The grasp rule's test: odometry no older than `odom_late_s` has shown the base
         below the stopped speeds for `stopped_dwell_s`. Never true without fresh odometry."""
         odom = obs.odom
-        still = (odom is not None and obs.now_s - odom.received_s <= config.odom_late_s
+        still = (obs.odom_fresh(config.odom_late_s)
                  and abs(odom.speed_mps) <= config.stopped_speed_mps
                  and abs(odom.turn_rate_radps) <= config.stopped_turn_rate_radps)
         if not still:
@@ -162,7 +162,7 @@ def why_not_stopped(config: SequencerConfig, obs: Observation) -> str:
     odom = obs.odom
     if odom is None:
         return 'no odometry received'
-    age_s = obs.now_s - odom.received_s
+    age_s = obs.odom_age_s
     if age_s > config.odom_late_s:
         return f'no fresh odometry (last /odom {age_s:.2f} s ago)'
     return (f'odometry says {odom.speed_mps:.3f} m/s, {odom.turn_rate_radps:.3f} rad/s '

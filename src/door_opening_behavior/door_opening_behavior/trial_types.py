@@ -59,8 +59,13 @@ class Observation:
     grasp_attached: bool | None = None            # contact sensor; None: no sensor / not heard
     health: InputHealth = HEALTHY                 # the inputs' liveness (input_watch.py)
 
+    @property
+    def odom_age_s(self) -> float:
+        """How old the latest odometry is (inf: none yet)."""
+        return math.inf if self.odom is None else self.now_s - self.odom.received_s
+
     def odom_fresh(self, timeout_s: float) -> bool:
-        return self.odom is not None and self.now_s - self.odom.received_s <= timeout_s
+        return self.odom_age_s <= timeout_s
 
 
 def known(angle_rad: float | None) -> bool:
