@@ -265,6 +265,9 @@ def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_pa
         joystick.stop()
 
 
+SETTLE_S = 0.1
+
+
 def test_e_stop_during_drive_away_stops_base_and_arm_at_the_e_stop_deceleration(procs, probe,
                                                                                tmp_path):
     """At rest within the e-stop ramp from the speed it had (base_bridge's e_stop_decel_mps2)
@@ -280,13 +283,19 @@ def test_e_stop_during_drive_away_stops_base_and_arm_at_the_e_stop_deceleration(
     t_stop = time.monotonic()
     e_stop.publish(Bool(data=True))
     try:
-        t_rest = stack.wait_at_rest(3.0, after=t_stop)
+        first = stack.wait_at_rest(3.0, after=t_stop)
+        # At rest means settled: the first sample from which every sample for SETTLE_S is at
+        # rest (a single sample under the tolerances mid-settling is not yet rest).
+        stack.truth.wait_for(lambda m: True, 3.0, 'ground truth', after=first + 1.0 + SETTLE_S)
+        rows = stack.truth.stamped_since(t_stop)
+        t_rest = next((t for t, _ in rows if t >= first and all(
+            at_rest(m) for u, m in rows if t <= u <= t + SETTLE_S)), None)
+        assert t_rest is not None, 'base and arm never settled at rest'
         speed = max(sample_speed_mps(moving), sample_speed_mps(stack.truth.since(t_stop)[0]))
         assert t_rest - t_stop <= speed / decel + 0.3, \
             f'at rest {t_rest - t_stop:.3f} s after the e-stop from {speed:.2f} m/s'
         # ...and they stay at rest while the e-stop latches.
-        stack.truth.wait_for(lambda m: True, 2.0, 'ground truth', after=t_rest + 1.0)
-        later = stack.truth.since(t_rest)
+        later = [m for t, m in rows if t_rest <= t <= t_rest + 1.0]
         assert all(at_rest(m) for m in later)
         result = stack.wait_result(20.0)
         assert result['outcome'] == 'aborted' and 'e-stop' in result['reason'], result
