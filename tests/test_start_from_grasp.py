@@ -96,7 +96,8 @@ def test_a_grasp_whose_drive_falls_short_is_refused_and_nothing_moves(procs, pro
     assert 'not started' in message and 'would succeed' in message, message
 
     t_refused = time.monotonic()
-    odom_then = stack.odom.latest().pose.pose.position
+    odom_then = stack.odom.wait_for(lambda m: True, 5.0, '/odom after the refusal',
+                                    after=t_refused).pose.pose.position
     stack.odom.wait_for(lambda m: True, 5.0, '/odom a second later', after=t_refused + 1.0)
     odom_now = stack.odom.latest().pose.pose.position
     assert math.hypot(odom_now.x - odom_then.x, odom_now.y - odom_then.y) < 0.001
