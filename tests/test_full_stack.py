@@ -116,9 +116,41 @@ def test_demo_opens_the_human_door_end_to_end(tmp_path):
     touched = [m.data for t, m in topics.get('/sim/events', {}).get('messages', [])
                if t <= t_arm and m.data.split(':', 1)[0].strip() == 'collision']
     assert not touched, touched
+    backed_m = _check_backoff(topics, truth, phases)
     print(f'demo: drive_away to eq. 9 (ground truth) {crossed - t_drive:.2f} s, '
-          f'reported {time_to_success:.2f} s, peak {math.degrees(peak):.1f} deg')
+          f'reported {time_to_success:.2f} s, peak {math.degrees(peak):.1f} deg, backed off '
+          f'{backed_m:.3f} m')
     _check_replay_ready(bag, out, tmp_path / 'replay', door_trials)
+
+
+def _check_backoff(topics: dict, truth: list[tuple[int, dict[str, float]]],
+                   phases: list) -> float:
+    """After the release the base drove sim.yaml's `backoff_m` on along its heading while the
+    pins went back in, touching nothing (ground truth and sim_world's contact events); returns
+    the distance."""
+    params = yaml.safe_load((CONFIG / 'sim.yaml').read_text())
+    backoff_m = params['door_opener']['ros__parameters']['backoff_m']
+    t_reengage = next(t for t, m in phases if m.data == 'reengage')
+    t_done = next(t for t, m in phases if m.data == 'done')
+    start = next(pos for t, pos in truth if t >= t_reengage)
+    end = next(pos for t, pos in truth if t >= t_done)
+    dx, dy = end['base_x'] - start['base_x'], end['base_y'] - start['base_y']
+    backed_m = math.hypot(dx, dy)
+    assert backed_m == pytest.approx(backoff_m, abs=0.02), backed_m
+    along = math.remainder(math.atan2(dy, dx) - start['base_yaw'], math.tau)
+    assert abs(along) < math.radians(5.0), math.degrees(along)     # forward, not back
+    # the pins were re-engaged (the clutch topic says so) only after the base had left
+    engaged = [t for t, m in topics['/arm/clutch/engaged']['messages']
+               if t >= t_reengage and m.data]
+    assert engaged and engaged[0] <= t_done
+    moved_before = [pos for t, pos in truth if t_reengage <= t <= engaged[0]]
+    assert math.hypot(moved_before[-1]['base_x'] - start['base_x'],
+                      moved_before[-1]['base_y'] - start['base_y']) > 0.01
+    t_release = next(t for t, m in phases if m.data == 'release')
+    touched = [m.data for t, m in topics.get('/sim/events', {}).get('messages', [])
+               if t >= t_release and m.data.split(':', 1)[0].strip() == 'collision']
+    assert not touched, touched
+    return backed_m
 
 
 def _check_replay_ready(bag: Path, out: Path, replay_dir: Path, door_trials: Path) -> None:

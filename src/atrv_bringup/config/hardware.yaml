@@ -114,6 +114,12 @@ door_opener:
     drive_speed_mps: 0.5
     drive_accel_mps2: 0.7
     course_correction: false
+    # after the release the base drives on this far along its heading, gently, while the pins
+    # re-engage: the magnet face 15 cm off the plate and the free arm clear of the handle as
+    # its springs swing it back (shortened where the wall or the object would come closer
+    # than 5 cm)
+    backoff_m: 0.15
+    backoff_speed_mps: 0.2
     approach_speed_mps: 0.3
     approach_accel_mps2: 0.5
     approach_turn_rate_radps: 0.5

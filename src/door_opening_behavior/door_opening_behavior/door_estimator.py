@@ -317,6 +317,63 @@ def approach_clearance(robot: RobotProfile, arm_angles: list[tuple[float, float]
     return clear
 
 
+def _segment_box_distance_m(p0: np.ndarray, p1: np.ndarray, half_l: float,
+                            half_w: float) -> float:
+    """Distance between the segment p0-p1 (base frame) and the box |x| <= half_l,
+    |y| <= half_w; 0 where they meet."""
+    from door_opening_behavior.planner import _segment_hits_box
+
+    if bool(_segment_hits_box(p0, p1, half_l, half_w)):
+        return 0.0
+
+    def to_box(p: np.ndarray) -> float:
+        return math.hypot(max(abs(p[0]) - half_l, 0.0), max(abs(p[1]) - half_w, 0.0))
+
+    d = p1 - p0
+    length2 = float(d @ d)
+    best = min(to_box(p0), to_box(p1))
+    for corner in ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w)):
+        c = np.array(corner)
+        u = 0.0 if length2 == 0.0 else min(1.0, max(0.0, float((c - p0) @ d) / length2))
+        best = min(best, float(np.linalg.norm(p0 + u * d - c)))
+    return best
+
+
+def backoff_room_m(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_door: Pose2D,
+                   opening: float, wanted_m: float, object_width_m: float, *,
+                   clearance_m: float = 0.05, step_m: float = 0.005) -> float:
+    """How far (up to `wanted_m`) base_link at `base_in_door` may drive straight ahead with the
+    object standing at `opening` (released, it no longer follows the base) while the base
+    rectangle keeps `clearance_m` from the wall plane y = 0 and from the door leaf (hinge to
+    its free edge, `object_width_m`) or the drawer front (`object_width_m` wide, centred on
+    the slide line). Where the base already stands closer than `clearance_m`, it may drive on
+    only while it gets no closer."""
+    if isinstance(model, DoorModel):
+        ends = np.array([[0.0, 0.0], [object_width_m * math.cos(opening),
+                                      object_width_m * math.sin(opening)]])
+    else:
+        ends = np.array([[-object_width_m / 2, opening], [object_width_m / 2, opening]])
+    half_l, half_w = robot.footprint_length_m / 2, robot.footprint_width_m / 2
+
+    def clearance(s: float) -> float:
+        pose = base_in_door.compose(Pose2D(s, 0.0, 0.0))     # base_link: the footprint centre
+        c, sn = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        rel = ends - np.array([pose.x_m, pose.y_m])
+        local = np.stack([c * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + c * rel[:, 1]],
+                         axis=-1)
+        lowest_y = pose.y_m - abs(sn) * half_l - abs(c) * half_w
+        return min(_segment_box_distance_m(local[0], local[1], half_l, half_w), lowest_y)
+
+    allowed = min(clearance_m, clearance(0.0)) - 1e-9
+    if allowed <= 0.0 or wanted_m <= 0.0:
+        return 0.0
+    steps = int(math.floor(wanted_m / step_m + 1e-9))
+    for i in range(1, steps + 1):
+        if clearance(i * step_m) < allowed:
+            return (i - 1) * step_m
+    return wanted_m if clearance(wanted_m) >= allowed else steps * step_m
+
+
 def _turn_radius_m(robot: RobotProfile, clearance_m: float = 0.15) -> float:
     """Radius the robot sweeps turning in place with the arm at home (straight back)."""
     a = robot.arm.arm_m + robot.arm.hand_m
@@ -474,6 +531,13 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         est = estimator.estimate(mirror.motion(motion))
         return None if est is None else DoorEstimate(est.opening, mirror.joints(est.joints))
 
+    object_width_m = (profile.leaf_width_m if isinstance(model, DoorModel)
+                      else profile.front_width_m)
+
+    def backoff_room(motion: Pose2D, opening: float, wanted_m: float) -> float:
+        base_in_door = estimator.grasp_base.compose(mirror.motion(motion))
+        return backoff_room_m(model, robot, base_in_door, opening, wanted_m, object_width_m)
+
     drive_path = (grasp_pose, grasp_pose.compose(Pose2D(end_m, 0.0, 0.0)))
     course = None
     if course_correction:
@@ -498,7 +562,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         arm_targets_at=None if at_grasp else arm_targets_at,
         pre_grasp_pose=None if at_grasp else pre_grasp, drive_speed_mps=drive_speed,
         approach_clear=None if at_grasp else approach_clear,
-        course=course, drive_path=drive_path)
+        course=course, drive_path=drive_path, backoff_room=backoff_room)
 
 
 def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,

@@ -72,7 +72,8 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             'release_timeout_s', 'reengage_timeout_s', 'abort_cleanup_timeout_s',
             'release_settle_s', 'odom_timeout_s', 'source_grace_s', 'progress_tolerance_m',
             'breakaway_joint_tolerance_rad', 'workspace_margin_m', 'workspace_creep_mps',
-            'odom_late_s', 'stopped_speed_mps', 'stopped_turn_rate_radps', 'stopped_dwell_s')
+            'odom_late_s', 'stopped_speed_mps', 'stopped_turn_rate_radps', 'stopped_dwell_s',
+            'backoff_m', 'backoff_speed_mps')
     return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 from atrv_common.params import ParamSpec
+from door_opening_behavior.trial_types import MAX_BACKOFF_M
 
 # The names the orchestration sets per trial.
 OBJECT_PROFILE = 'object_profile'
@@ -65,6 +66,11 @@ PARAMS = [
     ParamSpec('reengage_timeout_s', D, 10.0, '', min=0.1, max=120.0),
     ParamSpec('abort_cleanup_timeout_s', D, 10.0, '', min=0.1, max=120.0),
     ParamSpec('release_settle_s', D, 0.5, 'springs return the joints', min=0.0, max=10.0),
+    ParamSpec('backoff_m', D, 0.15, 'after the release the base drives this much further '
+              'along its heading while the pins re-engage (shortened to stay clear of the wall '
+              'and the object; 0 = none)', min=0.0, max=MAX_BACKOFF_M),
+    ParamSpec('backoff_speed_mps', D, 0.2, 'that back-off\'s top speed (at drive_accel_mps2)',
+              min=0.01, max=1.0),
     ParamSpec('odom_timeout_s', D, 0.5, 'odometry older than this is lost (timed afresh '
               'after a stall of this process: a tick later than half of it)', min=0.05,
               max=5.0),

@@ -33,6 +33,7 @@ from door_opening_behavior.breakaway import (
     grasp_lost,
 )
 from door_opening_behavior.trial_state import (
+    BackoffState,
     DriveState,
     PhaseContext,
     TrialState,
@@ -577,7 +578,11 @@ class Release(PhaseHandler):
 
 
 class Reengage(PhaseHandler):
-    """Pins back in (retried while the driver refuses), confirmed by the pin sensors."""
+    """Pins back in (retried while the driver refuses), confirmed by the pin sensors, while the
+    base backs off: with the magnet off (the release confirmed it on a base at rest) it drives
+    `backoff_m` further along its heading, shortened to what the plan says stays clear of the
+    wall and of the object standing where it was let go. The free arm needs no command for
+    either: its springs swing the joints back and the pins drop in as they align."""
 
     phase = Phase.REENGAGE
 
@@ -586,10 +591,11 @@ class Reengage(PhaseHandler):
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
         ctx.trial.request(ctx.robot.set_clutch_engaged(True))
+        self._start_backoff(ctx, obs)
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial = ctx.trial
-        ctx.stop_base()
+        self._back_off(ctx, obs, dt_s)
         if trial.pending is not None:
             trial.waiting_for = 'the clutches to re-engage'
             res = trial.take_retried_result(obs.now_s)
@@ -597,6 +603,9 @@ class Reengage(PhaseHandler):
                 return                     # a refusal is retried once reengage_retry_s passed
         if obs.clutch_engaged is True:
             trial.arm.clutch_opened = False
+            if trial.backing_off:
+                trial.waiting_for = 'the back-off to end with the base at rest'
+                return
             ctx.finish_trial(*drive_outcome(trial), obs)
             return
         trial.waiting_for = ('the pin sensors to report locked'
@@ -604,6 +613,60 @@ class Reengage(PhaseHandler):
                                 if trial.last_failure else ''))
         if trial.retry_due(obs.now_s, ctx.config.reengage_retry_s):
             trial.request(ctx.robot.set_clutch_engaged(True))
+
+    def _start_backoff(self, ctx: PhaseContext, obs: Observation) -> None:
+        cfg, trial = ctx.config, ctx.trial
+        wanted = cfg.backoff_m
+        if wanted <= 0.0:
+            return
+        if obs.grasp_attached is True or trial.arm.grasp_on:
+            trial.notes.append('no back-off: the magnet is not confirmed off')
+            return
+        distance = wanted
+        room = trial.plan.backoff_room
+        if room is not None and trial.drive is not None:
+            opening = trial.opening if trial.opening is not None else trial.max_opening
+            distance = room(obs.odom.pose.relative_to(trial.drive.origin), opening, wanted)
+            if distance < wanted:
+                trial.notes.append(f'back-off shortened to {distance:.3f} m of {wanted:.3f} m '
+                                   'to keep the base clear of the wall and the object')
+        if distance <= 0.0:
+            return
+        trial.backoff = BackoffState(
+            origin=obs.odom.pose, distance_m=distance,
+            braking=Braking(cfg.drive_accel_mps2, cfg.workspace_lookahead_s,
+                            cfg.base_response_time_s, cfg.settled_speed_mps,
+                            cfg.brake_timeout_s, creep_mps=cfg.workspace_creep_mps))
+
+    def _back_off(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
+        """One tick of the back-off: toward `backoff_speed_mps`, planned to stop at its
+        distance; braking at once if the grasp sensor reports contact. The base is held at
+        rest once it is done (or when there is none)."""
+        trial, cfg = ctx.trial, ctx.config
+        backoff = trial.backoff
+        if backoff is None or backoff.done:
+            ctx.stop_base()
+            return
+        braking = backoff.braking
+        driven = obs.odom.pose.distance_to(backoff.origin)
+        if obs.grasp_attached is True and not braking.active:
+            trial.notes.append(f'back-off stopped after {driven:.3f} m: the grasp sensor '
+                               'reports contact')
+            braking.begin(obs.now_s, 'grasp sensor reports contact')
+        room = backoff.distance_m - driven
+        if room <= 0.0:
+            braking.begin(obs.now_s, 'backed off')
+        speed = braking.next_speed_mps(backoff.speed_mps, cfg.backoff_speed_mps, dt_s,
+                                       braking.approach_speed_mps(room))
+        if obs.odom_age_s > cfg.odom_late_s:      # late odometry: no faster than now
+            speed = min(speed, backoff.speed_mps)
+        backoff.speed_mps = speed
+        ctx.robot.drive(speed, 0.0)
+        if braking.active and (braking.at_rest(speed, obs.odom.speed_mps)
+                               or braking.timed_out(obs.now_s)):
+            backoff.done = True
+            backoff.driven_m = driven
+            ctx.stop_base()
 
 
 def drive_outcome(trial: TrialState) -> tuple[str, str]:

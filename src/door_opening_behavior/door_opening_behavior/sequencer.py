@@ -233,7 +233,7 @@ class Sequencer:
             self.abort_trial(reason, obs)
         elif not obs.odom_fresh(self.config.odom_timeout_s) and not self._odom_lost(obs):
             # stale only because we stalled: act on nothing until the callbacks catch up
-            if self.phase in HOLDS_BASE:
+            if self._holds_base():
                 self.stop_base()
         else:
             handler.tick(self, obs, dt)
@@ -245,7 +245,7 @@ class Sequencer:
             return 'e-stop active'
         if obs.health.trial_fault is not None:
             return obs.health.trial_fault
-        if self.phase in HOLDS_BASE:
+        if self._holds_base():
             src = obs.active_source
             if src == 'autonomy':
                 hold.seen_autonomy = True
@@ -263,14 +263,19 @@ class Sequencer:
             elif hold.asked_s is not None and obs.now_s - hold.asked_s > cfg.source_grace_s:
                 return (f'base bridge did not select autonomy within {cfg.source_grace_s:.1f} s '
                         f'(active source {src!r})')
-        needs_odom = self.phase in MOVES_BASE or (self.phase is Phase.RELEASE
-                                                   and self.trial.arm.grasp_on)
+        needs_odom = (self.phase in MOVES_BASE or self.trial.backing_off
+                      or (self.phase is Phase.RELEASE and self.trial.arm.grasp_on))
         if needs_odom and self._odom_lost(obs):
             last = ('none received' if obs.odom is None
                     else f'last {obs.odom_age_s:.2f} s ago')
             return (f'lost base link: odometry lost (no /odom within '
                     f'{cfg.odom_timeout_s:.2f} s; {last})')
         return None
+
+    def _holds_base(self) -> bool:
+        """The phase owns the base: it commands it and expects source `autonomy` (reengage
+        while it backs off)."""
+        return self.phase in HOLDS_BASE or self.trial.backing_off
 
     def _odom_lost(self, obs: Observation) -> bool:
         """Stale, and for longer than the timeout since this process last resumed from a stall.

@@ -66,6 +66,18 @@ class DriveState:
     grasp_held_at_success: bool = False
 
 
+@dataclass
+class BackoffState:
+    """The reengage phase's drive further along the base's heading, after the release."""
+
+    origin: Pose2D                  # base_link in odom where it began
+    distance_m: float               # to drive (the config's, shortened to the plan's room)
+    braking: Braking
+    speed_mps: float = 0.0          # commanded
+    done: bool = False              # it ended with the base at rest
+    driven_m: float = 0.0           # by odometry, when it ended
+
+
 class AbortStage(Enum):
     """The abort clean-up, in order (abort_cleanup.py has a handler for each)."""
 
@@ -105,6 +117,7 @@ class TrialState:
     arm: ArmState = field(default_factory=ArmState)
     approach: ApproachPath | None = None
     drive: DriveState | None = None
+    backoff: BackoffState | None = None
     abort: AbortState | None = None
     opening: float | None = None
     max_opening: float = 0.0
@@ -113,6 +126,11 @@ class TrialState:
     finished_s: float | None = None
     stopped_since_s: float | None = None   # fresh odometry has shown the base still since
     recorder_noted: bool = False
+
+    @property
+    def backing_off(self) -> bool:
+        """The back-off drives the base (it then holds the base as a drive does)."""
+        return self.backoff is not None and not self.backoff.done
 
     def base_stopped(self, config: SequencerConfig, obs: Observation) -> bool:
         """The grasp rule's test: odometry no older than `odom_late_s` has shown the base

@@ -31,6 +31,10 @@ class Phase(StrEnum):
     ABORTED = 'aborted'
 
 
+# The back-off after the release stays this short: the plan checks it only against the object
+# standing where it was released and the wall.
+MAX_BACKOFF_M = 0.5
+
 # Phases in which the sequencer owns the base (publishes /cmd_vel, expects source `autonomy`).
 HOLDS_BASE = (Phase.APPROACH, Phase.POSITION_ARM, Phase.GRASP, Phase.DISENGAGE,
               Phase.DRIVE_AWAY)
@@ -150,6 +154,10 @@ class TrialPlan:
     # The planned drive-away: base_link poses in odom from the grasp to where the model's drive
     # ends (two for the straight line, the model's corrected path for course correction).
     drive_path: tuple[Pose2D, ...] = ()
+    # After the release: (base motion since the grasp, the object's opening, metres wanted) ->
+    # how far the base may drive straight on from there clear of the wall and of the object
+    # standing at that opening; None = unchecked.
+    backoff_room: Callable[[Pose2D, float, float], float] | None = None
 
 
 @dataclass(frozen=True)
@@ -213,12 +221,20 @@ class SequencerConfig:
     workspace_settle_s: float = 0.5
     workspace_creep_mps: float = 0.01
     course_max_turn_rate_radps: float = 1.0
+    # Once the magnet is off, reengage drives the base this much further along its heading
+    # (the hand off the handle, the arm clear to spring back) at `backoff_speed_mps` and the
+    # drive's acceleration, while the pins drop in; 0 = stay.
+    backoff_m: float = 0.15
+    backoff_speed_mps: float = 0.2
 
     def __post_init__(self) -> None:
-        for name in ('drive_speed_mps', 'drive_accel_mps2'):
+        for name in ('drive_speed_mps', 'drive_accel_mps2', 'backoff_speed_mps'):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise ValueError(f'{name} must be in (0, 1], got {value}')
+        if not 0.0 <= self.backoff_m <= MAX_BACKOFF_M:
+            raise ValueError(f'backoff_m must be in [0, {MAX_BACKOFF_M}], got '
+                             f'{self.backoff_m}')
         if self.course_correction and self.drive_strategy not in ('', 'course_correction'):
             raise ValueError(f'course_correction is on but drive_strategy is '
                              f'{self.drive_strategy!r}')

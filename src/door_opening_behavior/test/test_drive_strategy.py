@@ -169,7 +169,9 @@ def test_a_registered_strategy_drives_the_whole_trial(registered):
 
 
 def test_a_registered_strategy_brakes_on_its_own_limit(registered):
-    seq, robot, _, result, _ = _trial(fake_plan(end_m=0.4), drive_strategy='constant_slow')
+    # no back-off after the release: where the base ends is where the drive stopped
+    seq, robot, _, result, _ = _trial(fake_plan(end_m=0.4), drive_strategy='constant_slow',
+                                      backoff_m=0.0)
     assert result.outcome == 'failure' and result.reason.startswith('slow: workspace ends')
     assert robot.pose.relative_to(seq.trial.drive.origin).x_m <= 0.4
 
@@ -225,8 +227,9 @@ def test_the_straight_drive_stops_its_margin_short_of_the_end_even_on_late_odome
     seq = Sequencer(cfg)
     seq.setup(robot)
     assert seq.start(plan, robot.observe())[0]
+    run(seq, robot, until=lambda out: out.phase is Phase.RELEASE)
+    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m   # where the drive stopped
     _outputs, result = run(seq, robot)
-    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
     assert result.outcome == 'failure' and result.reason.startswith('kinematic limit')
     assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0
 
@@ -243,7 +246,8 @@ def test_a_drive_to_the_real_grasps_limit_goes_on_where_the_planned_chain_has_no
     seq = Sequencer(cfg)
     seq.setup(robot)
     assert seq.start(plan, robot.observe())[0]
+    run(seq, robot, until=lambda out: out.phase is Phase.RELEASE)
+    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m   # where the drive stopped
     _outputs, result = run(seq, robot)
-    travel = robot.pose.relative_to(seq.trial.drive.origin).x_m
     assert result.reason.startswith('kinematic limit (fake limit), 1.000 m from the grasp')
     assert 1.0 - cfg.workspace_margin_m - 0.004 < travel < 1.0

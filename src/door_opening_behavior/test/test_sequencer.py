@@ -608,3 +608,145 @@ def test_a_base_already_at_the_grasp_pose_does_not_drive_out_and_back_in():
     run(seq, robot, until=lambda out: out.phase is Phase.POSITION_ARM)
     assert all(abs(v) < 1e-9 for _, v, _ in robot.cmd_log), 'the base drove'
     assert robot.pose.distance_to(plan.grasp_pose) < 1e-6
+
+
+# -- the back-off after the release --------------------------------------------------------------
+def _release_time(robot):
+    return next(t for t, on, _, _ in robot.gripper_log if not on)
+
+
+def _record_reengage(seq):
+    """each_tick callback: (t, phase, commanded speed, pins in, magnet on) per tick."""
+    log = []
+
+    def each_tick(robot, out):
+        log.append((robot.now_s, out.phase, robot.cmd[0], robot.clutch_engaged, robot.magnet))
+    return log, each_tick
+
+
+def test_the_base_backs_off_after_the_release_while_the_pins_re_engage():
+    seq, robot = started(robot=FakeRobot(pin_delay_ticks=20), backoff_m=0.15,
+                         backoff_speed_mps=0.2)
+    log, each_tick = _record_reengage(seq)
+    run(seq, robot, until=_until_phase(Phase.REENGAGE))
+    released_at = robot.pose
+    t_release = _release_time(robot)
+    # the grasp rule: the magnet went off on a base at rest
+    assert next((v, w) for t, on, v, w in robot.gripper_log if not on) == (0.0, 0.0)
+    _, result = run(seq, robot, each_tick=each_tick)
+    assert result.outcome == 'success', result
+    moving = [(t, phase, v, pins, magnet) for t, phase, v, pins, magnet in log if v > 0.0]
+    assert moving, 'the base never backed off'
+    # every back-off command came in reengage, with the magnet off, forward and gentle
+    assert all(phase is Phase.REENGAGE and not magnet for _, phase, _, _, magnet in moving)
+    assert max(v for _, _, v, _, _ in moving) <= 0.2 + 1e-9
+    assert all(v >= 0.0 for t, v, _ in robot.nonzero_commands_after(t_release))
+    # the pins were out when it began and dropped in while the base was still moving
+    assert not moving[0][3] and any(pins for *_, pins, _ in moving)
+    backed = robot.pose.distance_to(released_at)
+    assert 0.145 <= backed <= 0.16, backed
+    # straight on along the heading the drive left
+    assert abs(robot.pose.relative_to(released_at).y_m) < 1e-6
+    assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and seq.phase is Phase.DONE
+    assert seq.trial.backoff.done and abs(seq.trial.backoff.driven_m - backed) < 0.01
+
+
+def test_the_trial_ends_only_once_the_back_off_is_at_rest():
+    seq, robot = started(backoff_m=0.3, backoff_speed_mps=0.1)
+    log, each_tick = _record_reengage(seq)
+    _, result = run(seq, robot, each_tick=each_tick)
+    assert result.outcome == 'success'
+    pins_in = next(t for t, phase, _, pins, _ in log if phase is Phase.REENGAGE and pins)
+    last_motion = max(t for t, _, v, *_ in log if v > 0.0)
+    assert pins_in < last_motion < robot.now_s    # the result came on the last tick
+
+
+def test_no_back_off_when_it_is_zero():
+    seq, robot = started(backoff_m=0.0)
+    run(seq, robot, until=_until_phase(Phase.REENGAGE))
+    t_release = _release_time(robot)
+    _, result = run(seq, robot)
+    assert result.outcome == 'success'
+    assert robot.nonzero_commands_after(t_release) == []
+
+
+@pytest.mark.parametrize('room_m', [0.05, 0.0])
+def test_the_plan_shortens_the_back_off_to_its_clear_room(room_m):
+    asked = []
+
+    def backoff_room(motion, opening, wanted_m):
+        asked.append((motion, opening, wanted_m))
+        return room_m
+    plan = dataclasses.replace(make_plan(), backoff_room=backoff_room)
+    seq, robot = started(plan=plan, backoff_m=0.2)
+    run(seq, robot, until=_until_phase(Phase.REENGAGE))
+    released_at, origin = robot.pose, seq.trial.drive.origin
+    _, result = run(seq, robot)
+    assert result.outcome == 'success'
+    (motion, opening, wanted), = asked
+    # asked with the motion since the grasp and the opening the drive ended at
+    assert abs(motion.x_m - released_at.relative_to(origin).x_m) < 1e-9
+    assert opening == pytest.approx(result.max_opening, abs=0.05) and wanted == 0.2
+    assert robot.pose.distance_to(released_at) <= room_m + 0.005
+    assert any(n.startswith(f'back-off shortened to {room_m:.3f} m of 0.200 m')
+               for n in result.notes), result.notes
+
+
+def test_without_a_grasp_sensor_it_backs_off_after_the_settle_time():
+    seq, robot = started(robot=FakeRobot(grasp_sensor=False), backoff_m=0.1)
+    run(seq, robot, until=_until_phase(Phase.REENGAGE))
+    t_reengage = robot.now_s
+    t_release = _release_time(robot)
+    assert t_reengage - t_release >= seq.config.release_settle_s - 0.03
+    released_at = robot.pose
+    _, result = run(seq, robot)
+    assert result.outcome == 'unconfirmed'
+    assert robot.pose.distance_to(released_at) == pytest.approx(0.1, abs=0.01)
+
+
+@pytest.mark.parametrize('taker', ['teleop', 'e_stop'])
+def test_teleop_or_e_stop_during_the_back_off_stops_it_at_once_and_aborts(taker):
+    seq, robot = started(robot=FakeRobot(pin_delay_ticks=40), backoff_m=0.3)
+    run(seq, robot, until=_until_phase(Phase.REENGAGE))
+    run(seq, robot, max_s=0.4)
+    assert seq.phase is Phase.REENGAGE and robot.cmd[0] > 0.05
+    if taker == 'e_stop':
+        robot.e_stop = True
+    else:
+        robot.active_source = 'teleop'
+    t_switch = robot.now_s
+    out = seq.tick(robot.observe())
+    assert out.phase is Phase.ABORTED and robot.cmd == (0.0, 0.0)
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and result.aborted_in == 'reengage'
+    assert robot.nonzero_commands_after(t_switch - 1e-9) == []
+
+
+def test_teleop_after_the_back_off_does_not_abort_the_reengage():
+    """Once the base stands again the phase no longer holds it (as before the back-off)."""
+    seq, robot = started(robot=FakeRobot(reengage_refusals=4), backoff_m=0.05)
+    run(seq, robot, until=lambda out: seq.trial.backoff is not None and seq.trial.backoff.done)
+    assert seq.phase is Phase.REENGAGE
+    robot.active_source = 'teleop'
+    _, result = run(seq, robot)
+    assert result.outcome == 'success', result
+
+
+def test_odometry_lost_during_the_back_off_aborts():
+    seq, robot = started(robot=FakeRobot(pin_delay_ticks=100), backoff_m=0.3)
+    run(seq, robot, until=_until_phase(Phase.REENGAGE))
+    run(seq, robot, max_s=0.3)
+    assert seq.trial.backing_off
+    robot.odom_alive = False
+    _, result = run(seq, robot)
+    assert result.outcome == 'aborted' and 'odometry lost' in result.reason
+    assert robot.cmd == (0.0, 0.0)
+
+
+@pytest.mark.parametrize('field,value', [('backoff_m', -0.01), ('backoff_m', 0.6),
+                                         ('backoff_m', float('nan')),
+                                         ('backoff_speed_mps', 0.0),
+                                         ('backoff_speed_mps', 1.5)])
+def test_config_rejects_a_back_off_out_of_range(field, value):
+    with pytest.raises(ValueError, match=field):
+        SequencerConfig(**{field: value})

@@ -12,6 +12,7 @@ from atrv_common.profiles import load_objects
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.door_estimator import (
     DoorEstimator,
+    backoff_room_m,
     drive_time_s,
     grasp_arm_angles,
     plan_trial,
@@ -191,3 +192,40 @@ def test_straight_end_from_the_real_grasp(name, theta3_deg, gamma_deg):
         reach = math.hypot(*wrist) + ROBOT.arm.arm_m
         at_end = (qx - end * math.sin(heading), qy + end * math.cos(heading))
         assert math.hypot(*at_end) == pytest.approx(reach, abs=1e-4)
+
+
+HUMAN = model_for(OBJECTS['human'], ROBOT.arm)
+HALF_LENGTH = ROBOT.footprint_length_m / 2
+
+
+@pytest.mark.parametrize('base,opening,wanted,room', [
+    # facing the wall from 1 m: its front may come to 5 cm of it
+    (Pose2D(2.0, 1.0, -math.pi / 2), 0.0, 0.5, 1.0 - HALF_LENGTH - 0.05),
+    # facing away from the wall: all of it
+    (Pose2D(2.0, 0.6, math.pi / 2), 0.0, 0.5, 0.5),
+    # already closer than the clearance and facing the wall: not a millimetre
+    (Pose2D(2.0, HALF_LENGTH + 0.02, -math.pi / 2), 0.0, 0.5, 0.0),
+    # the leaf open 90 deg (along +Y from the hinge) ahead of the base's front
+    (Pose2D(0.8, 0.8, math.pi), math.pi / 2, 0.5, 0.8 - HALF_LENGTH - 0.05),
+    # the same leaf beside the base, not in its way
+    (Pose2D(0.8, 0.8, 0.0), math.pi / 2, 0.5, 0.5),
+])
+def test_backoff_room_keeps_the_base_clear_of_the_wall_and_the_leaf(base, opening, wanted,
+                                                                    room):
+    got = backoff_room_m(HUMAN, ROBOT, base, opening, wanted, OBJECTS['human'].leaf_width_m)
+    assert got == pytest.approx(room, abs=0.006)
+
+
+@pytest.mark.parametrize('name,theta3_deg,gamma_deg', [('human', 31, 79), ('human', 0, 60),
+                                                       ('human_left', 30, 60)])
+def test_the_planned_drive_leaves_room_to_back_off_where_it_ends(name, theta3_deg, gamma_deg):
+    """After the straight drive of a start pose the planner can pick (and the sweep's), the
+    base drives on along its heading away from the handle: the back-off is not shortened."""
+    plan = plan_trial(OBJECTS[name], ROBOT, Pose2D(1.0, -1.5, 0.0), math.radians(theta3_deg),
+                      math.radians(gamma_deg), speed_mps=1.0, accel_mps2=1.0)
+    end = Pose2D(plan.straight_end_m, 0.0, 0.0)
+    opening = None
+    for s in np.linspace(0.0, plan.straight_end_m, 200):
+        est = plan.estimate(Pose2D(float(s), 0.0, 0.0))
+        opening = est.opening if est is not None else opening
+    assert plan.backoff_room(end, opening, 0.15) == pytest.approx(0.15)
