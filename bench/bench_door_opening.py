@@ -39,13 +39,16 @@ from atrv_trials.trial_stack import (
 from door_opening_behavior.kinematics import success_threshold
 
 
-def one_trial(name: str, out: Path, timeout_s: float) -> dict[str, object]:
+def one_trial(name: str, out: Path, timeout_s: float,
+              door_opener: dict[str, object] | None = None) -> dict[str, object]:
     """One trial on a fresh stack: the result's figures, plus `phases` (each phase entered,
     with its wall-clock time since the start service answered) and `success_truth_s` (the
-    ground truth passing the target, since the start)."""
+    ground truth passing the target, since the start). `door_opener`: parameters set over
+    sim.yaml's."""
     repo = Path.cwd()
     params_file = config_file('sim.yaml')
-    params = stack_parameters(params_file, {'door_opener': {'object_profile': name}},
+    params = stack_parameters(params_file,
+                              {'door_opener': {**(door_opener or {}), 'object_profile': name}},
                               out / 'dev')
     bringup = load_bringup(BRINGUP_VARIANT)
     bringup = replace(bringup, nodes=tuple(n for n in bringup.nodes

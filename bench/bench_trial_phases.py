@@ -5,7 +5,7 @@ fresh stack (bench_door_opening.one_trial). Prints per phase the median and max 
 /door_opening/start to the success opening (ground truth), drive_away start to the success
 opening, and start to `done` (pins re-engaged). Goals: <= 10 s, <= 1.3 s, <= 14 s.
 
-    python bench/bench_trial_phases.py [--trials 5] [--object human]
+    python bench/bench_trial_phases.py [--trials 5] [--object human] [-p backoff_m:=0.0]
 """
 
 from __future__ import annotations
@@ -41,13 +41,22 @@ def main() -> int:
     ap.add_argument('--object', default='human')
     ap.add_argument('--timeout-s', type=float, default=150.0)
     ap.add_argument('--stack-retries', type=int, default=2)
+    ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                    help="a door_opener parameter over sim.yaml's (a number)")
     args = ap.parse_args()
+    door_opener = {}
+    for item in args.param:
+        key, sep, value = item.partition(':=')
+        if not sep:
+            ap.error(f'-p takes NAME:=VALUE, got {item!r}')
+        door_opener[key] = float(value)
     rows = []
     with tempfile.TemporaryDirectory(prefix='bench_trial_phases_') as tmp:
         for i in range(args.trials):
             for attempt in range(args.stack_retries + 1):
                 try:
-                    r = one_trial(args.object, Path(tmp) / f'{i}-{attempt}', args.timeout_s)
+                    r = one_trial(args.object, Path(tmp) / f'{i}-{attempt}', args.timeout_s,
+                                  door_opener)
                     break
                 except StackError as exc:
                     # a stack that did not come up ran no trial (a loaded machine: homing or
