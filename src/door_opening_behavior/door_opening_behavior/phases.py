@@ -49,6 +49,10 @@ from door_opening_behavior.trial_types import (
 )
 
 _HOOKS = frozenset({'timeout_s', 'precondition', 'enter', 'tick'})
+# The back-off stops once it is this close to its distance: its speed, planned to stop there
+# after the drive's look-ahead and response lag, closes the last centimetre with a time
+# constant of that lag (half a second more for nothing the back-off needs).
+BACKOFF_TOLERANCE_M = 0.01
 
 
 class PhaseHandler(ABC):
@@ -640,7 +644,8 @@ class Reengage(PhaseHandler):
 
     def _back_off(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         """One tick of the back-off: toward `backoff_speed_mps`, planned to stop at its
-        distance; braking at once if the grasp sensor reports contact. The base is held at
+        distance (to `BACKOFF_TOLERANCE_M`); braking at once if the grasp sensor reports
+        contact. The base is held at
         rest once it is done (or when there is none)."""
         trial, cfg = ctx.trial, ctx.config
         backoff = trial.backoff
@@ -654,7 +659,7 @@ class Reengage(PhaseHandler):
                                'reports contact')
             braking.begin(obs.now_s, 'grasp sensor reports contact')
         room = backoff.distance_m - driven
-        if room <= 0.0:
+        if room <= BACKOFF_TOLERANCE_M:
             braking.begin(obs.now_s, 'backed off')
         speed = braking.next_speed_mps(backoff.speed_mps, cfg.backoff_speed_mps, dt_s,
                                        braking.approach_speed_mps(room))

@@ -13,6 +13,7 @@ import pytest
 from door_opener_fakes import FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D, SmoothApproach
+from door_opening_behavior.phases import BACKOFF_TOLERANCE_M
 from door_opening_behavior.sequencer import (
     CourseStep,
     DoorEstimate,
@@ -644,7 +645,7 @@ def test_the_base_backs_off_after_the_release_while_the_pins_re_engage():
     # the pins were out when it began and dropped in while the base was still moving
     assert not moving[0][3] and any(pins for *_, pins, _ in moving)
     backed = robot.pose.distance_to(released_at)
-    assert 0.145 <= backed <= 0.16, backed
+    assert 0.15 - BACKOFF_TOLERANCE_M - 0.005 <= backed <= 0.15 + 0.005, backed
     # straight on along the heading the drive left
     assert abs(robot.pose.relative_to(released_at).y_m) < 1e-6
     assert robot.cmd == (0.0, 0.0) and robot.clutch_engaged and seq.phase is Phase.DONE
@@ -701,7 +702,7 @@ def test_without_a_grasp_sensor_it_backs_off_after_the_settle_time():
     released_at = robot.pose
     _, result = run(seq, robot)
     assert result.outcome == 'unconfirmed'
-    assert robot.pose.distance_to(released_at) == pytest.approx(0.1, abs=0.01)
+    assert robot.pose.distance_to(released_at) == pytest.approx(0.1, abs=0.012)
 
 
 @pytest.mark.parametrize('taker', ['teleop', 'e_stop'])
