@@ -12,12 +12,13 @@ import math
 import random
 import threading
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from atrv_sim.world import ARM_JOINTS, CLUTCHED_JOINTS, StepHook
+from atrv_sim.world import ARM_JOINTS, CLUTCHED_JOINTS, PLATE_HALF_M, PhysicsConfig, StepHook
 
 if TYPE_CHECKING:
     from atrv_sim.world import World
@@ -102,6 +103,39 @@ class MujocoBasePlant(StepHook):
             self._bearing_rad += turn_rad
 
 
+@dataclass(frozen=True)
+class MagnetContact:
+    """Where the magnet's face is relative to the handle plate's outer face.
+
+    `gap_m` along the plate's normal (positive in front of the plate, negative "into" it: the
+    simulator has no contact between the two, so a face behind the surface stands for one
+    pressed onto it through the mount's spring travel), `across_m` / `up_m` of the face centre
+    from the plate centre along the plate, `tilt_rad` between the face and the plate.
+    """
+
+    gap_m: float
+    across_m: float
+    up_m: float
+    tilt_rad: float
+
+    def why_not_touching(self, cfg: PhysicsConfig) -> str | None:
+        """None when the face holds the plate: within the air gap the magnet pulls across (or
+        pressed within the mount's travel), its centre inside the plate by the edge margin (so
+        most of the face is on steel), and tilted no more than the mount's bushing takes up."""
+        if not -cfg.magnet_mount_travel_m <= self.gap_m <= cfg.magnet_gap_m:
+            return f'gap {self.gap_m * 1000:.1f} mm'
+        inside = PLATE_HALF_M - cfg.magnet_edge_margin_m
+        if abs(self.across_m) > inside or abs(self.up_m) > inside:
+            return f'off centre {self.across_m * 1000:.1f} / {self.up_m * 1000:.1f} mm'
+        if self.tilt_rad > cfg.magnet_tilt_rad:
+            return f'tilted {math.degrees(self.tilt_rad):.1f} deg'
+        return None
+
+    def describe(self) -> str:
+        return (f'gap {self.gap_m * 1000:.1f} mm, off centre {self.across_m * 1000:.1f} / '
+                f'{self.up_m * 1000:.1f} mm, tilt {math.degrees(self.tilt_rad):.1f} deg')
+
+
 class MujocoArmPlant(StepHook):
     """Motors, pin clutches, return springs and the magnet grasp of the arm.
 
@@ -111,12 +145,13 @@ class MujocoArmPlant(StepHook):
     The pin re-enters (over `pin_travel_s`) only while the joint is within `lock_tolerance_rad` of
     the motor angle. wrist_pitch_joint has no clutch: its motor always holds it.
 
-    Magnet: while on and the magnet site lies within `magnet_touch_m` of the handle plate, a weld
-    fixes the hand to the door at the current relative pose (theta2 = 0). Its constraint force is
-    low-passed; above the breakaway force or torque (times `weak_magnet_factor` while
-    `magnet_weak`) the weld lets go and a `breakaway` event is emitted. Switching it off emits
+    Magnet: while on and its face meets the handle plate (`MagnetContact.touching`), a weld
+    fixes the hand to the door at the current relative pose (theta2 = 0). Its constraint force
+    (pull-off and shear; pressing onto the plate does not count) and torque are low-passed;
+    above the breakaway force or torque (times `weak_magnet_factor` while `magnet_weak`) the
+    weld lets go and a `breakaway` event is emitted. Switching it off emits
     `released` with the grasp's peak filtered force and torque: the margin to breakaway. After a
-    breakaway it grasps again only once the magnet has left the plate or been switched off.
+    breakaway it grasps again only once the face has come off the plate or been switched off.
 
     Faults, as on KinematicArm: `stuck_pins` (joints whose pin does not move), `magnet_works`.
     """
@@ -142,6 +177,8 @@ class MujocoArmPlant(StepHook):
         self._target = int(m.eq_obj2id[self._grasp_eq])
         self._magnet_site = int(m.site('magnet').id)
         self._plate_site = int(m.site('plate').id)
+        face = np.array(m.site_pos[self._magnet_site], dtype=float)
+        self._face_in_hand = face / np.linalg.norm(face)   # the face looks along the hand
         self._init_state()
 
     def _init_state(self) -> None:
@@ -253,12 +290,18 @@ class MujocoArmPlant(StepHook):
             d.eq_active[self._push_eq[j]] = 1 if push else 0
         self._update_grasp(world, magnet_on)
 
-    def _magnet_gap_m(self, world: World) -> float:
+    def magnet_contact(self, world: World) -> MagnetContact:
+        """The magnet face against the plate now (physics thread)."""
         d = world.data
-        return float(np.linalg.norm(d.site_xpos[self._magnet_site] - d.site_xpos[self._plate_site]))
+        plate = d.site_xmat[self._plate_site].reshape(3, 3)
+        offset = d.site_xpos[self._magnet_site] - d.site_xpos[self._plate_site]
+        face = d.xmat[self._hand].reshape(3, 3) @ self._face_in_hand
+        facing = float(np.clip(-face @ plate[:, 1], -1.0, 1.0))
+        return MagnetContact(gap_m=float(offset @ plate[:, 1]),
+                             across_m=float(offset @ plate[:, 0]),
+                             up_m=float(offset @ plate[:, 2]), tilt_rad=math.acos(facing))
 
     def _update_grasp(self, world: World, magnet_on: bool) -> None:
-        d = world.data
         if not magnet_on:
             self._rearmed = True
             if self._attached:
@@ -268,14 +311,15 @@ class MujocoArmPlant(StepHook):
             return
         if self._attached:
             return
-        gap = self._magnet_gap_m(world)
+        contact = self.magnet_contact(world)
+        touching = contact.why_not_touching(self._cfg) is None
         if not self._rearmed:
-            self._rearmed = gap > 2.0 * self._cfg.magnet_touch_m
+            # after a breakaway: again only once the face has come off the plate
+            self._rearmed = not touching
             return
-        if gap <= self._cfg.magnet_touch_m:
+        if touching:
             self._attach(world)
-            world.emit('grasp', f'attached gap {gap * 1000:.1f} mm')
-        del d
+            world.emit('grasp', f'attached: {contact.describe()}')
 
     def _attach(self, world: World) -> None:
         """Weld the hand to the object exactly where it is now (no jump on attach)."""
@@ -308,7 +352,12 @@ class MujocoArmPlant(StepHook):
             rows = np.flatnonzero((d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
                                   & (d.efc_id[:n] == self._grasp_eq))
             if rows.size >= 6:
-                force = float(np.linalg.norm(d.efc_force[rows[0:3]]))
+                # pressing the face onto the plate is taken up by the mount's spring travel:
+                # only pull-off and shear count towards breakaway
+                pull = np.array(d.efc_force[rows[0:3]])
+                normal = d.site_xmat[self._plate_site].reshape(3, 3)[:, 1]
+                pull -= max(0.0, float(pull @ normal)) * normal
+                force = float(np.linalg.norm(pull))
                 torque = float(np.linalg.norm(d.efc_force[rows[3:6]]))
                 alpha = min(1.0, world.dt_s / self._cfg.breakaway_filter_s)
                 self._force_n += alpha * (force - self._force_n)

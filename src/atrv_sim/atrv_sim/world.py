@@ -53,6 +53,9 @@ BASE_JOINTS = ('base_x', 'base_y', 'base_yaw')
 _ROBOT_BIT = 1
 _ENV_BIT = 2
 
+PLATE_HALF_M = 0.03       # the handle's steel plate: 6 x 6 cm
+MAGNET_RADIUS_M = 0.025   # the electromagnet's round face: 5 cm across
+
 
 @dataclass(frozen=True)
 class JointDynamics:
@@ -84,7 +87,12 @@ class PhysicsConfig:
     push_solref: tuple[float, float] = (0.05, 1.0)      # test's "door pulls the arm": gentle
     pin_travel_s: float = 0.08
     lock_tolerance_rad: float = math.radians(1.0)
-    magnet_touch_m: float = 0.01          # magnet within this of the plate = touching
+    # Magnet contact (MujocoArmPlant): the face sticks where it meets the plate (see
+    # `magnet_contact`); the plate and the face are the model's PLATE_HALF_M, MAGNET_RADIUS_M.
+    magnet_gap_m: float = 0.002           # air gap the magnet still pulls the plate across
+    magnet_mount_travel_m: float = 0.015  # sprung mount: a face this far "into" the plate presses
+    magnet_edge_margin_m: float = MAGNET_RADIUS_M / 2   # face centre this far inside the edge
+    magnet_tilt_rad: float = math.radians(5.0)          # the mount's rubber bushing tilts this
     breakaway_force_n: float = 150.0
     breakaway_torque_nm: float = 50.0
     weak_magnet_factor: float = 0.1
@@ -164,11 +172,12 @@ def _add_floor_and_wall(world: ET.Element, gap_x: tuple[float, float], height_m:
 
 
 def _add_handle(body: ET.Element, x_m: float, knob_m: float, z_m: float) -> None:
-    """Knob from the door surface out to a steel plate the magnet sticks to (site `plate`)."""
+    """Knob from the door surface out to a steel plate the magnet sticks to (site `plate`: the
+    centre of its outer face, +y its normal, x and z along it)."""
     _visual_geom(body, name='knob', type='capsule', size='0.01',
                  fromto=_fmt(x_m, 0.0, z_m, x_m, knob_m - 0.004, z_m), rgba='0.6 0.6 0.6 1')
     _visual_geom(body, name='plate', type='box', pos=_fmt(x_m, knob_m - 0.002, z_m),
-                 size='0.03 0.002 0.03', rgba='0.3 0.3 0.3 1')
+                 size=_fmt(PLATE_HALF_M, 0.002, PLATE_HALF_M), rgba='0.3 0.3 0.3 1')
     _sub(body, 'site', name='plate', pos=_fmt(x_m, knob_m, z_m), size='0.005')
 
 
@@ -267,7 +276,7 @@ def _add_robot(world: ET.Element, robot: RobotGeometry, physics: PhysicsConfig) 
                 fromto=along(chain.magnet_m, 0.05, 0.035),
                 mass=_fmt(physics.hand_mass_kg), rgba='0.35 0.35 0.4 1')
     face = unit(chain.magnet_m)
-    _visual_geom(hand, name='magnet', type='cylinder', size='0.025 0.006',
+    _visual_geom(hand, name='magnet', type='cylinder', size=_fmt(MAGNET_RADIUS_M, 0.006),
                  zaxis=_fmt(*(0.0 - u for u in face)),
                  pos=_fmt(*(v - 0.006 * u for v, u in zip(chain.magnet_m, face))),
                  rgba='0.1 0.1 0.6 1', mass='0.05')

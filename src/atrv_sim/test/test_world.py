@@ -11,6 +11,7 @@ import pytest
 from atrv_common.config_files import config_file
 from atrv_common.profiles import load_objects, load_robot_geometry
 from atrv_description.urdf import robot_description_of
+from atrv_sim.physics_plants import MagnetContact
 from atrv_sim.world import (
     ARM_JOINTS,
     CLUTCHED_JOINTS,
@@ -231,6 +232,54 @@ def test_magnet_only_grasps_when_touching_the_plate():
     world.arm.set_magnet(True)
     world.step(20)
     assert not world.arm.grasp_attached()
+
+
+@pytest.mark.parametrize('dx_m, dy_m, grasps', [
+    (0.0, 0.0015, True),      # within the air gap in front of the plate
+    (0.0, 0.004, False),      # beyond it
+    (0.0, -0.012, True),      # pressed onto the plate within the mount's travel
+    (0.0, -0.02, False),      # through it: no such arm pose in contact
+    (0.016, 0.0, True),       # off centre, most of the face still on the plate
+    (-0.016, 0.0, True),
+    (0.021, 0.0, False),      # too near the plate's edge
+])
+def test_magnet_grasps_where_its_face_meets_the_plate(dx_m, dy_m, grasps):
+    """The shut human door's plate faces +y: shifting the base moves the face off the plate's
+    centre by the same amount, without tilting it."""
+    start = grasp_start_pose(ROBOT, HUMAN, 0.0, 0.0)
+    moved = dataclasses.replace(start, base_x_m=start.base_x_m + dx_m,
+                                base_y_m=start.base_y_m + dy_m)
+    world = World(ROBOT, HUMAN, start=moved)
+    contact = world.arm.magnet_contact(world)
+    assert contact.gap_m == pytest.approx(dy_m, abs=1e-4)
+    assert abs(contact.across_m) == pytest.approx(abs(dx_m), abs=1e-4)
+    world.arm.set_magnet(True)
+    world.step(20)
+    assert world.arm.grasp_attached() is grasps
+
+
+def test_a_tilted_face_does_not_hold():
+    cfg = PhysicsConfig()
+    flat = MagnetContact(gap_m=0.0, across_m=0.0, up_m=0.0, tilt_rad=0.0)
+    assert flat.why_not_touching(cfg) is None
+    tilted = dataclasses.replace(flat, tilt_rad=cfg.magnet_tilt_rad * 1.1)
+    assert 'tilted' in tilted.why_not_touching(cfg)
+    assert dataclasses.replace(flat, tilt_rad=cfg.magnet_tilt_rad * 0.9).why_not_touching(
+        cfg) is None
+
+
+def test_pressing_onto_the_plate_does_not_tear_the_magnet_off():
+    """An arm that carries on into the plate after the magnet stuck (a guarded move stopping)
+    loads the mount's spring, not the grasp: pushed in twice as hard as the breakaway force,
+    the grasp holds; the same force sideways tears it off."""
+    for sideways, holds in ((False, True), (True, False)):
+        world = grasped_world(theta3_deg=30.0, gamma_deg=60.0)
+        plate = world.data.site('plate').xmat.reshape(3, 3)
+        push = plate[:, 0] if sideways else -plate[:, 1]
+        world.data.xfrc_applied[world.model.body('hand').id, 0:3] = \
+            2.0 * world.physics.breakaway_force_n * push
+        world.step(200)
+        assert world.arm.grasp_attached() is holds
 
 
 def test_plants_are_safe_to_call_from_emulator_threads_while_stepping():
