@@ -94,19 +94,22 @@ class DoorEstimator:
 
 
 def grasp_arm_angles(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_door: Pose2D,
-                     near: tuple[float, float], max_tilt_rad: float
+                     near: tuple[float, float], max_tilt_rad: float,
+                     plate_offset_m: tuple[float, float] = (0.0, 0.0)
                      ) -> tuple[float, float, float] | None:
     """(theta3, theta4, hand tilt) that put the magnet on the (shut) handle from this base pose.
 
     Two links (a: theta4 -> theta3 axis, h: theta3 axis -> magnet) from the platform point to the
     plate: of the two elbow solutions the one nearest `near` = (theta3, theta4). The hand then
     meets the plate tilted by the returned angle from the door normal (0 at the nominal pose);
-    None if the plate is out of reach or the tilt exceeds `max_tilt_rad`.
+    None if the plate is out of reach or the tilt exceeds `max_tilt_rad`. `plate_offset_m`
+    (across the door along +X, into it along -Y) aims the magnet that far from the plate's
+    face centre instead: the guarded search's points.
     """
     px, py, phi = robot.platform_pose(base_in_door.x_m, base_in_door.y_m, base_in_door.yaw_rad)
     a, h = model.arm.arm_m, model.arm.hand_m
-    mx = model.radius_m if model.kind == 'door' else 0.0
-    my = model.knob_m
+    mx = (model.radius_m if model.kind == 'door' else 0.0) + plate_offset_m[0]
+    my = model.knob_m - plate_offset_m[1]
     dx, dy = px - mx, py - my
     dist = math.hypot(dx, dy)
     if abs(a - h) + 1e-6 < dist < a + h + _REACH_SLACK_M:
@@ -135,11 +138,12 @@ def grasp_arm_angles(model: DoorModel | DrawerModel, robot: RobotProfile, base_i
 
 
 def _grasp_wrist(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_door: Pose2D,
-                 near: tuple[float, float], max_tilt_rad: float
+                 near: tuple[float, float], max_tilt_rad: float,
+                 plate_offset_m: tuple[float, float] = (0.0, 0.0)
                  ) -> tuple[tuple[float, float, float], tuple[float, float]] | None:
     """(platform pose, theta3 axis position) of the arm re-aimed at the shut handle from this
     base pose (`grasp_arm_angles`), all in the object's frame; None where it cannot reach."""
-    sol = grasp_arm_angles(model, robot, base_in_door, near, max_tilt_rad)
+    sol = grasp_arm_angles(model, robot, base_in_door, near, max_tilt_rad, plate_offset_m)
     if sol is None:
         return None
     theta3, _theta4, tilt = sol
@@ -175,8 +179,10 @@ def _workspace_exit_m(model: DoorModel | DrawerModel, platform: tuple[float, flo
 
 def straight_end_from_grasp(model: DoorModel | DrawerModel, robot: RobotProfile,
                             theta3_0_rad: float, gamma_rad: float, base_in_door: Pose2D,
-                            max_tilt_rad: float) -> float:
-    """Travel to the end of the straight drive from where the base really grasped.
+                            max_tilt_rad: float,
+                            plate_offset_m: tuple[float, float] = (0.0, 0.0)) -> float:
+    """Travel to the end of the straight drive from where the base really grasped (the magnet
+    found the plate `plate_offset_m` from where odometry put it: `grasp_arm_angles`).
 
     The approach stops within its tolerances of the planned grasp pose and the arm re-aims the
     magnet from there, so the chain the drive pulls is not quite the planned one: a degree of
@@ -189,7 +195,7 @@ def straight_end_from_grasp(model: DoorModel | DrawerModel, robot: RobotProfile,
     near = (theta3_0_rad, gamma_rad - theta3_0_rad)
     px, py, phi = model.start_pose(theta3_0_rad, gamma_rad)
     planned = _grasp_wrist(model, robot, Pose2D(*robot.base_pose(px, py, phi)), near, math.pi)
-    real = _grasp_wrist(model, robot, base_in_door, near, max_tilt_rad)
+    real = _grasp_wrist(model, robot, base_in_door, near, max_tilt_rad, plate_offset_m)
     if planned is None or real is None:
         return pred.travel_m
     exit_planned = _workspace_exit_m(model, *planned, pred.limit)
@@ -454,15 +460,21 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     arm['wrist_pitch_joint'] = wrist_pitch_rad
     nominal = (theta3_0_rad, gamma_rad - theta3_0_rad)
 
-    def arm_targets_at(base_in_odom: Pose2D) -> dict[str, float] | None:
+    def canonical_offset(plate_offset_m: tuple[float, float]) -> tuple[float, float]:
+        return mirror.sign * plate_offset_m[0], plate_offset_m[1]
+
+    def arm_targets_at(base_in_odom: Pose2D, plate_offset_m: tuple[float, float] = (0.0, 0.0)
+                       ) -> dict[str, float] | None:
         base_in_door = mirror.pose(base_in_odom.relative_to(door_in_odom))
-        sol = grasp_arm_angles(model, robot, base_in_door, nominal, max_hand_tilt_rad)
+        sol = grasp_arm_angles(model, robot, base_in_door, nominal, max_hand_tilt_rad,
+                               canonical_offset(plate_offset_m))
         return None if sol is None else mirror.joints(paper_to_joints(sol[0], sol[1]))
 
-    def straight_end_at(base_in_odom: Pose2D) -> float:
+    def straight_end_at(base_in_odom: Pose2D, plate_offset_m: tuple[float, float] = (0.0, 0.0)
+                        ) -> float:
         base_in_door = mirror.pose(base_in_odom.relative_to(door_in_odom))
         return straight_end_from_grasp(model, robot, theta3_0_rad, gamma_rad, base_in_door,
-                                       max_hand_tilt_rad)
+                                       max_hand_tilt_rad, canonical_offset(plate_offset_m))
 
     canonical_clear = approach_clearance(robot, [(0.0, 0.0), (nominal[0] / 2, nominal[1] / 2),
                                                  nominal])

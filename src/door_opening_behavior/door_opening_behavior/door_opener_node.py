@@ -34,6 +34,7 @@ from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
+from door_opening_behavior.grasp_search import SearchConfig
 from door_opening_behavior.input_watch import ATTACHED, JOINT_STATES, InputWatch, WatchConfig
 from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
@@ -73,7 +74,14 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             'release_settle_s', 'odom_timeout_s', 'source_grace_s', 'progress_tolerance_m',
             'breakaway_joint_tolerance_rad', 'workspace_margin_m', 'workspace_creep_mps',
             'odom_late_s', 'stopped_speed_mps', 'stopped_turn_rate_radps', 'stopped_dwell_s')
-    return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
+    try:
+        search = SearchConfig(
+            along_m=p['grasp_search_along_m'], across_m=p['grasp_search_across_m'],
+            step_m=p['grasp_search_step_m'], speed_mps=p['grasp_search_speed_mps'],
+            reposition_speed_mps=p['grasp_search_reposition_speed_mps'])
+    except ValueError as exc:
+        raise ParameterError('grasp_search_along_m', str(exc)) from exc
+    return SequencerConfig(approach=approach, grasp_search=search, **{k: p[k] for k in keys})
 
 
 SCENE_RATE_HZ = 10.0

@@ -53,6 +53,19 @@ PARAMS = [
     ParamSpec('max_hand_tilt_rad', D, 0.26, 'position_arm re-aims the magnet at the handle from '
               'the reached base pose; more hand tilt than this aborts', min=0.0, max=1.0),
     ParamSpec('wrist_pitch_rad', D, 0.0, 'the fixed second PW 70 axis', min=-1.6, max=1.6),
+    ParamSpec('grasp_search_along_m', D, 0.02, 'no contact after the grasp settle time: the '
+              'guarded search sweeps the magnet this far into the door (and backs off this far '
+              'to move across); 0 = no search, grasp failed', min=0.0, max=0.1),
+    ParamSpec('grasp_search_across_m', D, 0.04, 'the search\'s columns reach this far either '
+              'side of the estimated plate centre', min=0.0, max=0.1),
+    ParamSpec('grasp_search_step_m', D, 0.02, 'between the search\'s columns (no more than the '
+              'width over which the magnet holds the plate, or a plate between two columns '
+              'is missed)', min=0.005, max=0.05),
+    ParamSpec('grasp_search_speed_mps', D, 0.02, 'the magnet\'s speed on the search\'s sweeps '
+              'along the normal (the arm stops a sensor latency after contact)', min=0.002,
+              max=0.1),
+    ParamSpec('grasp_search_reposition_speed_mps', D, 0.06, 'the magnet\'s speed backing off '
+              'and across, clear of the plate', min=0.005, max=0.2),
     ParamSpec('arm_move_duration_s', D, 2.0, 'position_arm ramp time', min=0.1, max=30.0),
     ParamSpec('joint_tolerance_rad', D, 0.026, 'grasp angles reached within', min=0.001,
               max=0.3),

@@ -32,6 +32,7 @@ from door_opening_behavior.breakaway import (
     ProgressModel,
     grasp_lost,
 )
+from door_opening_behavior.grasp_search import GraspSearch, SearchMove, pattern_duration_s
 from door_opening_behavior.trial_state import (
     DriveState,
     PhaseContext,
@@ -48,6 +49,10 @@ from door_opening_behavior.trial_types import (
 )
 
 _HOOKS = frozenset({'timeout_s', 'precondition', 'enter', 'tick'})
+# the guarded search: a move's target counts as reached this close; each move's allowance on
+# top of its ramp time for the phase timeout (reaching, the odd resent command)
+_SEARCH_REACHED_RAD = 0.002
+_SEARCH_MOVE_OVERHEAD_S = 0.3
 
 
 class PhaseHandler(ABC):
@@ -348,12 +353,20 @@ class PositionArm(PhaseHandler):
 
 
 class Grasp(PhaseHandler):
-    """Magnet on; confirmed by the driver, settled, and by the contact sensor if there is one."""
+    """Magnet on; confirmed by the driver, settled, and by the contact sensor if there is one.
+
+    A sensor still reading no contact after the settle time (the approach stopped where
+    odometry, not the door, put it) starts the guarded search (`grasp_search.py`): the arm,
+    clutches engaged, moves the magnet through offsets from the estimated plate face, each
+    aimed by the re-aim's kinematics from the base pose, and stops where the sensor confirms.
+    From the operator's grasp (no re-aim in the plan) or without a sensor it only waits."""
 
     phase = Phase.GRASP
 
     def timeout_s(self, config: SequencerConfig) -> float:
-        return config.grasp_timeout_s
+        """With the search's time: without a search `grasp_timeout_s` ends it (`tick`)."""
+        return config.grasp_timeout_s + pattern_duration_s(config.grasp_search,
+                                                           _SEARCH_MOVE_OVERHEAD_S)
 
     def precondition(self, trial: TrialState, config: SequencerConfig,
                      obs: Observation) -> str | None:
@@ -366,26 +379,141 @@ class Grasp(PhaseHandler):
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
         ctx.trial.arm.grasp_on = True
+        ctx.trial.search = None
         ctx.trial.request(ctx.robot.set_gripper_attached(True))
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
-        trial = ctx.trial
+        trial, timeout_s = ctx.trial, ctx.config.grasp_timeout_s
         ctx.stop_base()
+        if trial.search is None and obs.now_s - trial.phase_start_s > timeout_s:
+            ctx.abort_trial(f'grasp timed out after {timeout_s:.1f} s'
+                            + (f' waiting for {trial.waiting_for}' if trial.waiting_for else ''),
+                            obs)
+            return
         if trial.pending is not None:
-            if not _answer_accepted(ctx, obs, 'the gripper to confirm attachment',
-                                    'grasp failed'):
+            res = trial.take_result()
+            if res is not None:
+                ok, msg = res
+                if ok:
+                    trial.stamp_s = obs.now_s
+                elif trial.search is None and not self._may_search(ctx, obs):
+                    ctx.abort_trial(f'grasp failed: {msg}', obs)
+                    return
+                else:
+                    trial.last_failure = msg     # no contact there: the search follows it up
+        if trial.search is not None:
+            self._tick_search(ctx, obs)
+            return
+        if trial.pending is None and not trial.last_failure:
+            if obs.grasp_attached is True:    # the sensor confirms: no fixed wait
+                ctx.enter_phase(Phase.DISENGAGE, obs)
                 return
-            trial.stamp_s = obs.now_s
-        if obs.grasp_attached is True:    # the sensor confirms: no fixed wait
-            ctx.enter_phase(Phase.DISENGAGE, obs)
+            trial.waiting_for = 'the grasp to settle'
+            if obs.now_s - trial.stamp_s < ctx.config.grasp_settle_s:
+                return
+            if obs.grasp_attached is None:
+                ctx.enter_phase(Phase.DISENGAGE, obs)
+                return
+        elif obs.now_s - trial.phase_start_s < ctx.config.grasp_settle_s:
+            trial.waiting_for = 'the gripper to confirm attachment'
             return
-        trial.waiting_for = 'the grasp to settle'
-        if obs.now_s - trial.stamp_s < ctx.config.grasp_settle_s:
+        if self._may_search(ctx, obs):
+            self._start_search(ctx, obs)
             return
-        if obs.grasp_attached is False:   # the phase timeout ends this if it never comes
-            trial.waiting_for = 'the grasp sensor to confirm contact'
+        # the phase timeout ends this if the sensor never confirms
+        trial.waiting_for = ('the gripper to confirm attachment' if trial.pending is not None
+                             else 'the grasp sensor to confirm contact')
+
+    def _may_search(self, ctx: PhaseContext, obs: Observation) -> bool:
+        """A sensor says no contact, the plan can aim the arm, the clutches hold it."""
+        return (ctx.config.grasp_search.enabled and ctx.trial.plan.arm_targets_at is not None
+                and obs.grasp_attached is False and obs.clutch_engaged is True
+                and obs.odom is not None)
+
+    def _start_search(self, ctx: PhaseContext, obs: Observation) -> None:
+        trial = ctx.trial
+        trial.search = GraspSearch(ctx.config.grasp_search, start_s=obs.now_s,
+                                   base_pose=obs.odom.pose)
+        trial.notes.append('no contact at the estimated handle plate: guarded search')
+        self._tick_search(ctx, obs)
+
+    def _tick_search(self, ctx: PhaseContext, obs: Observation) -> None:
+        cfg, trial, search = ctx.config, ctx.trial, ctx.trial.search
+        if search.found_s is not None:
+            # holding where the sensor confirmed; a request still in flight must land first
+            if trial.pending is not None:
+                trial.waiting_for = 'the gripper to confirm attachment'
+                return
+            trial.waiting_for = 'the arm to come to rest on the handle plate'
+            if _arm_at_rest(trial, cfg, obs):
+                trial.arm.moving = False
+                ctx.enter_phase(Phase.DISENGAGE, obs)
             return
-        ctx.enter_phase(Phase.DISENGAGE, obs)
+        if obs.clutch_engaged is not True:
+            ctx.abort_trial('the arm must not move with a clutch open (/arm/clutch/engaged '
+                            'is not true)', obs)
+            return
+        if obs.grasp_attached is True:
+            self._hold_on_contact(ctx, obs)
+            return
+        move = search.move
+        if move is None or self._move_done(ctx, obs):
+            move = self._send_next(ctx, obs)
+            if move is None:
+                refusal = f' (gripper: {trial.last_failure})' if trial.last_failure else ''
+                ctx.abort_trial(f'grasp failed: {search.exhausted_reason()}{refusal}', obs)
+                return
+        trial.waiting_for = (f'the grasp sensor to confirm contact (search move '
+                             f'{search.index + 1}/{len(search.moves)}: magnet to '
+                             f'{move.across_m * 1000:+.0f} mm across, '
+                             f'{move.into_m * 1000:+.0f} mm into the door)')
+
+    def _move_done(self, ctx: PhaseContext, obs: Observation) -> bool:
+        """The ramp's time is up and the joints are at its targets."""
+        search, targets = ctx.trial.search, ctx.trial.arm.targets or {}
+        if obs.now_s - search.sent_s < search.duration_s:
+            return False
+        joints = obs.joints or {}
+        return all(known(joints.get(n)) and abs(joints[n] - t) <= _SEARCH_REACHED_RAD
+                   for n, t in targets.items())
+
+    def _send_next(self, ctx: PhaseContext, obs: Observation) -> SearchMove | None:
+        """Aim the arm at the next point of the pattern the arm can reach (None: exhausted)."""
+        trial, search = ctx.trial, ctx.trial.search
+        while (move := search.next_move(obs.now_s)) is not None:
+            aimed = trial.plan.arm_targets_at(search.base_pose, (move.across_m, move.into_m))
+            if aimed is None:
+                continue                  # out of reach from here: the next point
+            targets = dict(_grasp_targets(trial))
+            targets.update(aimed)
+            search.aimed(obs.joints or {}, targets)
+            ctx.robot.move_arm(targets, search.duration_s)
+            trial.arm.targets = targets
+            trial.arm.moving = True
+            trial.arm.sent_s = obs.now_s
+            return move
+        return None
+
+    def _hold_on_contact(self, ctx: PhaseContext, obs: Observation) -> None:
+        """The sensor confirms: stop the arm where it is, and let the rest of the trial work
+        from the grasp the magnet found."""
+        trial, search = ctx.trial, ctx.trial.search
+        joints = obs.joints or {}
+        hold = {n: joints[n] if known(joints.get(n)) else t
+                for n, t in _grasp_targets(trial).items()}
+        ctx.robot.move_arm(hold, ctx.config.reaim_min_duration_s)
+        trial.arm.targets = hold
+        trial.arm.moving = True
+        trial.arm.sent_s = obs.now_s
+        trial.arm.rest_ref = None
+        search.found_s = obs.now_s
+        search.found_at_m = search.offset_at(joints)
+        trial.plan = trial.plan.grasped_at(search.found_at_m)
+        trial.strategy.plan = trial.plan
+        across, into = search.found_at_m
+        trial.notes.append(f'handle plate found by the search after '
+                           f'{obs.now_s - search.start_s:.2f} s, {across * 1000:+.0f} mm across / '
+                           f'{into * 1000:+.0f} mm into the door from where odometry put it')
 
 
 class Disengage(PhaseHandler):

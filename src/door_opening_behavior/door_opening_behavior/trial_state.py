@@ -17,6 +17,7 @@ from door_opening_behavior.approach import ApproachPath, Pose2D
 from door_opening_behavior.braking import Braking
 from door_opening_behavior.breakaway import BreakawayDetector
 from door_opening_behavior.drive_strategy import DriveStrategy
+from door_opening_behavior.grasp_search import GraspSearch
 from door_opening_behavior.trial_types import (
     Observation,
     Phase,
@@ -104,6 +105,7 @@ class TrialState:
     hold: BaseHold = field(default_factory=BaseHold)
     arm: ArmState = field(default_factory=ArmState)
     approach: ApproachPath | None = None
+    search: GraspSearch | None = None     # the grasp's guarded search for the plate, if any
     drive: DriveState | None = None
     abort: AbortState | None = None
     opening: float | None = None

@@ -4,6 +4,7 @@ robot it talks to. ROS-free; the door_opener node maps messages onto these.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -11,6 +12,7 @@ from enum import StrEnum
 from typing import Protocol
 
 from door_opening_behavior.approach import ApproachConfig, Pose2D
+from door_opening_behavior.grasp_search import SearchConfig
 from door_opening_behavior.input_watch import HEALTHY, InputHealth
 
 # /base/active_source values that mean someone else holds the base ('bumper': a bridge that
@@ -126,16 +128,18 @@ class TrialPlan:
     travel_ok: Callable[[float], bool]
     # Where that straight drive leaves the workspace (m); None: travel_ok alone says.
     straight_end_m: float | None = None
-    # The same from where the base really grasped (base_link in odom): the end the straight
+    # The same from where the base really grasped (base_link in odom; optionally the magnet
+    # that far (across, into the door) from where the re-aim put it): the end the straight
     # drive's speed is planned to; None: straight_end_m.
-    straight_end_at: Callable[[Pose2D], float] | None = None
+    straight_end_at: Callable[..., float] | None = None
     predicted_max_opening: float | None = None
     predicted_success: bool | None = None
     planned_by: str = 'parameters'
     limit_reason: str = ''                # why the straight drive ends (for the result)
     # Arm angles that put the magnet on the handle from where the base really stopped (base_link
-    # in odom), or None when it cannot from there; None = use arm_targets as they are.
-    arm_targets_at: Callable[[Pose2D], Mapping[str, float] | None] | None = None
+    # in odom), or None when it cannot from there; None = use arm_targets as they are. A second
+    # argument (across, into the door, m) aims that far from the plate's face centre instead.
+    arm_targets_at: Callable[..., Mapping[str, float] | None] | None = None
     # Where the approach stops to bring the arm out before the straight last stretch into
     # grasp_pose (base_link in odom, on grasp_pose's line); None = config.approach.standoff_m.
     pre_grasp_pose: Pose2D | None = None
@@ -151,6 +155,15 @@ class TrialPlan:
     # ends (two for the straight line, the model's corrected path for course correction).
     drive_path: tuple[Pose2D, ...] = ()
 
+    def grasped_at(self, plate_offset_m: tuple[float, float]) -> TrialPlan:
+        """This plan once the magnet found the plate `plate_offset_m` (across, into the door)
+        from where the re-aim aimed it: the straight drive ends where that grasp's arm does."""
+        end_at = self.straight_end_at
+        if end_at is None:
+            return self
+        return dataclasses.replace(
+            self, straight_end_at=lambda base_in_odom: end_at(base_in_odom, plate_offset_m))
+
 
 @dataclass(frozen=True)
 class SequencerConfig:
@@ -161,6 +174,7 @@ class SequencerConfig:
     # '': course correction when `course_correction` is on, else the straight line.
     drive_strategy: str = ''
     approach: ApproachConfig = field(default_factory=ApproachConfig)
+    grasp_search: SearchConfig = field(default_factory=SearchConfig)
     approach_timeout_s: float = 60.0
     position_arm_timeout_s: float = 15.0
     grasp_timeout_s: float = 3.0

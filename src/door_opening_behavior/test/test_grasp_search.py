@@ -1,0 +1,199 @@
+"""The guarded contact search: its pattern, and the grasp phase running it on the fake robot.
+
+The fake plan aims the arm linearly: base_yaw_joint moves 2 rad per metre across the plate,
+wrist_yaw_joint 2 rad per metre into the door, so the test can tell from the joints where the
+magnet is and whether its face meets a plate placed somewhere the estimate did not put it
+(within the simulator's contact rule: centre within 17.5 mm across, from 2 mm in front of the
+plate to 15 mm pressed onto it).
+"""
+
+import dataclasses
+import math
+
+import pytest
+from door_opener_fakes import FakeRobot, run
+
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.grasp_search import (
+    SearchConfig,
+    columns_m,
+    pattern_duration_s,
+    search_pattern,
+)
+from door_opening_behavior.sequencer import (
+    DoorEstimate,
+    Phase,
+    Sequencer,
+    SequencerConfig,
+    TrialPlan,
+)
+
+TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
+RAD_PER_M = 2.0
+
+
+def aim(base: Pose2D, offset=(0.0, 0.0)):
+    return {'base_yaw_joint': TARGETS['base_yaw_joint'] + RAD_PER_M * offset[0],
+            'wrist_yaw_joint': TARGETS['wrist_yaw_joint'] + RAD_PER_M * offset[1]}
+
+
+def magnet_at(joints) -> tuple[float, float]:
+    return ((joints['base_yaw_joint'] - TARGETS['base_yaw_joint']) / RAD_PER_M,
+            (joints['wrist_yaw_joint'] - TARGETS['wrist_yaw_joint']) / RAD_PER_M)
+
+
+def make_plan(*, reaim=True, ends=None) -> TrialPlan:
+    def estimate(motion: Pose2D):
+        return DoorEstimate(opening=2.0 * motion.x_m)
+
+    def straight_end_at(base: Pose2D, plate_offset_m=(0.0, 0.0)) -> float:
+        ends.append(plate_offset_m)
+        return 1.0
+    return TrialPlan(object_name='fake', opening_unit='rad', theta3_0_rad=0.3, gamma_rad=0.7,
+                     grasp_pose=Pose2D(0.5, 0.2, 0.3), arm_targets=TARGETS, success_target=1.2,
+                     estimate=estimate, travel_ok=lambda s: s <= 1.0, straight_end_m=1.0,
+                     straight_end_at=straight_end_at if ends is not None else None,
+                     arm_targets_at=aim if reaim else None)
+
+
+def plate_at(across_m: float, into_m: float):
+    """each_tick hook: the sensor reads contact while the face meets a plate there; once it
+    stuck, it holds (the clutches open and the joints go unknown). In the grasp the fake's
+    joints follow at the repositioning speed."""
+    state = {'stuck': False, 'seen': []}
+
+    def hook(robot: FakeRobot, out) -> None:
+        if out.phase is Phase.GRASP:      # the fake's joints: no faster than a search move
+            robot.joint_rate_radps = RAD_PER_M * SearchConfig().reposition_speed_mps
+        if state['stuck'] or not robot.magnet:
+            robot.grasp_lost = not state['stuck']
+            return
+        a, i = magnet_at(robot.joint)
+        state['seen'].append((a, i))
+        gap = into_m - i
+        state['stuck'] = abs(a - across_m) <= 0.0175 and -0.015 <= gap <= 0.002
+        robot.grasp_lost = not state['stuck']
+    return hook, state
+
+
+def trial(plan, hook, **cfg):
+    robot = FakeRobot(grasp_sensor=True, grasp_lost=True)
+    seq = Sequencer(SequencerConfig(**cfg))
+    seq.setup(robot)
+    ok, msg = seq.start(plan, robot.observe())
+    assert ok, msg
+    outputs, result = run(seq, robot, each_tick=hook)
+    return seq, robot, outputs, result
+
+
+def grasp_time_s(outputs) -> float:
+    times = [t for t, out in outputs if out.phase is Phase.GRASP]
+    return times[-1] - times[0]
+
+
+# -- the pattern ---------------------------------------------------------------------------------
+def test_the_pattern_sweeps_in_first_then_columns_nearest_first_within_its_bounds():
+    cfg = SearchConfig(along_m=0.02, across_m=0.04, step_m=0.02)
+    moves = search_pattern(cfg)
+    assert columns_m(cfg) == pytest.approx([0.02, -0.02, 0.04, -0.04])
+    first = moves[0]
+    assert (first.across_m, first.into_m, first.guarded) == (0.0, 0.02, True)
+    assert first.speed_mps == cfg.speed_mps
+    here = (0.0, 0.0)
+    for move in moves:
+        assert abs(move.across_m) <= cfg.across_m + 1e-12
+        assert abs(move.into_m) <= cfg.along_m + 1e-12
+        moved_across = not math.isclose(move.across_m, here[0])
+        # across only backed off in front of the plate, never dragging the face over it
+        if moved_across:
+            assert not move.guarded and move.into_m == -cfg.along_m and here[1] == -cfg.along_m
+        if move.guarded:      # the sweeps: slow, along the normal, from backed off to in
+            assert not moved_across and move.into_m == cfg.along_m
+            assert move.speed_mps == cfg.speed_mps
+        here = (move.across_m, move.into_m)
+    swept = sorted(m.across_m for m in moves if m.guarded)
+    assert swept == pytest.approx([-0.04, -0.02, 0.0, 0.02, 0.04])
+    # 1 s in, then per column 40 mm out and 40 mm in at 20 mm/s and up to 60 mm across
+    assert pattern_duration_s(cfg) == pytest.approx(1.0 + 4 * (2.0 + 0.04 / 0.06) + (
+        0.02 + 0.04 + 0.06 + 0.08) / 0.06)
+
+
+def test_no_search_when_switched_off_and_bad_bounds_are_refused():
+    assert search_pattern(SearchConfig(along_m=0.0)) == ()
+    with pytest.raises(ValueError, match='along_m'):
+        SearchConfig(along_m=-0.01)
+    with pytest.raises(ValueError, match='speed_mps'):
+        SearchConfig(speed_mps=0.0)
+    with pytest.raises(ValueError, match='across_m'):
+        SearchConfig(across_m=math.nan)
+
+
+# -- the phase -----------------------------------------------------------------------------------
+def test_a_plate_deeper_than_estimated_is_found_on_the_first_sweep_and_the_trial_succeeds():
+    ends = []
+    hook, state = plate_at(0.0, 0.012)
+    seq, robot, outputs, result = trial(make_plan(ends=ends), hook)
+    assert result.outcome == 'success', result
+    found = [n for n in result.notes if 'found by the search' in n]
+    assert found and '+0 mm across' in found[0]
+    # stopped where the face met the plate (2 mm in front of it) give or take a tick of the
+    # fake's 1.2 mm, not at the sweep's end (20 mm)
+    stop = magnet_at(robot.arm_cmd_log[-1])[1]
+    assert 0.010 - 1e-9 <= stop <= 0.0145
+    assert max(i for _, i in state['seen']) < 0.015
+    assert grasp_time_s(outputs) < 1.5
+    # the straight drive's end is planned from the grasp the search found
+    assert ends and ends[-1][1] == pytest.approx(stop, abs=0.0025)
+
+
+def test_a_plate_beside_the_estimate_is_found_in_a_side_column():
+    hook, state = plate_at(-0.03, 0.005)
+    seq, robot, outputs, result = trial(make_plan(), hook)
+    assert result.outcome == 'success', result
+    across, _ = magnet_at(robot.arm_cmd_log[-1])
+    assert across == pytest.approx(-0.02)
+    # the +20 mm column came first, nothing beyond the column that found it
+    assert max(a for a, _ in state['seen']) == pytest.approx(0.02, abs=1e-6)
+    assert min(a for a, _ in state['seen']) >= -0.02 - 1e-6
+
+
+def test_a_plate_outside_the_pattern_aborts_naming_the_search_and_never_moves_unclutched():
+    hook, state = plate_at(0.1, 0.0)
+    seq, robot, outputs, result = trial(make_plan(), hook)
+    assert result.outcome == 'aborted' and result.aborted_in == 'grasp'
+    assert 'handle plate not found: searched ±20 mm along / ±40 mm across' in result.reason
+    assert all(abs(a) <= 0.04 + 1e-9 and abs(i) <= 0.02 + 1e-9 for a, i in state['seen'])
+    assert robot.clutch_engaged and not robot.magnet
+
+
+def test_a_clutch_reported_open_during_the_search_aborts_without_moving_the_arm():
+    hook, _ = plate_at(0.1, 0.0)
+
+    def open_clutch(robot, out):
+        hook(robot, out)
+        if seq_ref[0].trial.search is not None and seq_ref[0].trial.search.index >= 1:
+            robot.clutch_engaged = False     # FakeRobot.move_arm asserts it is engaged
+    robot = FakeRobot(grasp_sensor=True, grasp_lost=True)
+    seq = Sequencer(SequencerConfig())
+    seq_ref = [seq]
+    seq.setup(robot)
+    assert seq.start(make_plan(), robot.observe())[0]
+    _, result = run(seq, robot, each_tick=open_clutch, max_s=20.0)
+    assert result.aborted_in == 'grasp' and 'clutch open' in result.reason, result.reason
+
+
+def test_from_the_operators_grasp_no_search_the_grasp_times_out_as_before():
+    hook, _ = plate_at(0.1, 0.0)
+    seq, robot, outputs, result = trial(make_plan(reaim=False), hook, grasp_timeout_s=1.0)
+    assert result.aborted_in == 'grasp'
+    assert 'grasp timed out after 1.0 s waiting for the grasp sensor to confirm contact' \
+        in result.reason, result.reason
+    assert robot.arm_cmd_log == [TARGETS]          # out at the pre-grasp pose, never again
+    assert seq.trial.search is None
+
+
+def test_the_search_switched_off_fails_the_grasp_as_before():
+    hook, _ = plate_at(0.0, 0.012)
+    cfg = dataclasses.replace(SearchConfig(), along_m=0.0)
+    seq, robot, outputs, result = trial(make_plan(), hook, grasp_search=cfg, grasp_timeout_s=1.0)
+    assert result.aborted_in == 'grasp' and 'grasp sensor to confirm contact' in result.reason
