@@ -92,7 +92,10 @@ class PhysicsConfig:
     magnet_gap_m: float = 0.002           # air gap the magnet still pulls the plate across
     magnet_mount_travel_m: float = 0.015  # sprung mount: a face this far "into" the plate presses
     magnet_edge_margin_m: float = MAGNET_RADIUS_M / 2   # face centre this far inside the edge
-    magnet_tilt_rad: float = math.radians(5.0)          # the mount's rubber bushing tilts this
+    magnet_tilt_rad: float = 0.26         # the mount's swivel (door_opener's max_hand_tilt_rad)
+    # The weld of the grasp: the mount's rubber bushing gives a little (an arm carrying on a
+    # few mm after the magnet stuck loads it with some 30 N, not a peel that tears it off).
+    grasp_solref: tuple[float, float] = (0.02, 1.0)
     breakaway_force_n: float = 150.0
     breakaway_torque_nm: float = 50.0
     weak_magnet_factor: float = 0.1
@@ -335,7 +338,7 @@ def build_mjcf(robot: RobotGeometry, obj: ObjectProfile,
         _sub(equality, 'joint', name=f'push_{joint}', joint1=joint, polycoef='0 0 0 0 0',
              solref=_fmt(*physics.push_solref), active='false')
     _sub(equality, 'weld', name='grasp', body1='hand', body2=target, active='false',
-         solref='0.005 1')
+         solref=_fmt(*physics.grasp_solref))
 
     actuator = _sub(root, 'actuator')
     for name, gear, kv, limit in (

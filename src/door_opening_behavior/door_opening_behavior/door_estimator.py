@@ -416,13 +416,15 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
                wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
                min_standoff_m: float = 0.5, course_correction: bool = False,
-               at_grasp: bool = False) -> TrialPlan:
+               at_grasp: bool = False, magnet_standoff_m: float = 0.0) -> TrialPlan:
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
     not on the drive-away's first tick). `at_grasp`: the robot already holds the handle there
     (`plan_from_grasp`), so nothing about getting there is planned or checked (no pre-grasp
-    pose, no re-aiming of the arm, no reachability).
+    pose, no re-aiming of the arm, no reachability). `magnet_standoff_m`: the arm's grasp
+    angles (`arm_targets`) hold the magnet that far in front of the plate (the grasp's guarded
+    search closes the gap).
 
     `door_in_odom`, theta3_0, gamma and everything in the plan are in the object's own frame
     (hinge.py): for a left hinge the planning and the estimate run on the mirror image, and the
@@ -475,6 +477,9 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         base_in_door = mirror.pose(base_in_odom.relative_to(door_in_odom))
         return straight_end_from_grasp(model, robot, theta3_0_rad, gamma_rad, base_in_door,
                                        max_hand_tilt_rad, canonical_offset(plate_offset_m))
+
+    if magnet_standoff_m > 0.0 and not at_grasp:
+        arm.update(arm_targets_at(grasp_pose, (0.0, -magnet_standoff_m)) or {})
 
     canonical_clear = approach_clearance(robot, [(0.0, 0.0), (nominal[0] / 2, nominal[1] / 2),
                                                  nominal])

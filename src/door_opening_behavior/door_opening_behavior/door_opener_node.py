@@ -77,7 +77,9 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
     try:
         search = SearchConfig(
             along_m=p['grasp_search_along_m'], across_m=p['grasp_search_across_m'],
-            step_m=p['grasp_search_step_m'], speed_mps=p['grasp_search_speed_mps'],
+            step_m=p['grasp_search_step_m'], standoff_m=p['grasp_search_standoff_m'],
+            speed_mps=p['grasp_search_speed_mps'],
+            contact_latency_s=p['grasp_search_contact_latency_s'],
             reposition_speed_mps=p['grasp_search_reposition_speed_mps'])
     except ValueError as exc:
         raise ParameterError('grasp_search_along_m', str(exc)) from exc
@@ -195,6 +197,7 @@ class DoorOpenerNode(Node):
                       wrist_pitch_rad=p['wrist_pitch_rad'],
                       max_hand_tilt_rad=p['max_hand_tilt_rad'],
                       min_standoff_m=p['approach_standoff_m'],
+                      magnet_standoff_m=self.config.grasp_search.standoff_m,
                       course_correction=p['course_correction'])
         picked = getattr(self, '_picked', None)
         if picked is not None:

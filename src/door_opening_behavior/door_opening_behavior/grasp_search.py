@@ -7,7 +7,8 @@ contact, the grasp phase moves the magnet (clutches engaged) through this bounde
 offsets from the estimated plate face, each reached by the re-aim's inverse kinematics
 (`TrialPlan.arm_targets_at`), and stops the moment the sensor confirms contact:
 
-1. from where the magnet is, slowly along the plate's normal into the door, to `along_m`;
+1. from where the re-aim left the magnet (`standoff_m` in front of the plate, or on it), slowly
+   along the plate's normal into the door, to `along_m`;
 2. for each column across the plate, nearest first and alternating sides (every `step_m` out
    to `across_m`): back off to `along_m` in front of the plate (so the face never drags across
    the plate), move across there, then slowly in along the normal to `along_m` into the door.
@@ -24,7 +25,9 @@ from dataclasses import dataclass, field
 
 from door_opening_behavior.approach import Pose2D
 
-_MIN_MOVE_S = 0.1      # the shortest ramp sent to the arm
+_MIN_MOVE_S = 0.05     # the shortest ramp sent to the arm
+MAX_STEP_M = 0.004     # the pattern's moves are no longer than this
+HISTORY_S = 0.5        # how far back the search keeps the joints
 
 
 @dataclass(frozen=True)
@@ -34,22 +37,39 @@ class SearchConfig:
     along_m: float = 0.02          # swept to this far into the door (and backed off this far out)
     across_m: float = 0.04         # columns out to this far either side
     step_m: float = 0.02           # between columns
+    standoff_m: float = 0.0        # the re-aim holds the magnet this far in front of the plate
     speed_mps: float = 0.02        # the magnet along the normal, where it can meet the plate
     reposition_speed_mps: float = 0.06   # backing off and across, clear of the plate
+    # From the magnet sticking to the sensor's word reaching the sequencer: on contact the arm
+    # goes back to where it was this long before, where the grasp's weld formed (the rigid arm
+    # pressing on past it would peel the magnet off).
+    contact_latency_s: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in ('along_m', 'across_m'):
+        for name in ('along_m', 'across_m', 'standoff_m'):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= 0.2):
                 raise ValueError(f'SearchConfig.{name} must be in [0, 0.2] m, got {value}')
+        if not (math.isfinite(self.contact_latency_s) and 0.0 <= self.contact_latency_s
+                <= HISTORY_S):
+            raise ValueError(f'SearchConfig.contact_latency_s must be in [0, {HISTORY_S}] s, '
+                             f'got {self.contact_latency_s}')
         for name in ('step_m', 'speed_mps', 'reposition_speed_mps'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'SearchConfig.{name} must be finite and > 0, got {value}')
+        if self.standoff_m > self.along_m:
+            raise ValueError(f'SearchConfig.standoff_m ({self.standoff_m}) must not exceed '
+                             f'along_m ({self.along_m}): the sweeps start from along_m out')
 
     @property
     def enabled(self) -> bool:
         return self.along_m > 0.0
+
+    @property
+    def start_m(self) -> tuple[float, float]:
+        """Where the re-aim leaves the magnet: the pattern's start (across, into)."""
+        return 0.0, -self.standoff_m
 
     def describe(self) -> str:
         return (f'searched ±{self.along_m * 1000:.0f} mm along / '
@@ -58,7 +78,7 @@ class SearchConfig:
 
 @dataclass(frozen=True)
 class SearchMove:
-    """One straight move of the magnet to (across_m, into_m), at speed_mps; `guarded`: a sweep
+    """One move of the magnet to (across_m, into_m), at speed_mps; `guarded`: part of a sweep
     along the normal, where it meets the plate."""
 
     across_m: float
@@ -81,8 +101,9 @@ def columns_m(cfg: SearchConfig) -> list[float]:
     return out
 
 
-def search_pattern(cfg: SearchConfig) -> tuple[SearchMove, ...]:
-    """The moves, in order, starting from the magnet at the estimated plate face (0, 0)."""
+def search_segments(cfg: SearchConfig) -> tuple[SearchMove, ...]:
+    """The pattern's straight segments, in order, starting from where the re-aim left the
+    magnet (`start_m`)."""
     if not cfg.enabled:
         return ()
     slow, fast, a = cfg.speed_mps, cfg.reposition_speed_mps, cfg.along_m
@@ -95,9 +116,27 @@ def search_pattern(cfg: SearchConfig) -> tuple[SearchMove, ...]:
     return tuple(moves)
 
 
+def search_pattern(cfg: SearchConfig) -> tuple[SearchMove, ...]:
+    """The segments cut into moves of at most `MAX_STEP_M`, each aimed by the kinematics and
+    reached before the next: near the arm's reach a straight line in the door is far from
+    straight in joint space."""
+    out: list[SearchMove] = []
+    here = cfg.start_m
+    for seg in search_segments(cfg):
+        length = math.hypot(seg.across_m - here[0], seg.into_m - here[1])
+        n = max(1, math.ceil(length / MAX_STEP_M - 1e-9))
+        for k in range(1, n + 1):
+            f = k / n
+            out.append(SearchMove(here[0] + f * (seg.across_m - here[0]),
+                                  here[1] + f * (seg.into_m - here[1]), seg.speed_mps,
+                                  seg.guarded))
+        here = (seg.across_m, seg.into_m)
+    return tuple(out)
+
+
 def pattern_duration_s(cfg: SearchConfig, per_move_s: float = 0.0) -> float:
     """The whole pattern's ramp time, plus `per_move_s` for each move (reaching, settling)."""
-    here, total = (0.0, 0.0), 0.0
+    here, total = cfg.start_m, 0.0
     for move in search_pattern(cfg):
         total += move.duration_s(here) + per_move_s
         here = (move.across_m, move.into_m)
@@ -115,15 +154,18 @@ class GraspSearch:
     index: int = -1                        # the move in flight (-1: none sent yet)
     sent_s: float = 0.0
     duration_s: float = 0.0
-    origin: tuple[float, float] = (0.0, 0.0)   # where the move in flight began
+    origin: tuple[float, float] | None = None   # where the move in flight began
     from_joints: dict[str, float] = field(default_factory=dict)   # the move in flight's start
     to_joints: dict[str, float] = field(default_factory=dict)     # and its targets
+    history: list[tuple[float, dict[str, float]]] = field(default_factory=list)  # (t, joints)
     found_s: float | None = None           # the sensor confirmed contact
     found_at_m: tuple[float, float] = (0.0, 0.0)   # where the magnet was then (across, into)
 
     def __post_init__(self) -> None:
         if not self.moves:
             self.moves = search_pattern(self.config)
+        if self.origin is None:
+            self.origin = self.config.start_m
 
     @property
     def move(self) -> SearchMove | None:
@@ -159,6 +201,19 @@ class GraspSearch:
         f = min(1.0, max(0.0, f))
         return (self.origin[0] + f * (move.across_m - self.origin[0]),
                 self.origin[1] + f * (move.into_m - self.origin[1]))
+
+    def record(self, now_s: float, joints: Mapping[str, float]) -> None:
+        """Keep the joints of the last `HISTORY_S` (where the arm was when the magnet stuck)."""
+        self.history.append((now_s, dict(joints)))
+        while self.history and self.history[0][0] < now_s - HISTORY_S:
+            self.history.pop(0)
+
+    def joints_at(self, t_s: float) -> dict[str, float] | None:
+        """The joints last recorded at or before `t_s` (the oldest kept if none; None: none)."""
+        if not self.history:
+            return None
+        older = [j for t, j in self.history if t <= t_s]
+        return dict(older[-1] if older else self.history[0][1])
 
     def exhausted_reason(self) -> str:
         return f'handle plate not found: {self.config.describe()}'

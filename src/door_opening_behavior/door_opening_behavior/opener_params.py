@@ -61,9 +61,16 @@ PARAMS = [
     ParamSpec('grasp_search_step_m', D, 0.02, 'between the search\'s columns (no more than the '
               'width over which the magnet holds the plate, or a plate between two columns '
               'is missed)', min=0.005, max=0.05),
+    ParamSpec('grasp_search_standoff_m', D, 0.01, 'the arm goes out (and position_arm re-aims '
+              'it) with the magnet this far in front of the handle plate; the grasp closes it '
+              'by the search\'s first sweep (0: aimed onto the plate, the search only after no '
+              'contact for the settle time)', min=0.0, max=0.1),
     ParamSpec('grasp_search_speed_mps', D, 0.02, 'the magnet\'s speed on the search\'s sweeps '
               'along the normal (the arm stops a sensor latency after contact)', min=0.002,
               max=0.1),
+    ParamSpec('grasp_search_contact_latency_s', D, 0.03, 'from the magnet sticking to the '
+              'grasp sensor\'s word reaching door_opener: on contact the arm goes back to where '
+              'it was this long before', min=0.0, max=0.5),
     ParamSpec('grasp_search_reposition_speed_mps', D, 0.06, 'the magnet\'s speed backing off '
               'and across, clear of the plate', min=0.005, max=0.2),
     ParamSpec('arm_move_duration_s', D, 2.0, 'position_arm ramp time', min=0.1, max=30.0),

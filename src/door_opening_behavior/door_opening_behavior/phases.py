@@ -309,13 +309,16 @@ class PositionArm(PhaseHandler):
         return None
 
     def enter(self, ctx: PhaseContext, obs: Observation) -> None:
-        # The approach stops within its tolerance, the magnet grasps within millimetres: aim the
-        # arm at the handle from the pose the base actually reached. An arm already there (to
-        # `reaim_skip_rad`) is not moved again; a small re-aim takes a short ramp.
+        # The approach stops within its tolerance: aim the arm at the handle (the search's
+        # standoff in front of it) from the pose the base reached, by odometry. An arm already
+        # there (to `reaim_skip_rad`) is not moved again; a small re-aim takes a short ramp.
         cfg, plan = ctx.config, ctx.trial.plan
         targets = dict(plan.arm_targets)
         if plan.arm_targets_at is not None:
-            corrected = plan.arm_targets_at(obs.odom.pose)
+            # without a grasp sensor no search can close the standoff: onto the plate
+            standoff = cfg.grasp_search.standoff_m if obs.grasp_attached is not None else 0.0
+            corrected = (plan.arm_targets_at(obs.odom.pose, cfg.grasp_search.start_m)
+                         if standoff > 0.0 else plan.arm_targets_at(obs.odom.pose))
             if corrected is None:
                 ctx.abort_trial('the handle is out of the arm\'s reach from where the approach '
                                 f'stopped ({obs.odom.pose.distance_to(plan.grasp_pose):.3f} m '
@@ -409,12 +412,13 @@ class Grasp(PhaseHandler):
                 ctx.enter_phase(Phase.DISENGAGE, obs)
                 return
             trial.waiting_for = 'the grasp to settle'
-            if obs.now_s - trial.stamp_s < ctx.config.grasp_settle_s:
+            if obs.grasp_attached is None:    # no sensor: the settle time, then on
+                if obs.now_s - trial.stamp_s >= ctx.config.grasp_settle_s:
+                    ctx.enter_phase(Phase.DISENGAGE, obs)
                 return
-            if obs.grasp_attached is None:
-                ctx.enter_phase(Phase.DISENGAGE, obs)
+            if obs.now_s - trial.stamp_s < self._search_after_s(ctx):
                 return
-        elif obs.now_s - trial.phase_start_s < ctx.config.grasp_settle_s:
+        elif obs.now_s - trial.phase_start_s < self._search_after_s(ctx):
             trial.waiting_for = 'the gripper to confirm attachment'
             return
         if self._may_search(ctx, obs):
@@ -423,6 +427,11 @@ class Grasp(PhaseHandler):
         # the phase timeout ends this if the sensor never confirms
         trial.waiting_for = ('the gripper to confirm attachment' if trial.pending is not None
                              else 'the grasp sensor to confirm contact')
+
+    def _search_after_s(self, ctx: PhaseContext) -> float:
+        """A magnet aimed onto the plate may yet stick (settle time); one held in front of it
+        sweeps in at once."""
+        return 0.0 if ctx.config.grasp_search.standoff_m > 0.0 else ctx.config.grasp_settle_s
 
     def _may_search(self, ctx: PhaseContext, obs: Observation) -> bool:
         """A sensor says no contact, the plan can aim the arm, the clutches hold it."""
@@ -456,6 +465,7 @@ class Grasp(PhaseHandler):
         if obs.grasp_attached is True:
             self._hold_on_contact(ctx, obs)
             return
+        search.record(obs.now_s, obs.joints or {})
         move = search.move
         if move is None or self._move_done(ctx, obs):
             move = self._send_next(ctx, obs)
@@ -495,10 +505,10 @@ class Grasp(PhaseHandler):
         return None
 
     def _hold_on_contact(self, ctx: PhaseContext, obs: Observation) -> None:
-        """The sensor confirms: stop the arm where it is, and let the rest of the trial work
-        from the grasp the magnet found."""
+        """The sensor confirms: the arm back to where it was when the magnet stuck, and the
+        rest of the trial works from the grasp the magnet found."""
         trial, search = ctx.trial, ctx.trial.search
-        joints = obs.joints or {}
+        joints = search.joints_at(obs.now_s - search.config.contact_latency_s) or obs.joints or {}
         hold = {n: joints[n] if known(joints.get(n)) else t
                 for n, t in _grasp_targets(trial).items()}
         ctx.robot.move_arm(hold, ctx.config.reaim_min_duration_s)

@@ -15,10 +15,12 @@ from door_opener_fakes import FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.grasp_search import (
+    MAX_STEP_M,
     SearchConfig,
     columns_m,
     pattern_duration_s,
     search_pattern,
+    search_segments,
 )
 from door_opening_behavior.sequencer import (
     DoorEstimate,
@@ -93,8 +95,8 @@ def grasp_time_s(outputs) -> float:
 
 # -- the pattern ---------------------------------------------------------------------------------
 def test_the_pattern_sweeps_in_first_then_columns_nearest_first_within_its_bounds():
-    cfg = SearchConfig(along_m=0.02, across_m=0.04, step_m=0.02)
-    moves = search_pattern(cfg)
+    cfg = SearchConfig(along_m=0.02, across_m=0.04, step_m=0.02, speed_mps=0.02)
+    moves = search_segments(cfg)
     assert columns_m(cfg) == pytest.approx([0.02, -0.02, 0.04, -0.04])
     first = moves[0]
     assert (first.across_m, first.into_m, first.guarded) == (0.0, 0.02, True)
@@ -116,6 +118,31 @@ def test_the_pattern_sweeps_in_first_then_columns_nearest_first_within_its_bound
     # 1 s in, then per column 40 mm out and 40 mm in at 20 mm/s and up to 60 mm across
     assert pattern_duration_s(cfg) == pytest.approx(1.0 + 4 * (2.0 + 0.04 / 0.06) + (
         0.02 + 0.04 + 0.06 + 0.08) / 0.06)
+
+
+def test_the_segments_are_cut_into_short_moves_along_them():
+    cfg = SearchConfig(along_m=0.02, across_m=0.04, step_m=0.02, standoff_m=0.01)
+    moves, segments = search_pattern(cfg), search_segments(cfg)
+    points = [(m.across_m, m.into_m) for m in moves]
+    for seg in segments:       # every segment's end is one of the moves
+        assert min(math.dist(p, (seg.across_m, seg.into_m)) for p in points) < 1e-12
+    here = cfg.start_m
+    for move in moves:
+        step = math.hypot(move.across_m - here[0], move.into_m - here[1])
+        assert 0.0 < step <= MAX_STEP_M + 1e-12
+        here = (move.across_m, move.into_m)
+    # the first sweep: along the normal only, from the standoff to along_m in
+    first = [m for m in moves[:10] if m.guarded and m.across_m == 0.0]
+    assert [m.into_m for m in first][:3] == pytest.approx([-0.00625, -0.0025, 0.00125])
+
+
+def test_from_a_standoff_the_first_sweep_starts_in_front_of_the_plate():
+    cfg = SearchConfig(along_m=0.02, standoff_m=0.015, speed_mps=0.02)
+    assert cfg.start_m == (0.0, -0.015)
+    first = search_segments(cfg)[0]
+    assert first.duration_s(cfg.start_m) == pytest.approx(0.035 / 0.02)
+    with pytest.raises(ValueError, match='standoff_m'):
+        SearchConfig(along_m=0.01, standoff_m=0.02)
 
 
 def test_no_search_when_switched_off_and_bad_bounds_are_refused():
@@ -144,6 +171,24 @@ def test_a_plate_deeper_than_estimated_is_found_on_the_first_sweep_and_the_trial
     assert grasp_time_s(outputs) < 1.5
     # the straight drive's end is planned from the grasp the search found
     assert ends and ends[-1][1] == pytest.approx(stop, abs=0.0025)
+
+
+def test_with_a_standoff_position_arm_holds_the_magnet_in_front_and_the_sweep_closes_it():
+    aimed_at = []
+
+    def recording_aim(base, offset=(0.0, 0.0)):
+        aimed_at.append(offset)
+        return aim(base, offset)
+    plan = dataclasses.replace(make_plan(), arm_targets_at=recording_aim)
+    hook, state = plate_at(0.0, 0.0)
+    cfg = SearchConfig(standoff_m=0.02)
+    seq, robot, outputs, result = trial(plan, hook, grasp_search=cfg)
+    assert result.outcome == 'success', result
+    assert aimed_at[0] == (0.0, -0.02)                      # position_arm's re-aim
+    assert magnet_at(robot.arm_cmd_log[1])[1] == pytest.approx(-0.02)
+    stop = magnet_at(robot.arm_cmd_log[-1])[1]
+    assert -0.002 - 1e-9 <= stop <= 0.003                   # met the plate's face
+    assert grasp_time_s(outputs) < 1.5
 
 
 def test_a_plate_beside_the_estimate_is_found_in_a_side_column():
