@@ -282,6 +282,22 @@ def test_pressing_onto_the_plate_does_not_tear_the_magnet_off():
         assert world.arm.grasp_attached() is holds
 
 
+def test_an_arm_carrying_on_a_few_millimetres_after_the_magnet_stuck_does_not_tear_it_off():
+    """The guarded search stops the arm a sensor latency after contact: the mount's bushing
+    (the grasp weld's `grasp_solref`) takes up those millimetres; a centimetre still tears."""
+    rate_radps = 0.036                        # ~20 mm/s at the magnet, the search's speed
+    for sign in (1.0, -1.0):
+        for steps, holds in ((100, True), (500, False)):     # ~2 mm, ~10 mm
+            world = grasped_world(theta3_deg=30.0, gamma_deg=60.0)
+            joint = 'base_yaw_joint'
+            start = world.arm.motor_angle_rad(joint)
+            for k in range(1, steps + 1):
+                world.arm.drive_motor(joint, start + sign * rate_radps * k * world.dt_s)
+                world.step(1)
+            world.step(300)
+            assert world.arm.grasp_attached() is holds, (sign, steps)
+
+
 def test_plants_are_safe_to_call_from_emulator_threads_while_stepping():
     world = World(ROBOT, HUMAN)
     errors: list[BaseException] = []
