@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 
 from door_opening_behavior.approach import Pose2D
 
-_MIN_MOVE_S = 0.05     # the shortest ramp sent to the arm
-MAX_STEP_M = 0.004     # the pattern's moves are no longer than this
+_MIN_MOVE_S = 0.02     # the shortest ramp sent to the arm
+MAX_STEP_M = 0.002     # the pattern's moves are no longer than this (a late stop's overshoot)
 HISTORY_S = 0.5        # how far back the search keeps the joints
 
 
@@ -38,7 +38,7 @@ class SearchConfig:
     across_m: float = 0.04         # columns out to this far either side
     step_m: float = 0.02           # between columns
     standoff_m: float = 0.0        # the re-aim holds the magnet this far in front of the plate
-    speed_mps: float = 0.02        # the magnet along the normal, where it can meet the plate
+    speed_mps: float = 0.015       # the magnet along the normal, where it can meet the plate
     reposition_speed_mps: float = 0.06   # backing off and across, clear of the plate
     # From the magnet sticking to the sensor's word reaching the sequencer: on contact the arm
     # goes back to where it was this long before, where the grasp's weld formed (the rigid arm

@@ -65,7 +65,7 @@ PARAMS = [
               'it) with the magnet this far in front of the handle plate; the grasp closes it '
               'by the search\'s first sweep (0: aimed onto the plate, the search only after no '
               'contact for the settle time)', min=0.0, max=0.1),
-    ParamSpec('grasp_search_speed_mps', D, 0.02, 'the magnet\'s speed on the search\'s sweeps '
+    ParamSpec('grasp_search_speed_mps', D, 0.015, 'the magnet\'s speed on the search\'s sweeps '
               'along the normal (the arm stops a sensor latency after contact)', min=0.002,
               max=0.1),
     ParamSpec('grasp_search_contact_latency_s', D, 0.03, 'from the magnet sticking to the '

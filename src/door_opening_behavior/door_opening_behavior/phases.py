@@ -52,6 +52,7 @@ _HOOKS = frozenset({'timeout_s', 'precondition', 'enter', 'tick'})
 # the guarded search: a move's target counts as reached this close; each move's allowance on
 # top of its ramp time for the phase timeout (reaching, the odd resent command)
 _SEARCH_REACHED_RAD = 0.002
+_SEARCH_BLOCKED_S = 0.5
 _SEARCH_MOVE_OVERHEAD_S = 0.3
 
 
@@ -479,13 +480,17 @@ class Grasp(PhaseHandler):
                              f'{move.into_m * 1000:+.0f} mm into the door)')
 
     def _move_done(self, ctx: PhaseContext, obs: Observation) -> bool:
-        """The ramp's time is up and the joints are at its targets."""
+        """The ramp's time is up and the joints are at its targets, or they have not got there
+        `_SEARCH_BLOCKED_S` later (something in the way, the door or the stretched arm: on to
+        the next point)."""
         search, targets = ctx.trial.search, ctx.trial.arm.targets or {}
-        if obs.now_s - search.sent_s < search.duration_s:
+        late_s = obs.now_s - search.sent_s - search.duration_s
+        if late_s < 0.0:
             return False
         joints = obs.joints or {}
-        return all(known(joints.get(n)) and abs(joints[n] - t) <= _SEARCH_REACHED_RAD
-                   for n, t in targets.items())
+        return late_s >= _SEARCH_BLOCKED_S or all(
+            known(joints.get(n)) and abs(joints[n] - t) <= _SEARCH_REACHED_RAD
+            for n, t in targets.items())
 
     def _send_next(self, ctx: PhaseContext, obs: Observation) -> SearchMove | None:
         """Aim the arm at the next point of the pattern the arm can reach (None: exhausted)."""
