@@ -46,7 +46,7 @@ PARAMS = [
     ParamSpec('approach_position_tolerance_m', D, 0.005, 'the approach ends this close to the '
               'grasp pose (re-plans beyond twice it); the re-aim takes up about 1 cm',
               min=0.002, max=0.2),
-    ParamSpec('approach_heading_tolerance_rad', D, 0.01, 'the approach ends with the heading '
+    ParamSpec('approach_heading_tolerance_rad', D, 0.0175, 'the approach ends with the heading '
               'this close to the grasp pose\'s', min=0.001, max=0.2),
     ParamSpec('approach_standoff_m', D, 0.5, 'least straight last stretch into the grasp pose '
               '(longer where the robot could not turn clear of the wall)', min=0.0, max=3.0),
@@ -61,7 +61,7 @@ PARAMS = [
     ParamSpec('grasp_search_step_m', D, 0.02, 'between the search\'s columns (no more than the '
               'width over which the magnet holds the plate, or a plate between two columns '
               'is missed)', min=0.005, max=0.05),
-    ParamSpec('grasp_search_standoff_m', D, 0.01, 'the arm goes out (and position_arm re-aims '
+    ParamSpec('grasp_search_standoff_m', D, 0.0, 'the arm goes out (and position_arm re-aims '
               'it) with the magnet this far in front of the handle plate; the grasp closes it '
               'by the search\'s first sweep (0: aimed onto the plate, the search only after no '
               'contact for the settle time)', min=0.0, max=0.1),
