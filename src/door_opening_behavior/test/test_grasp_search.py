@@ -243,3 +243,44 @@ def test_the_search_switched_off_fails_the_grasp_as_before():
     cfg = dataclasses.replace(SearchConfig(), along_m=0.0)
     seq, robot, outputs, result = trial(make_plan(), hook, grasp_search=cfg, grasp_timeout_s=1.0)
     assert result.aborted_in == 'grasp' and 'grasp sensor to confirm contact' in result.reason
+
+
+# -- the search's points, aimed by the re-aim's kinematics ---------------------------------------
+def _door_plans():
+    from door_opening_behavior.door_estimator import plan_trial
+    from door_opening_behavior.kinematics import load_objects, load_robot
+    objects, robot = load_objects(), load_robot()
+    door = Pose2D(1.0, -1.5, 0.3)
+    return {name: plan_trial(objects[name], robot, door, 0.5, 0.9, speed_mps=0.5,
+                             accel_mps2=0.5) for name in ('human', 'human_left')}, door
+
+
+@pytest.mark.parametrize('name', ['human', 'human_left'])
+def test_a_plate_offset_aims_as_the_base_moved_the_other_way_along_the_door(name):
+    """Aiming `offset` from the plate from a base pose is aiming at the plate from that base
+    moved by -offset in the door's own frame (+X along the door, -Y into it, for either hinge):
+    one inverse kinematics for the re-aim and the search."""
+    plans, door = _door_plans()
+    plan = plans[name]
+    base = plan.grasp_pose.compose(Pose2D(0.002, -0.001, 0.004))
+    for across, into in ((0.01, 0.0), (0.0, 0.005), (-0.012, -0.008)):
+        in_door = base.relative_to(door)
+        moved = door.compose(Pose2D(in_door.x_m - across, in_door.y_m + into, in_door.yaw_rad))
+        want, got = plan.arm_targets_at(moved), plan.arm_targets_at(base, (across, into))
+        assert want is not None and got is not None
+        assert got == pytest.approx(want, abs=1e-9)
+    assert plan.arm_targets_at(base, (0.2, 0.0)) is None       # off the plate, out of reach
+
+
+def test_a_magnet_standoff_puts_the_planned_grasp_angles_in_front_of_the_plate():
+    from door_opening_behavior.door_estimator import plan_trial
+    from door_opening_behavior.kinematics import load_objects, load_robot
+    objects, robot = load_objects(), load_robot()
+    door = Pose2D(1.0, -1.5, 0.3)
+    plain = plan_trial(objects['human'], robot, door, 0.5, 0.9, speed_mps=0.5, accel_mps2=0.5)
+    held = plan_trial(objects['human'], robot, door, 0.5, 0.9, speed_mps=0.5, accel_mps2=0.5,
+                      magnet_standoff_m=0.01)
+    assert held.grasp_pose == plain.grasp_pose
+    front = plain.arm_targets_at(plain.grasp_pose, (0.0, -0.01))
+    assert {n: held.arm_targets[n] for n in front} == pytest.approx(front)
+    assert held.arm_targets['base_yaw_joint'] != pytest.approx(plain.arm_targets['base_yaw_joint'])
