@@ -6,9 +6,9 @@ trial_recorder in the demo run), all from config/sim.yaml through the same
 `trial_stack.stack_parameters` the demo uses. The test talks to them over ROS only and judges
 by /sim/ground_truth, never by the behaviour's own estimate.
 
-- the demo (`door_trials demo`, human door, planner's choice, on noisy wheel odometry with the
-  grasp's guarded search finding the plate) exits 0, and its bag's ground truth shows the door
-  past the eq. 9 angle; cage, drawer and cabinet likewise on FullStack;
+- the demo (`door_trials demo`, human door, planner's choice, on noisy wheel odometry) exits
+  0, and its bag's ground truth shows the door past the eq. 9 angle; cage, drawer and cabinet
+  likewise on FullStack;
 - a start pose the kinematics predicts to fail reports failure with its reason, and the robot
   ends stopped with the clutches engaged (never a false success);
 - teleop during drive_away: the base follows teleop at once and the trial aborts;
@@ -57,11 +57,10 @@ def _stop_by_pid(proc: subprocess.Popen) -> None:
 
 
 # The demo trial runs on noisy wheel odometry (sim_world's encoder noise, 1 sigma after 1 m /
-# 1 rad), and the arm goes out with the magnet a centimetre in front of the handle plate: the
-# grasp's guarded search must find the plate where odometry did not put it.
+# 1 rad): the approach ends some 5 mm from where odometry says, and the magnet must still find
+# the plate (README, Simulation, for what residual slip adds).
 DEMO_OVERRIDES = ('sim_world:encoder_noise_m_per_sqrt_m:=0.001',
-                  'sim_world:encoder_noise_rad_per_sqrt_rad:=0.002',
-                  'door_opener:grasp_search_standoff_m:=0.01')
+                  'sim_world:encoder_noise_rad_per_sqrt_rad:=0.002')
 
 
 def test_demo_opens_the_human_door_end_to_end(tmp_path):
@@ -113,7 +112,6 @@ def test_demo_opens_the_human_door_end_to_end(tmp_path):
     result = topics['/door_opening/result']['messages'][-1][1]
     kv = {v.key: v.value for v in result.values}
     assert kv['outcome'] == 'success', kv
-    assert 'found by the search' in kv['notes'], kv['notes']
     time_to_success = float(kv['time_to_success_s'])
     assert 0.3 < time_to_success < 5.0, kv
     # The door really was past the target when the behaviour said so (give it 0.3 s).

@@ -501,8 +501,8 @@ class Grasp(PhaseHandler):
                 continue                  # out of reach from here: the next point
             targets = dict(_grasp_targets(trial))
             targets.update(aimed)
-            search.aimed(obs.joints or {}, targets)
-            ctx.robot.move_arm(targets, search.duration_s)
+            search.aimed(obs.joints or {}, aimed)
+            ctx.robot.move_arm(dict(aimed), search.duration_s)   # the joints the aim moves
             trial.arm.targets = targets
             trial.arm.moving = True
             trial.arm.sent_s = obs.now_s
@@ -514,10 +514,10 @@ class Grasp(PhaseHandler):
         rest of the trial works from the grasp the magnet found."""
         trial, search = ctx.trial, ctx.trial.search
         joints = search.joints_at(obs.now_s - search.config.contact_latency_s) or obs.joints or {}
-        hold = {n: joints[n] if known(joints.get(n)) else t
-                for n, t in _grasp_targets(trial).items()}
+        moved = search.to_joints or _grasp_targets(trial)
+        hold = {n: joints[n] if known(joints.get(n)) else t for n, t in moved.items()}
         ctx.robot.move_arm(hold, ctx.config.reaim_min_duration_s)
-        trial.arm.targets = hold
+        trial.arm.targets = {**_grasp_targets(trial), **hold}
         trial.arm.moving = True
         trial.arm.sent_s = obs.now_s
         trial.arm.rest_ref = None
