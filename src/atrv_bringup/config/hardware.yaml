@@ -120,7 +120,7 @@ door_opener:
     # position_arm re-aims the magnet at the handle from where the base stopped; that takes up
     # about a centimetre at the planner's grasp poses (docs/robot-setup.md)
     approach_position_tolerance_m: 0.005
-    approach_heading_tolerance_rad: 0.0175
+    approach_heading_tolerance_rad: 0.01
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     # the straight drive-away stops this short of the kinematic limit: the odometry's error

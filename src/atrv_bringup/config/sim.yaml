@@ -176,7 +176,9 @@ sim_world:
     coast_decel_radps2: 1.0
     garbage_bytes: 64
     # wheel odometry of the skid-steer base: encoders over-read distance and turn by these
-    # fractions, plus noise (1 sigma after 1 m / 1 rad)
+    # fractions, plus noise (1 sigma after 1 m / 1 rad). A calibrated ATRV: 0.01-0.02, a few
+    # %, 0.001-0.005, 0.002-0.01; zero here, because the approach absorbs only part of that
+    # (README, Simulation; the demo's test runs on noise 0.001 / 0.002)
     wheel_slip_fraction: 0.0
     yaw_slip_fraction: 0.0
     encoder_noise_m_per_sqrt_m: 0.0
@@ -228,7 +230,7 @@ door_opener:
     # position_arm re-aims the magnet at the handle from where the base stopped; that takes up
     # about a centimetre at the planner's grasp poses (docs/robot-setup.md)
     approach_position_tolerance_m: 0.005
-    approach_heading_tolerance_rad: 0.0175
+    approach_heading_tolerance_rad: 0.01
     approach_standoff_m: 0.5
     arm_move_duration_s: 2.0
     tick_hz: 50.0

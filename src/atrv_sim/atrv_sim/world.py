@@ -89,7 +89,7 @@ class PhysicsConfig:
     lock_tolerance_rad: float = math.radians(1.0)
     # Magnet contact (MujocoArmPlant): the face sticks where it meets the plate (see
     # `magnet_contact`); the plate and the face are the model's PLATE_HALF_M, MAGNET_RADIUS_M.
-    magnet_gap_m: float = 0.002           # air gap the magnet still pulls the plate across
+    magnet_gap_m: float = 0.005           # the magnet pulls its sprung face across this gap
     magnet_mount_travel_m: float = 0.015  # sprung mount: a face this far "into" the plate presses
     magnet_edge_margin_m: float = MAGNET_RADIUS_M / 2   # face centre this far inside the edge
     magnet_tilt_rad: float = 0.26         # the mount's swivel (door_opener's max_hand_tilt_rad)

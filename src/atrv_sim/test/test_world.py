@@ -235,8 +235,8 @@ def test_magnet_only_grasps_when_touching_the_plate():
 
 
 @pytest.mark.parametrize('dx_m, dy_m, grasps', [
-    (0.0, 0.0015, True),      # within the air gap in front of the plate
-    (0.0, 0.004, False),      # beyond it
+    (0.0, 0.0045, True),      # within the air gap in front of the plate
+    (0.0, 0.007, False),      # beyond it
     (0.0, -0.012, True),      # pressed onto the plate within the mount's travel
     (0.0, -0.02, False),      # through it: no such arm pose in contact
     (0.016, 0.0, True),       # off centre, most of the face still on the plate

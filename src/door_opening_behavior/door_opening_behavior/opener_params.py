@@ -46,7 +46,7 @@ PARAMS = [
     ParamSpec('approach_position_tolerance_m', D, 0.005, 'the approach ends this close to the '
               'grasp pose (re-plans beyond twice it); the re-aim takes up about 1 cm',
               min=0.002, max=0.2),
-    ParamSpec('approach_heading_tolerance_rad', D, 0.0175, 'the approach ends with the heading '
+    ParamSpec('approach_heading_tolerance_rad', D, 0.01, 'the approach ends with the heading '
               'this close to the grasp pose\'s', min=0.001, max=0.2),
     ParamSpec('approach_standoff_m', D, 0.5, 'least straight last stretch into the grasp pose '
               '(longer where the robot could not turn clear of the wall)', min=0.0, max=3.0),

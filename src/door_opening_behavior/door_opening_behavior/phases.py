@@ -49,8 +49,8 @@ from door_opening_behavior.trial_types import (
 )
 
 _HOOKS = frozenset({'timeout_s', 'precondition', 'enter', 'tick'})
-# the guarded search: a move's target counts as reached this close; each move's allowance on
-# top of its ramp time for the phase timeout (reaching, the odd resent command)
+# the guarded search: a move's target counts as reached this close, or passed this long after
+# its ramp time (blocked); each move's allowance on top of its ramp time for the phase timeout
 _SEARCH_REACHED_RAD = 0.002
 _SEARCH_BLOCKED_S = 0.2
 _SEARCH_MOVE_OVERHEAD_S = 0.3

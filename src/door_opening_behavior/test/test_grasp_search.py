@@ -3,7 +3,7 @@
 The fake plan aims the arm linearly: base_yaw_joint moves 2 rad per metre across the plate,
 wrist_yaw_joint 2 rad per metre into the door, so the test can tell from the joints where the
 magnet is and whether its face meets a plate placed somewhere the estimate did not put it
-(within the simulator's contact rule: centre within 17.5 mm across, from 2 mm in front of the
+(within the simulator's contact rule: centre within 17.5 mm across, from 5 mm in front of the
 plate to 15 mm pressed onto it).
 """
 
@@ -73,7 +73,7 @@ def plate_at(across_m: float, into_m: float):
         a, i = magnet_at(robot.joint)
         state['seen'].append((a, i))
         gap = into_m - i
-        state['stuck'] = abs(a - across_m) <= 0.0175 and -0.015 <= gap <= 0.002
+        state['stuck'] = abs(a - across_m) <= 0.0175 and -0.015 <= gap <= 0.005
         robot.grasp_lost = not state['stuck']
     return hook, state
 
@@ -164,11 +164,11 @@ def test_a_plate_deeper_than_estimated_is_found_on_the_first_sweep_and_the_trial
     assert result.outcome == 'success', result
     found = [n for n in result.notes if 'found by the search' in n]
     assert found and '+0 mm across' in found[0]
-    # held where the face met the plate (2 mm in front of it), give or take the contact
+    # held where the face met the plate (5 mm in front of it), give or take the contact
     # latency's travel (the arm goes back by it) at the fake's 60 mm/s, not at the sweep's end
     stop = magnet_at(robot.arm_cmd_log[-1])[1]
-    assert 0.010 - 0.002 <= stop <= 0.0125
-    assert max(i for _, i in state['seen']) < 0.015
+    assert 0.007 - 0.002 <= stop <= 0.0095
+    assert max(i for _, i in state['seen']) < 0.012
     assert grasp_time_s(outputs) < 1.5
     # the straight drive's end is planned from the grasp the search found
     assert ends and ends[-1][1] == pytest.approx(stop, abs=0.0025)
@@ -188,7 +188,7 @@ def test_with_a_standoff_position_arm_holds_the_magnet_in_front_and_the_sweep_cl
     assert aimed_at[0] == (0.0, -0.02)                      # position_arm's re-aim
     assert magnet_at(robot.arm_cmd_log[1])[1] == pytest.approx(-0.02)
     stop = magnet_at(robot.arm_cmd_log[-1])[1]
-    assert -0.004 <= stop <= 0.001                          # met the plate's face
+    assert -0.007 <= stop <= -0.002                         # met the plate's face
     assert grasp_time_s(outputs) < 2.0
 
 
