@@ -57,8 +57,8 @@ def _stop_by_pid(proc: subprocess.Popen) -> None:
 
 
 # The demo trial runs on noisy wheel odometry (sim_world's encoder noise, 1 sigma after 1 m /
-# 1 rad): the approach ends some 5 mm from where odometry says, and the magnet must still find
-# the plate (README, Simulation, for what residual slip adds).
+# 1 rad): the approach ends a few millimetres from where odometry says, and the magnet must
+# still find the plate (README, Simulation, for what residual slip adds).
 DEMO_OVERRIDES = ('sim_world:encoder_noise_m_per_sqrt_m:=0.001',
                   'sim_world:encoder_noise_rad_per_sqrt_rad:=0.002')
 
