@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 from door_opening_behavior.approach import Pose2D
 
 _MIN_MOVE_S = 0.02     # the shortest ramp sent to the arm
-MAX_STEP_M = 0.002     # the pattern's moves are no longer than this (a late stop's overshoot)
+MAX_STEP_M = 0.002     # the sweeps' moves are no longer than this (a late stop's overshoot)
+MAX_REPOSITION_STEP_M = 0.01   # nor those backing off and across, clear of the plate
 HISTORY_S = 0.5        # how far back the search keeps the joints
 
 
@@ -35,7 +36,7 @@ class SearchConfig:
     """Bounds and speeds of the search; `along_m` 0 switches it off (no contact: grasp failed)."""
 
     along_m: float = 0.02          # swept to this far into the door (and backed off this far out)
-    across_m: float = 0.04         # columns out to this far either side
+    across_m: float = 0.02         # columns out to this far either side
     step_m: float = 0.02           # between columns
     standoff_m: float = 0.0        # the re-aim holds the magnet this far in front of the plate
     speed_mps: float = 0.015       # the magnet along the normal, where it can meet the plate
@@ -117,14 +118,16 @@ def search_segments(cfg: SearchConfig) -> tuple[SearchMove, ...]:
 
 
 def search_pattern(cfg: SearchConfig) -> tuple[SearchMove, ...]:
-    """The segments cut into moves of at most `MAX_STEP_M`, each aimed by the kinematics and
+    """The segments cut into moves of at most `MAX_STEP_M` (`MAX_REPOSITION_STEP_M` clear of
+    the plate), each aimed by the kinematics and
     reached before the next: near the arm's reach a straight line in the door is far from
     straight in joint space."""
     out: list[SearchMove] = []
     here = cfg.start_m
     for seg in search_segments(cfg):
         length = math.hypot(seg.across_m - here[0], seg.into_m - here[1])
-        n = max(1, math.ceil(length / MAX_STEP_M - 1e-9))
+        step = MAX_STEP_M if seg.guarded else MAX_REPOSITION_STEP_M
+        n = max(1, math.ceil(length / step - 1e-9))
         for k in range(1, n + 1):
             f = k / n
             out.append(SearchMove(here[0] + f * (seg.across_m - here[0]),

@@ -56,7 +56,7 @@ PARAMS = [
     ParamSpec('grasp_search_along_m', D, 0.02, 'no contact after the grasp settle time: the '
               'guarded search sweeps the magnet this far into the door (and backs off this far '
               'to move across); 0 = no search, grasp failed', min=0.0, max=0.1),
-    ParamSpec('grasp_search_across_m', D, 0.04, 'the search\'s columns reach this far either '
+    ParamSpec('grasp_search_across_m', D, 0.02, 'the search\'s columns reach this far either '
               'side of the estimated plate centre', min=0.0, max=0.1),
     ParamSpec('grasp_search_step_m', D, 0.02, 'between the search\'s columns (no more than the '
               'width over which the magnet holds the plate, or a plate between two columns '

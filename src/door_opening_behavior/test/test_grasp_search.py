@@ -15,6 +15,7 @@ from door_opener_fakes import FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.grasp_search import (
+    MAX_REPOSITION_STEP_M,
     MAX_STEP_M,
     SearchConfig,
     columns_m,
@@ -130,7 +131,7 @@ def test_the_segments_are_cut_into_short_moves_along_them():
     here = cfg.start_m
     for move in moves:
         step = math.hypot(move.across_m - here[0], move.into_m - here[1])
-        assert 0.0 < step <= MAX_STEP_M + 1e-12
+        assert 0.0 < step <= (MAX_STEP_M if move.guarded else MAX_REPOSITION_STEP_M) + 1e-12
         here = (move.across_m, move.into_m)
     # the first sweep: along the normal only, from the standoff to along_m in
     first = [m for m in moves[:10] if m.guarded and m.across_m == 0.0]
@@ -207,8 +208,8 @@ def test_a_plate_outside_the_pattern_aborts_naming_the_search_and_never_moves_un
     hook, state = plate_at(0.1, 0.0)
     seq, robot, outputs, result = trial(make_plan(), hook)
     assert result.outcome == 'aborted' and result.aborted_in == 'grasp'
-    assert 'handle plate not found: searched ±20 mm along / ±40 mm across' in result.reason
-    assert all(abs(a) <= 0.04 + 1e-9 and abs(i) <= 0.02 + 1e-9 for a, i in state['seen'])
+    assert 'handle plate not found: searched ±20 mm along / ±20 mm across' in result.reason
+    assert all(abs(a) <= 0.02 + 1e-9 and abs(i) <= 0.02 + 1e-9 for a, i in state['seen'])
     assert robot.clutch_engaged and not robot.magnet
 
 
