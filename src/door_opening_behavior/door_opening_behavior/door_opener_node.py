@@ -34,6 +34,7 @@ from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
+from door_opening_behavior.grasp_search import SearchConfig
 from door_opening_behavior.input_watch import ATTACHED, JOINT_STATES, InputWatch, WatchConfig
 from door_opening_behavior.kinematics import load_robot
 from door_opening_behavior.opener_params import PARAMS
@@ -74,7 +75,16 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             'breakaway_joint_tolerance_rad', 'workspace_margin_m', 'workspace_creep_mps',
             'odom_late_s', 'stopped_speed_mps', 'stopped_turn_rate_radps', 'stopped_dwell_s',
             'backoff_m', 'backoff_speed_mps')
-    return SequencerConfig(approach=approach, **{k: p[k] for k in keys})
+    try:
+        search = SearchConfig(
+            along_m=p['grasp_search_along_m'], across_m=p['grasp_search_across_m'],
+            step_m=p['grasp_search_step_m'], standoff_m=p['grasp_search_standoff_m'],
+            speed_mps=p['grasp_search_speed_mps'],
+            contact_latency_s=p['grasp_search_contact_latency_s'],
+            reposition_speed_mps=p['grasp_search_reposition_speed_mps'])
+    except ValueError as exc:
+        raise ParameterError('grasp_search_along_m', str(exc)) from exc
+    return SequencerConfig(approach=approach, grasp_search=search, **{k: p[k] for k in keys})
 
 
 SCENE_RATE_HZ = 10.0
@@ -188,6 +198,7 @@ class DoorOpenerNode(Node):
                       wrist_pitch_rad=p['wrist_pitch_rad'],
                       max_hand_tilt_rad=p['max_hand_tilt_rad'],
                       min_standoff_m=p['approach_standoff_m'],
+                      magnet_standoff_m=self.config.grasp_search.standoff_m,
                       course_correction=p['course_correction'])
         picked = getattr(self, '_picked', None)
         if picked is not None:
