@@ -13,6 +13,7 @@ import bisect
 import csv
 import io
 import math
+import re
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -451,6 +452,17 @@ def trial_course_correction(trial: Trial) -> bool | None:
     return None if value in (None, '') else str(value).lower() == 'true'
 
 
+_PEAK_FORCE = re.compile(r'^(?:grasp:\s*released \(peak|breakaway:)\s*([0-9.]+) N')
+
+
+def grasp_peak_force_n(trial: Trial) -> float | None:
+    """The largest magnet force (N) the simulator reported for the trial's grasps: the peak
+    of each grasp on its release (`grasp: released (peak X N ...)`) and the force a breakaway
+    tore it off at (`breakaway: X N ...`); None when the bag has neither."""
+    forces = [float(m.group(1)) for _, e in trial.events if (m := _PEAK_FORCE.match(e))]
+    return max(forces) if forces else None
+
+
 def sweep_rows(entries: Sequence[Trial | NotRun],
                model: ModelReference | None = None) -> list[dict[str, object]]:
     """One row per pose: the model's largest opening for the straight drive (predicted) and
@@ -508,6 +520,7 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
                     None if real_short is None else (real_short[1] if is_drawer
                                                      else math.degrees(real_short[1]))),
                 'events': ''.join(('C' * ('collision' in kinds), 'B' * ('breakaway' in kinds))),
+                'peak_force_n': _fmt(grasp_peak_force_n(entry), 1),
                 'outcome': m['outcome'],
                 'note': '' if drove and m['outcome'] != 'aborted' else str(
                     outcome.get('reason', '') or outcome.get('message', '')),
@@ -539,6 +552,8 @@ _SWEEP_LEGEND = (
     "model's approach to its limit",
     '- events while driving: C = contact of the robot with the door or the wall, B = grasp '
     'breakaway',
+    "- peak_force_n: the simulator's largest magnet force over the trial's grasps (its peak on "
+    'release, or the force a breakaway tore it off at)',
     '- not run: door_opener refused the pose; the note says why',
 )
 
@@ -587,6 +602,13 @@ def sweep_markdown(object_name: str, entries: Sequence[Trial | NotRun], *,
         lines.append(f'- short of the kinematic limit from the grasp the base took: '
                      f'{min(real):.2f} to {max(real):.2f} {unit} ({min(real_m) * 1000:.1f} to '
                      f'{max(real_m) * 1000:.1f} mm of travel)')
+    forces = values('peak_force_n', None)
+    torn = [f for r in rows if 'B' in str(r.get('events', ''))
+            and (f := _float(str(r.get('peak_force_n', '')))) is not None]
+    if forces or torn:
+        lines.append(f'- peak magnet force: {min(forces + torn):.1f} to {max(forces + torn):.1f} N'
+                     + (f', {min(forces):.1f} to {max(forces):.1f} N without a breakaway'
+                        if torn and forces else ''))
     not_run = [r for r in rows if r['outcome'] == 'not run']
     if not_run:
         lines.append(f'- not run: {len(not_run)} of {len(rows)} poses (the base cannot reach '

@@ -79,6 +79,8 @@ def register(subparsers) -> None:
         if name == 'sweep':
             p.add_argument('--course-corrected', action='store_true',
                            help='run the grid a second time with course correction on')
+            p.add_argument('--corrected-only', action='store_true',
+                           help='run only the course-corrected grid (no straight one)')
             p.add_argument('--table', type=Path, default=None,
                            help='also write the markdown table here (e.g. docs/sweep-human.md)')
             p.add_argument('--no-plots', action='store_true',
@@ -304,7 +306,9 @@ def sweep_command(args) -> str:
         words += ['--params-file', str(args.params_file)]
     for item in args.param:
         words += ['-p', item]
-    if args.course_corrected:
+    if args.corrected_only:
+        words.append('--corrected-only')
+    elif args.course_corrected:
         words.append('--course-corrected')
     return ' '.join(shlex.quote(w) for w in words)
 
@@ -419,7 +423,8 @@ def cmd_sweep(args) -> int:
     # the paper's poses in the object's own frame (mirrored for a left hinge)
     angles = [mirror.angle(a) for a in PAPER_ANGLES_RAD]
     entries: list[analysis.Trial | analysis.NotRun] = []
-    courses = (False, True) if args.course_corrected else (False,)
+    courses = ((True,) if args.corrected_only
+               else (False, True) if args.course_corrected else (False,))
     progress = Progress(len(courses) * len(angles) ** 2)
     for course in courses:
         for theta3 in angles:

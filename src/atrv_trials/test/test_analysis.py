@@ -265,3 +265,25 @@ def test_sweep_tabulate_rebuilds_the_table_from_earlier_bags_without_running(tmp
     assert '[straight-t0-g0] pose 1 of 16, ' in printed and 'pose 16 of 16' in printed
     with Image.open(bags / 'sweep-human.png') as sheet:     # 4 x 4 panels, one per pose
         assert sheet.size[0] > 500 and 0.8 < sheet.size[0] / sheet.size[1] < 1.25
+
+
+def test_sweep_rows_show_the_largest_magnet_force_the_simulator_reported(tmp_path):
+    """The peak of each grasp comes with its release, a breakaway's force with the breakaway;
+    the row shows the largest, and a bag without either leaves the cell empty."""
+    held = write_bag(tmp_path / 'held.mcap', max_rad=1.0, outcome={'outcome': 'success'},
+                     events=['grasp: attached gap 0.4 mm', 'grasp: released (peak 42.5 N 1.20 Nm)'])
+    torn = write_bag(tmp_path / 'torn.mcap', max_rad=1.0, outcome={'outcome': 'aborted'},
+                     events=['grasp: released (peak 12.0 N 0.10 Nm)', 'breakaway: 151.5 N 3.20 Nm'])
+    quiet = write_bag(tmp_path / 'quiet.mcap', max_rad=1.0, outcome={'outcome': 'failure'})
+    rows = analysis.sweep_rows([analysis.load_trial(b) for b in (held, torn, quiet)])
+    assert [r['peak_force_n'] for r in rows] == ['42.5', '151.5', '']
+    text = analysis.sweep_markdown('human', [analysis.load_trial(b) for b in (held, torn)])
+    assert '- peak magnet force: 42.5 to 151.5 N, 42.5 to 42.5 N without a breakaway' in text
+
+
+def test_sweep_command_names_a_corrected_only_sweep():
+    from atrv_trials.cli import build_parser
+    from atrv_trials.cli_trials import sweep_command
+
+    args = build_parser().parse_args(['sweep', '--door', 'human', '--corrected-only'])
+    assert sweep_command(args) == 'door_trials sweep --door human --corrected-only'

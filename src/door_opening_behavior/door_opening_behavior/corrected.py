@@ -9,6 +9,16 @@ one. "Best": among headings that are predicted to reach the target opening, the 
 there soonest; if none does, the one predicted to open furthest. Holding the current heading is
 always a candidate, so the predicted result never gets worse than driving straight on.
 
+Two guards keep the drive where the real base can follow it. `room_m`: a heading is a candidate
+only while its straight prediction leaves that much travel before the arm's workspace ends, so
+the base can still brake (and the estimate's lag is covered) wherever the re-planning leads;
+without it the best heading runs along the arm's reach and a real base, a tick late, stretches
+the arm and tears the grasp off. `free_space` (`FreeSpace`): the base footprint, one step and
+`lookahead_m` ahead along the heading, keeps its margin in front of the wall plane and from the
+door leaf at the opening predicted there (a heading may come no closer than the base already
+is, where a start pose sits inside the margin). With neither candidate left the corrector
+answers `LIMIT_NO_HEADING`: the drive brakes.
+
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
 direction), or, with `mount_m`, as a base turning about a point the theta4 axis sits off (a
 turn then also swings the platform point sideways). ROS-free. `corrected_drive` predicts the
@@ -29,11 +39,60 @@ from door_opening_behavior.kinematics import (
     DoorModel,
     DrawerModel,
     Prediction,
+    RobotProfile,
 )
-from door_opening_behavior.planner import PAPER_ANGLES_RAD
+from door_opening_behavior.planner import PAPER_ANGLES_RAD, _segment_hits_box
 
 LIMIT_TARGET = 'target_reached'   # the corrected drive reached its target opening
+# no heading keeps the braking room and the base's clearance from the wall and the leaf
+LIMIT_NO_HEADING = 'no_free_heading'
 _SHUT_TOLERANCE = 1e-9            # an opening this far below shut is still shut (rounding)
+
+
+@dataclass(frozen=True)
+class FreeSpace:
+    """What the corrected drive keeps the base footprint clear of, and by how much: the wall
+    plane y = 0 (the shut door lies in it) and, for a door, its leaf from the hinge to the free
+    edge at the opening."""
+
+    robot: RobotProfile
+    wall_m: float = 0.05
+    leaf_width_m: float | None = None     # None: no leaf to keep clear of (a drawer)
+    leaf_m: float = 0.05
+    lookahead_m: float = 0.3
+
+    def clearance_m(self, x_m: float, y_m: float, phi_rad: float, opening: float) -> float:
+        """How far the footprint at platform pose (x, y, phi) stays outside its margins: the
+        smaller of (wall distance - wall_m) and, with a leaf at `opening` rad, (leaf distance -
+        leaf_m); < 0: too close (the leaf across the footprint counts as -leaf_m)."""
+        corners = self.robot.footprint(x_m, y_m, phi_rad)
+        wall = float(np.min(corners[..., 1])) - self.wall_m
+        if self.leaf_width_m is None:
+            return wall
+        bx, by, yaw = self.robot.base_pose(x_m, y_m, phi_rad)
+        c, s = math.cos(yaw), math.sin(yaw)
+        half = (self.robot.footprint_length_m / 2, self.robot.footprint_width_m / 2)
+        tip = (self.leaf_width_m * math.cos(opening), self.leaf_width_m * math.sin(opening))
+        ends = [(c * (px - bx) + s * (py - by), -s * (px - bx) + c * (py - by))
+                for px, py in ((0.0, 0.0), tip)]
+        if bool(_segment_hits_box(np.array(ends[0]), np.array(ends[1]), *half)):
+            return min(wall, -self.leaf_m)
+        box = [(sx * half[0], sy * half[1]) for sx in (-1, 1) for sy in (-1, 1)]
+        leaf = min(min(_point_box_m(p, half) for p in ends),
+                   min(_point_segment_m(q, ends[0], ends[1]) for q in box))
+        return min(wall, leaf - self.leaf_m)
+
+
+def _point_box_m(p: tuple[float, float], half: tuple[float, float]) -> float:
+    return math.hypot(max(abs(p[0]) - half[0], 0.0), max(abs(p[1]) - half[1], 0.0))
+
+
+def _point_segment_m(q: tuple[float, float], a: tuple[float, float],
+                     b: tuple[float, float]) -> float:
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    t = ((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / max(dx * dx + dy * dy, 1e-12)
+    t = min(1.0, max(0.0, t))
+    return math.hypot(q[0] - a[0] - t * dx, q[1] - a[1] - t * dy)
 
 
 @dataclass(frozen=True)
@@ -45,6 +104,7 @@ class Heading:
     travel_to_target_m: float   # nan if that heading is predicted not to reach the target
     travel_m: float             # where that straight prediction ends
     limit: str
+    room_m: float = math.inf    # travel left on that straight before the corrector's room_m
 
 
 class CourseCorrector:
@@ -52,14 +112,20 @@ class CourseCorrector:
 
     def __init__(self, model: DoorModel | DrawerModel, target: float | None = None,
                  replan_step_m: float = 0.02, max_curvature_per_m: float = 2.0,
-                 headings: int = 41, mount_m: tuple[float, float] = (0.0, 0.0)) -> None:
+                 headings: int = 41, mount_m: tuple[float, float] = (0.0, 0.0),
+                 room_m: float = 0.0, free_space: FreeSpace | None = None) -> None:
         """`mount_m`: the theta4 axis in the base's own frame (x forward, y left) relative to
         the point the base turns about. (0, 0) is the paper's unicycle at the platform point;
         otherwise a turn also swings the platform point sideways, and every candidate heading
-        is judged from where that swing leaves it."""
-        if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1):
-            raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1')
+        is judged from where that swing leaves it. `room_m`, `free_space`: the guards (module
+        docstring); 0 and None: none."""
+        if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1
+                and room_m >= 0):
+            raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1, '
+                             'room_m >= 0')
         self.model = model
+        self.room_m = float(room_m)
+        self.free_space = free_space
         self.mount_m = (float(mount_m[0]), float(mount_m[1]))
         self.target = model.success_rad if target is None else float(target)
         self.replan_step_m = float(replan_step_m)
@@ -77,6 +143,14 @@ class CourseCorrector:
         to_target = self._travel_to_target(pred, openings, theta3s, headings)
         pred.max_opening[bad] = -np.inf
         to_target[bad] = np.nan
+        allowed = ~bad & (pred.travel_m >= self.room_m)
+        if self.free_space is not None:
+            allowed &= self._free(opening, theta3, heading, headings, openings, theta3s,
+                                  pred.travel_m, allowed)
+        if not allowed.any():
+            return Heading(float(heading), opening, math.nan, 0.0, LIMIT_NO_HEADING, 0.0)
+        pred.max_opening[~allowed] = -np.inf
+        to_target[~allowed] = np.nan
         reach = np.isfinite(to_target)
         if reach.any():
             k = int(np.argmin(np.where(reach, to_target, np.inf)))
@@ -86,7 +160,46 @@ class CourseCorrector:
             ties = np.where(pred.max_opening >= best - 1e-12, -pred.travel_m, np.inf)
             k = int(np.argmin(ties))
         return Heading(float(headings[k]), float(pred.max_opening[k]), float(to_target[k]),
-                       float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])])
+                       float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])],
+                       float(pred.travel_m[k]) - self.room_m)
+
+    def _clearances(self, headings: np.ndarray, openings: np.ndarray, theta3s: np.ndarray,
+                    travels: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        """(candidates, 2): the clearance (`FreeSpace.clearance_m`) of the footprint one step
+        and `lookahead_m` along each candidate (-inf: not a candidate)."""
+        space = self.free_space
+        out = np.full(headings.shape + (2,), -np.inf)
+        for k in np.flatnonzero(candidates):
+            h = float(headings[k])
+            near = (float(openings[k]), float(theta3s[k]))
+            cx, cy = _platform_xy(self.model, near[0], near[1], h)
+            for j, ahead in enumerate((self.replan_step_m, space.lookahead_m)):
+                ahead = min(ahead, float(travels[k]))
+                px, py = cx - ahead * math.sin(h), cy + ahead * math.cos(h)
+                sol = self.model.inverse(px, py, h, near=near)
+                out[k, j] = space.clearance_m(px, py, h, near[0] if sol is None else sol[0])
+        return out
+
+    def _free(self, opening: float, theta3: float, heading: float, headings: np.ndarray,
+              openings: np.ndarray, theta3s: np.ndarray, travels: np.ndarray,
+              candidates: np.ndarray) -> np.ndarray:
+        """Of the `candidates`, those that keep the free space's margins one step and
+        `lookahead_m` ahead, or come no closer than the base already is; where none does (a
+        drive that must pass inside the margin), the clearest of those whose next step still
+        touches nothing."""
+        space = self.free_space
+        x, y = _platform_xy(self.model, opening, theta3, heading)
+        now = space.clearance_m(x, y, heading, opening)
+        clear = self._clearances(headings, openings, theta3s, travels, candidates)
+        least = clear.min(axis=1)
+        ok = least >= min(0.0, now) - 1e-6
+        if ok.any():
+            return ok
+        untouched = clear[:, 0] > -min(space.wall_m, space.leaf_m)    # a clearance of 0 m
+        if not untouched.any():
+            return ok
+        best = float(np.max(least[untouched]))
+        return untouched & (least >= best - 1e-6)
 
     def _swung_states(self, opening: float, theta3: float,
                       heading: float) -> tuple[np.ndarray, np.ndarray]:
@@ -172,12 +285,13 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
                     target: float | None = None, replan_step_m: float = 0.02,
                     max_curvature_per_m: float = 2.0, headings: int = 41,
                     max_travel_m: float = 8.0,
-                    mount_m: tuple[float, float] = (0.0, 0.0)) -> CorrectedResult:
+                    mount_m: tuple[float, float] = (0.0, 0.0), room_m: float = 0.0,
+                    free_space: FreeSpace | None = None) -> CorrectedResult:
     """Simulate the re-planned drive from the grasp at (theta3_0, gamma) to the target opening
     (each step: turn onto the chosen heading, swinging the platform point by `mount_m`, then
-    drive straight)."""
+    drive straight), under the corrector's guards `room_m` and `free_space`."""
     corrector = CourseCorrector(model, target, replan_step_m, max_curvature_per_m, headings,
-                                mount_m)
+                                mount_m, room_m, free_space)
     target = corrector.target
     opening, theta3, heading = 0.0, float(theta3_0), float(gamma)
     x, y, _ = model.start_pose(theta3_0, gamma)
@@ -190,12 +304,14 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
             limit = LIMIT_TARGET
             break
         choice = corrector.choose(opening, theta3, heading)
-        if choice.predicted_max <= opening + 1e-9:
+        if choice.predicted_max <= opening + 1e-9 or choice.room_m <= 0.0:
             limit = choice.limit
             break
         if np.isfinite(choice.travel_to_target_m) and \
                 choice.travel_to_target_m <= replan_step_m:
             step, final = choice.travel_to_target_m, True
+        elif choice.room_m <= replan_step_m:
+            step, final = choice.room_m, True
         elif choice.travel_m <= replan_step_m:
             # The straight prediction ends within this step: stop at its end, with its reason.
             step, final = choice.travel_m, True

@@ -36,7 +36,7 @@ from door_opening_behavior.conversions import (
     THETA4_JOINT,
     paper_to_joints,
 )
-from door_opening_behavior.corrected import CourseCorrector, corrected_drive
+from door_opening_behavior.corrected import CourseCorrector, FreeSpace, corrected_drive
 from door_opening_behavior.hinge import hinge_mirror
 from door_opening_behavior.kinematics import (
     LIMIT_ARM_FOLDED,
@@ -45,6 +45,12 @@ from door_opening_behavior.kinematics import (
     DrawerModel,
     RobotProfile,
     model_for,
+)
+from door_opening_behavior.load import (
+    MAGNET_LOAD_FRACTION,
+    ObjectLoad,
+    path_profile,
+    speed_limits_mps,
 )
 from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 
@@ -55,6 +61,14 @@ _MAX_STEP_RAD = 0.35
 _REACH_SLACK_M = 0.005
 # Course correction turns no tighter than this (1/m): 0.5 m radius, 1 rad/s at 0.5 m/s.
 COURSE_CURVATURE_PER_M = 2.0
+# Its headings keep this much straight travel before the arm's workspace ends: the estimate runs
+# a tick and the base's response behind the base, and the drive's speed is planned from the
+# room beyond it (centimetres past the arm's reach tear the grasp off).
+COURSE_ROOM_M = 0.1
+# And the base footprint this far from the wall plane and from the door leaf.
+COURSE_CLEARANCE_M = 0.05
+# The magnet's pull-off force when door_opener is not told (sim_world's breakaway_force_n).
+MAGNET_HOLD_FORCE_N = 150.0
 
 
 class DoorEstimator:
@@ -410,13 +424,15 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
                wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
                min_standoff_m: float = 0.5, course_correction: bool = False,
-               at_grasp: bool = False) -> TrialPlan:
+               at_grasp: bool = False,
+               magnet_hold_force_n: float = MAGNET_HOLD_FORCE_N) -> TrialPlan:
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
-    not on the drive-away's first tick). `at_grasp`: the robot already holds the handle there
-    (`plan_from_grasp`), so nothing about getting there is planned or checked (no pre-grasp
-    pose, no re-aiming of the arm, no reachability).
+    not on the drive-away's first tick), its speed bounded so the handle's predicted load stays
+    under `MAGNET_LOAD_FRACTION` of `magnet_hold_force_n` (load.py). `at_grasp`: the robot
+    already holds the handle there (`plan_from_grasp`), so nothing about getting there is
+    planned or checked (no pre-grasp pose, no re-aiming of the arm, no reachability).
 
     `door_in_odom`, theta3_0, gamma and everything in the plan are in the object's own frame
     (hinge.py): for a left hinge the planning and the estimate run on the mirror image, and the
@@ -477,14 +493,17 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     drive_path = (grasp_pose, grasp_pose.compose(Pose2D(end_m, 0.0, 0.0)))
     course = None
     if course_correction:
-        canonical_course, corrected = course_model(model, robot, estimator)
+        canonical_course, corrected = course_model(
+            model, robot, estimator, load=ObjectLoad.of(profile),
+            force_limit_n=MAGNET_LOAD_FRACTION * magnet_hold_force_n, speed_mps=drive_speed,
+            accel_mps2=accel_mps2, leaf_width_m=profile.leaf_width_m)
         drive_path = tuple(
             door_in_odom.compose(mirror.pose(Pose2D(*robot.base_pose(x, y, phi))))
             for x, y, phi in corrected.path[:, 1:4])
 
         def course(motion: Pose2D, path_m: float) -> CourseStep:
             step = canonical_course(mirror.motion(motion), path_m)
-            return CourseStep(mirror.angle(step.curvature_per_m), step.room_m, step.limit)
+            return dataclasses.replace(step, curvature_per_m=mirror.angle(step.curvature_per_m))
 
     unit = 'm' if model.kind == 'drawer' else 'rad'
     return TrialPlan(
@@ -501,32 +520,56 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         course=course, drive_path=drive_path)
 
 
+def course_guards(model: DoorModel | DrawerModel, robot: RobotProfile,
+                  leaf_width_m: float | None) -> dict:
+    """The corrected drive's guards (corrected.py): braking room along each heading, and the
+    base footprint clear of the wall plane and (a door's) leaf; keyword arguments of
+    `CourseCorrector` and `corrected_drive`."""
+    leaf = None if model.kind != 'door' else (leaf_width_m or model.radius_m + 0.05)
+    return dict(max_curvature_per_m=COURSE_CURVATURE_PER_M,
+                mount_m=(robot.mount_x_m, robot.mount_y_m), room_m=COURSE_ROOM_M,
+                free_space=FreeSpace(robot, COURSE_CLEARANCE_M, leaf, COURSE_CLEARANCE_M))
+
+
 def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
-                 estimator: DoorEstimator):
-    """The sequencer's course callable for one trial (the corrector's next turn from the
-    estimator's latest state, and the path left before the model's corrected drive, planned
-    now from the grasp, leaves the workspace) and that corrected drive.
+                 estimator: DoorEstimator, *, load: ObjectLoad | None = None,
+                 force_limit_n: float = math.inf, speed_mps: float = 1.0,
+                 accel_mps2: float = 1.0, leaf_width_m: float | None = None):
+    """The sequencer's course callable for one trial and the model's corrected drive from the
+    grasp. The callable answers the corrector's next turn from the estimator's latest state,
+    the straight room it leaves along that heading (the drive plans its speed from it, as the
+    straight drive does from its own end) and the speed that keeps the handle's predicted load
+    (`load`, on the planned path) under `force_limit_n`.
 
     It steers for the largest predicted opening, not the soonest target: the soonest path runs
     along the arm's reach, leaving no room to brake; this one keeps the workspace ahead (the
     door's stop ends it) and passes the target on the way. The arm sits behind the point the
     skid-steer base turns about, so a turn also swings it sideways (`mount_m`).
     """
-    mount = (robot.mount_x_m, robot.mount_y_m)
-    corrector = CourseCorrector(model, math.inf, max_curvature_per_m=COURSE_CURVATURE_PER_M,
-                                mount_m=mount)
+    guards = course_guards(model, robot, leaf_width_m)
+    corrector = CourseCorrector(model, math.inf, **guards)
     corrected = corrected_drive(model, estimator.theta3_0_rad, estimator.gamma_rad, math.inf,
-                                max_curvature_per_m=COURSE_CURVATURE_PER_M, mount_m=mount)
-    end = f'{corrected.limit} after {corrected.travel_m:.3f} m of corrected path (model)'
+                                **guards)
+    profile = limits = None
+    if load is not None and math.isfinite(force_limit_n):
+        profile = path_profile(corrected.path[:, 0], corrected.path[:, 4])
+        limits = speed_limits_mps(load, profile, force_limit_n, accel_mps2, speed_mps)
 
     def course(motion: Pose2D, path_m: float) -> CourseStep:
         _, _, phi = estimator.platform_in_door(motion)
         opening, theta3 = estimator.state
         choice = corrector.choose(opening, theta3, phi)
+        speed = math.inf
+        if limits is not None and limits.size:
+            speed = float(np.interp(path_m + _LOAD_LOOKAHEAD_M, profile.travel_m, limits))
         # the corrector turns onto its heading over one re-planning step of travel
         return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
-                          corrected.travel_m - path_m, end)
+                          max(0.0, choice.room_m), f'{choice.limit} (corrected drive)', speed)
     return course, corrected
+
+
+# The speed limit is read this far ahead of the base (it answers a tick and its lag late).
+_LOAD_LOOKAHEAD_M = 0.05
 
 
 # -- the operator's start: robot placed and handle grasped by hand --------------------------------
@@ -642,16 +685,16 @@ def _grasp_refusal(profile: ObjectProfile, robot: RobotProfile, plan: TrialPlan,
     else:
         why = (f'{drive} is predicted to open {_opening_text(pred.max_opening, unit)}, short of '
                f'the target {_opening_text(plan.success_target, unit)} ({plan.limit_reason})')
-        corrected = corrected_drive(model, theta3_0, gamma, plan.success_target,
-                                    max_curvature_per_m=COURSE_CURVATURE_PER_M,
-                                    mount_m=(robot.mount_x_m, robot.mount_y_m))
-        if course_correction and corrected.success:
+        corrected = corrected_drive(model, theta3_0, gamma, math.inf,
+                                    **course_guards(model, robot, profile.leaf_width_m))
+        corrected_success = corrected.max_opening >= plan.success_target - 1e-9
+        if course_correction and corrected_success:
             return None
         if course_correction:
             why += (f', and the course-corrected one '
                     f'{_opening_text(corrected.max_opening, unit)} ({corrected.limit} after '
                     f'{corrected.travel_m:.3f} m)')
-        elif corrected.success:
+        elif corrected_success:
             advice.append('course_correction on is predicted to succeed from this grasp')
     advice.insert(0, _heading_advice(model, robot, profile, theta3_0, gamma, speed_mps,
                                      accel_mps2))

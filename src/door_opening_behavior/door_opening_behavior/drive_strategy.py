@@ -87,8 +87,10 @@ class StraightLine(DriveStrategy):
 
 
 class CourseCorrection(StraightLine):
-    """Re-plans the heading from the estimate on every tick (the plan's course model); where
-    the kinematics has no solution it falls back to the straight line's rules."""
+    """Re-plans the heading from the estimate on every tick (the plan's course model), plans
+    the speed from the room the chosen heading leaves before the arm's workspace ends (as the
+    straight drive does from its own end) and keeps it under the speed the handle's load
+    allows; where the kinematics has no solution it falls back to the straight line's rules."""
 
     def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
         super().__init__(plan, config)
@@ -103,14 +105,18 @@ class CourseCorrection(StraightLine):
     def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
         self._step = None if estimate is None else self.plan.course(motion, path_m)
 
+    def top_speed_mps(self) -> float:
+        top = super().top_speed_mps()
+        return top if self._step is None else min(top, self._step.speed_limit_mps)
+
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
-        return None
+        return None if self._step is None else self._step.room_m
 
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
         step = self._step
         if step is None:
             return super().limit_reason(motion, path_m, margin_m)
-        if step.room_m < margin_m:
+        if step.room_m <= margin_m:
             return (f'kinematic limit ({step.limit}): braking {path_m:.3f} m into the corrected '
                     'drive to stay inside the arm workspace')
         return None

@@ -104,8 +104,9 @@ class CourseStep:
     """Course correction's next move, re-planned from the current estimate."""
 
     curvature_per_m: float     # turn rate per speed (CCW positive) onto the chosen heading
-    room_m: float              # path left before the corrected drive leaves the workspace
+    room_m: float              # travel left on that heading before the drive must stop
     limit: str                 # what ends it there
+    speed_limit_mps: float = math.inf   # the fastest the handle's load allows here
 
 
 @dataclass(frozen=True)
