@@ -9,15 +9,17 @@ one. "Best": among headings that are predicted to reach the target opening, the 
 there soonest; if none does, the one predicted to open furthest. Holding the current heading is
 always a candidate, so the predicted result never gets worse than driving straight on.
 
-Two guards keep the drive where the real base can follow it. `room_m`: a heading is a candidate
-only while its straight prediction leaves that much travel before the arm's workspace ends, so
-the base can still brake (and the estimate's lag is covered) wherever the re-planning leads;
-without it the best heading runs along the arm's reach and a real base, a tick late, stretches
-the arm and tears the grasp off. `free_space` (`FreeSpace`): the base footprint, one step and
-`lookahead_m` ahead along the heading, keeps its margin in front of the wall plane and from the
-door leaf at the opening predicted there (a heading may come no closer than the base already
-is, where a start pose sits inside the margin). With neither candidate left the corrector
-answers `LIMIT_NO_HEADING`: the drive brakes.
+Guards keep the drive where the real base can follow it. `room_m` and `reach_margin_m`: a
+heading is a candidate only while its straight prediction leaves `room_m` of travel before the
+platform point comes within `reach_margin_m` of the arm's workspace edge, so the base can still
+brake (and the odometry's lag is covered) wherever the re-planning leads; without them the best
+heading runs along the arm's reach and a real base, a tick late, stretches the arm and tears
+the grasp off (already inside the margin, only headings that lead out of it are candidates).
+`free_space` (`FreeSpace`): the base footprint, one step and `lookahead_m` ahead along the
+heading, keeps its margin in front of the wall plane and from the door leaf at the opening
+predicted there (a heading may come no closer than the base already is, where a start pose sits
+inside the margin). With no candidate left the corrector answers `LIMIT_NO_HEADING`: the drive
+brakes.
 
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
 direction), or, with `mount_m`, as a base turning about a point the theta4 axis sits off (a
@@ -113,18 +115,20 @@ class CourseCorrector:
     def __init__(self, model: DoorModel | DrawerModel, target: float | None = None,
                  replan_step_m: float = 0.02, max_curvature_per_m: float = 2.0,
                  headings: int = 41, mount_m: tuple[float, float] = (0.0, 0.0),
-                 room_m: float = 0.0, free_space: FreeSpace | None = None) -> None:
+                 room_m: float = 0.0, free_space: FreeSpace | None = None,
+                 reach_margin_m: float = 0.0) -> None:
         """`mount_m`: the theta4 axis in the base's own frame (x forward, y left) relative to
         the point the base turns about. (0, 0) is the paper's unicycle at the platform point;
         otherwise a turn also swings the platform point sideways, and every candidate heading
-        is judged from where that swing leaves it. `room_m`, `free_space`: the guards (module
-        docstring); 0 and None: none."""
+        is judged from where that swing leaves it. `room_m`, `free_space`, `reach_margin_m`:
+        the guards (module docstring); 0 and None: none."""
         if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1
-                and room_m >= 0):
+                and room_m >= 0 and reach_margin_m >= 0):
             raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1, '
-                             'room_m >= 0')
+                             'room_m >= 0, reach_margin_m >= 0')
         self.model = model
         self.room_m = float(room_m)
+        self.reach_margin_m = float(reach_margin_m)
         self.free_space = free_space
         self.mount_m = (float(mount_m[0]), float(mount_m[1]))
         self.target = model.success_rad if target is None else float(target)
@@ -143,7 +147,20 @@ class CourseCorrector:
         to_target = self._travel_to_target(pred, openings, theta3s, headings)
         pred.max_opening[bad] = -np.inf
         to_target[bad] = np.nan
-        allowed = ~bad & (pred.travel_m >= self.room_m)
+        room = pred.travel_m.copy()
+        if self.reach_margin_m > 0.0:
+            room = np.minimum(room, self._reach_room(openings, theta3s, headings))
+        allowed = ~bad & (room >= self.room_m)
+        if self.reach_margin_m > 0.0 and not allowed.any():
+            # already inside the reach margin: the headings that lead out of it again
+            x, y = _platform_xy(self.model, opening, theta3, heading)
+            now = self.model.workspace_margin_m(x, y)
+            ahead = np.array([self._margin_ahead(openings[k], theta3s[k], headings[k])
+                              for k in range(len(headings))])
+            allowed = ~bad & (ahead > now + 1e-6) & (pred.travel_m >= self.room_m)
+            # their room: to the workspace's very edge, so the speed planned from it slows
+            edge = self._reach_room(openings, theta3s, headings, 0.0)
+            room = np.where(allowed, np.minimum(pred.travel_m, edge), room)
         if self.free_space is not None:
             allowed &= self._free(opening, theta3, heading, headings, openings, theta3s,
                                   pred.travel_m, allowed)
@@ -161,7 +178,24 @@ class CourseCorrector:
             k = int(np.argmin(ties))
         return Heading(float(headings[k]), float(pred.max_opening[k]), float(to_target[k]),
                        float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])],
-                       float(pred.travel_m[k]) - self.room_m)
+                       float(room[k]) - self.room_m)
+
+    def _reach_room(self, openings: np.ndarray, theta3s: np.ndarray, headings: np.ndarray,
+                    margin_m: float | None = None) -> np.ndarray:
+        """Per candidate: the straight travel before the platform point comes within
+        `margin_m` (default `reach_margin_m`) of the arm's workspace edge (0 where it already
+        is)."""
+        margin = self.reach_margin_m if margin_m is None else margin_m
+        out = np.zeros(headings.shape)
+        for k, h in enumerate(headings):
+            x, y = _platform_xy(self.model, float(openings[k]), float(theta3s[k]), float(h))
+            out[k] = _travel_to_margin(self.model, x, y, float(h), margin)
+        return out
+
+    def _margin_ahead(self, opening: float, theta3: float, heading: float) -> float:
+        x, y = _platform_xy(self.model, float(opening), float(theta3), float(heading))
+        return self.model.workspace_margin_m(x - self.replan_step_m * math.sin(heading),
+                                             y + self.replan_step_m * math.cos(heading))
 
     def _clearances(self, headings: np.ndarray, openings: np.ndarray, theta3s: np.ndarray,
                     travels: np.ndarray, candidates: np.ndarray) -> np.ndarray:
@@ -236,6 +270,27 @@ def _platform_xy(model, opening: float, theta3: float, heading: float) -> tuple[
     return x, y
 
 
+def _travel_to_margin(model, x: float, y: float, heading: float, margin_m: float) -> float:
+    """Straight travel from platform point (x, y) along `heading` before the point is within
+    `margin_m` of the arm's workspace edge (`workspace_margin_m`; 0 if it already is)."""
+    if model.workspace_margin_m(x, y) < margin_m:
+        return 0.0
+    ux, uy = -math.sin(heading), math.cos(heading)
+    if model.kind == 'drawer':         # |x + s ux| reaches arm_m - margin
+        if abs(ux) < 1e-12:
+            return math.inf
+        return max((math.copysign(model.arm.arm_m - margin_m, ux) - x) / ux, 0.0)
+    b = x * ux + y * uy
+    rr = x * x + y * y
+    outer = model.outer_m - margin_m
+    travel = -b + math.sqrt(max(b * b - (rr - outer * outer), 0.0))
+    inner = model.inner_m + margin_m
+    disc = b * b - (rr - inner * inner)
+    if disc >= 0.0 and b < 0.0:
+        travel = min(travel, max(-b - math.sqrt(disc), 0.0))
+    return travel
+
+
 def _swing(heading: float, delta: float, mount_m: tuple[float, float]) -> tuple[float, float]:
     """Door-frame shift of the platform point when the base turns by `delta` about its own
     turning point, the point sitting at `mount_m` in the base frame (x forward, y left)."""
@@ -286,12 +341,14 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
                     max_curvature_per_m: float = 2.0, headings: int = 41,
                     max_travel_m: float = 8.0,
                     mount_m: tuple[float, float] = (0.0, 0.0), room_m: float = 0.0,
-                    free_space: FreeSpace | None = None) -> CorrectedResult:
+                    free_space: FreeSpace | None = None,
+                    reach_margin_m: float = 0.0) -> CorrectedResult:
     """Simulate the re-planned drive from the grasp at (theta3_0, gamma) to the target opening
     (each step: turn onto the chosen heading, swinging the platform point by `mount_m`, then
-    drive straight), under the corrector's guards `room_m` and `free_space`."""
+    drive straight), under the corrector's guards `room_m`, `free_space` and
+    `reach_margin_m`."""
     corrector = CourseCorrector(model, target, replan_step_m, max_curvature_per_m, headings,
-                                mount_m, room_m, free_space)
+                                mount_m, room_m, free_space, reach_margin_m)
     target = corrector.target
     opening, theta3, heading = 0.0, float(theta3_0), float(gamma)
     x, y, _ = model.start_pose(theta3_0, gamma)

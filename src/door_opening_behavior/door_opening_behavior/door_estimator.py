@@ -49,6 +49,7 @@ from door_opening_behavior.kinematics import (
 from door_opening_behavior.load import (
     MAGNET_LOAD_FRACTION,
     ObjectLoad,
+    arm_lever_m,
     path_profile,
     speed_limits_mps,
 )
@@ -61,10 +62,17 @@ _MAX_STEP_RAD = 0.35
 _REACH_SLACK_M = 0.005
 # Course correction turns no tighter than this (1/m): 0.5 m radius, 1 rad/s at 0.5 m/s.
 COURSE_CURVATURE_PER_M = 2.0
-# Its headings keep this much straight travel before the arm's workspace ends: the estimate runs
-# a tick and the base's response behind the base, and the drive's speed is planned from the
-# room beyond it (centimetres past the arm's reach tear the grasp off).
-COURSE_ROOM_M = 0.1
+# Its headings keep this much straight travel before the platform point comes within
+# COURSE_REACH_MARGIN_M of the arm's reach: odometry runs a tick and the base's response behind
+# the base, the simulated door ran up to 7 deg ahead of its estimate near the reach, and the
+# drive's speed is planned from the room beyond it (millimetres past the reach tear the grasp
+# off).
+COURSE_ROOM_M = 0.05
+COURSE_REACH_MARGIN_M = 0.06
+# Within this band outside that margin the corrected drive slows, to this fraction of its speed
+# at the margin.
+COURSE_SLOW_BAND_M = 0.1
+COURSE_SLOW_FRACTION = 0.3
 # And the base footprint this far from the wall plane and from the door leaf.
 COURSE_CLEARANCE_M = 0.05
 # The magnet's pull-off force when door_opener is not told (sim_world's breakaway_force_n).
@@ -528,7 +536,8 @@ def course_guards(model: DoorModel | DrawerModel, robot: RobotProfile,
     leaf = None if model.kind != 'door' else (leaf_width_m or model.radius_m + 0.05)
     return dict(max_curvature_per_m=COURSE_CURVATURE_PER_M,
                 mount_m=(robot.mount_x_m, robot.mount_y_m), room_m=COURSE_ROOM_M,
-                free_space=FreeSpace(robot, COURSE_CLEARANCE_M, leaf, COURSE_CLEARANCE_M))
+                free_space=FreeSpace(robot, COURSE_CLEARANCE_M, leaf, COURSE_CLEARANCE_M),
+                reach_margin_m=COURSE_REACH_MARGIN_M)
 
 
 def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
@@ -552,16 +561,22 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
                                 **guards)
     profile = limits = None
     if load is not None and math.isfinite(force_limit_n):
-        profile = path_profile(corrected.path[:, 0], corrected.path[:, 4])
+        rows = corrected.path
+        profile = path_profile(rows[:, 0], rows[:, 4],
+                               [arm_lever_m(model, x, y, q) for x, y, q in rows[:, (1, 2, 4)]])
         limits = speed_limits_mps(load, profile, force_limit_n, accel_mps2, speed_mps)
 
     def course(motion: Pose2D, path_m: float) -> CourseStep:
-        _, _, phi = estimator.platform_in_door(motion)
+        x, y, phi = estimator.platform_in_door(motion)
         opening, theta3 = estimator.state
         choice = corrector.choose(opening, theta3, phi)
         speed = math.inf
         if limits is not None and limits.size:
             speed = float(np.interp(path_m + _LOAD_LOOKAHEAD_M, profile.travel_m, limits))
+        # near the reach margin the corrector's turn may flip from one limit to the other:
+        # slowly, so that the flip's swing of the arm mount stays small
+        near = (model.workspace_margin_m(x, y) - COURSE_REACH_MARGIN_M) / COURSE_SLOW_BAND_M
+        speed = min(speed, speed_mps * min(1.0, max(COURSE_SLOW_FRACTION, near)))
         # the corrector turns onto its heading over one re-planning step of travel
         return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
                           max(0.0, choice.room_m), f'{choice.limit} (corrected drive)', speed)
@@ -616,7 +631,8 @@ class GraspStart:
 def plan_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: Pose2D,
                     joints: Mapping[str, float], *, speed_mps: float, accel_mps2: float,
                     success_target: float | None = None, wrist_pitch_rad: float = 0.0,
-                    course_correction: bool = False) -> GraspStart:
+                    course_correction: bool = False,
+                    magnet_hold_force_n: float = MAGNET_HOLD_FORCE_N) -> GraspStart:
     """The trial from where the operator left the robot holding the shut handle: base_link at
     `base_in_odom` (its odometry now), the arm at `joints` (/joint_states now). theta3(0) is
     the measured wrist angle and gamma the base's heading relative to the inferred door; the
@@ -637,7 +653,7 @@ def plan_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: P
     plan = plan_trial(profile, robot, door, theta3_0, gamma, speed_mps=speed_mps,
                       accel_mps2=accel_mps2, success_target=success_target,
                       wrist_pitch_rad=pitch, course_correction=course_correction,
-                      at_grasp=True)
+                      at_grasp=True, magnet_hold_force_n=magnet_hold_force_n)
     plan = dataclasses.replace(
         plan, arm_targets={THETA4_JOINT: theta4, THETA3_JOINT: theta3, PITCH_JOINT: pitch},
         planned_by=(f'operator grasp (theta3(0) measured; gamma from the door inferred at x '

@@ -187,7 +187,8 @@ class DoorOpenerNode(Node):
                       wrist_pitch_rad=p['wrist_pitch_rad'],
                       max_hand_tilt_rad=p['max_hand_tilt_rad'],
                       min_standoff_m=p['approach_standoff_m'],
-                      course_correction=p['course_correction'])
+                      course_correction=p['course_correction'],
+                      magnet_hold_force_n=p['magnet_hold_force_n'])
         picked = getattr(self, '_picked', None)
         if picked is not None:
             theta3, gamma, speed, planned_by = picked
@@ -279,7 +280,8 @@ class DoorOpenerNode(Node):
                     self._profile, self._robot_profile, obs.odom.pose, obs.joints or {},
                     speed_mps=p['drive_speed_mps'], accel_mps2=p['drive_accel_mps2'],
                     success_target=self._target, wrist_pitch_rad=p['wrist_pitch_rad'],
-                    course_correction=p['course_correction'])
+                    course_correction=p['course_correction'],
+                    magnet_hold_force_n=p['magnet_hold_force_n'])
             except (ValueError, ArithmeticError) as exc:
                 refusal = f'no plan from the grasp: {exc}'
             else:

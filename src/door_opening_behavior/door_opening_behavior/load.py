@@ -17,6 +17,14 @@ curvature as the object sees it), one in proportion to the platform's accelerati
 speed ramp and the braking), the damping (q' v) and the closer (q). The leaf's inertia about
 the hinge is m w^2 / 3 (a uniform plate of width w hinged on its edge).
 
+The magnet does not push along the handle's tangent, though. With both arm joints free the arm
+link is a two-force member: it pushes or pulls along its own line, from the theta4 axis to the
+theta3 axis, and the door's torque is that force times the line's distance from the hinge
+(`arm_lever_m`). Near the arm's reach (stretched or folded) the line passes through the hinge
+and the magnet takes many times the tangential force: the human door's 30/30 grasp at 0.3 m/s
+needs some 9 N at the handle but the simulator's magnet peaked at 66 N. For a drawer the lever
+is the cosine between the link and the slide.
+
 `speed_limits_mps` turns a planned path into the largest speed at each point that keeps the
 predicted force under a limit, with the deceleration the base needs to follow it (a backward
 pass), so the drive slows ahead of a sharp bend rather than in it.
@@ -32,10 +40,10 @@ import numpy as np
 from atrv_common.profiles import ObjectProfile
 
 # The fraction of the magnet's pull-off force the planned load may use. The model leaves out the
-# arm's own links, the base's lag and turn transients and the contact solver's spikes: in the
-# simulator the peak magnet force ran at two to three times the door's inertial load alone (the
-# course-corrected sweeps in docs/sweep-human-corrected.md), so the planned load stays at a
-# third of the rating.
+# arm's own links and joint springs and the turn-rate steps the base servo follows at once (the
+# corrector's turn flips from one limit to the other): in process the simulator's peak magnet
+# force ran at up to three times the model's on the planned path (bench/bench_corrected.py), so
+# the planned load stays at a third of the rating.
 MAGNET_LOAD_FRACTION = 1.0 / 3.0
 
 
@@ -59,69 +67,99 @@ class ObjectLoad:
         return cls(profile.mass_kg * width * width / 3.0, profile.damping,
                    profile.closer_stiffness, float(profile.radius_m))
 
-    def handle_force_n(self, opening, rate_per_m, bend_per_m2, speed_mps, accel_mps2):
-        """Force at the handle (N, signed: + pulls the object open) with the object at
+    def generalised_force(self, opening, rate_per_m, bend_per_m2, speed_mps, accel_mps2):
+        """Torque about the hinge (N m; a drawer's force, N) that moves the object at
         `opening`, its opening changing by `rate_per_m` (q') and `bend_per_m2` (q'') per metre
-        of the base's travel, the base at `speed_mps` and `accel_mps2` along its path. Numbers
-        or numpy arrays (elementwise)."""
+        of the base's travel, the base at `speed_mps` and `accel_mps2` along its path (signed:
+        + opens). Numbers or numpy arrays (elementwise)."""
         q_dot = rate_per_m * speed_mps
         q_ddot = bend_per_m2 * speed_mps * speed_mps + rate_per_m * accel_mps2
-        return (self.inertia * q_ddot + self.damping * q_dot
-                + self.stiffness * opening) / self.lever_m
+        return self.inertia * q_ddot + self.damping * q_dot + self.stiffness * opening
+
+    def handle_force_n(self, opening, rate_per_m, bend_per_m2, speed_mps, accel_mps2):
+        """That torque as a force along the handle's tangent (N)."""
+        return self.generalised_force(opening, rate_per_m, bend_per_m2, speed_mps,
+                                      accel_mps2) / self.lever_m
+
+
+def arm_lever_m(model, x_m: float, y_m: float, opening: float) -> float:
+    """The magnet's lever on the object with the platform point at (x, y) (door frame) and the
+    object at `opening`: for a door the distance of the arm link's line (theta4 axis to theta3
+    axis) from the hinge, in m; for a drawer the cosine between that line and the slide. The
+    magnet's force is the generalised force over it."""
+    if model.kind == 'drawer':
+        wx, wy = 0.0, model.knob_m + model.arm.hand_m + opening
+    else:
+        wx, wy = model.wrist(opening)
+    dx, dy = wx - x_m, wy - y_m
+    length = max(math.hypot(dx, dy), 1e-9)
+    if model.kind == 'drawer':
+        return abs(dy) / length
+    return abs(x_m * dy - y_m * dx) / length
 
 
 @dataclass(frozen=True)
 class PathProfile:
-    """A planned path's opening and its derivatives over the base's travel."""
+    """A planned path's opening, its derivatives over the base's travel, and the magnet's
+    lever (`arm_lever_m`) along it."""
 
     travel_m: np.ndarray
     opening: np.ndarray
     rate_per_m: np.ndarray
     bend_per_m2: np.ndarray
+    lever_m: np.ndarray
+
+    def magnet_force_n(self, load: ObjectLoad, speed_mps, accel_mps2) -> np.ndarray:
+        """The magnet's force at each point (N, signed) at these speeds and accelerations."""
+        return load.generalised_force(self.opening, self.rate_per_m, self.bend_per_m2,
+                                      speed_mps, accel_mps2) / self.lever_m
 
 
-def path_profile(travel_m, opening, smooth_m: float = 0.05) -> PathProfile:
+def path_profile(travel_m, opening, lever_m, smooth_m: float = 0.05) -> PathProfile:
     """q'(s) and q''(s) of a planned (travel, opening) path, resampled evenly and smoothed over
     `smooth_m` (the base cannot follow a kink sharper than that: its turn and speed respond
-    over centimetres)."""
+    over centimetres), with the magnet's lever resampled alongside (floored at 1 mm)."""
     s = np.asarray(travel_m, dtype=float)
     q = np.asarray(opening, dtype=float)
+    lever = np.maximum(np.broadcast_to(np.asarray(lever_m, dtype=float), s.shape), 1e-3)
     keep = np.concatenate([[True], np.diff(s) > 1e-9])
-    s, q = s[keep], q[keep]
+    s, q, lever = s[keep], q[keep], lever[keep]
     if s.size < 3:
         zeros = np.zeros(s.shape)
-        return PathProfile(s, q, zeros, zeros)
+        return PathProfile(s, q, zeros, zeros, lever)
     step = min(0.01, smooth_m / 3.0)
     grid = np.arange(s[0], s[-1] + 0.5 * step, step)
     qg = np.interp(grid, s, q)
     width = max(1, int(round(smooth_m / step)))
     if width > 1 and grid.size > width:
         kernel = np.ones(width) / width
-        padded = np.concatenate([np.full(width, qg[0]), qg, np.full(width, qg[-1])])
+        # odd reflection continues the slope past either end: no bend made up there
+        padded = np.pad(qg, width, mode='reflect', reflect_type='odd')
         qg = np.convolve(padded, kernel, mode='same')[width:-width]
     rate = np.gradient(qg, grid)
     bend = np.gradient(rate, grid)
-    return PathProfile(grid, qg, rate, bend)
+    return PathProfile(grid, qg, rate, bend, np.interp(grid, s, lever))
 
 
 def speed_limits_mps(load: ObjectLoad, profile: PathProfile, force_limit_n: float,
                      accel_mps2: float, top_speed_mps: float) -> np.ndarray:
-    """The largest speed at each point of `profile` whose predicted handle force stays under
+    """The largest speed at each point of `profile` whose predicted magnet force stays under
     `force_limit_n` while the base accelerates or brakes at up to `accel_mps2`, no more than
     `top_speed_mps`, and low enough ahead of each point to slow to it at `accel_mps2`.
 
-    At each point the budget is F r minus the closer and the worst ramp term (I |q'| a); the
-    rest bounds I |q''| v^2 + c |q'| v. Where the ramp alone takes the whole budget the base
-    must move slowly enough to need no ramp there: the limit is then the creep the budget's
-    tenth allows.
+    At each point the budget is F times the magnet's lever minus the closer and the worst ramp
+    term (I |q'| a); the rest bounds I |q''| v^2 + c |q'| v. Where the ramp alone takes the
+    whole budget the base must move slowly enough to need no ramp there: the limit is then the
+    creep the budget's tenth allows.
     """
     if not (force_limit_n > 0.0 and accel_mps2 > 0.0 and top_speed_mps > 0.0):
         raise ValueError('force limit, acceleration and top speed must be positive')
     s = profile.travel_m
     rate, bend = np.abs(profile.rate_per_m), np.abs(profile.bend_per_m2)
-    budget = (force_limit_n * load.lever_m - abs(load.stiffness) * np.abs(profile.opening)
+    full = force_limit_n * profile.lever_m
+    budget = (full - abs(load.stiffness) * np.abs(profile.opening)
               - load.inertia * rate * accel_mps2)
-    budget = np.maximum(budget, 0.1 * force_limit_n * load.lever_m)
+    budget = np.maximum(budget, 0.1 * full)
     quad, lin = load.inertia * bend, abs(load.damping) * rate
     with np.errstate(divide='ignore', invalid='ignore'):
         root = np.where(quad > 1e-12,
@@ -136,11 +174,11 @@ def speed_limits_mps(load: ObjectLoad, profile: PathProfile, force_limit_n: floa
 
 def predicted_peak_force_n(load: ObjectLoad, profile: PathProfile, speed_mps,
                            accel_mps2: float) -> float:
-    """The largest |force| along `profile` driven at `speed_mps` (a number or one per point)
-    with the ramp's acceleration `accel_mps2` wherever the speed changes (and none where it
-    holds)."""
+    """The largest |magnet force| along `profile` driven at `speed_mps` (a number or one per
+    point) with the ramp's acceleration `accel_mps2` wherever the speed changes (and none where
+    it holds)."""
     v = np.broadcast_to(np.asarray(speed_mps, dtype=float), profile.travel_m.shape)
     dv = np.gradient(v * v / 2.0, profile.travel_m) if v.size > 2 else np.zeros(v.shape)
     a = np.clip(dv, -accel_mps2, accel_mps2)
-    force = load.handle_force_n(profile.opening, profile.rate_per_m, profile.bend_per_m2, v, a)
+    force = profile.magnet_force_n(load, v, a)
     return float(np.max(np.abs(force))) if force.size else 0.0

@@ -38,6 +38,9 @@ PARAMS = [
     ParamSpec('course_correction', 'bool', False,
               'experimental: re-plan the drive-away heading from the door estimate '
               '(corrected.py; docs/kinematics.md)'),
+    ParamSpec('magnet_hold_force_n', D, 150.0, "the magnet's pull-off force (sim_world's "
+              'breakaway_force_n): course correction keeps the handle\'s predicted load under '
+              'a fraction of it (load.py)', min=1.0, max=10000.0),
     ParamSpec('approach_speed_mps', D, 0.3, 'approach top speed', min=0.01, max=1.0),
     ParamSpec('approach_accel_mps2', D, 0.5, 'approach acceleration', min=0.01, max=1.0),
     ParamSpec('approach_turn_rate_radps', D, 0.6, 'approach turn rate', min=0.01, max=2.0),

@@ -86,6 +86,20 @@ def test_course_correction_turns_within_its_limit_and_brakes_on_the_course_room(
     assert 'fake limit' in s.limit_reason(AHEAD, 0.3, margin_m=0.71)
 
 
+def test_course_correction_plans_its_speed_from_the_room_and_the_load_limit():
+    """The room the chosen heading leaves is the drive's room (its speed is planned from it, as
+    the straight drive's from its end), and the load model's speed caps the top speed."""
+    step = CourseStep(curvature_per_m=0.0, room_m=0.25, limit='fake stop', speed_limit_mps=0.4)
+    plan = fake_plan(course=lambda motion, path_m: step)
+    s = CourseCorrection(plan, SequencerConfig(drive_speed_mps=1.0))
+    assert s.room_m(AHEAD, 0.3) is None and s.top_speed_mps() == 1.0    # nothing asked yet
+    s.update(AHEAD, 0.3, DoorEstimate(0.6))
+    assert s.room_m(AHEAD, 0.3) == 0.25
+    assert s.top_speed_mps() == 0.4
+    s.update(AHEAD, 0.3, None)
+    assert s.room_m(AHEAD, 0.3) is None and s.top_speed_mps() == 1.0
+
+
 def test_course_correction_refuses_a_plan_without_a_course_model():
     assert 'no course model' in CourseCorrection.refuses(fake_plan())
     assert StraightLine.refuses(fake_plan()) is None

@@ -1,5 +1,6 @@
 """The course-corrected drive: never worse than straight, stays in the workspace, bounded turn."""
 
+import functools
 import math
 
 import numpy as np
@@ -72,3 +73,78 @@ def test_custom_target_and_bad_settings():
     assert result.success and result.max_opening == pytest.approx(math.radians(60), abs=1e-6)
     with pytest.raises(ValueError):
         C.CourseCorrector(model, replan_step_m=0.0)
+
+
+ROBOT = K.load_robot()
+
+
+def _guarded(name: str):
+    from door_opening_behavior.door_estimator import course_guards
+
+    profile = OBJECTS[name]
+    model = K.model_for(profile, ARM)
+    return model, course_guards(model, ROBOT, profile.leaf_width_m)
+
+
+@functools.cache
+def _guarded_drive(name: str, t3: float, g: float):
+    model, guards = _guarded(name)
+    return C.corrected_drive(model, t3, g, math.inf, **guards)
+
+
+def _reachable(model):
+    from door_opening_behavior.door_estimator import unreachable_reason
+
+    return [(t3, g) for t3 in C.PAPER_ANGLES_RAD for g in C.PAPER_ANGLES_RAD
+            if unreachable_reason(model, ROBOT, t3, g) is None]
+
+
+def test_free_space_clearance_measures_the_wall_and_the_leaf():
+    space = C.FreeSpace(ROBOT, wall_m=0.05, leaf_width_m=0.93, leaf_m=0.05)
+    # the base square to the wall, its rear 1 m out, facing away (platform heading 0 = +Y);
+    # platform point to the rear edge: the footprint's half length less the mount's offset
+    to_rear = ROBOT.footprint_length_m / 2 + ROBOT.mount_x_m
+    assert space.clearance_m(3.0, 1.0 + to_rear, 0.0, 0.3) == pytest.approx(1.0 - 0.05)
+    # over the doorway, its rear 0.5 m out, with the leaf swung through it
+    assert space.clearance_m(0.0, 0.5 + to_rear, 0.0, math.pi / 2) == pytest.approx(-0.05)
+    # beside the leaf at 90 deg: the gap from the leaf less its margin
+    side = ROBOT.footprint_width_m / 2
+    assert space.clearance_m(0.3 + side, 0.5 + to_rear, 0.0, math.pi / 2) == pytest.approx(
+        0.3 - 0.05)
+
+
+def test_travel_to_the_reach_margin_ends_that_margin_inside_the_workspace():
+    model = K.model_for(OBJECTS['human'], ARM)
+    x, y, phi = model.start_pose(0.0, math.radians(30))
+    travel = C._travel_to_margin(model, x, y, phi, 0.06)
+    end = (x - travel * math.sin(phi), y + travel * math.cos(phi))
+    assert 0.0 < travel < model.predict_straight(0.0, math.radians(30)).travel_m
+    assert model.workspace_margin_m(*end) == pytest.approx(0.06, abs=1e-9)
+    assert C._travel_to_margin(model, *end, phi, 0.07) == 0.0
+
+
+@pytest.mark.parametrize('name', ['human', 'cage'])
+def test_the_guarded_drive_keeps_its_reach_margin_and_the_base_clear(name):
+    """From every reachable paper pose: the platform point stays the reach margin inside the
+    workspace (or no closer than it started), and the footprint never touches the wall or the
+    leaf and, on the human door, keeps its margins (or comes no closer than at the start) to
+    within a step's overshoot."""
+    model, guards = _guarded(name)
+    space, margin = guards['free_space'], guards['reach_margin_m']
+    for t3, g in _reachable(model):
+        path = _guarded_drive(name, t3, g).path
+        reach = [model.workspace_margin_m(r[1], r[2]) for r in path]
+        clear = [space.clearance_m(r[1], r[2], r[3], r[4]) for r in path]
+        assert min(reach) >= min(margin, reach[0]) - 1e-3, (t3, g)
+        assert min(clear) > -min(space.wall_m, space.leaf_m), (t3, g)
+        if name == 'human':
+            assert min(clear) >= min(0.0, clear[0]) - 0.005, (t3, g)
+
+
+def test_the_guards_cost_the_human_door_the_poses_that_run_along_the_reach():
+    """The poses the guarded model still opens to the success angle (docs/kinematics.md)."""
+    model, _ = _guarded('human')
+    opened = {(round(math.degrees(t3)), round(math.degrees(g)))
+              for t3, g in _reachable(model)
+              if _guarded_drive('human', t3, g).max_opening >= model.success_rad}
+    assert opened == {(0, 60), (30, 30), (30, 60), (60, 30), (90, 0)}

@@ -133,11 +133,12 @@ def _in_process_trial(theta3_deg: float, gamma_deg: float, course_correction: bo
     return plan, robot, outputs, result
 
 
-@pytest.mark.parametrize('theta3_deg, gamma_deg', [(30, 30), (0, 30), (90, 0)])
+@pytest.mark.parametrize('theta3_deg, gamma_deg', [(30, 30), (90, 0)])
 def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamma_deg):
     """The paper's future work, in process: from these poses the straight drive stretches the
     arm short of the target; re-planning the heading from the estimate reaches it (the model's
-    corrected_drive says so too)."""
+    guarded corrected_drive says so too; from 0/30 it does not: the curve that gets there runs
+    along the arm's reach)."""
     _, _, _, straight = _in_process_trial(theta3_deg, gamma_deg, False)
     assert straight.outcome == 'failure' and 'kinematic limit' in straight.reason, straight
     plan, robot, _, corrected = _in_process_trial(theta3_deg, gamma_deg, True)

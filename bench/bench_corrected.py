@@ -1,0 +1,122 @@
+#!/usr/bin/env python3
+"""door_opener's course-corrected drive-away on the MuJoCo world in process, in simulated time.
+
+The sequencer of bench_straight_stop.py (50 Hz ticks, 10 Hz sample-and-hold odometry, the base
+ramping at 1 m/s^2) with course correction on and the profile's success target: for each
+reachable paper pose, the outcome, the ground-truth largest opening while held, the simulator's
+peak magnet force against the load model's prediction on the planned path at the planned speeds
+(load.py), and whether the base touched the wall or the leaf. What the full-stack corrected
+sweep measures, in a fraction of its time and without the machine's load.
+
+    python bench/bench_corrected.py [--speed 0.3] [--accel 0.5] [--door human] [--poses 0/30]
+"""
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_straight_stop import TICK_S, WorldRobot  # noqa: E402
+
+from atrv_common.profiles import load_object, load_robot_geometry  # noqa: E402
+from atrv_sim.world import World, grasp_start_pose  # noqa: E402
+from door_opening_behavior.approach import Pose2D  # noqa: E402
+from door_opening_behavior.corrected import corrected_drive  # noqa: E402
+from door_opening_behavior.door_estimator import (  # noqa: E402
+    MAGNET_HOLD_FORCE_N,
+    course_guards,
+    plan_trial,  # noqa: E402
+    unreachable_reason,
+)
+from door_opening_behavior.kinematics import load_robot, model_for  # noqa: E402
+from door_opening_behavior.load import (  # noqa: E402
+    MAGNET_LOAD_FRACTION,
+    ObjectLoad,
+    arm_lever_m,
+    path_profile,
+    predicted_peak_force_n,
+    speed_limits_mps,
+)
+from door_opening_behavior.planner import PAPER_ANGLES_RAD  # noqa: E402
+from door_opening_behavior.sequencer import Sequencer, SequencerConfig  # noqa: E402
+
+
+def predicted_force_n(profile, robot, theta3, gamma, speed, accel) -> float:
+    """The load model's peak on the planned corrected path up to the success opening, at the
+    speeds its load limit plans."""
+    model = model_for(profile, robot.arm)
+    path = corrected_drive(model, theta3, gamma, math.inf,
+                           **course_guards(model, robot, profile.leaf_width_m)).path
+    prof = path_profile(path[:, 0], path[:, 4],
+                        [arm_lever_m(model, x, y, q) for x, y, q in path[:, (1, 2, 4)]])
+    keep = prof.opening <= model.success_rad
+    load = ObjectLoad.of(profile)
+    limits = speed_limits_mps(load, prof, MAGNET_LOAD_FRACTION * MAGNET_HOLD_FORCE_N, accel,
+                              speed)
+    return predicted_peak_force_n(load, type(prof)(*(a[keep] for a in (
+        prof.travel_m, prof.opening, prof.rate_per_m, prof.bend_per_m2, prof.lever_m))),
+        limits[keep], accel)
+
+
+def run_pose(profile, geometry, robot, theta3, gamma, speed, accel):
+    world = World(geometry, profile, start=grasp_start_pose(geometry, profile, theta3, gamma))
+    plan = plan_trial(profile, robot, Pose2D(0.0, 0.0, 0.0), theta3, gamma, speed_mps=speed,
+                      accel_mps2=accel, course_correction=True)
+    bot = WorldRobot(world)
+    bot.step()
+    seq = Sequencer(SequencerConfig(drive_speed_mps=speed, drive_accel_mps2=accel,
+                                    course_correction=True, drive_away_timeout_s=30.0,
+                                    odom_timeout_s=1.0))
+    seq.setup(bot)
+    ok, msg = seq.start(plan, bot.observe())
+    assert ok, msg
+    peak, result, touched = 0.0, None, set()
+    for _ in range(int(80 / TICK_S)):
+        out = seq.tick(bot.observe())
+        if out.phase.value == 'drive_away':
+            if bot.arm.grasp_attached():
+                peak = max(peak, world.opening())
+            touched |= {a for a, _ in world.collisions}
+        if out.result is not None:
+            result = out.result
+            break
+        bot.step()
+    return result, math.degrees(peak), bot.arm.peak_grasp_force_n, sorted(touched)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--speed', type=float, default=0.3)
+    ap.add_argument('--accel', type=float, default=0.5)
+    ap.add_argument('--door', default='human')
+    ap.add_argument('--poses', nargs='*', default=None, help='e.g. 0/30 90/0')
+    args = ap.parse_args()
+    geometry = load_robot_geometry(ROOT / 'config' / 'robot.yaml')
+    robot = load_robot(ROOT / 'config' / 'robot.yaml')
+    profile = load_object(args.door, ROOT / 'config' / 'doors.yaml')
+    model = model_for(profile, robot.arm)
+    print(f'{args.door}, course-corrected, {args.speed} m/s, {args.accel} m/s^2, from the grasp '
+          f'pose; success at {math.degrees(model.success_rad):.1f} deg')
+    print(f"{'th3':>4} {'gam':>4} {'outcome':>8} {'true_deg':>8} {'peak_N':>6} {'model_N':>7} "
+          f"{'touched':>10}  reason")
+    for t3 in PAPER_ANGLES_RAD:
+        for g in PAPER_ANGLES_RAD:
+            if args.poses and f'{math.degrees(t3):.0f}/{math.degrees(g):.0f}' not in args.poses:
+                continue
+            why = unreachable_reason(model, robot, t3, g)
+            if why:
+                print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} not run: {why}')
+                continue
+            res, opening, force, touched = run_pose(profile, geometry, robot, t3, g,
+                                                    args.speed, args.accel)
+            predicted = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
+            print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
+                  f'{opening:8.2f} {force:6.0f} {predicted:7.0f} {",".join(touched) or "-":>10}'
+                  f'  {res.reason[:70]}', flush=True)
+
+
+if __name__ == '__main__':
+    main()
