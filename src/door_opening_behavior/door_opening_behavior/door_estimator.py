@@ -69,10 +69,9 @@ COURSE_CURVATURE_PER_M = 2.0
 # off).
 COURSE_ROOM_M = 0.05
 COURSE_REACH_MARGIN_M = 0.06
-# Within this band outside that margin the corrected drive slows, to this fraction of its speed
-# at the margin.
+# Within this band outside that margin the corrected drive slows, to this speed at the margin.
 COURSE_SLOW_BAND_M = 0.1
-COURSE_SLOW_FRACTION = 0.3
+COURSE_SLOW_SPEED_MPS = 0.2
 # And the base footprint this far from the wall plane and from the door leaf.
 COURSE_CLEARANCE_M = 0.05
 # The magnet's pull-off force when door_opener is not told (sim_world's breakaway_force_n).
@@ -576,7 +575,8 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
         # near the reach margin the corrector's turn may flip from one limit to the other:
         # slowly, so that the flip's swing of the arm mount stays small
         near = (model.workspace_margin_m(x, y) - COURSE_REACH_MARGIN_M) / COURSE_SLOW_BAND_M
-        speed = min(speed, speed_mps * min(1.0, max(COURSE_SLOW_FRACTION, near)))
+        slow = min(speed_mps, COURSE_SLOW_SPEED_MPS)
+        speed = min(speed, slow + (speed_mps - slow) * min(1.0, max(0.0, near)))
         # the corrector turns onto its heading over one re-planning step of travel
         return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
                           max(0.0, choice.room_m), f'{choice.limit} (corrected drive)', speed)
