@@ -22,7 +22,7 @@ link is a two-force member: it pushes or pulls along its own line, from the thet
 theta3 axis, and the door's torque is that force times the line's distance from the hinge
 (`arm_lever_m`). Near the arm's reach (stretched or folded) the line passes through the hinge
 and the magnet takes many times the tangential force: the human door's 30/30 grasp at 0.3 m/s
-needs some 9 N at the handle but the simulator's magnet peaked at 66 N. For a drawer the lever
+needs a few newtons at the handle, and the simulator's magnet peaked at 64 N. For a drawer the lever
 is the cosine between the link and the slide.
 
 `speed_limits_mps` turns a planned path into the largest speed at each point that keeps the
@@ -41,9 +41,11 @@ from atrv_common.profiles import ObjectProfile
 
 # The fraction of the magnet's pull-off force the planned load may use. The model leaves out the
 # arm's own links and joint springs and the turn-rate steps the base servo follows at once (the
-# corrector's turn flips from one limit to the other): in process the simulator's peak magnet
-# force ran at up to three times the model's on the planned path (bench/bench_corrected.py), so
-# the planned load stays at a third of the rating.
+# corrector's turn flips from one limit to the other): in process (bench/bench_corrected.py) the
+# simulator's peak magnet force on the human door ran at 0.8-2.2 times the model's on the
+# planned path at 0.5 m/s, where the load matters, and 1.5-4.6 times at 0.3 m/s, where a 10-20 N
+# floor of springs dominates a small load. A third keeps a planned load at its bound under the
+# rating at twice the model's error (three times on the cage, where the bound binds: it did not).
 MAGNET_LOAD_FRACTION = 1.0 / 3.0
 
 
