@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -36,7 +37,12 @@ from door_opening_behavior.conversions import (
     THETA4_JOINT,
     paper_to_joints,
 )
-from door_opening_behavior.corrected import CourseCorrector, FreeSpace, corrected_drive
+from door_opening_behavior.corrected import (
+    CorrectedResult,
+    CourseCorrector,
+    FreeSpace,
+    corrected_drive,
+)
 from door_opening_behavior.hinge import hinge_mirror
 from door_opening_behavior.kinematics import (
     LIMIT_ARM_FOLDED,
@@ -503,7 +509,8 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         canonical_course, corrected = course_model(
             model, robot, estimator, load=ObjectLoad.of(profile),
             force_limit_n=MAGNET_LOAD_FRACTION * magnet_hold_force_n, speed_mps=drive_speed,
-            accel_mps2=accel_mps2, leaf_width_m=profile.leaf_width_m)
+            accel_mps2=accel_mps2, leaf_width_m=profile.leaf_width_m,
+            corrected=_guarded_drive(profile, robot, theta3_0_rad, gamma_rad))
         drive_path = tuple(
             door_in_odom.compose(mirror.pose(Pose2D(*robot.base_pose(x, y, phi))))
             for x, y, phi in corrected.path[:, 1:4])
@@ -539,15 +546,28 @@ def course_guards(model: DoorModel | DrawerModel, robot: RobotProfile,
                 reach_margin_m=COURSE_REACH_MARGIN_M)
 
 
+@functools.lru_cache(maxsize=32)
+def _guarded_drive(profile: ObjectProfile, robot: RobotProfile, theta3_0_rad: float,
+                   gamma_rad: float) -> CorrectedResult:
+    """The guarded model's corrected drive from a grasp (about a second): kept, so that the
+    start request's fresh plan around the pose planned at start-up does not starve the node's
+    callbacks."""
+    model = model_for(profile, robot.arm)
+    return corrected_drive(model, theta3_0_rad, gamma_rad, math.inf,
+                           **course_guards(model, robot, profile.leaf_width_m))
+
+
 def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
                  estimator: DoorEstimator, *, load: ObjectLoad | None = None,
                  force_limit_n: float = math.inf, speed_mps: float = 1.0,
-                 accel_mps2: float = 1.0, leaf_width_m: float | None = None):
+                 accel_mps2: float = 1.0, leaf_width_m: float | None = None,
+                 corrected: CorrectedResult | None = None):
     """The sequencer's course callable for one trial and the model's corrected drive from the
-    grasp. The callable answers the corrector's next turn from the estimator's latest state,
-    the straight room it leaves along that heading (the drive plans its speed from it, as the
-    straight drive does from its own end) and the speed that keeps the handle's predicted load
-    (`load`, on the planned path) under `force_limit_n`.
+    grasp (`corrected`, if already planned). The callable answers the corrector's next turn
+    from the estimator's latest state, the straight room it leaves along that heading (the
+    drive plans its speed from it, as the straight drive does from its own end) and the speed
+    that keeps the magnet's predicted load (`load`, on the planned path) under `force_limit_n`,
+    slower near the reach margin.
 
     It steers for the largest predicted opening, not the soonest target: the soonest path runs
     along the arm's reach, leaving no room to brake; this one keeps the workspace ahead (the
@@ -556,8 +576,9 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
     """
     guards = course_guards(model, robot, leaf_width_m)
     corrector = CourseCorrector(model, math.inf, **guards)
-    corrected = corrected_drive(model, estimator.theta3_0_rad, estimator.gamma_rad, math.inf,
-                                **guards)
+    if corrected is None:
+        corrected = corrected_drive(model, estimator.theta3_0_rad, estimator.gamma_rad,
+                                    math.inf, **guards)
     profile = limits = None
     if load is not None and math.isfinite(force_limit_n):
         rows = corrected.path

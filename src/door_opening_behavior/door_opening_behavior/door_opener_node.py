@@ -254,15 +254,12 @@ class DoorOpenerNode(Node):
                                health=self._watch.health(now))
 
     def _on_start(self, request, response):
-        # observed before planning: a course-corrected plan takes about a second, and the
-        # readiness checks are of the inputs when the start was asked
-        obs = self._observe()
         try:
             plan = self._make_plan()
         except (ValueError, ArithmeticError) as exc:
             response.success, response.message = False, f'no plan: {exc}'
             return response
-        response.success, response.message = self.sequencer.start(plan, obs)
+        response.success, response.message = self.sequencer.start(plan, self._observe())
         self.get_logger().info(f'start: {response.message}')
         self._publish_phase()
         return response
