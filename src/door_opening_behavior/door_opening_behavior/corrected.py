@@ -63,14 +63,15 @@ class FreeSpace:
     leaf_m: float = 0.05
     lookahead_m: float = 0.3
 
-    def clearance_m(self, x_m: float, y_m: float, phi_rad: float, opening: float) -> float:
-        """How far the footprint at platform pose (x, y, phi) stays outside its margins: the
-        smaller of (wall distance - wall_m) and, with a leaf at `opening` rad, (leaf distance -
-        leaf_m); < 0: too close (the leaf across the footprint counts as -leaf_m)."""
+    def distances_m(self, x_m: float, y_m: float, phi_rad: float,
+                    opening: float) -> tuple[float, float]:
+        """(wall, leaf): how far the footprint at platform pose (x, y, phi) is from the wall
+        plane and, with a leaf at `opening` rad, from the leaf (0 where it crosses the
+        footprint; inf without a leaf)."""
         corners = self.robot.footprint(x_m, y_m, phi_rad)
-        wall = float(np.min(corners[..., 1])) - self.wall_m
+        wall = float(np.min(corners[..., 1]))
         if self.leaf_width_m is None:
-            return wall
+            return wall, math.inf
         bx, by, yaw = self.robot.base_pose(x_m, y_m, phi_rad)
         c, s = math.cos(yaw), math.sin(yaw)
         half = (self.robot.footprint_length_m / 2, self.robot.footprint_width_m / 2)
@@ -78,11 +79,16 @@ class FreeSpace:
         ends = [(c * (px - bx) + s * (py - by), -s * (px - bx) + c * (py - by))
                 for px, py in ((0.0, 0.0), tip)]
         if bool(_segment_hits_box(np.array(ends[0]), np.array(ends[1]), *half)):
-            return min(wall, -self.leaf_m)
+            return wall, 0.0
         box = [(sx * half[0], sy * half[1]) for sx in (-1, 1) for sy in (-1, 1)]
-        leaf = min(min(_point_box_m(p, half) for p in ends),
-                   min(_point_segment_m(q, ends[0], ends[1]) for q in box))
-        return min(wall, leaf - self.leaf_m)
+        return wall, min(min(_point_box_m(p, half) for p in ends),
+                         min(_point_segment_m(q, ends[0], ends[1]) for q in box))
+
+    def clearance_m(self, x_m: float, y_m: float, phi_rad: float, opening: float) -> float:
+        """How far the footprint stays outside its margins: the smaller of (wall distance -
+        wall_m) and (leaf distance - leaf_m); < 0: too close."""
+        wall, leaf = self.distances_m(x_m, y_m, phi_rad, opening)
+        return min(wall - self.wall_m, leaf - self.leaf_m)
 
 
 def _point_box_m(p: tuple[float, float], half: tuple[float, float]) -> float:
@@ -199,10 +205,11 @@ class CourseCorrector:
 
     def _clearances(self, headings: np.ndarray, openings: np.ndarray, theta3s: np.ndarray,
                     travels: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        """(candidates, 2): the clearance (`FreeSpace.clearance_m`) of the footprint one step
-        and `lookahead_m` along each candidate (-inf: not a candidate)."""
+        """(candidates, 3): the clearance (`FreeSpace.clearance_m`) of the footprint one step
+        and `lookahead_m` along each candidate, and its least distance one step along (-inf:
+        not a candidate)."""
         space = self.free_space
-        out = np.full(headings.shape + (2,), -np.inf)
+        out = np.full(headings.shape + (3,), -np.inf)
         for k in np.flatnonzero(candidates):
             h = float(headings[k])
             near = (float(openings[k]), float(theta3s[k]))
@@ -211,7 +218,10 @@ class CourseCorrector:
                 ahead = min(ahead, float(travels[k]))
                 px, py = cx - ahead * math.sin(h), cy + ahead * math.cos(h)
                 sol = self.model.inverse(px, py, h, near=near)
-                out[k, j] = space.clearance_m(px, py, h, near[0] if sol is None else sol[0])
+                wall, leaf = space.distances_m(px, py, h, near[0] if sol is None else sol[0])
+                out[k, j] = min(wall - space.wall_m, leaf - space.leaf_m)
+                if j == 0:
+                    out[k, 2] = min(wall, leaf)
         return out
 
     def _free(self, opening: float, theta3: float, heading: float, headings: np.ndarray,
@@ -225,11 +235,11 @@ class CourseCorrector:
         x, y = _platform_xy(self.model, opening, theta3, heading)
         now = space.clearance_m(x, y, heading, opening)
         clear = self._clearances(headings, openings, theta3s, travels, candidates)
-        least = clear.min(axis=1)
+        least = clear[:, :2].min(axis=1)
         ok = least >= min(0.0, now) - 1e-6
         if ok.any():
             return ok
-        untouched = clear[:, 0] > -min(space.wall_m, space.leaf_m)    # a clearance of 0 m
+        untouched = clear[:, 2] > 0.0
         if not untouched.any():
             return ok
         best = float(np.max(least[untouched]))

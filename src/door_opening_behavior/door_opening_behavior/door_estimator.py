@@ -78,8 +78,10 @@ COURSE_REACH_MARGIN_M = 0.06
 # Within this band outside that margin the corrected drive slows, to this speed at the margin.
 COURSE_SLOW_BAND_M = 0.1
 COURSE_SLOW_SPEED_MPS = 0.2
-# And the base footprint this far from the wall plane and from the door leaf.
-COURSE_CLEARANCE_M = 0.05
+# And the base footprint this far from the wall plane, and further from the door leaf: near the
+# reach the simulated door ran up to 6 deg ahead of its estimate, 0.1 m at the human leaf's edge.
+COURSE_WALL_CLEARANCE_M = 0.05
+COURSE_LEAF_CLEARANCE_M = 0.1
 # The magnet's pull-off force when door_opener is not told (sim_world's breakaway_force_n).
 MAGNET_HOLD_FORCE_N = 150.0
 
@@ -542,7 +544,8 @@ def course_guards(model: DoorModel | DrawerModel, robot: RobotProfile,
     leaf = None if model.kind != 'door' else (leaf_width_m or model.radius_m + 0.05)
     return dict(max_curvature_per_m=COURSE_CURVATURE_PER_M,
                 mount_m=(robot.mount_x_m, robot.mount_y_m), room_m=COURSE_ROOM_M,
-                free_space=FreeSpace(robot, COURSE_CLEARANCE_M, leaf, COURSE_CLEARANCE_M),
+                free_space=FreeSpace(robot, COURSE_WALL_CLEARANCE_M, leaf,
+                                     COURSE_LEAF_CLEARANCE_M),
                 reach_margin_m=COURSE_REACH_MARGIN_M)
 
 
@@ -722,8 +725,7 @@ def _grasp_refusal(profile: ObjectProfile, robot: RobotProfile, plan: TrialPlan,
     else:
         why = (f'{drive} is predicted to open {_opening_text(pred.max_opening, unit)}, short of '
                f'the target {_opening_text(plan.success_target, unit)} ({plan.limit_reason})')
-        corrected = corrected_drive(model, theta3_0, gamma, math.inf,
-                                    **course_guards(model, robot, profile.leaf_width_m))
+        corrected = _guarded_drive(profile, robot, theta3_0, gamma)
         corrected_success = corrected.max_opening >= plan.success_target - 1e-9
         if course_correction and corrected_success:
             return None

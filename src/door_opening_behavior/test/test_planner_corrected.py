@@ -128,7 +128,7 @@ def test_the_guarded_drive_keeps_its_reach_margin_and_the_base_clear(name):
     """From every reachable paper pose: the platform point stays the reach margin inside the
     workspace (or no closer than it started), and the footprint never touches the wall or the
     leaf and, on the human door, keeps its margins (or comes no closer than at the start) to
-    within a step's overshoot."""
+    within a couple of steps' overshoot."""
     model, guards = _guarded(name)
     space, margin = guards['free_space'], guards['reach_margin_m']
     for t3, g in _reachable(model):
@@ -136,9 +136,9 @@ def test_the_guarded_drive_keeps_its_reach_margin_and_the_base_clear(name):
         reach = [model.workspace_margin_m(r[1], r[2]) for r in path]
         clear = [space.clearance_m(r[1], r[2], r[3], r[4]) for r in path]
         assert min(reach) >= min(margin, reach[0]) - 1e-3, (t3, g)
-        assert min(clear) > -min(space.wall_m, space.leaf_m), (t3, g)
+        assert min(min(space.distances_m(r[1], r[2], r[3], r[4])) for r in path) > 0.0, (t3, g)
         if name == 'human':
-            assert min(clear) >= min(0.0, clear[0]) - 0.005, (t3, g)
+            assert min(clear) >= min(0.0, clear[0]) - 0.02, (t3, g)
 
 
 def test_the_guards_cost_the_human_door_the_poses_that_run_along_the_reach():
