@@ -9,6 +9,7 @@ name (`register_drive_strategy`), chosen with `SequencerConfig.drive_strategy`.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 from door_opening_behavior.approach import Pose2D
@@ -95,6 +96,7 @@ class CourseCorrection(StraightLine):
     def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
         super().__init__(plan, config)
         self._step: CourseStep | None = None
+        self._motion = Pose2D(0.0, 0.0, 0.0)
 
     @classmethod
     def refuses(cls, plan: TrialPlan) -> str | None:
@@ -104,19 +106,26 @@ class CourseCorrection(StraightLine):
 
     def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
         self._step = None if estimate is None else self.plan.course(motion, path_m)
+        self._motion = motion
 
     def top_speed_mps(self) -> float:
         top = super().top_speed_mps()
         return top if self._step is None else min(top, self._step.speed_limit_mps)
 
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
-        return None if self._step is None else self._step.room_m
+        """The chosen heading's room, less the way from the motion it was chosen at to
+        `motion` (where the base may be by now: on late odometry the drive does not steer
+        on blind into the arm's reach)."""
+        if self._step is None:
+            return None
+        return self._step.room_m - math.hypot(motion.x_m - self._motion.x_m,
+                                              motion.y_m - self._motion.y_m)
 
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
         step = self._step
         if step is None:
             return super().limit_reason(motion, path_m, margin_m)
-        if step.room_m <= margin_m:
+        if self.room_m(motion, path_m) <= margin_m:
             return (f'kinematic limit ({step.limit}): braking {path_m:.3f} m into the corrected '
                     'drive to stay inside the arm workspace')
         return None

@@ -96,6 +96,9 @@ def test_course_correction_plans_its_speed_from_the_room_and_the_load_limit():
     s.update(AHEAD, 0.3, DoorEstimate(0.6))
     assert s.room_m(AHEAD, 0.3) == 0.25
     assert s.top_speed_mps() == 0.4
+    # odometry late: the base may be 0.1 m on by now, and that much of the room is gone
+    assert s.room_m(Pose2D(0.4, 0.0, 0.0), 0.3) == pytest.approx(0.15)
+    assert 'fake stop' in s.limit_reason(Pose2D(0.5, 0.0, 0.0), 0.3, margin_m=0.1)
     s.update(AHEAD, 0.3, None)
     assert s.room_m(AHEAD, 0.3) is None and s.top_speed_mps() == 1.0
 
