@@ -9,6 +9,18 @@ one. "Best": among headings that are predicted to reach the target opening, the 
 there soonest; if none does, the one predicted to open furthest. Holding the current heading is
 always a candidate, so the predicted result never gets worse than driving straight on.
 
+Guards keep the drive where the real base can follow it. `room_m` and `reach_margin_m`: a
+heading is a candidate only while its straight prediction leaves `room_m` of travel before the
+platform point comes within `reach_margin_m` of the arm's workspace edge, so the base can still
+brake (and the odometry's lag is covered) wherever the re-planning leads; without them the best
+heading runs along the arm's reach and a real base, a tick late, stretches the arm and tears
+the grasp off (already inside the margin, only headings that lead out of it are candidates).
+`free_space` (`FreeSpace`): the base footprint, one step and `lookahead_m` ahead along the
+heading, keeps its margin in front of the wall plane and from the door leaf at the opening
+predicted there (a heading may come no closer than the base already is, where a start pose sits
+inside the margin). With no candidate left the corrector answers `LIMIT_NO_HEADING`: the drive
+brakes.
+
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
 direction), or, with `mount_m`, as a base turning about a point the theta4 axis sits off (a
 turn then also swings the platform point sideways). ROS-free. `corrected_drive` predicts the
@@ -29,11 +41,66 @@ from door_opening_behavior.kinematics import (
     DoorModel,
     DrawerModel,
     Prediction,
+    RobotProfile,
 )
-from door_opening_behavior.planner import PAPER_ANGLES_RAD
+from door_opening_behavior.planner import PAPER_ANGLES_RAD, _segment_hits_box
 
 LIMIT_TARGET = 'target_reached'   # the corrected drive reached its target opening
+# no heading keeps the braking room and the base's clearance from the wall and the leaf
+LIMIT_NO_HEADING = 'no_free_heading'
 _SHUT_TOLERANCE = 1e-9            # an opening this far below shut is still shut (rounding)
+
+
+@dataclass(frozen=True)
+class FreeSpace:
+    """What the corrected drive keeps the base footprint clear of, and by how much: the wall
+    plane y = 0 (the shut door lies in it) and, for a door, its leaf from the hinge to the free
+    edge at the opening."""
+
+    robot: RobotProfile
+    wall_m: float = 0.05
+    leaf_width_m: float | None = None     # None: no leaf to keep clear of (a drawer)
+    leaf_m: float = 0.05
+    lookahead_m: float = 0.3
+
+    def distances_m(self, x_m: float, y_m: float, phi_rad: float,
+                    opening: float) -> tuple[float, float]:
+        """(wall, leaf): how far the footprint at platform pose (x, y, phi) is from the wall
+        plane and, with a leaf at `opening` rad, from the leaf (0 where it crosses the
+        footprint; inf without a leaf)."""
+        corners = self.robot.footprint(x_m, y_m, phi_rad)
+        wall = float(np.min(corners[..., 1]))
+        if self.leaf_width_m is None:
+            return wall, math.inf
+        bx, by, yaw = self.robot.base_pose(x_m, y_m, phi_rad)
+        c, s = math.cos(yaw), math.sin(yaw)
+        half = (self.robot.footprint_length_m / 2, self.robot.footprint_width_m / 2)
+        tip = (self.leaf_width_m * math.cos(opening), self.leaf_width_m * math.sin(opening))
+        ends = [(c * (px - bx) + s * (py - by), -s * (px - bx) + c * (py - by))
+                for px, py in ((0.0, 0.0), tip)]
+        if bool(_segment_hits_box(np.array(ends[0]), np.array(ends[1]), *half)):
+            return wall, 0.0
+        box = [(sx * half[0], sy * half[1]) for sx in (-1, 1) for sy in (-1, 1)]
+        return wall, min(min(_point_box_m(p, half) for p in ends),
+                         min(_point_segment_m(q, ends[0], ends[1]) for q in box))
+
+    def clearance_m(self, x_m: float, y_m: float, phi_rad: float, opening: float) -> float:
+        """How far the footprint stays outside its margins: the smaller of (wall distance -
+        wall_m) and (leaf distance - leaf_m); < 0: too close."""
+        wall, leaf = self.distances_m(x_m, y_m, phi_rad, opening)
+        return min(wall - self.wall_m, leaf - self.leaf_m)
+
+
+def _point_box_m(p: tuple[float, float], half: tuple[float, float]) -> float:
+    return math.hypot(max(abs(p[0]) - half[0], 0.0), max(abs(p[1]) - half[1], 0.0))
+
+
+def _point_segment_m(q: tuple[float, float], a: tuple[float, float],
+                     b: tuple[float, float]) -> float:
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    t = ((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / max(dx * dx + dy * dy, 1e-12)
+    t = min(1.0, max(0.0, t))
+    return math.hypot(q[0] - a[0] - t * dx, q[1] - a[1] - t * dy)
 
 
 @dataclass(frozen=True)
@@ -45,6 +112,7 @@ class Heading:
     travel_to_target_m: float   # nan if that heading is predicted not to reach the target
     travel_m: float             # where that straight prediction ends
     limit: str
+    room_m: float = math.inf    # travel left on that straight before the corrector's room_m
 
 
 class CourseCorrector:
@@ -52,14 +120,22 @@ class CourseCorrector:
 
     def __init__(self, model: DoorModel | DrawerModel, target: float | None = None,
                  replan_step_m: float = 0.02, max_curvature_per_m: float = 2.0,
-                 headings: int = 41, mount_m: tuple[float, float] = (0.0, 0.0)) -> None:
+                 headings: int = 41, mount_m: tuple[float, float] = (0.0, 0.0),
+                 room_m: float = 0.0, free_space: FreeSpace | None = None,
+                 reach_margin_m: float = 0.0) -> None:
         """`mount_m`: the theta4 axis in the base's own frame (x forward, y left) relative to
         the point the base turns about. (0, 0) is the paper's unicycle at the platform point;
         otherwise a turn also swings the platform point sideways, and every candidate heading
-        is judged from where that swing leaves it."""
-        if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1):
-            raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1')
+        is judged from where that swing leaves it. `room_m`, `free_space`, `reach_margin_m`:
+        the guards (module docstring); 0 and None: none."""
+        if not (replan_step_m > 0 and max_curvature_per_m >= 0 and headings >= 1
+                and room_m >= 0 and reach_margin_m >= 0):
+            raise ValueError('replan_step_m > 0, max_curvature_per_m >= 0, headings >= 1, '
+                             'room_m >= 0, reach_margin_m >= 0')
         self.model = model
+        self.room_m = float(room_m)
+        self.reach_margin_m = float(reach_margin_m)
+        self.free_space = free_space
         self.mount_m = (float(mount_m[0]), float(mount_m[1]))
         self.target = model.success_rad if target is None else float(target)
         self.replan_step_m = float(replan_step_m)
@@ -77,6 +153,27 @@ class CourseCorrector:
         to_target = self._travel_to_target(pred, openings, theta3s, headings)
         pred.max_opening[bad] = -np.inf
         to_target[bad] = np.nan
+        room = pred.travel_m.copy()
+        if self.reach_margin_m > 0.0:
+            room = np.minimum(room, self._reach_room(openings, theta3s, headings))
+        allowed = ~bad & (room >= self.room_m)
+        if self.reach_margin_m > 0.0 and not allowed.any():
+            # already inside the reach margin: the headings that lead out of it again
+            x, y = _platform_xy(self.model, opening, theta3, heading)
+            now = self.model.workspace_margin_m(x, y)
+            ahead = np.array([self._margin_ahead(openings[k], theta3s[k], headings[k])
+                              for k in range(len(headings))])
+            allowed = ~bad & (ahead > now + 1e-6) & (pred.travel_m >= self.room_m)
+            # their room: to the workspace's very edge, so the speed planned from it slows
+            edge = self._reach_room(openings, theta3s, headings, 0.0)
+            room = np.where(allowed, np.minimum(pred.travel_m, edge), room)
+        if self.free_space is not None:
+            allowed &= self._free(opening, theta3, heading, headings, openings, theta3s,
+                                  pred.travel_m, allowed)
+        if not allowed.any():
+            return Heading(float(heading), opening, math.nan, 0.0, LIMIT_NO_HEADING, 0.0)
+        pred.max_opening[~allowed] = -np.inf
+        to_target[~allowed] = np.nan
         reach = np.isfinite(to_target)
         if reach.any():
             k = int(np.argmin(np.where(reach, to_target, np.inf)))
@@ -86,7 +183,67 @@ class CourseCorrector:
             ties = np.where(pred.max_opening >= best - 1e-12, -pred.travel_m, np.inf)
             k = int(np.argmin(ties))
         return Heading(float(headings[k]), float(pred.max_opening[k]), float(to_target[k]),
-                       float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])])
+                       float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])],
+                       float(room[k]) - self.room_m)
+
+    def _reach_room(self, openings: np.ndarray, theta3s: np.ndarray, headings: np.ndarray,
+                    margin_m: float | None = None) -> np.ndarray:
+        """Per candidate: the straight travel before the platform point comes within
+        `margin_m` (default `reach_margin_m`) of the arm's workspace edge (0 where it already
+        is)."""
+        margin = self.reach_margin_m if margin_m is None else margin_m
+        out = np.zeros(headings.shape)
+        for k, h in enumerate(headings):
+            x, y = _platform_xy(self.model, float(openings[k]), float(theta3s[k]), float(h))
+            out[k] = _travel_to_margin(self.model, x, y, float(h), margin)
+        return out
+
+    def _margin_ahead(self, opening: float, theta3: float, heading: float) -> float:
+        x, y = _platform_xy(self.model, float(opening), float(theta3), float(heading))
+        return self.model.workspace_margin_m(x - self.replan_step_m * math.sin(heading),
+                                             y + self.replan_step_m * math.cos(heading))
+
+    def _clearances(self, headings: np.ndarray, openings: np.ndarray, theta3s: np.ndarray,
+                    travels: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        """(candidates, 3): the clearance (`FreeSpace.clearance_m`) of the footprint one step
+        and `lookahead_m` along each candidate, and its least distance one step along (-inf:
+        not a candidate)."""
+        space = self.free_space
+        out = np.full(headings.shape + (3,), -np.inf)
+        for k in np.flatnonzero(candidates):
+            h = float(headings[k])
+            near = (float(openings[k]), float(theta3s[k]))
+            cx, cy = _platform_xy(self.model, near[0], near[1], h)
+            for j, ahead in enumerate((self.replan_step_m, space.lookahead_m)):
+                ahead = min(ahead, float(travels[k]))
+                px, py = cx - ahead * math.sin(h), cy + ahead * math.cos(h)
+                sol = self.model.inverse(px, py, h, near=near)
+                wall, leaf = space.distances_m(px, py, h, near[0] if sol is None else sol[0])
+                out[k, j] = min(wall - space.wall_m, leaf - space.leaf_m)
+                if j == 0:
+                    out[k, 2] = min(wall, leaf)
+        return out
+
+    def _free(self, opening: float, theta3: float, heading: float, headings: np.ndarray,
+              openings: np.ndarray, theta3s: np.ndarray, travels: np.ndarray,
+              candidates: np.ndarray) -> np.ndarray:
+        """Of the `candidates`, those that keep the free space's margins one step and
+        `lookahead_m` ahead, or come no closer than the base already is; where none does (a
+        drive that must pass inside the margin), the clearest of those whose next step still
+        touches nothing."""
+        space = self.free_space
+        x, y = _platform_xy(self.model, opening, theta3, heading)
+        now = space.clearance_m(x, y, heading, opening)
+        clear = self._clearances(headings, openings, theta3s, travels, candidates)
+        least = clear[:, :2].min(axis=1)
+        ok = least >= min(0.0, now) - 1e-6
+        if ok.any():
+            return ok
+        untouched = clear[:, 2] > 0.0
+        if not untouched.any():
+            return ok
+        best = float(np.max(least[untouched]))
+        return untouched & (least >= best - 1e-6)
 
     def _swung_states(self, opening: float, theta3: float,
                       heading: float) -> tuple[np.ndarray, np.ndarray]:
@@ -121,6 +278,27 @@ def _platform_xy(model, opening: float, theta3: float, heading: float) -> tuple[
     theta4 = heading - opening - theta3 if model.kind == 'door' else heading - theta3
     x, y, _ = model.forward(opening, theta3, theta4)
     return x, y
+
+
+def _travel_to_margin(model, x: float, y: float, heading: float, margin_m: float) -> float:
+    """Straight travel from platform point (x, y) along `heading` before the point is within
+    `margin_m` of the arm's workspace edge (`workspace_margin_m`; 0 if it already is)."""
+    if model.workspace_margin_m(x, y) < margin_m:
+        return 0.0
+    ux, uy = -math.sin(heading), math.cos(heading)
+    if model.kind == 'drawer':         # |x + s ux| reaches arm_m - margin
+        if abs(ux) < 1e-12:
+            return math.inf
+        return max((math.copysign(model.arm.arm_m - margin_m, ux) - x) / ux, 0.0)
+    b = x * ux + y * uy
+    rr = x * x + y * y
+    outer = model.outer_m - margin_m
+    travel = -b + math.sqrt(max(b * b - (rr - outer * outer), 0.0))
+    inner = model.inner_m + margin_m
+    disc = b * b - (rr - inner * inner)
+    if disc >= 0.0 and b < 0.0:
+        travel = min(travel, max(-b - math.sqrt(disc), 0.0))
+    return travel
 
 
 def _swing(heading: float, delta: float, mount_m: tuple[float, float]) -> tuple[float, float]:
@@ -172,12 +350,15 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
                     target: float | None = None, replan_step_m: float = 0.02,
                     max_curvature_per_m: float = 2.0, headings: int = 41,
                     max_travel_m: float = 8.0,
-                    mount_m: tuple[float, float] = (0.0, 0.0)) -> CorrectedResult:
+                    mount_m: tuple[float, float] = (0.0, 0.0), room_m: float = 0.0,
+                    free_space: FreeSpace | None = None,
+                    reach_margin_m: float = 0.0) -> CorrectedResult:
     """Simulate the re-planned drive from the grasp at (theta3_0, gamma) to the target opening
     (each step: turn onto the chosen heading, swinging the platform point by `mount_m`, then
-    drive straight)."""
+    drive straight), under the corrector's guards `room_m`, `free_space` and
+    `reach_margin_m`."""
     corrector = CourseCorrector(model, target, replan_step_m, max_curvature_per_m, headings,
-                                mount_m)
+                                mount_m, room_m, free_space, reach_margin_m)
     target = corrector.target
     opening, theta3, heading = 0.0, float(theta3_0), float(gamma)
     x, y, _ = model.start_pose(theta3_0, gamma)
@@ -190,12 +371,14 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
             limit = LIMIT_TARGET
             break
         choice = corrector.choose(opening, theta3, heading)
-        if choice.predicted_max <= opening + 1e-9:
+        if choice.predicted_max <= opening + 1e-9 or choice.room_m <= 0.0:
             limit = choice.limit
             break
         if np.isfinite(choice.travel_to_target_m) and \
                 choice.travel_to_target_m <= replan_step_m:
             step, final = choice.travel_to_target_m, True
+        elif choice.room_m <= replan_step_m:
+            step, final = choice.room_m, True
         elif choice.travel_m <= replan_step_m:
             # The straight prediction ends within this step: stop at its end, with its reason.
             step, final = choice.travel_m, True
