@@ -94,8 +94,9 @@ class PhysicsConfig:
     magnet_edge_margin_m: float = MAGNET_RADIUS_M / 2   # face centre this far inside the edge
     magnet_tilt_rad: float = 0.26         # the mount's swivel (door_opener's max_hand_tilt_rad)
     # The weld of the grasp: the mount's rubber bushing gives a little (an arm carrying on a
-    # few mm after the magnet stuck loads it with some 30 N, not a peel that tears it off).
-    grasp_solref: tuple[float, float] = (0.02, 1.0)
+    # millimetre after the magnet stuck loads it with some 60-90 N, not a peel that tears it
+    # off; softer, the pulled drawer rings on it and lets go early in the paper's procedure).
+    grasp_solref: tuple[float, float] = (0.01, 1.0)
     breakaway_force_n: float = 150.0
     breakaway_torque_nm: float = 50.0
     weak_magnet_factor: float = 0.1

@@ -287,7 +287,7 @@ def test_an_arm_carrying_on_a_few_millimetres_after_the_magnet_stuck_does_not_te
     (the grasp weld's `grasp_solref`) takes up those millimetres; a centimetre still tears."""
     rate_radps = 0.036                        # ~20 mm/s at the magnet, the search's speed
     for sign in (1.0, -1.0):
-        for steps, holds in ((100, True), (500, False)):     # ~2 mm, ~10 mm
+        for steps, holds in ((60, True), (500, False)):      # ~1.2 mm, ~10 mm
             world = grasped_world(theta3_deg=30.0, gamma_deg=60.0)
             joint = 'base_yaw_joint'
             start = world.arm.motor_angle_rad(joint)
