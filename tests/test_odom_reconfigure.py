@@ -69,8 +69,9 @@ def test_trials_across_base_bridge_reconfigures(procs, probe, tmp_path):
     door = auto.grasp_pose.inverse()     # door pose in odom: the grasp pose is the spawn pose
     stack = FullStack(
         procs, probe, tmp_path,
+        # no grasp search: the stale trial's grasp fails without sweeping the arm through air
         door_opener={'object_profile': 'human', 'door_x_m': door.x_m, 'door_y_m': door.y_m,
-                     'door_yaw_rad': door.yaw_rad},
+                     'door_yaw_rad': door.yaw_rad, 'grasp_search_along_m': 0.0},
         # homing would pull the magnet off the plate
         extra={'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': auto.theta3_0_rad,
                              'start_gamma_rad': auto.gamma_rad, 'homed_at_start': True}},
