@@ -18,18 +18,15 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from atrv_bringup.description import load_bringup
-from atrv_common.config_files import config_file
 from atrv_common.profiles import load_objects
 from atrv_trials.trial_runner import _LATCHED, TrialRunner
-from atrv_trials.trial_stack import BRINGUP_VARIANT, SimStack, StackError, stack_parameters
+from atrv_trials.trial_stack import StackError, bench_stack
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import yaw_from_quaternion
 from door_opening_behavior.kinematics import success_threshold
@@ -42,16 +39,8 @@ DEFAULT_SETTINGS = ('0,0,0,0', '0.01,0.02,0.001,0.002', '0.015,0.03,0.002,0.005'
 
 def one_trial(setting: tuple[float, ...], out: Path, timeout_s: float,
               opener: dict[str, object] | None = None) -> dict[str, object]:
-    params_file = config_file('sim.yaml')
-    params = stack_parameters(params_file, {'door_opener': {'object_profile': 'human',
-                                                            **(opener or {})},
-                                            'sim_world': dict(zip(SLIP_NAMES, setting))},
-                              out / 'dev')
-    bringup = load_bringup(BRINGUP_VARIANT)
-    bringup = replace(bringup, nodes=tuple(n for n in bringup.nodes
-                                           if n.name != 'trial_recorder'))
-    stack = SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
-                     bringup=bringup, cwd=Path.cwd())
+    stack = bench_stack(out, {'door_opener': {'object_profile': 'human', **(opener or {})},
+                              'sim_world': dict(zip(SLIP_NAMES, setting))})
     target = success_threshold(load_objects()['human'])
     lock = threading.Lock()
     truth: list[tuple[float, Pose2D, float]] = []
@@ -91,11 +80,8 @@ def one_trial(setting: tuple[float, ...], out: Path, timeout_s: float,
         t_start = runner.start_asked_s
         if not ok:
             raise StackError('door_opener', f'refused: {message}')
-        while runner.result_stamp <= t_start:
-            stack.check_alive()
-            if time.monotonic() - t_start > timeout_s:
-                raise StackError('door_opener', f'no result within {timeout_s:.0f} s')
-            time.sleep(0.05)
+        if not runner.wait_result_after(t_start, timeout_s, stack.check_alive):
+            raise StackError('door_opener', f'no result within {timeout_s:.0f} s')
         kv = {v.key: v.value for v in runner.result.values}
         with lock:
             entered = [(t, p) for t, p in phases if t >= t_start]

@@ -20,22 +20,14 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from atrv_bringup.description import load_bringup
-from atrv_common.config_files import config_file
 from atrv_common.profiles import load_objects
 from atrv_trials.trial_runner import _LATCHED, TrialRunner
-from atrv_trials.trial_stack import (
-    BRINGUP_VARIANT,
-    SimStack,
-    StackError,
-    stack_parameters,
-)
+from atrv_trials.trial_stack import StackError, bench_stack
 from door_opening_behavior.kinematics import success_threshold
 
 
@@ -45,16 +37,7 @@ def one_trial(name: str, out: Path, timeout_s: float,
     with its wall-clock time since the start service answered) and `success_truth_s` (the
     ground truth passing the target, since the start). `door_opener`: parameters set over
     sim.yaml's."""
-    repo = Path.cwd()
-    params_file = config_file('sim.yaml')
-    params = stack_parameters(params_file,
-                              {'door_opener': {**(door_opener or {}), 'object_profile': name}},
-                              out / 'dev')
-    bringup = load_bringup(BRINGUP_VARIANT)
-    bringup = replace(bringup, nodes=tuple(n for n in bringup.nodes
-                                           if n.name != 'trial_recorder'))
-    stack = SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
-                     bringup=bringup, cwd=repo)
+    stack = bench_stack(out, {'door_opener': {**(door_opener or {}), 'object_profile': name}})
     profile = load_objects()[name]
     joint = 'drawer_slide' if profile.kind == 'drawer' else 'door_hinge'
     target = success_threshold(profile)
@@ -79,11 +62,8 @@ def one_trial(name: str, out: Path, timeout_s: float,
         t_start = runner.start_asked_s
         if not ok:
             raise StackError('door_opener', f'refused: {message}')
-        while runner.result_stamp <= t_start:
-            stack.check_alive()
-            if time.monotonic() - t_start > timeout_s:
-                raise StackError('door_opener', f'no result within {timeout_s:.0f} s')
-            time.sleep(0.05)
+        if not runner.wait_result_after(t_start, timeout_s, stack.check_alive):
+            raise StackError('door_opener', f'no result within {timeout_s:.0f} s')
         t_result = runner.result_stamp
         kv = {v.key: v.value for v in runner.result.values}
         with lock:

@@ -25,16 +25,13 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 
-from atrv_bringup.description import load_bringup
-from atrv_common.config_files import config_file
 from atrv_trials.trial_runner import TrialRunner
-from atrv_trials.trial_stack import BRINGUP_VARIANT, SimStack, StackError, stack_parameters
+from atrv_trials.trial_stack import StackError, bench_stack
 
 
 def gaps(times: list[float]) -> list[float]:
@@ -62,14 +59,7 @@ def main() -> int:
     sim: list[tuple[float, float, int, float, float]] = []  # arrival, RTF, overruns, gaps
     with tempfile.TemporaryDirectory(prefix='bench_odom_timing_') as tmp:
         out = Path(tmp)
-        params_file = config_file('sim.yaml')
-        params = stack_parameters(params_file, {'door_opener': {'object_profile': args.object}},
-                                  out / 'dev')
-        bringup = load_bringup(BRINGUP_VARIANT)
-        bringup = replace(bringup, nodes=tuple(n for n in bringup.nodes
-                                               if n.name != 'trial_recorder'))
-        stack = SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
-                         bringup=bringup, cwd=Path.cwd())
+        stack = bench_stack(out, {'door_opener': {'object_profile': args.object}})
         runner = None
         try:
             runner = TrialRunner(stack.allocate(), name='bench_odom_timing')
@@ -100,9 +90,7 @@ def main() -> int:
             if not ok:
                 raise StackError('door_opener', f'refused: {message}')
             t_start = time.monotonic()
-            while runner.result_stamp <= t_start and time.monotonic() - t_start < args.seconds:
-                stack.check_alive()
-                time.sleep(0.1)
+            runner.wait_result_after(t_start, args.seconds, stack.check_alive, poll_s=0.1)
             t_end = time.monotonic()
             kv = {v.key: v.value for v in runner.result.values} if runner.result else {}
         except StackError as exc:

@@ -140,6 +140,19 @@ class TrialRunner(SpunNode):
                 on_wait(message)
             time.sleep(poll_s)
 
+    def wait_result_after(self, t_s: float, timeout_s: float,
+                          while_waiting: Callable[[], None] | None = None,
+                          poll_s: float = 0.05) -> bool:
+        """Wait for a result that arrived after `t_s` (monotonic) for at most `timeout_s`
+        from then; `while_waiting` runs at every poll (e.g. to raise if the stack died)."""
+        while self.result_stamp <= t_s:
+            if while_waiting is not None:
+                while_waiting()
+            if time.monotonic() - t_s > timeout_s:
+                return False
+            time.sleep(poll_s)
+        return True
+
     def snapshot(self) -> tuple[str | None, float | None]:
         with self.lock:
             return self.phase, self.door_angle_rad

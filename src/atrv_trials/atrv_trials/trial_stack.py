@@ -20,7 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -287,3 +287,16 @@ def _ros_value(value: object) -> str:
             same = False
         return value if same and value else "'" + value.replace("'", "''") + "'"
     return str(value)
+
+
+def bench_stack(out: Path, overrides: Mapping[str, Mapping[str, Any]]) -> SimStack:
+    """A simulated stack on sim.yaml for a benchmark: `overrides` (part -> name -> value) over
+    the file's, devices and logs under `out`, and no trial_recorder (a benchmark reads the
+    topics itself)."""
+    params_file = config_file('sim.yaml')
+    params = stack_parameters(params_file, overrides, out / 'dev')
+    bringup = load_bringup(BRINGUP_VARIANT)
+    bringup = replace(bringup, nodes=tuple(n for n in bringup.nodes
+                                           if n.name != 'trial_recorder'))
+    return SimStack(log_dir=out / 'logs', params_file=params_file, overrides=params,
+                    bringup=bringup, cwd=Path.cwd())
