@@ -20,6 +20,8 @@ from door_opening_behavior.input_watch import HEALTHY, InputHealth
 from door_opening_behavior.sequencer import Observation, OdomSample
 
 JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
+# the fake plan's grasp angles
+TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
 
 
 E_STOP_REFUSAL = 'e-stop is latched: refused; the magnet and the clutches hold their state'

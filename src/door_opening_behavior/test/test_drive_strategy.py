@@ -5,7 +5,7 @@ the fake robot without any change to the sequencer."""
 import dataclasses
 
 import pytest
-from door_opener_fakes import FakeRobot, run
+from door_opener_fakes import TARGETS, FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.drive_strategy import (
@@ -25,7 +25,6 @@ from door_opening_behavior.sequencer import (
     TrialPlan,
 )
 
-TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
 RAD_PER_M = 2.0          # fake door: opening = 2 rad per metre of travel
 AHEAD = Pose2D(0.3, 0.0, 0.0)
 

@@ -11,7 +11,7 @@ import dataclasses
 import math
 
 import pytest
-from door_opener_fakes import FakeRobot, run
+from door_opener_fakes import TARGETS, FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.grasp_search import (
@@ -31,7 +31,6 @@ from door_opening_behavior.sequencer import (
     TrialPlan,
 )
 
-TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
 RAD_PER_M = 2.0
 
 

@@ -3,7 +3,7 @@ the table or the handler class is made, never a phase that silently does nothing
 of one trial never leaks into the next."""
 
 import pytest
-from door_opener_fakes import FakeRobot, run
+from door_opener_fakes import TARGETS, FakeRobot, run
 
 from door_opening_behavior.abort_cleanup import ABORT_STAGES
 from door_opening_behavior.approach import Pose2D
@@ -17,8 +17,6 @@ from door_opening_behavior.sequencer import (
     TrialPlan,
 )
 from door_opening_behavior.trial_state import AbortStage
-
-TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
 
 
 def test_the_wire_strings_of_the_phases():

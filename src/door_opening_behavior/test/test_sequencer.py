@@ -10,7 +10,7 @@ import dataclasses
 import math
 
 import pytest
-from door_opener_fakes import FakeRobot, run
+from door_opener_fakes import TARGETS, FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D, SmoothApproach
 from door_opening_behavior.phases import BACKOFF_TOLERANCE_M
@@ -24,7 +24,6 @@ from door_opening_behavior.sequencer import (
     TrialPlan,
 )
 
-TARGETS = {'base_yaw_joint': 0.4, 'wrist_yaw_joint': 0.3, 'wrist_pitch_joint': 0.0}
 RAD_PER_M = 2.0          # fake door: opening = 2 rad per metre of travel
 
 
