@@ -28,15 +28,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from geometry_msgs.msg import Twist
-from stack import FullStack, sample_speed_mps
+from stack import FROM_GRASP, FROM_GRASP_NOT_READY, FullStack, placed_at_grasp, sample_speed_mps
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 from rosharness import WaitTimeout, wait_until
 
-START = '/door_opening/start_from_grasp'
-NOT_READY = ('not ready', 'no /odom', 'no plan from the grasp: arm joint angles unknown')
+START = FROM_GRASP
+NOT_READY = FROM_GRASP_NOT_READY
 INJECT_AT_MPS = 0.3
 STOPPED_MPS = 0.02
 CLEANUP_TIMEOUT_S = 5.0      # door_opener's abort_cleanup_timeout_s in the matrix
@@ -135,8 +135,7 @@ def matrix_stack(procs, probe, tmp_path: Path) -> FullStack:
         procs, probe, tmp_path, recorder=True,
         door_opener={'object_profile': 'human', 'drive_speed_mps': 0.5,
                      'drive_accel_mps2': 0.7, 'abort_cleanup_timeout_s': CLEANUP_TIMEOUT_S},
-        extra={'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': math.radians(30.0),
-                             'start_gamma_rad': math.radians(60.0), 'homed_at_start': True}},
+        extra=placed_at_grasp(),
     ).start()
 
 

@@ -182,6 +182,21 @@ class FullStack:
 CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
 
 
+FROM_GRASP = '/door_opening/start_from_grasp'
+# refusals of a start from the grasp that only mean "not yet" (inputs still coming up)
+FROM_GRASP_NOT_READY = ('not ready', 'no /odom',
+                        'no plan from the grasp: arm joint angles unknown')
+
+
+def placed_at_grasp(theta3_0_rad: float = math.radians(30.0),
+                    gamma_rad: float = math.radians(60.0)) -> dict[str, dict]:
+    """sim_world's overrides for a robot spawned with the magnet on the handle plate at the
+    paper's theta3(0) / gamma (a test that is not about the approach starts there, with
+    FROM_GRASP); homing would pull the magnet off the plate."""
+    return {'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': theta3_0_rad,
+                          'start_gamma_rad': gamma_rad, 'homed_at_start': True}}
+
+
 def sample_speed_mps(msg: JointState) -> float:
     """base_speed_mps of one ground-truth sample."""
     return base_speed_mps(dict(zip(msg.name, msg.position)), dict(zip(msg.name, msg.velocity)))

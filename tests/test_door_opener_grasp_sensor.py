@@ -56,7 +56,7 @@ def bring_up(procs, probe, tmp_path, **overrides):
     params.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
                    'doors_file': str(CONFIG / 'doors.yaml'),
                    'robot_file': str(CONFIG / 'robot.yaml'), 'arm_move_duration_s': 0.5,
-                   'release_settle_s': 0.2, 'approach_speed_mps': 0.5, **overrides})
+                   'release_settle_s': 0.2, 'approach_speed_mps': 1.0, **overrides})
     path = tmp_path / 'door_opener.yaml'
     path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': params}}))
     procs.start('door_opening_behavior', 'door_opener', params_file=path)
@@ -68,8 +68,8 @@ def bring_up(procs, probe, tmp_path, **overrides):
 
 def test_grasp_lost_in_drive_away_aborts_after_a_successful_trial(procs, probe, tmp_path):
     drivers, sensor, pose, phases, results = bring_up(procs, probe, tmp_path,
-                                                      drive_speed_mps=0.3,
-                                                      drive_accel_mps2=0.5)
+                                                      drive_speed_mps=0.5,
+                                                      drive_accel_mps2=0.7)
     # 1: the sensor holds throughout: success, and no blind-spot note (the sensor was heard).
     t0 = time.monotonic()
     start(probe)

@@ -31,7 +31,16 @@ from pathlib import Path
 import pytest
 import yaml
 from geometry_msgs.msg import Twist
-from stack import FullStack, at_rest, base_speed_mps, magnet_error_m, sample_speed_mps
+from stack import (
+    FROM_GRASP,
+    FROM_GRASP_NOT_READY,
+    FullStack,
+    at_rest,
+    base_speed_mps,
+    magnet_error_m,
+    placed_at_grasp,
+    sample_speed_mps,
+)
 from std_msgs.msg import Bool
 
 from atrv_common.profiles import load_objects
@@ -278,9 +287,13 @@ class _Repeat:
 
 
 def test_teleop_during_drive_away_takes_the_base_and_aborts(procs, probe, tmp_path):
-    stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
-    stack.start_trial()
-    t_drive = stack.wait_phase('drive_away', 90.0)
+    # from 30/60 at 1 m/s the drive could not stop inside the workspace: door_opener refuses
+    stack = FullStack(procs, probe, tmp_path,
+                      door_opener={'object_profile': 'human', 'drive_speed_mps': 0.8},
+                      extra=placed_at_grasp()).start()
+    ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY)
+    assert ok, message
+    t_drive = stack.wait_phase('drive_away', 15.0)
     stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.3,
                          3.0, 'the base pulling the door', after=t_drive)
     teleop_mps = 0.2
