@@ -213,6 +213,10 @@ door_opener:
     object_profile: human
     doors_file: ''              # '' = atrv_bringup's installed doors.yaml
     robot_file: ''              # '' = atrv_bringup's installed robot.yaml
+    # drive_away's stall check compares the commanded travel (wall clock) with odometry; a
+    # simulator starved of CPU on a loaded host runs below real time and its base falls
+    # behind the ramp by 0.2 m and more, so the simulated stack allows 0.25 m (robot: 0.15)
+    progress_tolerance_m: 0.25
     door_x_m: 1.0
     door_y_m: -1.5
     door_yaw_rad: 0.0
