@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_straight_stop import TICK_S, WorldRobot  # noqa: E402
+from bench_straight_stop import TICK_S, WorldRobot, reachable_poses  # noqa: E402
 
 from atrv_common.profiles import load_object, load_robot_geometry  # noqa: E402
 from atrv_sim.world import World, grasp_start_pose  # noqa: E402
@@ -29,8 +29,7 @@ from door_opening_behavior.door_estimator import (  # noqa: E402
     MAGNET_HOLD_FORCE_N,
     course_guards,
     plan_trial,  # noqa: E402
-    unreachable_reason,
-)
+    )
 from door_opening_behavior.kinematics import load_robot, model_for  # noqa: E402
 from door_opening_behavior.load import (  # noqa: E402
     MAGNET_LOAD_FRACTION,
@@ -40,7 +39,6 @@ from door_opening_behavior.load import (  # noqa: E402
     predicted_peak_force_n,
     speed_limits_mps,
 )
-from door_opening_behavior.planner import PAPER_ANGLES_RAD  # noqa: E402
 from door_opening_behavior.sequencer import Sequencer, SequencerConfig  # noqa: E402
 
 
@@ -102,20 +100,13 @@ def main() -> None:
           f'pose; success at {math.degrees(model.success_rad):.1f} deg')
     print(f"{'th3':>4} {'gam':>4} {'outcome':>8} {'true_deg':>8} {'peak_N':>6} {'model_N':>7} "
           f"{'touched':>10}  reason")
-    for t3 in PAPER_ANGLES_RAD:
-        for g in PAPER_ANGLES_RAD:
-            if args.poses and f'{math.degrees(t3):.0f}/{math.degrees(g):.0f}' not in args.poses:
-                continue
-            why = unreachable_reason(model, robot, t3, g)
-            if why:
-                print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} not run: {why}')
-                continue
-            res, opening, force, touched = run_pose(profile, geometry, robot, t3, g,
-                                                    args.speed, args.accel)
-            predicted = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
-            print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
-                  f'{opening:8.2f} {force:6.0f} {predicted:7.0f} {",".join(touched) or "-":>10}'
-                  f'  {res.reason[:70]}', flush=True)
+    for t3, g in reachable_poses(model, robot, args.poses):
+        res, opening, force, touched = run_pose(profile, geometry, robot, t3, g,
+                                                args.speed, args.accel)
+        predicted = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
+        print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
+              f'{opening:8.2f} {force:6.0f} {predicted:7.0f} {",".join(touched) or "-":>10}'
+              f'  {res.reason[:70]}', flush=True)
 
 
 if __name__ == '__main__':

@@ -138,6 +138,20 @@ def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, target=2.2, 
         bot.arm.peak_grasp_force_n
 
 
+def reachable_poses(model, robot, selection: list[str] | None):
+    """The paper's 16 (theta3(0), gamma) poses, or those named in `selection` ('60/0'), that
+    the base can take; a line for each one it cannot."""
+    for t3 in PAPER_ANGLES_RAD:
+        for g in PAPER_ANGLES_RAD:
+            if selection and f'{math.degrees(t3):.0f}/{math.degrees(g):.0f}' not in selection:
+                continue
+            why = unreachable_reason(model, robot, t3, g)
+            if why:
+                print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} not run: {why}')
+                continue
+            yield t3, g
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--speed', type=float, default=0.3)
@@ -158,22 +172,15 @@ def main() -> None:
     print(f"{'th3':>4} {'gam':>4} {'outcome':>8} {'short_mm':>8} {'short_deg':>9} "
           f"{'true_deg':>8} {'peak_N':>6}  reason")
     shorts = []
-    for t3 in PAPER_ANGLES_RAD:
-        for g in PAPER_ANGLES_RAD:
-            if args.poses and f'{math.degrees(t3):.0f}/{math.degrees(g):.0f}' not in args.poses:
-                continue
-            why = unreachable_reason(model, robot, t3, g)
-            if why:
-                print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} not run: {why}')
-                continue
-            res, short_m, short_deg, peak, force = run_pose(profile, geometry, robot, t3, g,
-                                                            args.speed, args.accel,
-                                                            None if args.success else 2.2,
-                                                            **config)
-            shorts.append(short_deg)
-            print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
-                  f'{short_m * 1000:8.2f} {short_deg:9.2f} {peak:8.2f} {force:6.0f}  '
-                  f'{res.reason[:70]}', flush=True)
+    for t3, g in reachable_poses(model, robot, args.poses):
+        res, short_m, short_deg, peak, force = run_pose(profile, geometry, robot, t3, g,
+                                                        args.speed, args.accel,
+                                                        None if args.success else 2.2,
+                                                        **config)
+        shorts.append(short_deg)
+        print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
+              f'{short_m * 1000:8.2f} {short_deg:9.2f} {peak:8.2f} {force:6.0f}  '
+              f'{res.reason[:70]}', flush=True)
     print(f'short of the limit from the grasp the base took: {min(shorts):.2f} to '
           f'{max(shorts):.2f} deg')
 
