@@ -38,13 +38,21 @@ def params_file(tmp_path, **overrides):
     return path
 
 
-def near_grasp(theta3=None, gamma=None, profile='human', back_m=0.3):
-    """A start pose a little behind the grasp pose, so the approach has work to do quickly."""
+def near_grasp(theta3=None, gamma=None, profile='human', ahead_m=0.6, side_m=0.03,
+               turn_rad=0.05):
+    """A start pose `ahead_m` along the grasp pose's heading and a little off it: the approach
+    backs the base into the grasp pose, so this is a short approach (about 3 s at 0.5 m/s).
+    A pose behind the grasp pose makes the approach loop round (seconds of approach)."""
     plan = plan_trial(load_objects(CONFIG / 'doors.yaml')[profile],
                       load_robot(CONFIG / 'robot.yaml'), DOOR, theta3, gamma,
                       speed_mps=1.0, accel_mps2=1.0)
-    g = plan.grasp_pose
-    return g.compose(Pose2D(-back_m, 0.1, 0.2)), plan
+    return plan.grasp_pose.compose(Pose2D(ahead_m, side_m, turn_rad)), plan
+
+
+def at_grasp(theta3=None, gamma=None):
+    """The stand-in base already on the grasp pose: the approach ends at once, for the tests
+    about what comes after it."""
+    return near_grasp(theta3, gamma, ahead_m=0.0, side_m=0.0, turn_rad=0.0)
 
 
 def bring_up(procs, probe, tmp_path, start_pose, **overrides):
@@ -81,7 +89,7 @@ def test_human_door_auto_succeeds_and_leaves_robot_safe(procs, probe, tmp_path):
 
 
 def test_teleop_and_e_stop_during_drive_away_abort_and_stop(procs, probe, tmp_path):
-    pose, _ = near_grasp()
+    pose, _ = at_grasp()
     drivers, phases, results, _ = bring_up(procs, probe, tmp_path, pose,
                                            drive_speed_mps=0.2, drive_accel_mps2=0.2)
     # -- teleop takes over mid drive-away
@@ -125,7 +133,7 @@ def test_teleop_and_e_stop_during_drive_away_abort_and_stop(procs, probe, tmp_pa
 
 def test_predicted_failure_reports_failure_and_ends_engaged(procs, probe, tmp_path):
     theta3, gamma = math.pi / 2, 0.0
-    pose, plan = near_grasp(theta3, gamma)
+    pose, plan = at_grasp(theta3, gamma)
     assert not plan.predicted_success
     drivers, _, results, _ = bring_up(procs, probe, tmp_path, pose,
                                       theta3_0=str(theta3), gamma=str(gamma))
@@ -137,7 +145,7 @@ def test_predicted_failure_reports_failure_and_ends_engaged(procs, probe, tmp_pa
 
 
 def test_abort_service_and_failed_reengage_are_reported(procs, probe, tmp_path):
-    pose, _ = near_grasp()
+    pose, _ = at_grasp()
     drivers, phases, results, _ = bring_up(procs, probe, tmp_path, pose,
                                            abort_cleanup_timeout_s=1.5)
     t0 = time.monotonic()
@@ -156,7 +164,7 @@ def test_abort_with_nothing_to_undo_still_publishes_its_result(procs, probe, tmp
     """Aborted in the approach (nothing grasped, clutches engaged, no request in flight), the
     clean-up is over inside the abort service's own callback; the result must still go out,
     or the recorder and door_trials wait for it in vain."""
-    pose, _ = near_grasp(back_m=3.0)      # seconds of approach at 0.5 m/s
+    pose, _ = near_grasp(ahead_m=-3.0, side_m=0.1, turn_rad=0.2)   # a loop: seconds of approach
     drivers, phases, results, _ = bring_up(procs, probe, tmp_path, pose)
     t0 = time.monotonic()
     start(probe)
