@@ -15,7 +15,9 @@ from __future__ import annotations
 import math
 import threading
 import time
+from pathlib import Path
 
+import yaml
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
@@ -23,10 +25,48 @@ from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from rosharness import latched_qos, wait_until
+from atrv_common.profiles import load_objects
+from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.door_estimator import plan_trial
+from door_opening_behavior.kinematics import load_robot
+from door_opening_behavior.sequencer import TrialPlan
+from rosharness import CONFIG, latched_qos, wait_until
 
 JOINTS = ('base_yaw_joint', 'wrist_yaw_joint', 'wrist_pitch_joint')
 ATTACHED_REPUBLISH_S = 1.0
+DOOR = Pose2D(1.0, -1.5, 0.0)
+FAST = {'arm_move_duration_s': 0.5, 'release_settle_s': 0.2, 'approach_speed_mps': 0.5}
+
+
+def opener_params_file(tmp_path: Path, **overrides) -> Path:
+    """door_opener's sim.yaml parameters with the door at DOOR and quick arm moves, plus
+    `overrides`, as a params file in `tmp_path`."""
+    base = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
+    base.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
+                 'doors_file': str(CONFIG / 'doors.yaml'),
+                 'robot_file': str(CONFIG / 'robot.yaml'), **FAST, **overrides})
+    path = tmp_path / 'door_opener.yaml'
+    path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': base}}))
+    return path
+
+
+def near_grasp(theta3: float | None = None, gamma: float | None = None,
+               profile: str = 'human', ahead_m: float = 0.6, side_m: float = 0.03,
+               turn_rad: float = 0.05) -> tuple[Pose2D, TrialPlan]:
+    """A start pose `ahead_m` along the grasp pose's heading and a little off it, with the
+    trial's plan: the approach backs the base into the grasp pose, so this is a short approach
+    (about 3 s at 0.5 m/s). A pose behind the grasp pose makes the approach loop round."""
+    plan = plan_trial(load_objects(CONFIG / 'doors.yaml')[profile],
+                      load_robot(CONFIG / 'robot.yaml'), DOOR, theta3, gamma,
+                      speed_mps=1.0, accel_mps2=1.0)
+    return plan.grasp_pose.compose(Pose2D(ahead_m, side_m, turn_rad)), plan
+
+
+def at_grasp(theta3: float | None = None,
+             gamma: float | None = None) -> tuple[Pose2D, TrialPlan]:
+    """The stand-in base already on the grasp pose: the approach ends at once, for the tests
+    about what comes after it."""
+    return near_grasp(theta3, gamma, ahead_m=0.0, side_m=0.0, turn_rad=0.0)
 
 
 class StandInDrivers:

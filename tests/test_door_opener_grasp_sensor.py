@@ -12,22 +12,16 @@ from __future__ import annotations
 import time
 
 import pytest
-import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
-from door_opener_standins import StandInDrivers, start
+from door_opener_standins import StandInDrivers, near_grasp, opener_params_file, start
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool, String
 
-from atrv_common.profiles import load_objects
-from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
-from door_opening_behavior.door_estimator import plan_trial
-from door_opening_behavior.kinematics import load_robot
-from rosharness import CONFIG, latched_qos, wait_until
+from rosharness import latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
-DOOR = Pose2D(1.0, -1.5, 0.0)
 
 
 class GraspSensor:
@@ -46,20 +40,11 @@ class GraspSensor:
 
 
 def bring_up(procs, probe, tmp_path, **overrides):
-    plan = plan_trial(load_objects(CONFIG / 'doors.yaml')['human'],
-                      load_robot(CONFIG / 'robot.yaml'), DOOR, None, None,
-                      speed_mps=1.0, accel_mps2=1.0)
-    pose = plan.grasp_pose.compose(Pose2D(-0.3, 0.1, 0.2))
+    pose, _ = near_grasp()
     drivers = StandInDrivers(probe.node, pose.x_m, pose.y_m, pose.yaw_rad)
     sensor = GraspSensor(probe.node, drivers)
-    params = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
-    params.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
-                   'doors_file': str(CONFIG / 'doors.yaml'),
-                   'robot_file': str(CONFIG / 'robot.yaml'), 'arm_move_duration_s': 0.5,
-                   'release_settle_s': 0.2, 'approach_speed_mps': 1.0, **overrides})
-    path = tmp_path / 'door_opener.yaml'
-    path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': params}}))
-    procs.start('door_opening_behavior', 'door_opener', params_file=path)
+    procs.start('door_opening_behavior', 'door_opener', params_file=opener_params_file(
+        tmp_path, approach_speed_mps=1.0, **overrides))
     phases = probe.subscribe('/door_opening/phase', String, latched_qos())
     results = probe.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
     phases.wait_for(lambda m: m.data == 'idle', 20.0, 'phase idle')

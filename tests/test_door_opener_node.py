@@ -9,55 +9,19 @@ import math
 import time
 
 import pytest
-import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
-from door_opener_standins import StandInDrivers, start
+from door_opener_standins import StandInDrivers, at_grasp, near_grasp, opener_params_file, start
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from atrv_common.profiles import load_objects
-from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.conversions import status_values
-from door_opening_behavior.door_estimator import plan_trial
-from door_opening_behavior.kinematics import load_robot
-from rosharness import CONFIG, latched_qos, wait_until
+from rosharness import latched_qos, wait_until
 
 pytestmark = pytest.mark.system
 
-DOOR = Pose2D(1.0, -1.5, 0.0)
-FAST = {'arm_move_duration_s': 0.5, 'release_settle_s': 0.2, 'approach_speed_mps': 0.5}
-
-
-def params_file(tmp_path, **overrides):
-    base = yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
-    base.update({'door_x_m': DOOR.x_m, 'door_y_m': DOOR.y_m, 'door_yaw_rad': DOOR.yaw_rad,
-                 'doors_file': str(CONFIG / 'doors.yaml'),
-                 'robot_file': str(CONFIG / 'robot.yaml'), **FAST, **overrides})
-    path = tmp_path / 'door_opener.yaml'
-    path.write_text(yaml.safe_dump({'door_opener': {'ros__parameters': base}}))
-    return path
-
-
-def near_grasp(theta3=None, gamma=None, profile='human', ahead_m=0.6, side_m=0.03,
-               turn_rad=0.05):
-    """A start pose `ahead_m` along the grasp pose's heading and a little off it: the approach
-    backs the base into the grasp pose, so this is a short approach (about 3 s at 0.5 m/s).
-    A pose behind the grasp pose makes the approach loop round (seconds of approach)."""
-    plan = plan_trial(load_objects(CONFIG / 'doors.yaml')[profile],
-                      load_robot(CONFIG / 'robot.yaml'), DOOR, theta3, gamma,
-                      speed_mps=1.0, accel_mps2=1.0)
-    return plan.grasp_pose.compose(Pose2D(ahead_m, side_m, turn_rad)), plan
-
-
-def at_grasp(theta3=None, gamma=None):
-    """The stand-in base already on the grasp pose: the approach ends at once, for the tests
-    about what comes after it."""
-    return near_grasp(theta3, gamma, ahead_m=0.0, side_m=0.0, turn_rad=0.0)
-
-
 def bring_up(procs, probe, tmp_path, start_pose, **overrides):
     drivers = StandInDrivers(probe.node, start_pose.x_m, start_pose.y_m, start_pose.yaw_rad)
-    procs.start('door_opening_behavior', 'door_opener', params_file=params_file(
+    procs.start('door_opening_behavior', 'door_opener', params_file=opener_params_file(
         tmp_path, **overrides))
     phases = probe.subscribe('/door_opening/phase', String, latched_qos())
     results = probe.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
@@ -183,7 +147,7 @@ def test_abort_with_nothing_to_undo_still_publishes_its_result(procs, probe, tmp
                                            ({'no_such_param': 1}, 'no_such_param')])
 def test_bad_parameters_fail_with_the_parameter_named(procs, tmp_path, override, name):
     proc = procs.start('door_opening_behavior', 'door_opener',
-                       params_file=params_file(tmp_path, **override))
+                       params_file=opener_params_file(tmp_path, **override))
     wait_until(lambda: not proc.alive(), 20.0, 'door_opener to refuse its parameters')
     assert proc.popen.returncode != 0
     assert name in proc.log()
