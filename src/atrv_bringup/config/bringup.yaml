@@ -1,7 +1,9 @@
 # The bring-up: which nodes run, in start order, from which package and executable, with which
 # params file, and which of them the lifecycle manager configures (all, in this order) and then
-# activates (all, in this order). One reader, atrv_bringup.description; launch/robot.launch.py,
-# launch/sim.launch.py, the lifecycle manager (`bringup_variant`) and `door_trials demo` use it.
+# activates (all, in this order). `door_trials` starts the first node and waits for it, then all
+# the others at once (awaited in this order). One reader, atrv_bringup.description;
+# launch/robot.launch.py, launch/sim.launch.py, the lifecycle manager (`bringup_variant`) and
+# `door_trials demo` use it.
 #
 # A node runs in every variant unless `variants` names some. `optional_in` names the variants
 # that run without the node where its package is not installed. `robot_description` is
@@ -27,8 +29,9 @@ nodes:
     package: atrv_base_bridge
     executable: base_bridge
     lifecycle: true
-  # The recorder before the behaviour: DDS matching of its phase subscription can take a few
-  # seconds on a loaded machine, and it must be matched before the first phase change.
+  # The recorder's phase subscription must be matched before a trial's first phase change
+  # (DDS matching can take seconds on a loaded machine): door_trials waits for the recorder to
+  # report the phase it sees before it starts a trial.
   - name: trial_recorder
     package: atrv_recorder
     executable: trial_recorder

@@ -162,17 +162,32 @@ class SimStack:
     def start(self, is_up: Callable[[NodeSpec], bool],
               startup: Callable[[NodeSpec], tuple[bool, str]],
               progress: Callable[[str], None] = lambda text: None) -> None:
-        """Start every part in order, then `startup(manager)` (its ~/startup: the lifecycle
-        nodes to active); raise StackError naming the first part that fails."""
+        """Start the first part and wait for it (in the simulated stack the hardware's
+        stand-in, whose device links the drivers open), then every other part at once, each
+        awaited in the bring-up's order; then `startup(manager)` (its ~/startup: the lifecycle
+        nodes to active). Raise StackError naming the first part that fails. Started together,
+        the rest come up in the time of the slowest rather than of all of them in turn; nothing
+        needs another before its ~/startup (the manager configures the drivers then)."""
         bringup = self.parts()
         for name in bringup.skipped:
             progress(f'{name}: not installed, left out')
         managed = bringup.overrides(manager_autostart=False)
-        for part in bringup.all_nodes:
-            progress(f'starting {part.name}')
-            self.start_part(part, managed.get(part.name, {}))
-            self.wait_up(part, is_up)
-            progress(f'{part.name} is up')
+        first, *rest = bringup.all_nodes
+        for group in ([first], rest):
+            started, failed = [], None
+            for part in group:
+                progress(f'starting {part.name}')
+                try:
+                    self.start_part(part, managed.get(part.name, {}))
+                except StackError as exc:    # raised after the parts before it are judged
+                    failed = exc
+                    break
+                started.append(part)
+            for part in started:
+                self.wait_up(part, is_up)
+                progress(f'{part.name} is up')
+            if failed is not None:
+                raise failed
         manager = bringup.manager
         progress(f'{manager.name}: configuring, then activating '
                  f'{", ".join(bringup.lifecycle_nodes)}')
