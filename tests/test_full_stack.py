@@ -206,6 +206,28 @@ def _check_replay_ready(bag: Path, out: Path, replay_dir: Path, door_trials: Pat
     # the scene's door is where door_opener was told it is (config/sim.yaml: 1.0, -1.5, 0)
     assert (last['hinge'].pose.position.x, last['hinge'].pose.position.y) == pytest.approx(
         (1.0, -1.5), abs=1e-6)
+    _check_sweep_sheet(bag, replay_dir)
+
+
+def _check_sweep_sheet(bag: Path, out: Path) -> None:
+    """A sweep's small-multiples sheet drawn from this recorded trial and a pose not run: the
+    trial's panel (above) framed in its outcome's colour with its track and door drawn, the
+    other grey."""
+    import numpy as np
+    from PIL import Image
+
+    from atrv_trials import analysis, replay_picture
+
+    trial = analysis.load_trial(bag)
+    theta3, gamma = analysis.trial_pose(trial)
+    other = analysis.NotRun(theta3 + math.radians(30.0), gamma, 'cannot be reached')
+    sheet = replay_picture.sweep_sheet([trial, other], out / 'sheet.png', title='demo')
+    with Image.open(sheet) as image:
+        rgb = np.asarray(image.convert('RGB')).astype(int)
+    assert rgb.shape[0] > 250 and rgb.shape[1] > 100, rgb.shape
+    coloured = (rgb.max(axis=2) - rgb.min(axis=2)) > 80
+    upper, lower = coloured[:rgb.shape[0] // 2].sum(), coloured[rgb.shape[0] * 3 // 5:].sum()
+    assert upper > 500 and lower < 50, (upper, lower)
 
 
 # The 30 kg cage leaf pulled at the full 1 m/s loads the magnet to 118-147 N (sim_world's
