@@ -435,11 +435,14 @@ def test_course_correction_opens_the_human_door_where_the_straight_drive_stops_s
     # reach near 52 deg (in process, 0.5 m/s); re-planning the heading passes 75.5 deg.
     # 0.3 m/s: three runs peaked at 59-65 N on the magnet; at 0.5 m/s one of two broke away
     # (151.5 N of 150) as the curve pulled the arm towards its reach.
+    # Not about the approach: the simulated robot starts on the handle, the trial at the grasp
+    # (whose course-corrected plan takes door_opener about a second).
     stack = FullStack(procs, probe, tmp_path, door_opener={
-        'object_profile': 'human', 'theta3_0': math.radians(30.0),
-        'gamma': math.radians(30.0), 'course_correction': True,
-        'drive_speed_mps': 0.3}).start()
-    result = stack.run_trial(TRIAL_TIMEOUT_S)
+        'object_profile': 'human', 'course_correction': True, 'drive_speed_mps': 0.3},
+        extra=placed_at_grasp(math.radians(30.0), math.radians(30.0))).start()
+    ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY)
+    assert ok, message
+    result = stack.wait_result(TRIAL_TIMEOUT_S)
     peak = stack.truth_max('door_hinge')
     print(f'course-corrected 30/30: {result}; ground truth peak {math.degrees(peak):.1f} deg')
     assert result['outcome'] == 'success', result

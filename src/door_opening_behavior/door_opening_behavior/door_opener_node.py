@@ -299,8 +299,9 @@ class DoorOpenerNode(Node):
             else:
                 refusal = start.refusal
         if refusal is None:
-            response.success, response.message = self.sequencer.start_from_grasp(start.plan,
-                                                                                 obs)
+            # the plan can take a second (a course-corrected drive): start on what is true now
+            response.success, response.message = self.sequencer.start_from_grasp(
+                start.plan, self._observe())
         else:
             response.success, response.message = False, refusal
         self.get_logger().info(f'start_from_grasp: {response.message}')
