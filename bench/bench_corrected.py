@@ -2,11 +2,14 @@
 """door_opener's course-corrected drive-away on the MuJoCo world in process, in simulated time.
 
 The sequencer of bench_straight_stop.py (50 Hz ticks, 10 Hz sample-and-hold odometry, the base
-ramping at 1 m/s^2) with course correction on and the profile's success target: for each
-reachable paper pose, the outcome, the ground-truth largest opening while held, the simulator's
-peak magnet force against the load model's prediction on the planned path at the planned speeds
-(load.py), and whether the base touched the wall or the leaf. What the full-stack corrected
-sweep measures, in a fraction of its time and without the machine's load.
+ramping at 1 m/s^2, its turn rate stepped each tick) with course correction on and the
+profile's success target: for each reachable paper pose, the outcome, the ground-truth
+largest opening while held, whether the base touched the wall or the leaf, and the simulator's
+peak magnet force (peak_N) against the load model (load.py): drive_N on the path the base
+drove (at each tick from the true state, on the turn the base is on, at its true speed and
+acceleration, a turn ramp included), ratio = peak_N / drive_N, and on the planned corrected
+path at the planned speeds with the turn's term (plan_N) and without it (no_turn). What the
+full-stack corrected sweep measures, in a fraction of its time and without the machine's load.
 
     python bench/bench_corrected.py [--speed 0.3] [--accel 0.5] [--door human] [--poses 0/30]
 """
@@ -14,7 +17,10 @@ sweep measures, in a fraction of its time and without the machine's load.
 import argparse
 import math
 import sys
+from dataclasses import fields
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -29,34 +35,52 @@ from door_opening_behavior.door_estimator import (  # noqa: E402
     MAGNET_HOLD_FORCE_N,
     course_guards,
     plan_trial,  # noqa: E402
-    )
+)
 from door_opening_behavior.kinematics import load_robot, model_for  # noqa: E402
 from door_opening_behavior.load import (  # noqa: E402
+    BASE_TURN_ACCEL_RADPS2,
     MAGNET_LOAD_FRACTION,
     ObjectLoad,
-    arm_lever_m,
-    path_profile,
+    PathProfile,
+    ahead_profile,
+    corrected_path_profile,
     predicted_peak_force_n,
     speed_limits_mps,
 )
 from door_opening_behavior.sequencer import Sequencer, SequencerConfig  # noqa: E402
 
 
-def predicted_force_n(profile, robot, theta3, gamma, speed, accel) -> float:
+def predicted_force_n(profile, robot, theta3, gamma, speed, accel) -> tuple[float, float]:
     """The load model's peak on the planned corrected path up to the success opening, at the
-    speeds its load limit plans."""
+    speeds its load limit plans: with the turn's term (load.py), and without it."""
     model = model_for(profile, robot.arm)
     path = corrected_drive(model, theta3, gamma, math.inf,
                            **course_guards(model, robot, profile.leaf_width_m)).path
-    prof = path_profile(path[:, 0], path[:, 4],
-                        [arm_lever_m(model, x, y, q) for x, y, q in path[:, (1, 2, 4)]])
-    keep = prof.opening <= model.success_rad
+    prof = corrected_path_profile(model, robot, path)
     load = ObjectLoad.of(profile)
     limits = speed_limits_mps(load, prof, MAGNET_LOAD_FRACTION * MAGNET_HOLD_FORCE_N, accel,
                               speed)
-    return predicted_peak_force_n(load, type(prof)(*(a[keep] for a in (
-        prof.travel_m, prof.opening, prof.rate_per_m, prof.bend_per_m2, prof.lever_m))),
-        limits[keep], accel)
+    keep = prof.opening <= model.success_rad
+    upto = PathProfile(*(np.asarray(getattr(prof, f.name))[keep] for f in fields(prof)))
+    return (predicted_peak_force_n(load, upto, limits[keep], accel),
+            predicted_peak_force_n(load, upto, limits[keep], accel, turn_accel_radps2=0.0))
+
+
+def driven_force_n(model, robot, load, world, bot, accel_mps2) -> float:
+    """The load model's magnet force where the base is now, on the turn it is on (load.py's
+    `ahead_profile` from the true state), at its true speed and acceleration, a turn ramping at
+    the base's turn acceleration included."""
+    q, w = world.data.qpos, world
+    x, y, phi = robot.platform_pose(q[w.qadr('base_x')], q[w.qadr('base_y')],
+                                    q[w.qadr('base_yaw')])
+    yaw_rate = float(world.data.qvel[w.vadr('base_yaw')])
+    curvature = yaw_rate / bot.v if bot.v > 0.05 else 0.0
+    ahead = ahead_profile(model, robot, x, y, phi, curvature, world.opening(),
+                          bot.arm.joint_angle_rad('wrist_yaw_joint'), 0.1)
+    if ahead is None:
+        return math.nan
+    force = ahead.magnet_force_n(load, bot.v, accel_mps2, BASE_TURN_ACCEL_RADPS2)
+    return float(abs(force[0]))
 
 
 def run_pose(profile, geometry, robot, theta3, gamma, speed, accel):
@@ -71,18 +95,25 @@ def run_pose(profile, geometry, robot, theta3, gamma, speed, accel):
     seq.setup(bot)
     ok, msg = seq.start(plan, bot.observe())
     assert ok, msg
-    peak, result, touched = 0.0, None, set()
+    model, load = model_for(profile, robot.arm), ObjectLoad.of(profile)
+    peak, driven, result, touched = 0.0, 0.0, None, set()
     for _ in range(int(80 / TICK_S)):
         out = seq.tick(bot.observe())
         if out.phase.value == 'drive_away':
             if bot.arm.grasp_attached():
                 peak = max(peak, world.opening())
+                v_before = bot.v
+                bot.step()
+                driven = np.nanmax([driven, driven_force_n(
+                    model, robot, load, world, bot, (bot.v - v_before) / TICK_S)])
+                touched |= {a for a, _ in world.collisions}
+                continue
             touched |= {a for a, _ in world.collisions}
         if out.result is not None:
             result = out.result
             break
         bot.step()
-    return result, math.degrees(peak), bot.arm.peak_grasp_force_n, sorted(touched)
+    return result, math.degrees(peak), bot.arm.peak_grasp_force_n, float(driven), sorted(touched)
 
 
 def main() -> None:
@@ -98,14 +129,15 @@ def main() -> None:
     model = model_for(profile, robot.arm)
     print(f'{args.door}, course-corrected, {args.speed} m/s, {args.accel} m/s^2, from the grasp '
           f'pose; success at {math.degrees(model.success_rad):.1f} deg')
-    print(f"{'th3':>4} {'gam':>4} {'outcome':>8} {'true_deg':>8} {'peak_N':>6} {'model_N':>7} "
-          f"{'touched':>10}  reason")
+    print(f"{'th3':>4} {'gam':>4} {'outcome':>8} {'true_deg':>8} {'peak_N':>6} {'drive_N':>7} "
+          f"{'ratio':>5} {'plan_N':>6} {'no_turn':>7} {'touched':>10}  reason")
     for t3, g in reachable_poses(model, robot, args.poses):
-        res, opening, force, touched = run_pose(profile, geometry, robot, t3, g,
-                                                args.speed, args.accel)
-        predicted = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
+        res, opening, force, driven, touched = run_pose(profile, geometry, robot, t3, g,
+                                                        args.speed, args.accel)
+        predicted, no_turn = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
         print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
-              f'{opening:8.2f} {force:6.0f} {predicted:7.0f} {",".join(touched) or "-":>10}'
+              f'{opening:8.2f} {force:6.0f} {driven:7.0f} {force / max(driven, 1e-9):5.2f} '
+              f'{predicted:6.0f} {no_turn:7.0f} {",".join(touched) or "-":>10}'
               f'  {res.reason[:70]}', flush=True)
 
 

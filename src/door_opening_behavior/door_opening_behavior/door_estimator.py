@@ -55,8 +55,8 @@ from door_opening_behavior.kinematics import (
 from door_opening_behavior.load import (
     MAGNET_LOAD_FRACTION,
     ObjectLoad,
-    arm_lever_m,
-    path_profile,
+    ahead_profile,
+    corrected_path_profile,
     speed_limits_mps,
 )
 from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
@@ -665,9 +665,7 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
                                     math.inf, **guards)
     profile = limits = None
     if load is not None and math.isfinite(force_limit_n):
-        rows = corrected.path
-        profile = path_profile(rows[:, 0], rows[:, 4],
-                               [arm_lever_m(model, x, y, q) for x, y, q in rows[:, (1, 2, 4)]])
+        profile = corrected_path_profile(model, robot, corrected.path)
         limits = speed_limits_mps(load, profile, force_limit_n, accel_mps2, speed_mps)
 
     def course(motion: Pose2D, path_m: float) -> CourseStep:
@@ -683,8 +681,17 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
         slow = min(speed_mps, COURSE_SLOW_SPEED_MPS)
         speed = min(speed, slow + (speed_mps - slow) * min(1.0, max(0.0, near)))
         # the corrector turns onto its heading over one re-planning step of travel
-        return CourseStep(wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m,
-                          max(0.0, choice.room_m), f'{choice.limit} (corrected drive)', speed)
+        curvature = wrap_angle(choice.heading_rad - phi) / corrector.replan_step_m
+        if load is not None and math.isfinite(force_limit_n):
+            # and the load of the turn it is on now, a braking distance ahead
+            ahead = ahead_profile(model, robot, x, y, phi, max(-guards['max_curvature_per_m'],
+                                  min(guards['max_curvature_per_m'], curvature)), opening,
+                                  theta3, max(0.1, speed_mps * speed_mps / (2.0 * accel_mps2)))
+            if ahead is not None:
+                speed = min(speed, float(speed_limits_mps(load, ahead, force_limit_n,
+                                                          accel_mps2, speed_mps)[0]))
+        return CourseStep(curvature, max(0.0, choice.room_m), f'{choice.limit} (corrected drive)',
+                          speed)
     return course, corrected
 
 

@@ -9,22 +9,29 @@ import pytest
 from atrv_common.profiles import load_objects
 from door_opening_behavior.kinematics import load_robot, model_for
 from door_opening_behavior.load import (
+    CARRIED_MASS_KG,
     ObjectLoad,
+    ahead_profile,
     arm_lever_m,
     path_profile,
     predicted_peak_force_n,
     speed_limits_mps,
+    turn_coupling_per_radps2,
 )
 
 OBJECTS = load_objects()
 
 
 def test_a_door_leaf_turns_about_its_edge_and_a_drawer_slides():
-    human = ObjectLoad.of(OBJECTS['human'])          # 20 kg, 0.93 m leaf, handle at 0.88 m
+    """The leaf as a plate hinged on its edge, the arm's wrist and hand riding on its handle."""
+    human = ObjectLoad.of(OBJECTS['human'], carried_kg=0.0)  # 20 kg, 0.93 m leaf, handle 0.88 m
     assert human.inertia == pytest.approx(20.0 * 0.93 ** 2 / 3.0)
     assert human.lever_m == pytest.approx(0.88) and human.damping == pytest.approx(1.0)
-    drawer = ObjectLoad.of(OBJECTS['drawer'])
+    assert ObjectLoad.of(OBJECTS['human']).inertia == pytest.approx(
+        human.inertia + CARRIED_MASS_KG * 0.88 ** 2)
+    drawer = ObjectLoad.of(OBJECTS['drawer'], carried_kg=0.0)
     assert (drawer.inertia, drawer.damping, drawer.lever_m) == (5.0, 5.0, 1.0)
+    assert ObjectLoad.of(OBJECTS['drawer']).inertia == pytest.approx(5.0 + CARRIED_MASS_KG)
 
 
 def test_the_handle_force_adds_the_bend_the_ramp_the_damping_and_the_closer():
@@ -116,3 +123,94 @@ def test_the_magnet_force_is_the_torque_over_the_lever():
     assert np.abs(near.magnet_force_n(load, 0.0, 1.0)).max() == pytest.approx(10.0)
     assert np.abs(far.magnet_force_n(load, 0.0, 1.0)).max() == pytest.approx(
         load.handle_force_n(0.0, 0.5, 0.0, 0.0, 1.0))
+
+
+def _opening_with_mount_at(model, mx: float, my: float, link_m: float, near: float) -> float:
+    """The opening at which the wrist is `link_m` from a mount at (mx, my) (bisection near
+    `near`): the free arm link keeps its length."""
+    def gap(q: float) -> float:
+        wx, wy = model.wrist(q)
+        return math.hypot(wx - mx, wy - my) - link_m
+    lo, hi = near - 0.05, near + 0.05
+    assert gap(lo) * gap(hi) < 0.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if gap(lo) * gap(mid) > 0.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+@pytest.mark.parametrize('phi', [-0.4, 0.3, 1.2])
+def test_the_turn_coupling_is_how_far_the_mounts_sideways_shift_opens_the_door(phi):
+    """A yaw acceleration alpha moves the mount (off the turning centre by r) at alpha z x r;
+    the opening's acceleration per alpha is the opening's change per metre of the mount's shift
+    along z x r, which the free link turns into the door's motion (found here from the link's
+    fixed length, independently of the lever)."""
+    robot = load_robot()
+    model = model_for(OBJECTS['human'], robot.arm)
+    q = 0.5
+    wx, wy = model.wrist(q)
+    mx, my = wx - 0.2, wy + math.sqrt(model.arm.arm_m ** 2 - 0.04)
+    yaw = phi + math.pi / 2.0
+    rx = math.cos(yaw) * robot.mount_x_m - math.sin(yaw) * robot.mount_y_m
+    ry = math.sin(yaw) * robot.mount_x_m + math.cos(yaw) * robot.mount_y_m
+    nx, ny = -ry, rx                                       # z x r
+    eps = 1e-5
+    q_shifted = _opening_with_mount_at(model, mx + eps * nx, my + eps * ny, model.arm.arm_m, q)
+    expected = abs(q_shifted - q) / eps
+    coupling = turn_coupling_per_radps2(model, (robot.mount_x_m, robot.mount_y_m), mx, my, phi, q)
+    assert coupling == pytest.approx(expected, rel=1e-3)
+
+
+def test_a_turn_adds_its_force_at_every_point_and_takes_its_share_of_the_budget():
+    """The turn's term, I g alpha / lever, adds to the size of the force wherever the path
+    runs, at any speed; where it alone exceeds the bound the rest of the load is held to the
+    creep's tenth of the bound."""
+    load = ObjectLoad(inertia=4.0, damping=0.0, stiffness=0.0, lever_m=1.0)
+    s = np.linspace(0.0, 1.0, 101)
+    prof = path_profile(s, 0.5 * s, 0.5, turn_per_radps2=0.25)
+    # I g alpha / lever = 4 * 0.25 * 2 / 0.5 = 4 N with the base at rest
+    assert predicted_peak_force_n(load, prof, 0.0, 1.0, turn_accel_radps2=2.0) == \
+        pytest.approx(4.0)
+    assert predicted_peak_force_n(load, prof, 0.0, 1.0, turn_accel_radps2=0.0) == 0.0
+    calm = speed_limits_mps(load, prof, 10.0, 1.0, 1.0, turn_accel_radps2=0.0)
+    turning = speed_limits_mps(load, prof, 10.0, 1.0, 1.0, turn_accel_radps2=2.0)
+    assert np.all(turning <= calm + 1e-12)
+    assert predicted_peak_force_n(load, prof, turning, 1.0, turn_accel_radps2=2.0) <= 10.0 + 1e-6
+    bent = path_profile(s, s * s, 0.5, turn_per_radps2=0.25)
+    swamped = speed_limits_mps(load, bent, 3.0, 1.0, 1.0, turn_accel_radps2=2.0)
+    creep = speed_limits_mps(load, bent, 0.3, 1e-9, 1.0, turn_accel_radps2=0.0)
+    assert np.all(swamped > 0.0) and swamped.max() < 0.5
+    assert swamped.min() == pytest.approx(creep.min())
+
+
+def test_the_speed_lets_the_base_follow_the_planned_curvature():
+    """At kappa = 2 /m the turn rate cap of 1 rad/s allows 0.5 m/s; where the curvature flips
+    from +2 to -2 /m the turn rate's change kappa' v^2 must stay within the turn acceleration."""
+    load = ObjectLoad(inertia=1e-6, damping=0.0, stiffness=0.0, lever_m=1.0)
+    s = np.linspace(0.0, 2.0, 401)
+    heading = np.where(s < 1.0, 2.0 * s, 2.0 - 2.0 * (s - 1.0))
+    prof = path_profile(s, 0.1 * s, 1.0, heading_rad=heading)
+    limits = speed_limits_mps(load, prof, 50.0, 1.0, 1.0, turn_accel_radps2=2.6,
+                              max_turn_rate_radps=1.0)
+    steady = (prof.travel_m > 0.2) & (prof.travel_m < 0.7)
+    assert limits[steady] == pytest.approx(0.5, abs=0.01)
+    flip = int(np.argmax(np.abs(np.gradient(prof.curvature_per_m, prof.travel_m))))
+    kappa_change = abs(np.gradient(prof.curvature_per_m, prof.travel_m)[flip])
+    assert 0.9 < prof.travel_m[flip] < 1.1
+    assert limits[flip] <= math.sqrt(2.6 / kappa_change) + 1e-9 and limits[flip] < 0.45
+
+
+def test_the_path_ahead_straight_on_is_the_kinematics_straight_drive():
+    """Driving straight on from the grasp the look-ahead's openings are the closed-form straight
+    prediction's; on a turn the mount swings with the base and the door goes elsewhere."""
+    robot = load_robot()
+    model = model_for(OBJECTS['human'], robot.arm)
+    theta3_0, gamma = math.radians(30.0), math.radians(30.0)
+    x, y, phi = model.start_pose(theta3_0, gamma)
+    ahead = ahead_profile(model, robot, x, y, phi, 0.0, 0.0, theta3_0, length_m=0.3)
+    for s, q in zip(ahead.travel_m[::5], ahead.opening[::5]):
+        if 0.05 < s < 0.25:                      # clear of the smoothing's ends
+            assert q == pytest.approx(model.opening_after(theta3_0, gamma, s)[0], abs=2e-3)
+    turning = ahead_profile(model, robot, x, y, phi, 2.0, 0.0, theta3_0, length_m=0.3)
+    assert abs(turning.opening[-1] - ahead.opening[-1]) > 0.02
+    assert turning.curvature_per_m[10:-10] == pytest.approx(2.0, abs=1e-6)
