@@ -57,13 +57,11 @@ import numpy as np
 from atrv_common.profiles import ObjectProfile
 
 # The fraction of the magnet's pull-off force the predicted load may use. In process
-# (bench/bench_corrected.py) the simulator's peak magnet force ran at up to 1.4 times the model on
-# the path the base drove where the base ramps its turn as the rFLEX does, and up to 2.7 times
-# where the bench steps the turn rate each tick (a step the simulated servo follows at its torque
-# limit, which the model does not know); the drive's speed is set on predictions that run
-# below the driven path's. A third kept the largest peak on the cage at 1 m/s to 105-112 N, 70-75 %
-# of the simulator's 150 N breakaway, and no pose broke away; the rest covers a real magnet's
-# hold force falling with an air gap or a tilted face on the plate.
+# (bench/bench_corrected.py) the simulator's peak magnet force ran at up to 2.7 times the model on
+# the path the base drove (the bench steps the turn rate each tick, a step the simulated servo
+# follows at its torque limit; ramped as the rFLEX does, 1.4 times) and at up to 2.1 times this
+# bound: a third keeps a load at the bound under the rating at three times the model's error, and
+# covers a real magnet's hold force falling with an air gap or a tilted face on the plate.
 MAGNET_LOAD_FRACTION = 1.0 / 3.0
 
 # The arm's parts that ride on the handle once the magnet holds it: the PW 70 wrist (1.8 kg) and
