@@ -214,3 +214,27 @@ def test_the_path_ahead_straight_on_is_the_kinematics_straight_drive():
     turning = ahead_profile(model, robot, x, y, phi, 2.0, 0.0, theta3_0, length_m=0.3)
     assert abs(turning.opening[-1] - ahead.opening[-1]) > 0.02
     assert turning.curvature_per_m[10:-10] == pytest.approx(2.0, abs=1e-6)
+
+
+def test_a_turn_that_swings_the_arm_line_toward_the_hinge_slows_the_drive_before_it_does():
+    """From the cage's 0/60 grasp a turn at -2 /m shortens the magnet's lever from 1.79 m to
+    some 0.6 m within half a metre, the other way and straight on it stays long: the speed the
+    load allows now (the turn cap aside) is lower on that turn only, while the lever here is
+    still the same."""
+    robot = load_robot()
+    cage = OBJECTS['cage']
+    model = model_for(cage, robot.arm)
+    theta3_0 = 0.0
+    x, y, phi = model.start_pose(theta3_0, math.radians(60.0))
+    load = ObjectLoad.of(cage)
+
+    def allowed(curvature: float) -> tuple[float, float, float]:
+        ahead = ahead_profile(model, robot, x, y, phi, curvature, 0.0, theta3_0, 0.5)
+        limit = speed_limits_mps(load, ahead, 50.0, 1.0, 1.0, max_turn_rate_radps=math.inf)
+        return float(limit[0]), float(ahead.lever_m[0]), float(ahead.lever_m.min())
+
+    (toward, lever_now, shortest), (straight, _, _), (away, _, _) = (
+        allowed(-2.0), allowed(0.0), allowed(2.0))
+    assert lever_now == pytest.approx(1.79, abs=0.01) and shortest < 0.8
+    assert straight == pytest.approx(1.0) and away == pytest.approx(1.0)
+    assert toward < 0.8
