@@ -650,8 +650,8 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
     grasp (`corrected`, if already planned). The callable answers the corrector's next turn
     from the estimator's latest state, the straight room it leaves along that heading (the
     drive plans its speed from it, as the straight drive does from its own end) and the speed
-    that keeps the magnet's predicted load (`load`, on the planned path) under `force_limit_n`,
-    slower near the reach margin.
+    that keeps the magnet's predicted load (`load`, on the planned path and on the turn the base
+    is on) under `force_limit_n`, slower near the reach margin.
 
     It steers for the largest predicted opening, not the soonest target: the soonest path runs
     along the arm's reach, leaving no room to brake; this one keeps the workspace ahead (the
