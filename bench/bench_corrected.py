@@ -2,7 +2,7 @@
 """door_opener's course-corrected drive-away on the MuJoCo world in process, in simulated time.
 
 The sequencer of bench_straight_stop.py (50 Hz ticks, 10 Hz sample-and-hold odometry, the base
-ramping at 1 m/s^2, its turn rate stepped each tick) with course correction on and the
+ramping at 1 m/s^2 and 2.6 rad/s^2 as base_bridge does) with course correction on and the
 profile's success target: for each reachable paper pose, the outcome, the ground-truth
 largest opening while held, whether the base touched the wall or the leaf, and the simulator's
 peak magnet force (peak_N) against the load model (load.py): drive_N on the path the base

@@ -35,7 +35,9 @@ from door_opening_behavior.sequencer import (  # noqa: E402
     SequencerConfig,
 )
 
-TICK_S, ODOM_S, BASE_ACCEL = 0.02, 0.1, 1.0
+# door_opener's tick, base_bridge's odometry period, and the bridge's ramps (sim.yaml's
+# max_accel_mps2 and max_turn_accel_radps2): the base follows the commands as on the stack
+TICK_S, ODOM_S, BASE_ACCEL, BASE_TURN_ACCEL = 0.02, 0.1, 1.0, 2.6
 
 
 class Done:
@@ -55,7 +57,7 @@ class WorldRobot:
     def __init__(self, world: World) -> None:
         self.world, self.arm, self.base = world, world.arm, world.base
         self.cmd = (0.0, 0.0)
-        self.v = 0.0
+        self.v = self.w = 0.0
         self.now_s = 0.0
         self.odom = None
         self.next_odom_s = 0.0
@@ -87,13 +89,14 @@ class WorldRobot:
 
     def step(self) -> None:
         for _ in range(int(TICK_S / self.world.dt_s)):
-            step = BASE_ACCEL * self.world.dt_s
+            step, turn_step = BASE_ACCEL * self.world.dt_s, BASE_TURN_ACCEL * self.world.dt_s
             self.v += max(-step, min(step, self.cmd[0] - self.v))
-            self.base.drive(self.v, self.cmd[1])
+            self.w += max(-turn_step, min(turn_step, self.cmd[1] - self.w))
+            self.base.drive(self.v, self.w)
             self.world.step(1)
         self.now_s += TICK_S
         if self.now_s >= self.next_odom_s:
-            self.odom = OdomSample(self.pose(), self.v, self.cmd[1], self.now_s)
+            self.odom = OdomSample(self.pose(), self.v, self.w, self.now_s)
             self.next_odom_s += ODOM_S
 
     def observe(self) -> Observation:
