@@ -119,15 +119,21 @@ def arm_lever_m(model, x_m: float, y_m: float, opening: float) -> float:
     object at `opening`: for a door the distance of the arm link's line (theta4 axis to theta3
     axis) from the hinge, in m; for a drawer the cosine between that line and the slide. The
     magnet's force is the generalised force over it."""
+    dx, dy, length = _arm_line(model, x_m, y_m, opening)
+    if model.kind == 'drawer':
+        return abs(dy) / length
+    return abs(x_m * dy - y_m * dx) / length
+
+
+def _arm_line(model, x_m: float, y_m: float, opening: float) -> tuple[float, float, float]:
+    """The arm link's line from the platform point (x, y) to the wrist with the object at
+    `opening`: (dx, dy, its length), door frame."""
     if model.kind == 'drawer':
         wx, wy = 0.0, model.knob_m + model.arm.hand_m + opening
     else:
         wx, wy = model.wrist(opening)
     dx, dy = wx - x_m, wy - y_m
-    length = max(math.hypot(dx, dy), 1e-9)
-    if model.kind == 'drawer':
-        return abs(dy) / length
-    return abs(x_m * dy - y_m * dx) / length
+    return dx, dy, max(math.hypot(dx, dy), 1e-9)
 
 
 def turn_coupling_per_radps2(model, mount_m: tuple[float, float], x_m: float, y_m: float,
@@ -137,12 +143,7 @@ def turn_coupling_per_radps2(model, mount_m: tuple[float, float], x_m: float, y_
     heading `phi_rad` (from +Y, as the kinematics has it): the mount, `mount_m` (x, y) off the
     base's centre, moves sideways by its offset times the yaw acceleration, and only the part
     of that along the arm link moves the handle (over the magnet's lever, `arm_lever_m`)."""
-    if model.kind == 'drawer':
-        wx, wy = 0.0, model.knob_m + model.arm.hand_m + opening
-    else:
-        wx, wy = model.wrist(opening)
-    dx, dy = wx - x_m, wy - y_m
-    length = max(math.hypot(dx, dy), 1e-9)
+    dx, dy, length = _arm_line(model, x_m, y_m, opening)
     yaw = phi_rad + math.pi / 2.0
     c, s = math.cos(yaw), math.sin(yaw)
     rx, ry = c * mount_m[0] - s * mount_m[1], s * mount_m[0] + c * mount_m[1]
