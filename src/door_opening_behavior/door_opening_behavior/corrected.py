@@ -203,25 +203,38 @@ class CourseCorrector:
         return self.model.workspace_margin_m(x - self.replan_step_m * math.sin(heading),
                                              y + self.replan_step_m * math.cos(heading))
 
-    def _clearances(self, headings: np.ndarray, openings: np.ndarray, theta3s: np.ndarray,
-                    travels: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    def _clearances(self, heading: float, headings: np.ndarray, openings: np.ndarray,
+                    theta3s: np.ndarray, travels: np.ndarray,
+                    candidates: np.ndarray) -> np.ndarray:
         """(candidates, 3): the clearance (`FreeSpace.clearance_m`) of the footprint one step
-        and `lookahead_m` along each candidate, and its least distance one step along (-inf:
-        not a candidate)."""
+        and up to `lookahead_m` along each candidate's arc, and its least distance one step
+        along (-inf: not a candidate). The arc is what the base drives on: the sequencer turns
+        at the candidate's curvature (its turn over one re-planning step) until it chooses
+        again, and a late choice or a stop keeps it turning on that arc."""
         space = self.free_space
         out = np.full(headings.shape + (3,), -np.inf)
+        ahead_m = ((self.replan_step_m, 1.0), (space.lookahead_m, 0.0),
+                   (0.5 * space.lookahead_m, 1.0), (space.lookahead_m, 1.0))
         for k in np.flatnonzero(candidates):
             h = float(headings[k])
             near = (float(openings[k]), float(theta3s[k]))
+            curvature = (h - heading) / self.replan_step_m
             cx, cy = _platform_xy(self.model, near[0], near[1], h)
-            for j, ahead in enumerate((self.replan_step_m, space.lookahead_m)):
+            # the candidate's state is turned onto h; its step runs straight, then the arc
+            first = min(self.replan_step_m, float(travels[k]))
+            sx, sy = cx - first * math.sin(h), cy + first * math.cos(h)
+            least = math.inf
+            for j, (ahead, bend) in enumerate(ahead_m):
                 ahead = min(ahead, float(travels[k]))
-                px, py = cx - ahead * math.sin(h), cy + ahead * math.cos(h)
-                sol = self.model.inverse(px, py, h, near=near)
-                wall, leaf = space.distances_m(px, py, h, near[0] if sol is None else sol[0])
-                out[k, j] = min(wall - space.wall_m, leaf - space.leaf_m)
+                px, py, ph = _arc_platform(sx, sy, h, bend * curvature,
+                                           max(0.0, ahead - first), self.mount_m)
+                sol = self.model.inverse(px, py, ph, near=near)
+                wall, leaf = space.distances_m(px, py, ph, near[0] if sol is None else sol[0])
+                least = min(least, wall - space.wall_m, leaf - space.leaf_m)
                 if j == 0:
+                    out[k, 0] = least
                     out[k, 2] = min(wall, leaf)
+            out[k, 1] = least
         return out
 
     def _free(self, opening: float, theta3: float, heading: float, headings: np.ndarray,
@@ -234,7 +247,7 @@ class CourseCorrector:
         space = self.free_space
         x, y = _platform_xy(self.model, opening, theta3, heading)
         now = space.clearance_m(x, y, heading, opening)
-        clear = self._clearances(headings, openings, theta3s, travels, candidates)
+        clear = self._clearances(heading, headings, openings, theta3s, travels, candidates)
         least = clear[:, :2].min(axis=1)
         ok = least >= min(0.0, now) - 1e-6
         if ok.any():
@@ -299,6 +312,23 @@ def _travel_to_margin(model, x: float, y: float, heading: float, margin_m: float
     if disc >= 0.0 and b < 0.0:
         travel = min(travel, max(-b - math.sqrt(disc), 0.0))
     return travel
+
+
+def _arc_platform(x_m: float, y_m: float, heading: float, curvature_per_m: float,
+                  travel_m: float, mount_m: tuple[float, float]) -> tuple[float, float, float]:
+    """The platform pose (x, y, phi) after the base's turning point drove `travel_m` on an arc
+    of `curvature_per_m` (CCW positive) from platform pose (x, y, heading), the platform point
+    sitting at `mount_m` in the base frame (x forward, y left) from the turning point."""
+    turn = curvature_per_m * travel_m
+    if abs(turn) < 1e-9:
+        fwd, left = travel_m, 0.5 * turn * travel_m
+    else:
+        fwd = math.sin(turn) / curvature_per_m
+        left = (1.0 - math.cos(turn)) / curvature_per_m
+    sx, sy = _swing(heading, turn, mount_m)
+    # base x (forward) is (-sin h, cos h) in the door frame, base y (left) is (-cos h, -sin h)
+    return (x_m + sx - fwd * math.sin(heading) - left * math.cos(heading),
+            y_m + sy + fwd * math.cos(heading) - left * math.sin(heading), heading + turn)
 
 
 def _swing(heading: float, delta: float, mount_m: tuple[float, float]) -> tuple[float, float]:

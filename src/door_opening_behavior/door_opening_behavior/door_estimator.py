@@ -66,8 +66,11 @@ from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 _MAX_STEP_RAD = 0.35
 # A stretched arm may fall this short of the plate: the magnet pulls in over about a centimetre.
 _REACH_SLACK_M = 0.005
-# Course correction turns no tighter than this (1/m): 0.5 m radius, 1 rad/s at 0.5 m/s.
-COURSE_CURVATURE_PER_M = 2.0
+# Course correction turns no tighter than this (1/m, a 0.33 m radius). The skid-steer base can
+# turn tighter; what the arm mount 0.45 m behind the turning point feels is the turn rate (it
+# swings sideways at 0.45 m x the rate), and the drive slows so that it stays within
+# `course_max_turn_rate_radps` (1 rad/s: 0.33 m/s at this curvature).
+COURSE_CURVATURE_PER_M = 3.0
 # Its headings keep this much straight travel before the platform point comes within
 # COURSE_REACH_MARGIN_M of the arm's reach: odometry runs a tick and the base's response behind
 # the base, the simulated door ran up to 7 deg ahead of its estimate near the reach, and the
@@ -671,8 +674,14 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
         limits = speed_limits_mps(load, profile, force_limit_n, accel_mps2, speed_mps)
 
     def course(motion: Pose2D, path_m: float) -> CourseStep:
+        # `motion` may be ahead of the estimate (odometry extrapolated over its age): the state
+        # there, by continuity from the estimate, without moving the estimate on
         x, y, phi = estimator.platform_in_door(motion)
-        opening, theta3 = estimator.state
+        sol = model.inverse(x, y, phi, near=estimator.state)
+        if sol is None:
+            return CourseStep(0.0, 0.0, 'arm workspace ahead of the odometry (corrected drive)',
+                              0.0)
+        opening, theta3 = sol[0], sol[1]
         choice = corrector.choose(opening, theta3, phi)
         speed = math.inf
         if limits is not None and limits.size:

@@ -31,9 +31,11 @@ class DriveStrategy(ABC):
         return min(cfg.drive_speed_mps, self.plan.drive_speed_mps or cfg.drive_speed_mps)
 
     @abstractmethod
-    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
+    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None,
+               odom_age_s: float = 0.0) -> None:
         """Called on every drive_away tick, right after the plan's estimate for `motion` (base
-        motion since the grasp, in the base frame at the grasp; `path_m` driven so far)."""
+        motion since the grasp, in the base frame at the grasp; `path_m` driven so far),
+        `odom_age_s` after that odometry arrived."""
 
     def start(self, grasp_pose: Pose2D) -> None:  # noqa: B027 (optional hook)
         """Called as the drive begins, with base_link in odom where the base really grasped."""
@@ -62,7 +64,8 @@ class StraightLine(DriveStrategy):
         super().__init__(plan, config)
         self._end_m = plan.straight_end_m
 
-    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
+    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None,
+               odom_age_s: float = 0.0) -> None:
         pass
 
     def start(self, grasp_pose: Pose2D) -> None:
@@ -91,12 +94,19 @@ class CourseCorrection(StraightLine):
     """Re-plans the heading from the estimate on every tick (the plan's course model), plans
     the speed from the room the chosen heading leaves before the arm's workspace ends (as the
     straight drive does from its own end) and keeps it under the speed the handle's load
-    allows; where the kinematics has no solution it falls back to the straight line's rules."""
+    allows; where the kinematics has no solution it falls back to the straight line's rules.
+
+    It steers from where the base is by now, not from where the odometry last saw it: the
+    motion extrapolated by the commanded speed and turn rate over the odometry's age. Where the
+    chosen curvature at the top speed would turn faster than `course_max_turn_rate_radps`, the
+    drive slows until it does not (the turn the corrector planned is the one the base drives).
+    """
 
     def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
         super().__init__(plan, config)
         self._step: CourseStep | None = None
         self._motion = Pose2D(0.0, 0.0, 0.0)
+        self._commanded = (0.0, 0.0)         # speed (m/s) and turn rate (rad/s) last commanded
 
     @classmethod
     def refuses(cls, plan: TrialPlan) -> str | None:
@@ -104,13 +114,27 @@ class CourseCorrection(StraightLine):
             return 'course correction is on but the plan has no course model'
         return None
 
-    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None) -> None:
-        self._step = None if estimate is None else self.plan.course(motion, path_m)
-        self._motion = motion
+    def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None,
+               odom_age_s: float = 0.0) -> None:
+        if estimate is None:
+            self._step, self._motion = None, motion
+            return
+        age = max(0.0, odom_age_s) if math.isfinite(odom_age_s) else 0.0
+        speed, rate = self._commanded
+        ahead = extrapolated(motion, speed, rate, age)
+        self._step = self.plan.course(ahead, path_m + speed * age)
+        self._motion = ahead
 
     def top_speed_mps(self) -> float:
         top = super().top_speed_mps()
-        return top if self._step is None else min(top, self._step.speed_limit_mps)
+        if self._step is None:
+            return top
+        top = min(top, self._step.speed_limit_mps)
+        bend = abs(self._step.curvature_per_m)
+        if bend > 0.0:
+            top = min(top, max(self.config.course_max_turn_rate_radps / bend,
+                               self.config.settled_speed_mps))
+        return top
 
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
         """The chosen heading's room, less the way from the motion it was chosen at to
@@ -131,10 +155,25 @@ class CourseCorrection(StraightLine):
         return None
 
     def turn_rate_radps(self, speed_mps: float) -> float:
-        if self._step is None or speed_mps <= 0.0:
-            return 0.0
-        limit = self.config.course_max_turn_rate_radps
-        return max(-limit, min(limit, self._step.curvature_per_m * speed_mps))
+        rate = 0.0
+        if self._step is not None and speed_mps > 0.0:
+            limit = self.config.course_max_turn_rate_radps
+            rate = max(-limit, min(limit, self._step.curvature_per_m * speed_mps))
+        self._commanded = (max(0.0, speed_mps), rate)
+        return rate
+
+
+def extrapolated(motion: Pose2D, speed_mps: float, turn_rate_radps: float,
+                 age_s: float) -> Pose2D:
+    """`motion` carried on for `age_s` on the arc of `speed_mps` and `turn_rate_radps`."""
+    if age_s <= 0.0 or (speed_mps == 0.0 and turn_rate_radps == 0.0):
+        return motion
+    turn = turn_rate_radps * age_s
+    half = 0.5 * turn
+    chord = speed_mps * age_s * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
+    direction = motion.yaw_rad + half
+    return Pose2D(motion.x_m + chord * math.cos(direction),
+                  motion.y_m + chord * math.sin(direction), motion.yaw_rad + turn)
 
 
 DRIVE_STRATEGIES: dict[str, type[DriveStrategy]] = {}

@@ -616,9 +616,9 @@ class DriveAway(PhaseHandler):
         drive.last_motion = motion
         travel = drive.path_m
         est = plan.estimate(motion)
-        strategy.update(motion, travel, est)
         # where the base may be by now: odometry a late sample behind, at the commanded speed
         late_s = max(0.0, obs.odom_age_s)
+        strategy.update(motion, travel, est, late_s)
         reach = Pose2D(motion.x_m + drive.speed_mps * late_s, motion.y_m, motion.yaw_rad)
         room = strategy.room_m(reach, travel)
         if est is None:

@@ -3,6 +3,7 @@ registry, and a third, test-only strategy plugged in by registering it, driving 
 the fake robot without any change to the sequencer."""
 
 import dataclasses
+import math
 
 import pytest
 from door_opener_fakes import TARGETS, FakeRobot, run
@@ -14,6 +15,7 @@ from door_opening_behavior.drive_strategy import (
     DriveStrategy,
     StraightLine,
     drive_strategy_for,
+    extrapolated,
     register_drive_strategy,
 )
 from door_opening_behavior.sequencer import (
@@ -102,6 +104,47 @@ def test_course_correction_plans_its_speed_from_the_room_and_the_load_limit():
     assert s.room_m(AHEAD, 0.3) is None and s.top_speed_mps() == 1.0
 
 
+def test_course_correction_steers_from_the_odometry_extrapolated_over_its_age():
+    """The course is asked where the base is by now: the last odometry carried on by the
+    commanded speed and turn rate over its age; its room counts from there."""
+    asked = []
+    step = CourseStep(curvature_per_m=2.0, room_m=0.3, limit='fake stop')
+    plan = fake_plan(course=lambda motion, path_m: asked.append((motion, path_m)) or step)
+    s = CourseCorrection(plan, SequencerConfig(course_max_turn_rate_radps=1.0))
+    s.update(AHEAD, 0.3, DoorEstimate(0.6), odom_age_s=0.1)
+    assert asked[-1] == (AHEAD, 0.3)                   # nothing commanded yet: nothing to add
+    assert s.turn_rate_radps(0.4) == pytest.approx(0.8)
+    s.update(AHEAD, 0.3, DoorEstimate(0.6), odom_age_s=0.1)
+    motion, path_m = asked[-1]
+    assert path_m == pytest.approx(0.34)
+    assert motion.yaw_rad == pytest.approx(0.08)
+    # 0.04 m on the arc of radius 0.5 m: its chord, 2 x 0.5 sin(0.04), at half the turn
+    chord = math.sin(0.04)
+    assert (motion.x_m, motion.y_m) == pytest.approx(
+        (0.3 + chord * math.cos(0.04), chord * math.sin(0.04)), abs=1e-12)
+    assert s.room_m(motion, 0.34) == pytest.approx(0.3)
+    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.3 - 0.04, abs=1e-4)
+
+
+def test_course_correction_slows_where_its_curvature_would_turn_too_fast():
+    step = CourseStep(curvature_per_m=-3.0, room_m=1.0, limit='fake stop')
+    plan = fake_plan(course=lambda motion, path_m: step)
+    s = CourseCorrection(plan, SequencerConfig(drive_speed_mps=0.5,
+                                               course_max_turn_rate_radps=1.0))
+    s.update(AHEAD, 0.3, DoorEstimate(0.6))
+    assert s.top_speed_mps() == pytest.approx(1.0 / 3.0)
+    assert s.turn_rate_radps(s.top_speed_mps()) == pytest.approx(-1.0)
+
+
+def test_extrapolated_motion_follows_the_arc():
+    start = Pose2D(1.0, 2.0, math.pi / 2)
+    assert extrapolated(start, 0.5, 0.0, 0.2) == Pose2D(1.0, 2.1, math.pi / 2)
+    assert extrapolated(start, 0.5, 1.0, 0.0) == start
+    # a quarter circle of radius 0.5 turning left: ends 0.5 left and 0.5 ahead
+    end = extrapolated(start, 0.5, 1.0, math.pi / 2)
+    assert (end.x_m, end.y_m, end.yaw_rad) == pytest.approx((0.5, 2.5, math.pi))
+
+
 def test_course_correction_refuses_a_plan_without_a_course_model():
     assert 'no course model' in CourseCorrection.refuses(fake_plan())
     assert StraightLine.refuses(fake_plan()) is None
@@ -133,7 +176,7 @@ class ConstantSlow(DriveStrategy):
     def top_speed_mps(self) -> float:
         return self.SPEED_MPS
 
-    def update(self, motion, path_m, estimate) -> None:
+    def update(self, motion, path_m, estimate, odom_age_s=0.0) -> None:
         self.updates += 1
 
     def limit_reason(self, motion, path_m, margin_m):

@@ -113,6 +113,47 @@ def test_free_space_clearance_measures_the_wall_and_the_leaf():
         0.3 - 0.05)
 
 
+def test_arc_platform_follows_the_base_turning_about_its_own_point():
+    """The platform point 0.45 m behind a base that drives a quarter circle of radius 0.5 m to
+    the left (CCW) from heading 0 (+Y): the base ends 0.5 m along +Y and 0.5 m toward -X,
+    turned by pi/2, the platform 0.45 m behind it along its new heading."""
+    mount = (ROBOT.mount_x_m, ROBOT.mount_y_m)
+    x, y, phi = C._arc_platform(0.0, 0.0, 0.0, 2.0, math.pi / 4, mount)
+    assert ROBOT.mount_y_m == 0.0
+    end_base = (-0.5, -ROBOT.mount_x_m + 0.5)        # base_link starts mount_x_m ahead, on +Y
+    assert phi == pytest.approx(math.pi / 2)
+    assert (x, y) == pytest.approx((end_base[0] - ROBOT.mount_x_m, end_base[1]), abs=1e-12)
+    assert C._arc_platform(0.1, 0.2, 0.3, 0.0, 0.5, mount) == pytest.approx(
+        (0.1 - 0.5 * math.sin(0.3), 0.2 + 0.5 * math.cos(0.3), 0.3))
+
+
+def test_the_free_space_look_ahead_follows_the_turn_the_base_is_on():
+    """Next to the wall, the base's hardest turn toward it keeps clear along a straight line
+    for the look-ahead, but not along the arc it drives: the corrector judges it by the arc."""
+    model, guards = _guarded('human')
+    corrector = C.CourseCorrector(model, math.inf, **guards)
+    space = guards['free_space']
+    # the platform heading 100 deg: the base runs along the wall, 0.25 m from it, toward the hinge
+    heading = math.radians(100.0)
+    opening, theta3 = 0.3, -0.6
+    x, y = C._platform_xy(model, opening, theta3, heading)
+    headings = heading + corrector._offsets
+    openings, theta3s = corrector._swung_states(opening, theta3, heading)
+    k = len(headings) - 1                                   # the hardest left (CCW) turn
+    travels = np.full(headings.shape, 5.0)
+    candidate = np.zeros(headings.shape, bool)
+    candidate[k] = True
+    clear = corrector._clearances(heading, headings, openings, theta3s, travels, candidate)
+    h = float(headings[k])
+    cx, cy = C._platform_xy(model, float(openings[k]), float(theta3s[k]), h)
+    ahead = space.lookahead_m
+    straight = space.clearance_m(cx - ahead * math.sin(h), cy + ahead * math.cos(h), h,
+                                 float(openings[k]))
+    assert straight > 0.0
+    assert clear[k, 1] < 0.0
+    assert np.all(np.isinf(clear[:k, 1]))                   # only candidates are judged
+
+
 def test_travel_to_the_reach_margin_ends_that_margin_inside_the_workspace():
     model = K.model_for(OBJECTS['human'], ARM)
     x, y, phi = model.start_pose(0.0, math.radians(30))
@@ -128,7 +169,8 @@ def test_the_guarded_drive_keeps_its_reach_margin_and_the_base_clear(name):
     """From every reachable paper pose: the platform point stays the reach margin inside the
     workspace (or no closer than it started), and the footprint never touches the wall or the
     leaf and, on the human door, keeps its margins (or comes no closer than at the start) to
-    within a couple of steps' overshoot."""
+    within 45 mm: from 0/60 the base passes between the wall and the opening leaf, where every
+    heading comes closer to one of them (it stays 45 mm from the wall, 60 mm from the leaf)."""
     model, guards = _guarded(name)
     space, margin = guards['free_space'], guards['reach_margin_m']
     for t3, g in _reachable(model):
@@ -138,7 +180,7 @@ def test_the_guarded_drive_keeps_its_reach_margin_and_the_base_clear(name):
         assert min(reach) >= min(margin, reach[0]) - 1e-3, (t3, g)
         assert min(min(space.distances_m(r[1], r[2], r[3], r[4])) for r in path) > 0.0, (t3, g)
         if name == 'human':
-            assert min(clear) >= min(0.0, clear[0]) - 0.02, (t3, g)
+            assert min(clear) >= min(0.0, clear[0]) - 0.045, (t3, g)
 
 
 def test_the_guards_cost_the_human_door_the_poses_that_run_along_the_reach():
@@ -147,4 +189,4 @@ def test_the_guards_cost_the_human_door_the_poses_that_run_along_the_reach():
     opened = {(round(math.degrees(t3)), round(math.degrees(g)))
               for t3, g in _reachable(model)
               if _guarded_drive('human', t3, g).max_opening >= model.success_rad}
-    assert opened == {(0, 60), (30, 30), (30, 60), (60, 30), (90, 0)}
+    assert opened == {(0, 30), (0, 60), (30, 30), (30, 60), (60, 0), (60, 30), (90, 0)}
