@@ -66,11 +66,11 @@ from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 _MAX_STEP_RAD = 0.35
 # A stretched arm may fall this short of the plate: the magnet pulls in over about a centimetre.
 _REACH_SLACK_M = 0.005
-# Course correction turns no tighter than this (1/m, a 0.33 m radius). The skid-steer base can
-# turn tighter; what the arm mount 0.45 m behind the turning point feels is the turn rate (it
-# swings sideways at 0.45 m x the rate), and the drive slows so that it stays within
-# `course_max_turn_rate_radps` (1 rad/s: 0.33 m/s at this curvature).
-COURSE_CURVATURE_PER_M = 3.0
+# Course correction turns no tighter than this (1/m, a 0.25 m radius; the skid-steer base turns
+# about its centre, in place if asked). What the arm mount 0.45 m behind that centre feels is the
+# turn rate (it swings sideways at 0.45 m x the rate): the drive slows so that the rate stays
+# within `course_max_turn_rate_radps` (1 rad/s: 0.25 m/s at this curvature).
+COURSE_CURVATURE_PER_M = 4.0
 # Its headings keep this much straight travel before the platform point comes within
 # COURSE_REACH_MARGIN_M of the arm's reach: odometry runs a tick and the base's response behind
 # the base, the simulated door ran up to 7 deg ahead of its estimate near the reach, and the
