@@ -107,6 +107,7 @@ class CourseCorrection(StraightLine):
         self._step: CourseStep | None = None
         self._motion = Pose2D(0.0, 0.0, 0.0)
         self._commanded = (0.0, 0.0)         # speed (m/s) and turn rate (rad/s) last commanded
+        self._ahead_m = 0.0                  # how far the step was chosen ahead of the odometry
 
     @classmethod
     def refuses(cls, plan: TrialPlan) -> str | None:
@@ -117,13 +118,14 @@ class CourseCorrection(StraightLine):
     def update(self, motion: Pose2D, path_m: float, estimate: DoorEstimate | None,
                odom_age_s: float = 0.0) -> None:
         if estimate is None:
-            self._step, self._motion = None, motion
+            self._step, self._motion, self._ahead_m = None, motion, 0.0
             return
         age = max(0.0, odom_age_s) if math.isfinite(odom_age_s) else 0.0
         speed, rate = self._commanded
         ahead = extrapolated(motion, speed, rate, age)
         self._step = self.plan.course(ahead, path_m + speed * age)
-        self._motion = ahead
+        self._motion = motion
+        self._ahead_m = math.hypot(ahead.x_m - motion.x_m, ahead.y_m - motion.y_m)
 
     def top_speed_mps(self) -> float:
         top = super().top_speed_mps()
@@ -137,13 +139,13 @@ class CourseCorrection(StraightLine):
         return top
 
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
-        """The chosen heading's room, less the way from the motion it was chosen at to
-        `motion` (where the base may be by now: on late odometry the drive does not steer
-        on blind into the arm's reach)."""
+        """The chosen heading's room, less the way from the odometry's motion to `motion`
+        (where the base may be by now: on late odometry the drive does not steer on blind
+        into the arm's reach) beyond the way the step was already chosen ahead of it."""
         if self._step is None:
             return None
-        return self._step.room_m - math.hypot(motion.x_m - self._motion.x_m,
-                                              motion.y_m - self._motion.y_m)
+        way = math.hypot(motion.x_m - self._motion.x_m, motion.y_m - self._motion.y_m)
+        return self._step.room_m - max(0.0, way - self._ahead_m)
 
     def limit_reason(self, motion: Pose2D, path_m: float, margin_m: float) -> str | None:
         step = self._step

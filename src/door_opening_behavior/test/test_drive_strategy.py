@@ -123,7 +123,10 @@ def test_course_correction_steers_from_the_odometry_extrapolated_over_its_age():
     assert (motion.x_m, motion.y_m) == pytest.approx(
         (0.3 + chord * math.cos(0.04), chord * math.sin(0.04)), abs=1e-12)
     assert s.room_m(motion, 0.34) == pytest.approx(0.3)
-    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.3 - 0.04, abs=1e-4)
+    assert s.room_m(AHEAD, 0.3) == pytest.approx(0.3)
+    # the sequencer's own extrapolation, straight on, is no further ahead than the step's
+    assert s.room_m(Pose2D(0.34, 0.0, 0.0), 0.34) == pytest.approx(0.3, abs=1e-4)
+    assert s.room_m(Pose2D(0.4, 0.0, 0.0), 0.4) == pytest.approx(0.3 - (0.1 - chord))
 
 
 def test_course_correction_slows_where_its_curvature_would_turn_too_fast():
