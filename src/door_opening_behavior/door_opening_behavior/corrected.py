@@ -15,11 +15,12 @@ platform point comes within `reach_margin_m` of the arm's workspace edge, so the
 brake (and the odometry's lag is covered) wherever the re-planning leads; without them the best
 heading runs along the arm's reach and a real base, a tick late, stretches the arm and tears
 the grasp off (already inside the margin, only headings that lead out of it are candidates).
-`free_space` (`FreeSpace`): the base footprint, one step and `lookahead_m` ahead along the
-heading, keeps its margin in front of the wall plane and from the door leaf at the opening
-predicted there (a heading may come no closer than the base already is, where a start pose sits
-inside the margin). With no candidate left the corrector answers `LIMIT_NO_HEADING`: the drive
-brakes.
+`free_space` (`FreeSpace`): the base footprint, one step and up to `lookahead_m` ahead along
+the arc of the candidate's curvature (the base keeps turning on it until the next choice, and
+while it brakes) and `lookahead_m` along the straight heading, keeps its margin in front of the
+wall plane and from the door leaf at the opening predicted there (a heading may come no
+closer than the base already is, where a start pose sits inside the margin). With no
+candidate left the corrector answers `LIMIT_NO_HEADING`: the drive brakes.
 
 The platform is modelled as a unicycle at the theta4 axis (heading = phi, the base's drive
 direction), or, with `mount_m`, as a base turning about a point the theta4 axis sits off (a
