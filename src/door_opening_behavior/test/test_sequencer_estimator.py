@@ -138,8 +138,7 @@ def _in_process_trial(theta3_deg: float, gamma_deg: float, course_correction: bo
 def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamma_deg):
     """The paper's future work, in process: from these poses the straight drive stretches the
     arm short of the target; re-planning the heading from the estimate reaches it (the model's
-    guarded corrected_drive says so too; from 0/30 it does not: the curve that gets there runs
-    along the arm's reach)."""
+    guarded corrected_drive says so too)."""
     _, _, _, straight = _in_process_trial(theta3_deg, gamma_deg, False)
     assert straight.outcome == 'failure' and 'kinematic limit' in straight.reason, straight
     plan, robot, _, corrected = _in_process_trial(theta3_deg, gamma_deg, True)
@@ -151,6 +150,22 @@ def test_course_correction_opens_what_the_straight_drive_cannot(theta3_deg, gamm
           f'{math.degrees(straight.max_opening):.1f} deg, corrected '
           f'{math.degrees(corrected.max_opening):.1f} deg after '
           f'{corrected.time_to_success_s:.2f} s, turned {math.degrees(turned):.0f} deg')
+
+
+def test_the_course_answers_for_a_motion_ahead_of_the_estimate_without_moving_it():
+    """The drive asks the course from the odometry extrapolated over its age: the course solves
+    the door there by continuity from the estimate, leaves the estimate where it was, and brakes
+    (no room) where that motion has left the arm's workspace."""
+    plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(0.0, 0.0, 0.0), 0.0, 0.0,
+                      speed_mps=0.5, accel_mps2=0.5, course_correction=True)
+    est = plan.estimate(Pose2D(0.05, 0.0, 0.0))
+    near = plan.course(Pose2D(0.05, 0.0, 0.0), 0.05)
+    ahead = plan.course(Pose2D(0.1, 0.0, 0.0), 0.1)
+    assert near.room_m > ahead.room_m > 0.0
+    assert plan.estimate(Pose2D(0.05, 0.0, 0.0)).opening == pytest.approx(est.opening)
+    lost = plan.course(Pose2D(3.0, 0.0, 0.0), 3.0)
+    assert lost.room_m == 0.0 and lost.speed_limit_mps == 0.0
+    assert 'workspace' in lost.limit
 
 
 @pytest.mark.parametrize('theta3_deg, gamma_deg', [
