@@ -25,7 +25,14 @@ from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
 from atrv_common.profiles import load_objects
-from atrv_trials.trial_stack import ros_param_args, stack_parameters
+from atrv_trials.trial_stack import (
+    NOT_READY,
+    START,
+    START_FROM_GRASP,
+    ros_param_args,
+    sim_at_grasp,
+    stack_parameters,
+)
 from door_opening_behavior.conversions import status_values
 from door_opening_behavior.kinematics import success_threshold
 from rosharness import CONFIG, WaitTimeout, latched_qos, wait_until
@@ -92,7 +99,7 @@ class FullStack:
     def start_trial(self, ready_timeout_s: float = 60.0) -> str:
         """/door_opening/start, retried (bounded) while door_opener says it is not ready yet
         (odometry not flowing, arm still homing); returns its message."""
-        ok, message = self.call_start('/door_opening/start', ('not ready',), ready_timeout_s)
+        ok, message = self.call_start(START, NOT_READY[START], ready_timeout_s)
         assert ok, message
         return message
 
@@ -182,19 +189,15 @@ class FullStack:
 CLUTCHED_JOINTS = ('base_yaw_joint', 'wrist_yaw_joint')
 
 
-FROM_GRASP = '/door_opening/start_from_grasp'
-# refusals of a start from the grasp that only mean "not yet" (inputs still coming up)
-FROM_GRASP_NOT_READY = ('not ready', 'no /odom',
-                        'no plan from the grasp: arm joint angles unknown')
+FROM_GRASP = START_FROM_GRASP
+FROM_GRASP_NOT_READY = NOT_READY[START_FROM_GRASP]
 
 
 def placed_at_grasp(theta3_0_rad: float = math.radians(30.0),
                     gamma_rad: float = math.radians(60.0)) -> dict[str, dict]:
-    """sim_world's overrides for a robot spawned with the magnet on the handle plate at the
-    paper's theta3(0) / gamma (a test that is not about the approach starts there, with
-    FROM_GRASP); homing would pull the magnet off the plate."""
-    return {'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': theta3_0_rad,
-                          'start_gamma_rad': gamma_rad, 'homed_at_start': True}}
+    """The robot spawned on the handle plate (`sim_at_grasp`): a test that is not about the
+    approach starts there, with FROM_GRASP."""
+    return sim_at_grasp(theta3_0_rad, gamma_rad)
 
 
 def sample_speed_mps(msg: JointState) -> float:

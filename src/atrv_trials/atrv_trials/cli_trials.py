@@ -26,8 +26,11 @@ from atrv_trials.paper_procedure_cli import add_paper_procedure_arguments, cmd_s
 from atrv_trials.processes import interrupts_held, interrupts_raise
 from atrv_trials.progress import Progress
 from atrv_trials.trial_stack import (
+    START,
+    START_FROM_GRASP,
     SimStack,
     StackError,
+    sim_at_grasp,
     stack_parameters,
 )
 from door_opening_behavior.opener_params import (
@@ -88,6 +91,11 @@ def register(subparsers) -> None:
             p.add_argument('--stack-attempts', type=_at_least_one, default=2, metavar='N',
                            help='fresh stacks to try for a pose whose stack fails (to come '
                                 'up, or mid-trial) before the sweep gives up (default 2)')
+            p.add_argument('--from-grasp', action='store_true',
+                           help='start each pose with the simulated robot on the handle '
+                                '(sim_world start_mode grasp) through '
+                                '/door_opening/start_from_grasp: the drive-away alone, without '
+                                "the approach and its odometry's error")
             p.add_argument('--tabulate', type=Path, default=None, metavar='DIR',
                            help='run nothing: make the tables from the bags of an earlier '
                                 'sweep in DIR (give the same --door and -p as that sweep)')
@@ -179,7 +187,9 @@ def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str,
         stack.start(runner.is_up, runner.startup,
                     progress=lambda text: print(f'[{label}] {text}', flush=True))
         return _follow_trial(stack, runner, args.trial_timeout_s, label,
-                             ready_timeout_s=args.startup_timeout_s)
+                             ready_timeout_s=args.startup_timeout_s,
+                             service=START_FROM_GRASP if getattr(args, 'from_grasp', False)
+                             else START)
     finally:
         with interrupts_held():
             try:
@@ -190,7 +200,7 @@ def run_trial_on_fresh_stack(args, out_dir: Path, overrides: dict[str, dict[str,
 
 
 def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
-                  ready_timeout_s: float = 30.0) -> TrialRun:
+                  ready_timeout_s: float = 30.0, service: str = START) -> TrialRun:
     seen_phases = len(runner.phase_history)
     seen_recordings = len(runner.recording_history)
     # door_opener refuses with 'not ready: ...' until odometry flows and the arm driver has
@@ -212,7 +222,7 @@ def _follow_trial(stack: SimStack, runner, timeout_s: float, label: str,
             said = message
     stack.check_alive()
     ok, message = runner.start_trial_when_ready(max(0.0, ready_deadline - time.monotonic()),
-                                                waiting)
+                                                waiting, service=service)
     if not ok:
         raise TrialRefused(message)
     t0 = time.monotonic()
@@ -310,6 +320,8 @@ def sweep_command(args) -> str:
         words.append('--corrected-only')
     elif args.course_corrected:
         words.append('--course-corrected')
+    if getattr(args, 'from_grasp', False):
+        words.append('--from-grasp')
     return ' '.join(shlex.quote(w) for w in words)
 
 
@@ -436,6 +448,9 @@ def cmd_sweep(args) -> int:
                 overrides.setdefault('door_opener', {}).update({
                     OBJECT_PROFILE: args.door, THETA3_0: str(theta3), GAMMA: str(gamma),
                     COURSE_CORRECTION: course})
+                if args.from_grasp:
+                    for part, values in sim_at_grasp(theta3, gamma).items():
+                        overrides.setdefault(part, {}).update(values)
                 # door_opener would refuse it at start-up (a configuration error): no stack
                 unreachable = unreachable_reason(model, mirror.robot(robot),
                                                  mirror.angle(theta3), mirror.angle(gamma))

@@ -15,6 +15,7 @@ from std_srvs.srv import Trigger
 
 from atrv_bringup.description import NodeSpec
 from atrv_trials.spun_node import SpunNode
+from atrv_trials.trial_stack import NOT_READY, START, START_FROM_GRASP
 
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -40,7 +41,8 @@ class TrialRunner(SpunNode):
                               _LATCHED)
         n.create_subscription(String, '/trial_recorder/recording', self._on_recording, _LATCHED)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.client(Trigger, '/door_opening/start')   # discovered while the stack comes up
+        for service in (START, START_FROM_GRASP):     # discovered while the stack comes up
+            self.client(Trigger, service)
 
     # -- callbacks -----------------------------------------------------------------------------
     def _on_phase(self, msg: String) -> None:
@@ -110,31 +112,34 @@ class TrialRunner(SpunNode):
             return False, f'{manager.fq_name}/startup did not answer within {timeout_s:.0f} s'
         return bool(reply.success), reply.message
 
-    def start_trial(self, timeout_s: float = 10.0) -> tuple[bool, str]:
-        """Call /door_opening/start. A start is not safe to repeat, so a lost reply is judged
-        by the phase: door_opener leaves 'idle' only for a trial it accepted."""
+    def start_trial(self, timeout_s: float = 10.0, service: str = START) -> tuple[bool, str]:
+        """Call /door_opening/start (or `service`, e.g. START_FROM_GRASP). A start is not safe
+        to repeat, so a lost reply is judged by the phase: door_opener leaves 'idle' only for a
+        trial it accepted."""
         with self.lock:
             seen = len(self.phase_history)
         self.start_asked_s = time.monotonic()
-        reply = self.call_service(Trigger, '/door_opening/start', Trigger.Request(), timeout_s)
+        reply = self.call_service(Trigger, service, Trigger.Request(), timeout_s)
         if reply is not None:
             return bool(reply.success), reply.message
         with self.lock:
             began = [p for p in self.phase_history[seen:] if p != 'idle']
         if began:
             return True, f'(reply lost; door_opener went to {began[0]!r})'
-        return False, '/door_opening/start did not answer'
+        return False, f'{service} did not answer'
 
     def start_trial_when_ready(self, ready_timeout_s: float,
                                on_wait: Callable[[str], None] | None = None,
-                               poll_s: float = 0.2) -> tuple[bool, str]:
-        """start_trial, asked again while door_opener answers 'not ready: ...' (its inputs are
-        still coming up) for at most ready_timeout_s; any other answer is final. on_wait hears
-        each 'not ready' answer (e.g. to check the stack is alive and say why it waits)."""
+                               poll_s: float = 0.2, service: str = START) -> tuple[bool, str]:
+        """start_trial, asked again while door_opener answers that it is not ready yet (its
+        inputs are still coming up: `NOT_READY[service]`) for at most ready_timeout_s; any other
+        answer is final. on_wait hears each such answer (e.g. to check the stack is alive and
+        say why it waits)."""
         deadline = time.monotonic() + ready_timeout_s
         while True:
-            ok, message = self.start_trial()
-            if ok or not message.startswith('not ready') or time.monotonic() > deadline:
+            ok, message = self.start_trial(service=service)
+            if ok or not message.startswith(NOT_READY[service]) or \
+                    time.monotonic() > deadline:
                 return ok, message
             if on_wait is not None:
                 on_wait(message)

@@ -3,10 +3,11 @@
 The parts are the nodes of bringup.yaml's `sim` variant (`atrv_bringup.description`, which the
 launch files read too), in its order, the lifecycle manager last. Each is started from the
 colcon install space with config/sim.yaml in one domain of its own (`atrv_trials.processes`),
-then waited for until its node is on the graph; then the lifecycle manager's ~/startup brings
-the lifecycle nodes to active. The checks are handed in (`is_up`, `startup`), so this module
-never imports rclpy. Parts come up in order, so the first one that dies, never appears or fails
-its lifecycle transition is the one named in the `StackError`.
+then waited for until its node is on the graph (the first part alone, then the others started
+together); then the lifecycle manager's ~/startup brings the lifecycle nodes to active. The
+checks are handed in (`is_up`, `startup`), so this module never imports rclpy. Parts are
+awaited in order, so the first one that dies, never appears or fails its lifecycle transition
+is the one named in the `StackError`.
 
 `stack_parameters` is the one place where the parts' settings that must agree are derived from
 each other (the demo, the sweep and the full-stack tests all use it): sim_world builds the
@@ -67,6 +68,22 @@ def sim_spawn_pose(door_in_odom: Pose2D) -> Pose2D:
     """base_link's start pose in the door frame (sim_world's frame) for a robot that starts at
     the odom origin facing +x, given the door's hinge pose in odom (door_opener's parameters)."""
     return door_in_odom.inverse()
+
+
+START = '/door_opening/start'
+START_FROM_GRASP = '/door_opening/start_from_grasp'
+# per start service: the refusals that only mean "not yet" (door_opener's inputs still coming up)
+NOT_READY = {START: ('not ready',),
+             START_FROM_GRASP: ('not ready', 'no /odom',
+                                'no plan from the grasp: arm joint angles unknown')}
+
+
+def sim_at_grasp(theta3_0_rad: float, gamma_rad: float) -> dict[str, dict[str, Any]]:
+    """sim_world's overrides for a robot spawned with the magnet on the handle plate at the
+    paper's theta3(0) / gamma (its object's own frame), for a trial started through
+    /door_opening/start_from_grasp; homed already, since homing would pull the magnet off."""
+    return {'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': float(theta3_0_rad),
+                          'start_gamma_rad': float(gamma_rad), 'homed_at_start': True}}
 
 
 def stack_parameters(params_file: Path, overrides: Mapping[str, Mapping[str, Any]],

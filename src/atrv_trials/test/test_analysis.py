@@ -287,3 +287,20 @@ def test_sweep_command_names_a_corrected_only_sweep():
 
     args = build_parser().parse_args(['sweep', '--door', 'human', '--corrected-only'])
     assert sweep_command(args) == 'door_trials sweep --door human --corrected-only'
+
+
+def test_sweep_command_names_a_sweep_from_the_grasp():
+    from atrv_trials.cli import build_parser
+    from atrv_trials.cli_trials import sweep_command
+
+    args = build_parser().parse_args(['sweep', '--door', 'cage', '--corrected-only',
+                                      '--from-grasp'])
+    assert sweep_command(args) == 'door_trials sweep --door cage --corrected-only --from-grasp'
+
+
+def test_a_robot_placed_at_the_grasp_is_spawned_on_the_handle_and_homed():
+    from atrv_trials.trial_stack import sim_at_grasp
+
+    assert sim_at_grasp(0.5, 1.0) == {'sim_world': {
+        'start_mode': 'grasp', 'start_theta3_rad': 0.5, 'start_gamma_rad': 1.0,
+        'homed_at_start': True}}
