@@ -44,7 +44,7 @@ from door_opening_behavior.kinematics import (
     Prediction,
     RobotProfile,
 )
-from door_opening_behavior.planner import PAPER_ANGLES_RAD, _segment_hits_box
+from door_opening_behavior.planner import PAPER_ANGLES_RAD, segment_box_distance_m
 
 LIMIT_TARGET = 'target_reached'   # the corrected drive reached its target opening
 # no heading keeps the braking room and the base's clearance from the wall and the leaf
@@ -79,29 +79,13 @@ class FreeSpace:
         tip = (self.leaf_width_m * math.cos(opening), self.leaf_width_m * math.sin(opening))
         ends = [(c * (px - bx) + s * (py - by), -s * (px - bx) + c * (py - by))
                 for px, py in ((0.0, 0.0), tip)]
-        if bool(_segment_hits_box(np.array(ends[0]), np.array(ends[1]), *half)):
-            return wall, 0.0
-        box = [(sx * half[0], sy * half[1]) for sx in (-1, 1) for sy in (-1, 1)]
-        return wall, min(min(_point_box_m(p, half) for p in ends),
-                         min(_point_segment_m(q, ends[0], ends[1]) for q in box))
+        return wall, segment_box_distance_m(ends[0], ends[1], *half)
 
     def clearance_m(self, x_m: float, y_m: float, phi_rad: float, opening: float) -> float:
         """How far the footprint stays outside its margins: the smaller of (wall distance -
         wall_m) and (leaf distance - leaf_m); < 0: too close."""
         wall, leaf = self.distances_m(x_m, y_m, phi_rad, opening)
         return min(wall - self.wall_m, leaf - self.leaf_m)
-
-
-def _point_box_m(p: tuple[float, float], half: tuple[float, float]) -> float:
-    return math.hypot(max(abs(p[0]) - half[0], 0.0), max(abs(p[1]) - half[1], 0.0))
-
-
-def _point_segment_m(q: tuple[float, float], a: tuple[float, float],
-                     b: tuple[float, float]) -> float:
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    t = ((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / max(dx * dx + dy * dy, 1e-12)
-    t = min(1.0, max(0.0, t))
-    return math.hypot(q[0] - a[0] - t * dx, q[1] - a[1] - t * dy)
 
 
 @dataclass(frozen=True)

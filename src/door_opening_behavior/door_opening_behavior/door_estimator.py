@@ -355,28 +355,6 @@ def approach_clearance(robot: RobotProfile, arm_angles: list[tuple[float, float]
     return clear
 
 
-def _segment_box_distance_m(p0: np.ndarray, p1: np.ndarray, half_l: float,
-                            half_w: float) -> float:
-    """Distance between the segment p0-p1 (base frame) and the box |x| <= half_l,
-    |y| <= half_w; 0 where they meet."""
-    from door_opening_behavior.planner import _segment_hits_box
-
-    if bool(_segment_hits_box(p0, p1, half_l, half_w)):
-        return 0.0
-
-    def to_box(p: np.ndarray) -> float:
-        return math.hypot(max(abs(p[0]) - half_l, 0.0), max(abs(p[1]) - half_w, 0.0))
-
-    d = p1 - p0
-    length2 = float(d @ d)
-    best = min(to_box(p0), to_box(p1))
-    for corner in ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w)):
-        c = np.array(corner)
-        u = 0.0 if length2 == 0.0 else min(1.0, max(0.0, float((c - p0) @ d) / length2))
-        best = min(best, float(np.linalg.norm(p0 + u * d - c)))
-    return best
-
-
 def backoff_room_m(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_door: Pose2D,
                    opening: float, wanted_m: float, object_width_m: float, *,
                    clearance_m: float = 0.05, step_m: float = 0.005) -> float:
@@ -386,6 +364,8 @@ def backoff_room_m(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_
     its free edge, `object_width_m`) or the drawer front (`object_width_m` wide, centred on
     the slide line). Where the base already stands closer than `clearance_m`, it may drive on
     only while it gets no closer."""
+    from door_opening_behavior.planner import segment_box_distance_m
+
     if isinstance(model, DoorModel):
         ends = np.array([[0.0, 0.0], [object_width_m * math.cos(opening),
                                       object_width_m * math.sin(opening)]])
@@ -400,7 +380,7 @@ def backoff_room_m(model: DoorModel | DrawerModel, robot: RobotProfile, base_in_
         local = np.stack([c * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + c * rel[:, 1]],
                          axis=-1)
         lowest_y = pose.y_m - abs(sn) * half_l - abs(c) * half_w
-        return min(_segment_box_distance_m(local[0], local[1], half_l, half_w), lowest_y)
+        return min(segment_box_distance_m(local[0], local[1], half_l, half_w), lowest_y)
 
     allowed = min(clearance_m, clearance(0.0)) - 1e-9
     if allowed <= 0.0 or wanted_m <= 0.0:

@@ -242,6 +242,28 @@ def _segment_hits_box(p0: np.ndarray, p1: np.ndarray, hx: float, hy: float) -> n
     return t_lo <= t_hi
 
 
+def segment_box_distance_m(p0, p1, half_l: float, half_w: float) -> float:
+    """Distance between the segment p0-p1 (two (x, y) points) and the box |x| <= half_l,
+    |y| <= half_w; 0 where they meet."""
+    (ax, ay), (bx, by) = (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1]))
+    if bool(_segment_hits_box(np.array([ax, ay]), np.array([bx, by]), half_l, half_w)):
+        return 0.0
+
+    def to_box(x: float, y: float) -> float:
+        return math.hypot(max(abs(x) - half_l, 0.0), max(abs(y) - half_w, 0.0))
+
+    dx, dy = bx - ax, by - ay
+    length2 = dx * dx + dy * dy
+
+    def to_segment(x: float, y: float) -> float:
+        t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, ((x - ax) * dx + (y - ay) * dy)
+                                                     / length2))
+        return math.hypot(x - ax - t * dx, y - ay - t * dy)
+
+    corners = ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w))
+    return min(to_box(ax, ay), to_box(bx, by), *(to_segment(x, y) for x, y in corners))
+
+
 def drive_time_s(distance_m: float, speed_mps: float, accel_mps2: float) -> float:
     """Time to cover distance_m from rest with a trapezoidal (or triangular) speed profile."""
     if not math.isfinite(distance_m) or distance_m < 0:
