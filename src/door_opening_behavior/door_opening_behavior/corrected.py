@@ -211,7 +211,7 @@ class CourseCorrector:
             least = math.inf
             for j, (ahead, bend) in enumerate(ahead_m):
                 ahead = min(ahead, float(travels[k]))
-                px, py, ph = _arc_platform(sx, sy, h, bend * curvature,
+                px, py, ph = arc_platform_pose(sx, sy, h, bend * curvature,
                                            max(0.0, ahead - first), self.mount_m)
                 sol = self.model.inverse(px, py, ph, near=near)
                 wall, leaf = space.distances_m(px, py, ph, near[0] if sol is None else sol[0])
@@ -299,7 +299,7 @@ def _travel_to_margin(model, x: float, y: float, heading: float, margin_m: float
     return travel
 
 
-def _arc_platform(x_m: float, y_m: float, heading: float, curvature_per_m: float,
+def arc_platform_pose(x_m: float, y_m: float, heading: float, curvature_per_m: float,
                   travel_m: float, mount_m: tuple[float, float]) -> tuple[float, float, float]:
     """The platform pose (x, y, phi) after the base's turning point drove `travel_m` on an arc
     of `curvature_per_m` (CCW positive) from platform pose (x, y, heading), the platform point

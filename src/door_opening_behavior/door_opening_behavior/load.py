@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from atrv_common.profiles import ObjectProfile
+from door_opening_behavior.corrected import arc_platform_pose
 
 # The fraction of the magnet's pull-off force the predicted load may use. In process
 # (bench/bench_corrected.py) the simulator's peak magnet force ran at up to 2.7 times the model on
@@ -283,22 +284,10 @@ def ahead_profile(model, robot, x_m: float, y_m: float, phi_rad: float, curvatur
     object at `opening` and the wrist at `theta3_rad`: the load of the path the base is on now,
     whatever the plan said (None where the chain has no solution at once)."""
     mount = (robot.mount_x_m, robot.mount_y_m)
-    yaw0 = phi_rad + math.pi / 2.0
-    cx = x_m - (math.cos(yaw0) * mount[0] - math.sin(yaw0) * mount[1])
-    cy = y_m - (math.sin(yaw0) * mount[0] + math.cos(yaw0) * mount[1])
     travel, openings, levers, turns, headings = [], [], [], [], []
     near = (opening, theta3_rad)
     for s in np.arange(0.0, length_m + 0.5 * step_m, step_m):
-        turn = curvature_per_m * s
-        if abs(curvature_per_m) > 1e-9:       # the base's centre on its arc
-            bx = cx + (math.sin(yaw0 + turn) - math.sin(yaw0)) / curvature_per_m
-            by = cy - (math.cos(yaw0 + turn) - math.cos(yaw0)) / curvature_per_m
-        else:
-            bx, by = cx + s * math.cos(yaw0), cy + s * math.sin(yaw0)
-        yaw = yaw0 + turn
-        px = bx + math.cos(yaw) * mount[0] - math.sin(yaw) * mount[1]
-        py = by + math.sin(yaw) * mount[0] + math.cos(yaw) * mount[1]
-        phi = phi_rad + turn
+        px, py, phi = arc_platform_pose(x_m, y_m, phi_rad, curvature_per_m, float(s), mount)
         sol = model.inverse(px, py, phi, near=near)
         if sol is None:
             break

@@ -118,12 +118,12 @@ def test_arc_platform_follows_the_base_turning_about_its_own_point():
     the left (CCW) from heading 0 (+Y): the base ends 0.5 m along +Y and 0.5 m toward -X,
     turned by pi/2, the platform 0.45 m behind it along its new heading."""
     mount = (ROBOT.mount_x_m, ROBOT.mount_y_m)
-    x, y, phi = C._arc_platform(0.0, 0.0, 0.0, 2.0, math.pi / 4, mount)
+    x, y, phi = C.arc_platform_pose(0.0, 0.0, 0.0, 2.0, math.pi / 4, mount)
     assert ROBOT.mount_y_m == 0.0
     end_base = (-0.5, -ROBOT.mount_x_m + 0.5)        # base_link starts mount_x_m ahead, on +Y
     assert phi == pytest.approx(math.pi / 2)
     assert (x, y) == pytest.approx((end_base[0] - ROBOT.mount_x_m, end_base[1]), abs=1e-12)
-    assert C._arc_platform(0.1, 0.2, 0.3, 0.0, 0.5, mount) == pytest.approx(
+    assert C.arc_platform_pose(0.1, 0.2, 0.3, 0.0, 0.5, mount) == pytest.approx(
         (0.1 - 0.5 * math.sin(0.3), 0.2 + 0.5 * math.cos(0.3), 0.3))
 
 
