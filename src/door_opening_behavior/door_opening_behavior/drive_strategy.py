@@ -13,6 +13,7 @@ import math
 from abc import ABC, abstractmethod
 
 from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.load import follow_speed_mps
 from door_opening_behavior.trial_types import CourseStep, DoorEstimate, SequencerConfig, TrialPlan
 
 
@@ -131,12 +132,10 @@ class CourseCorrection(StraightLine):
         top = super().top_speed_mps()
         if self._step is None:
             return top
-        top = min(top, self._step.speed_limit_mps)
-        bend = abs(self._step.curvature_per_m)
-        if bend > 0.0:
-            top = min(top, max(self.config.course_max_turn_rate_radps / bend,
-                               self.config.settled_speed_mps))
-        return top
+        follow = follow_speed_mps(self._step.curvature_per_m,
+                                  self.config.course_max_turn_rate_radps)
+        return min(top, self._step.speed_limit_mps,
+                   max(follow, self.config.settled_speed_mps))
 
     def room_m(self, motion: Pose2D, path_m: float) -> float | None:
         """The chosen heading's room, less the way from the odometry's motion to `motion`
