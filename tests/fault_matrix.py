@@ -35,8 +35,6 @@ from std_srvs.srv import SetBool, Trigger
 from atrv_testing.trial_bag_readers import read_with_mcap_ros2, read_with_rosbags
 from rosharness import WaitTimeout, wait_until
 
-START = FROM_GRASP
-NOT_READY = FROM_GRASP_NOT_READY
 INJECT_AT_MPS = 0.3
 STOPPED_MPS = 0.02
 CLEANUP_TIMEOUT_S = 5.0      # door_opener's abort_cleanup_timeout_s in the matrix
@@ -106,8 +104,8 @@ def start_under_teleop_hold(stack: FullStack) -> str:
     replies = []
 
     def answered() -> bool:
-        replies.append(stack.probe.call(START, Trigger, timeout_s=5.0))
-        return replies[-1].success or not replies[-1].message.startswith(NOT_READY)
+        replies.append(stack.probe.call(FROM_GRASP, Trigger, timeout_s=5.0))
+        return replies[-1].success or not replies[-1].message.startswith(FROM_GRASP_NOT_READY)
     wait_until(answered, 2.0, 'a start refused for more than readiness', poll_s=0.1)
     reply = replies[-1]
     assert not reply.success and 'teleop' in reply.message, reply.message
@@ -144,7 +142,7 @@ def run_row(procs, probe, tmp_path: Path, row: FaultRow) -> RowFigures:
     events = probe.subscribe('/sim/events', String)
     before = row.before_start(stack) if row.before_start else ''
     # a row that checked the teleop hold waits it out here
-    ok, message = stack.call_start(START, NOT_READY + ('base is held by teleop',))
+    ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY + ('base is held by teleop',))
     assert ok, message
     t_phase = stack.wait_phase(row.phase, 15.0)
     stack.truth.wait_for(lambda m: sample_speed_mps(m) >= INJECT_AT_MPS, 5.0,

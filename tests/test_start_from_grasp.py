@@ -14,7 +14,7 @@ import re
 import time
 
 import pytest
-from stack import FullStack
+from stack import FROM_GRASP, FROM_GRASP_NOT_READY, FullStack, placed_at_grasp
 
 from door_opening_behavior.approach import Pose2D
 from door_opening_behavior.kinematics import load_objects, load_robot, model_for
@@ -22,12 +22,9 @@ from rosharness import CONFIG
 
 pytestmark = pytest.mark.system
 
-SERVICE = '/door_opening/start_from_grasp'
 # the hinge is nowhere near here: the grasp start must not use door_x_m / door_y_m / door_yaw_rad
 WRONG_DOOR = {'door_x_m': 3.0, 'door_y_m': 2.0, 'door_yaw_rad': 2.5}
 ROBOT_DRIVE = {'drive_speed_mps': 0.5, 'drive_accel_mps2': 0.7}    # hardware.yaml's
-# refusals that only mean "not yet" (odometry or joint states not flowing yet)
-NOT_READY = ('not ready', 'no /odom', 'no plan from the grasp: arm joint angles unknown')
 DOOR_IN_TEXT = re.compile(r'door inferred at x (-?[\d.]+) m, y (-?[\d.]+) m, yaw (-?[\d.]+) deg')
 
 
@@ -37,10 +34,7 @@ def placed(procs, probe, tmp_path, theta3_deg: float, gamma_deg: float) -> FullS
     return FullStack(
         procs, probe, tmp_path,
         door_opener={'object_profile': 'human', **WRONG_DOOR, **ROBOT_DRIVE},
-        # homing would pull the magnet off the plate
-        extra={'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': math.radians(theta3_deg),
-                             'start_gamma_rad': math.radians(gamma_deg),
-                             'homed_at_start': True}},
+        extra=placed_at_grasp(math.radians(theta3_deg), math.radians(gamma_deg)),
     ).start()
 
 
@@ -54,7 +48,7 @@ def base_in_door(stack: FullStack) -> Pose2D:
 def test_the_operators_grasp_opens_the_human_door(procs, probe, tmp_path):
     stack = placed(procs, probe, tmp_path, 30.0, 60.0)
     spawn = base_in_door(stack)
-    ok, message = stack.call_start(SERVICE, NOT_READY)
+    ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY)
     assert ok and message.startswith('trial started from the grasp'), message
     result = stack.wait_result(30.0)
     assert result['outcome'] == 'success', result
@@ -90,7 +84,7 @@ def test_a_grasp_whose_drive_falls_short_is_refused_and_nothing_moves(procs, pro
     assert not predicted.success            # the kinematics: 38 deg, the arm stretched
     stack = placed(procs, probe, tmp_path, 0.0, 0.0)
     before = base_in_door(stack)
-    ok, message = stack.call_start(SERVICE, NOT_READY)
+    ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY)
     assert not ok, message
     assert f'predicted to open {math.degrees(predicted.max_opening):.1f} deg' in message, message
     assert 'not started' in message and 'would succeed' in message, message

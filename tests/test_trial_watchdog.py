@@ -11,14 +11,12 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from stack import FullStack, sample_speed_mps
+from stack import FROM_GRASP, FROM_GRASP_NOT_READY, FullStack, placed_at_grasp, sample_speed_mps
 from std_msgs.msg import Bool
 
 from rosharness import latched_qos, wait_status
 
 pytestmark = pytest.mark.system
-
-NOT_READY = ('not ready', 'no /odom', 'no plan from the grasp: arm joint angles unknown')
 
 
 def test_door_opener_killed_mid_drive_latches_e_stop_and_keeps_the_grasp(procs, probe, tmp_path):
@@ -26,8 +24,7 @@ def test_door_opener_killed_mid_drive_latches_e_stop_and_keeps_the_grasp(procs, 
         procs, probe, tmp_path, watchdog=True,
         door_opener={'object_profile': 'human', 'drive_speed_mps': 0.5,
                      'drive_accel_mps2': 0.7},
-        extra={'sim_world': {'start_mode': 'grasp', 'start_theta3_rad': math.radians(30.0),
-                             'start_gamma_rad': math.radians(60.0), 'homed_at_start': True}},
+        extra=placed_at_grasp(math.radians(30.0), math.radians(60.0)),
     ).start()
     e_stop = probe.subscribe('/e_stop', Bool, latched_qos())
     diag = probe.subscribe('/diagnostics', DiagnosticArray)
@@ -35,7 +32,7 @@ def test_door_opener_killed_mid_drive_latches_e_stop_and_keeps_the_grasp(procs, 
                            timeout_s=15.0)
     assert watching.message.startswith('watching door_opener')
 
-    ok, message = stack.call_start('/door_opening/start_from_grasp', NOT_READY)
+    ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY)
     assert ok, message
     stack.wait_phase('drive_away', 20.0)
     stack.truth.wait_for(lambda m: sample_speed_mps(m) > 0.2, 10.0, 'the base driving away',
