@@ -788,8 +788,7 @@ class Reengage(PhaseHandler):
     def _back_off(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         """One tick of the back-off: toward `backoff_speed_mps`, planned to stop at its
         distance (to `BACKOFF_TOLERANCE_M`); braking at once if the grasp sensor reports
-        contact. The base is held at
-        rest once it is done (or when there is none)."""
+        contact. The base is held at rest once it is done (or when there is none)."""
         trial, cfg = ctx.trial, ctx.config
         backoff = trial.backoff
         if backoff is None or backoff.done:
