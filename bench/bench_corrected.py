@@ -12,6 +12,7 @@ path at the planned speeds with the turn's term (plan_N) and without it (no_turn
 full-stack corrected sweep measures, in a fraction of its time and without the machine's load.
 
     python bench/bench_corrected.py [--speed 0.3] [--accel 0.5] [--door human] [--poses 0/30]
+        [--odom-delay-ms 60] [--cmd-delay-ms 40]
 """
 
 import argparse
@@ -83,11 +84,12 @@ def driven_force_n(model, robot, load, world, bot, accel_mps2) -> float:
     return float(abs(force[0]))
 
 
-def run_pose(profile, geometry, robot, theta3, gamma, speed, accel):
+def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, odom_delay_s=0.0,
+             cmd_delay_s=0.0):
     world = World(geometry, profile, start=grasp_start_pose(geometry, profile, theta3, gamma))
     plan = plan_trial(profile, robot, Pose2D(0.0, 0.0, 0.0), theta3, gamma, speed_mps=speed,
                       accel_mps2=accel, course_correction=True)
-    bot = WorldRobot(world)
+    bot = WorldRobot(world, odom_delay_s, cmd_delay_s)
     bot.step()
     seq = Sequencer(SequencerConfig(drive_speed_mps=speed, drive_accel_mps2=accel,
                                     course_correction=True, drive_away_timeout_s=30.0,
@@ -122,18 +124,25 @@ def main() -> None:
     ap.add_argument('--accel', type=float, default=0.5)
     ap.add_argument('--door', default='human')
     ap.add_argument('--poses', nargs='*', default=None, help='e.g. 0/30 90/0')
+    ap.add_argument('--odom-delay-ms', type=float, default=0.0,
+                    help='how old each odometry sample is when it arrives')
+    ap.add_argument('--cmd-delay-ms', type=float, default=0.0,
+                    help='how long a drive command takes to reach the base')
     args = ap.parse_args()
     geometry = load_robot_geometry(ROOT / 'config' / 'robot.yaml')
     robot = load_robot(ROOT / 'config' / 'robot.yaml')
     profile = load_object(args.door, ROOT / 'config' / 'doors.yaml')
     model = model_for(profile, robot.arm)
     print(f'{args.door}, course-corrected, {args.speed} m/s, {args.accel} m/s^2, from the grasp '
-          f'pose; success at {math.degrees(model.success_rad):.1f} deg')
+          f'pose; success at {math.degrees(model.success_rad):.1f} deg; odometry '
+          f'{args.odom_delay_ms:.0f} ms and commands {args.cmd_delay_ms:.0f} ms late')
     print(f"{'th3':>4} {'gam':>4} {'outcome':>8} {'true_deg':>8} {'peak_N':>6} {'drive_N':>7} "
           f"{'ratio':>5} {'plan_N':>6} {'no_turn':>7} {'touched':>10}  reason")
     for t3, g in reachable_poses(model, robot, args.poses):
         res, opening, force, driven, touched = run_pose(profile, geometry, robot, t3, g,
-                                                        args.speed, args.accel)
+                                                        args.speed, args.accel,
+                                                        args.odom_delay_ms / 1000.0,
+                                                        args.cmd_delay_ms / 1000.0)
         predicted, no_turn = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
         print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
               f'{opening:8.2f} {force:6.0f} {driven:7.0f} {force / max(driven, 1e-9):5.2f} '

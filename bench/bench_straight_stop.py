@@ -52,11 +52,19 @@ class Done:
 
 
 class WorldRobot:
-    """The sequencer's RobotInterface on a World (the base in the door frame = odom)."""
+    """The sequencer's RobotInterface on a World (the base in the door frame = odom).
 
-    def __init__(self, world: World) -> None:
+    `odom_delay_s`: each odometry sample reports the base as it was that long before it arrives
+    (the stack's serial, bridge and DDS hops); `cmd_delay_s`: a drive command reaches the base
+    that long after it is sent. Both are rounded to whole ticks."""
+
+    def __init__(self, world: World, odom_delay_s: float = 0.0, cmd_delay_s: float = 0.0) -> None:
         self.world, self.arm, self.base = world, world.arm, world.base
         self.cmd = (0.0, 0.0)
+        self._odom_delay = max(0, round(odom_delay_s / TICK_S))
+        self._cmd_delay = max(0, round(cmd_delay_s / TICK_S))
+        self._sent: list[tuple[float, float]] = []
+        self._history: list[tuple[Pose2D, float, float]] = []
         self.v = self.w = 0.0
         self.now_s = 0.0
         self.odom = None
@@ -68,7 +76,7 @@ class WorldRobot:
         return Pose2D(q[w.qadr('base_x')], q[w.qadr('base_y')], q[w.qadr('base_yaw')])
 
     def drive(self, speed_mps, turn_rate_radps):
-        self.cmd = (speed_mps, turn_rate_radps)
+        self._sent.append((speed_mps, turn_rate_radps))
         self.source = 'autonomy'
 
     def move_arm(self, positions_rad, duration_s):
@@ -88,6 +96,9 @@ class WorldRobot:
         return Done()
 
     def step(self) -> None:
+        if len(self._sent) > self._cmd_delay:
+            self.cmd = self._sent[-1 - self._cmd_delay]
+            del self._sent[:-1 - self._cmd_delay]
         for _ in range(int(TICK_S / self.world.dt_s)):
             step, turn_step = BASE_ACCEL * self.world.dt_s, BASE_TURN_ACCEL * self.world.dt_s
             self.v += max(-step, min(step, self.cmd[0] - self.v))
@@ -95,8 +106,10 @@ class WorldRobot:
             self.base.drive(self.v, self.w)
             self.world.step(1)
         self.now_s += TICK_S
+        self._history = (self._history + [(self.pose(), self.v, self.w)])[-1 - self._odom_delay:]
         if self.now_s >= self.next_odom_s:
-            self.odom = OdomSample(self.pose(), self.v, self.w, self.now_s)
+            pose, v, w = self._history[0]
+            self.odom = OdomSample(pose, v, w, self.now_s)
             self.next_odom_s += ODOM_S
 
     def observe(self) -> Observation:

@@ -14,7 +14,10 @@ heading is a candidate only while its straight prediction leaves `room_m` of tra
 platform point comes within `reach_margin_m` of the arm's workspace edge, so the base can still
 brake (and the odometry's lag is covered) wherever the re-planning leads; without them the best
 heading runs along the arm's reach and a real base, a tick late, stretches the arm and tears
-the grasp off (already inside the margin, only headings that lead out of it are candidates).
+the grasp off (already inside the margin, only headings that lead out of it are candidates;
+where each of those closes the object on a straight, because the turn's swing pulls it back,
+one that climbs out steeply is still taken: a real base a tick late on its turn ends there, and
+the curve beyond opens the object again).
 `free_space` (`FreeSpace`): the base footprint, one step and up to `lookahead_m` ahead along
 the arc of the candidate's curvature (the base keeps turning on it until the next choice, and
 while it brakes) and `lookahead_m` along the straight heading, keeps its margin in front of the
@@ -38,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from door_opening_behavior.kinematics import (
+    LIMIT_CLOSING,
     LIMITS,
     DoorModel,
     DrawerModel,
@@ -50,6 +54,9 @@ LIMIT_TARGET = 'target_reached'   # the corrected drive reached its target openi
 # no heading keeps the braking room and the base's clearance from the wall and the leaf
 LIMIT_NO_HEADING = 'no_free_heading'
 _SHUT_TOLERANCE = 1e-9            # an opening this far below shut is still shut (rounding)
+# Inside the reach margin with no way out that opens the object on a straight, a heading that
+# closes it may still lead on if the platform point gains this much margin per metre of travel.
+RECOVERY_CLIMB = 0.25
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,8 @@ class Heading:
     travel_m: float             # where that straight prediction ends
     limit: str
     room_m: float = math.inf    # travel left on that straight before the corrector's room_m
+    # inside the reach margin on a heading that climbs out while closing the object a little
+    recovering: bool = False
 
 
 class CourseCorrector:
@@ -131,6 +140,7 @@ class CourseCorrector:
     def choose(self, opening: float, theta3: float, heading: float) -> Heading:
         """The heading to drive next (curvature-limited), with its straight prediction."""
         headings = heading + self._offsets
+        recovering = False
         openings, theta3s = self._swung_states(opening, theta3, heading)
         bad = ~np.isfinite(openings)             # the swing alone leaves the workspace
         openings[bad], theta3s[bad] = opening, theta3
@@ -152,6 +162,14 @@ class CourseCorrector:
             # their room: to the workspace's very edge, so the speed planned from it slows
             edge = self._reach_room(openings, theta3s, headings, 0.0)
             room = np.where(allowed, np.minimum(pred.travel_m, edge), room)
+            if not allowed.any():
+                # every way out closes the object on a straight (the turn's swing pulls it
+                # back): climbing out steeply enough anyway is still a way on, the curve after
+                # it opens again where no straight does
+                closing = pred.limit_index == LIMITS.index(LIMIT_CLOSING)
+                allowed = ~bad & closing & (ahead >= now + RECOVERY_CLIMB * self.replan_step_m)
+                room = np.where(allowed, edge, room)
+                recovering = bool(allowed.any())
         if self.free_space is not None:
             allowed &= self._free(opening, theta3, heading, headings, openings, theta3s,
                                   pred.travel_m, allowed)
@@ -169,7 +187,7 @@ class CourseCorrector:
             k = int(np.argmin(ties))
         return Heading(float(headings[k]), float(pred.max_opening[k]), float(to_target[k]),
                        float(pred.travel_m[k]), LIMITS[int(pred.limit_index[k])],
-                       float(room[k]) - self.room_m)
+                       float(room[k]) - self.room_m, recovering)
 
     def _reach_room(self, openings: np.ndarray, theta3s: np.ndarray, headings: np.ndarray,
                     margin_m: float | None = None) -> np.ndarray:
@@ -386,7 +404,8 @@ def corrected_drive(model: DoorModel | DrawerModel, theta3_0: float, gamma: floa
             limit = LIMIT_TARGET
             break
         choice = corrector.choose(opening, theta3, heading)
-        if choice.predicted_max <= opening + 1e-9 or choice.room_m <= 0.0:
+        if (choice.predicted_max <= opening + 1e-9 and not choice.recovering) \
+                or choice.room_m <= 0.0:
             limit = choice.limit
             break
         if np.isfinite(choice.travel_to_target_m) and \

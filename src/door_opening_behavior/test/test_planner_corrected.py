@@ -190,3 +190,30 @@ def test_the_guards_cost_the_human_door_the_poses_that_run_along_the_reach():
               for t3, g in _reachable(model)
               if _guarded_drive('human', t3, g).max_opening >= model.success_rad}
     assert opened == {(0, 30), (0, 60), (30, 30), (30, 60), (60, 0), (60, 30), (90, 0)}
+
+
+def test_inside_the_reach_margin_a_heading_that_closes_the_door_a_little_still_leads_on():
+    """The human door's 90/0 trial on the full stack at 0.5 m/s, a tick late on its turn, came
+    4.9 cm from the arm's reach (the margin is 6) where every straight heading closes the door:
+    the turn's swing pulls it back. The corrector recovers on a heading that climbs out of the
+    margin, its room counted to the reach itself, instead of braking the drive at 42 deg."""
+    model, guards = _guarded('human')
+    corrector = C.CourseCorrector(model, math.inf, **guards)
+    opening, theta3, heading = math.radians(41.8), math.radians(-46.3), math.radians(95.9)
+    x, y = C._platform_xy(model, opening, theta3, heading)
+    assert model.workspace_margin_m(x, y) < guards['reach_margin_m']
+    choice = corrector.choose(opening, theta3, heading)
+    assert choice.recovering and choice.limit == K.LIMIT_CLOSING
+    assert choice.room_m > 0.0
+    assert corrector._margin_ahead(*model.inverse(*_swung(model, corrector, opening, theta3,
+                                                          heading, choice.heading_rad),
+                                                  near=(opening, theta3))[:2],
+                                   choice.heading_rad) > model.workspace_margin_m(x, y)
+    # where a straight heading still opens the door, no recovery
+    assert not corrector.choose(0.0, math.radians(30), math.radians(30)).recovering
+
+
+def _swung(model, corrector, opening, theta3, heading, new_heading):
+    x, y = C._platform_xy(model, opening, theta3, heading)
+    sx, sy = C._swing(heading, new_heading - heading, corrector.mount_m)
+    return x + sx, y + sy, new_heading
