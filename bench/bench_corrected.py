@@ -85,7 +85,7 @@ def driven_force_n(model, robot, load, world, bot, accel_mps2) -> float:
 
 
 def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, odom_delay_s=0.0,
-             cmd_delay_s=0.0):
+             cmd_delay_s=0.0, trace=False):
     world = World(geometry, profile, start=grasp_start_pose(geometry, profile, theta3, gamma))
     plan = plan_trial(profile, robot, Pose2D(0.0, 0.0, 0.0), theta3, gamma, speed_mps=speed,
                       accel_mps2=accel, course_correction=True)
@@ -106,8 +106,14 @@ def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, odom_delay_s
                 peak = max(peak, world.opening())
                 v_before = bot.v
                 bot.step()
-                driven = np.nanmax([driven, driven_force_n(
-                    model, robot, load, world, bot, (bot.v - v_before) / TICK_S)])
+                now = driven_force_n(model, robot, load, world, bot, (bot.v - v_before) / TICK_S)
+                driven = np.nanmax([driven, now])
+                if trace:
+                    print(f'  {bot.now_s:6.2f} s  v {bot.cmd[0]:.3f}->{bot.v:.3f} m/s  w '
+                          f'{bot.cmd[1]:+.2f}->{bot.w:+.2f} rad/s  opening '
+                          f'{math.degrees(world.opening()):5.1f} deg  magnet '
+                          f'{bot.arm.grasp_force_n():5.1f} N  model {now:5.1f} N  top '
+                          f'{seq.trial.strategy.top_speed_mps():.3f} m/s')
                 touched |= {a for a, _ in world.collisions}
                 continue
             touched |= {a for a, _ in world.collisions}
@@ -128,6 +134,7 @@ def main() -> None:
                     help='how old each odometry sample is when it arrives')
     ap.add_argument('--cmd-delay-ms', type=float, default=0.0,
                     help='how long a drive command takes to reach the base')
+    ap.add_argument('--trace', action='store_true', help='print every tick of the drive')
     args = ap.parse_args()
     geometry = load_robot_geometry(ROOT / 'config' / 'robot.yaml')
     robot = load_robot(ROOT / 'config' / 'robot.yaml')
@@ -142,7 +149,8 @@ def main() -> None:
         res, opening, force, driven, touched = run_pose(profile, geometry, robot, t3, g,
                                                         args.speed, args.accel,
                                                         args.odom_delay_ms / 1000.0,
-                                                        args.cmd_delay_ms / 1000.0)
+                                                        args.cmd_delay_ms / 1000.0,
+                                                        args.trace)
         predicted, no_turn = predicted_force_n(profile, robot, t3, g, args.speed, args.accel)
         print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} {res.outcome:>8} '
               f'{opening:8.2f} {force:6.0f} {driven:7.0f} {force / max(driven, 1e-9):5.2f} '
