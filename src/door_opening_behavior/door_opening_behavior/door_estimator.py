@@ -56,8 +56,11 @@ from door_opening_behavior.load import (
     MAGNET_LOAD_FRACTION,
     ObjectLoad,
     ahead_profile,
+    arm_lever_m,
     corrected_path_profile,
     speed_limits_mps,
+    turn_accel_limit_radps2,
+    turn_coupling_per_radps2,
 )
 from door_opening_behavior.sequencer import CourseStep, DoorEstimate, TrialPlan
 
@@ -642,6 +645,7 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
     skid-steer base turns about, so a turn also swings it sideways (`mount_m`).
     """
     guards = course_guards(model, robot, leaf_width_m)
+    mount = guards['mount_m']
     corrector = CourseCorrector(model, math.inf, **guards)
     if corrected is None:
         corrected = corrected_drive(model, estimator.theta3_0_rad, estimator.gamma_rad,
@@ -661,7 +665,7 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
                               0.0)
         opening, theta3 = sol[0], sol[1]
         choice = corrector.choose(opening, theta3, phi)
-        speed = math.inf
+        speed = turn_accel = math.inf
         if limits is not None and limits.size:
             speed = float(np.interp(path_m + _LOAD_LOOKAHEAD_M, profile.travel_m, limits))
         # near the reach margin the corrector's turn may flip from one limit to the other:
@@ -679,8 +683,12 @@ def course_model(model: DoorModel | DrawerModel, robot: RobotProfile,
             if ahead is not None:
                 speed = min(speed, float(speed_limits_mps(load, ahead, force_limit_n,
                                                           accel_mps2, speed_mps)[0]))
+            # and a turn ramped no faster than the load allows where the base is
+            turn_accel = turn_accel_limit_radps2(
+                load, turn_coupling_per_radps2(model, mount, x, y, phi, opening),
+                arm_lever_m(model, x, y, opening), force_limit_n)
         return CourseStep(curvature, max(0.0, choice.room_m), f'{choice.limit} (corrected drive)',
-                          speed)
+                          speed, turn_accel)
     return course, corrected
 
 

@@ -13,6 +13,7 @@ import math
 from abc import ABC, abstractmethod
 
 from door_opening_behavior.approach import Pose2D
+from door_opening_behavior.braking import ramp
 from door_opening_behavior.load import follow_speed_mps
 from door_opening_behavior.trial_types import CourseStep, DoorEstimate, SequencerConfig, TrialPlan
 
@@ -54,8 +55,9 @@ class DriveStrategy(ABC):
         while there is room."""
 
     @abstractmethod
-    def turn_rate_radps(self, speed_mps: float) -> float:
-        """The turn rate (CCW positive) to command with `speed_mps`."""
+    def turn_rate_radps(self, speed_mps: float, dt_s: float = 0.0) -> float:
+        """The turn rate (CCW positive) to command with `speed_mps`, `dt_s` after the last
+        (0: not ramped from it)."""
 
 
 class StraightLine(DriveStrategy):
@@ -87,7 +89,7 @@ class StraightLine(DriveStrategy):
         return (f'kinematic limit{why}: braking {path_m:.3f} m into the drive to stay inside '
                 'the arm workspace')
 
-    def turn_rate_radps(self, speed_mps: float) -> float:
+    def turn_rate_radps(self, speed_mps: float, dt_s: float = 0.0) -> float:
         return 0.0
 
 
@@ -101,6 +103,10 @@ class CourseCorrection(StraightLine):
     motion extrapolated by the commanded speed and turn rate over the odometry's age. Where the
     chosen curvature at the top speed would turn faster than `course_max_turn_rate_radps`, the
     drive slows until it does not (the turn the corrector planned is the one the base drives).
+    The turn rate ramps toward the chosen one no faster than the handle's load allows where the
+    base is (`CourseStep.turn_accel_limit_radps2`): where the arm line passes close to the hinge,
+    a turn flipped at the base's own ramp swings the mount sideways hard enough to tear the grasp
+    off, and a late odometry flips it more often.
     """
 
     def __init__(self, plan: TrialPlan, config: SequencerConfig) -> None:
@@ -155,11 +161,13 @@ class CourseCorrection(StraightLine):
                     'drive to stay inside the arm workspace')
         return None
 
-    def turn_rate_radps(self, speed_mps: float) -> float:
+    def turn_rate_radps(self, speed_mps: float, dt_s: float = 0.0) -> float:
         rate = 0.0
         if self._step is not None and speed_mps > 0.0:
             limit = self.config.course_max_turn_rate_radps
             rate = max(-limit, min(limit, self._step.curvature_per_m * speed_mps))
+        if self._step is not None and dt_s > 0.0:
+            rate = ramp(self._commanded[1], rate, self._step.turn_accel_limit_radps2 * dt_s)
         self._commanded = (max(0.0, speed_mps), rate)
         return rate
 

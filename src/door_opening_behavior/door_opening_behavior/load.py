@@ -42,6 +42,9 @@ anyway, the course model also bounds the load of the turn the base is on now, a 
 ahead (`ahead_profile`): where that turn swings the arm line toward the hinge the drive slows
 before the lever collapses.
 
+Since that term does not shrink with the speed, the drive also ramps its turn rate no faster
+than keeps it within the bound where the base is (`turn_accel_limit_radps2`).
+
 `speed_limits_mps` turns a path into the largest speed at each point that keeps the predicted
 force under a limit, with the deceleration the base needs to follow it (a backward pass), so
 the drive slows ahead of a sharp bend rather than in it.
@@ -300,6 +303,20 @@ def ahead_profile(model, robot, x_m: float, y_m: float, phi_rad: float, curvatur
     if len(travel) < 3:
         return None
     return path_profile(travel, openings, levers, turn_per_radps2=turns, heading_rad=headings)
+
+
+def turn_accel_limit_radps2(load: ObjectLoad, turn_per_radps2: float, lever_m: float,
+                            force_limit_n: float, floor_radps2: float = 0.5,
+                            ceiling_radps2: float = BASE_TURN_ACCEL_RADPS2) -> float:
+    """The fastest the base may ramp its turn rate where the opening answers its yaw
+    acceleration by `turn_per_radps2` (`turn_coupling_per_radps2`) through the magnet's lever
+    `lever_m`: the turn's own share of the magnet's force (`PathProfile.turn_force_n`) at most
+    `force_limit_n`, within [floor, ceiling] (the base must still answer a turn it is told
+    to end; the rFLEX's own ramp caps it)."""
+    share = load.inertia * abs(turn_per_radps2) / max(lever_m, 1e-3)     # N per rad/s^2
+    if share <= 1e-12:
+        return ceiling_radps2
+    return min(ceiling_radps2, max(floor_radps2, force_limit_n / share))
 
 
 def follow_speed_mps(curvature_per_m: float,

@@ -649,7 +649,7 @@ class DriveAway(PhaseHandler):
         speed = braking.next_speed_mps(drive.speed_mps, strategy.top_speed_mps(), dt_s, limit)
         # late odometry: no faster than now until the base link answers again (or is lost)
         drive.speed_mps = min(speed, drive.speed_mps) if late else speed
-        ctx.robot.drive(drive.speed_mps, strategy.turn_rate_radps(drive.speed_mps))
+        ctx.robot.drive(drive.speed_mps, strategy.turn_rate_radps(drive.speed_mps, dt_s))
         if late:
             trial.waiting_for = 'odometry (late)'
             return

@@ -113,6 +113,8 @@ class CourseStep:
     room_m: float              # travel left on that heading before the drive must stop
     limit: str                 # what ends it there
     speed_limit_mps: float = math.inf   # the fastest the handle's load allows here
+    # the fastest the turn rate may change here, for the same load (rad/s^2)
+    turn_accel_limit_radps2: float = math.inf
 
 
 @dataclass(frozen=True)

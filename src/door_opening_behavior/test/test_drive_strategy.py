@@ -129,6 +129,23 @@ def test_course_correction_steers_from_the_odometry_extrapolated_over_its_age():
     assert s.room_m(Pose2D(0.4, 0.0, 0.0), 0.4) == pytest.approx(0.3 - (0.1 - chord))
 
 
+def test_course_correction_ramps_its_turn_rate_no_faster_than_the_load_allows():
+    """With dt given the turn rate moves toward the chosen one by at most the step's turn
+    acceleration times dt, from the rate it last commanded; without dt it is not ramped."""
+    step = CourseStep(curvature_per_m=4.0, room_m=1.0, limit='fake stop',
+                      turn_accel_limit_radps2=0.5)
+    plan = fake_plan(course=lambda motion, path_m: step)
+    s = CourseCorrection(plan, SequencerConfig(course_max_turn_rate_radps=1.0))
+    s.update(AHEAD, 0.3, DoorEstimate(0.6))
+    rates = [s.turn_rate_radps(0.25, 0.02) for _ in range(5)]
+    assert rates == pytest.approx([0.01, 0.02, 0.03, 0.04, 0.05])
+    flipped = dataclasses.replace(step, curvature_per_m=-4.0)
+    s.plan = dataclasses.replace(plan, course=lambda motion, path_m: flipped)
+    s.update(AHEAD, 0.3, DoorEstimate(0.6))
+    assert s.turn_rate_radps(0.25, 0.02) == pytest.approx(0.04)          # back down, not a flip
+    assert s.turn_rate_radps(0.25) == pytest.approx(-1.0)                # not ramped
+
+
 def test_course_correction_slows_where_its_curvature_would_turn_too_fast():
     step = CourseStep(curvature_per_m=-3.0, room_m=1.0, limit='fake stop')
     plan = fake_plan(course=lambda motion, path_m: step)
@@ -185,7 +202,7 @@ class ConstantSlow(DriveStrategy):
     def limit_reason(self, motion, path_m, margin_m):
         return None if self.plan.travel_ok(motion.x_m + margin_m) else 'slow: workspace ends'
 
-    def turn_rate_radps(self, speed_mps: float) -> float:
+    def turn_rate_radps(self, speed_mps: float, dt_s: float = 0.0) -> float:
         return 0.0
 
 

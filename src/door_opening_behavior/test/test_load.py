@@ -16,6 +16,7 @@ from door_opening_behavior.load import (
     path_profile,
     predicted_peak_force_n,
     speed_limits_mps,
+    turn_accel_limit_radps2,
     turn_coupling_per_radps2,
 )
 
@@ -238,3 +239,14 @@ def test_a_turn_that_swings_the_arm_line_toward_the_hinge_slows_the_drive_before
     assert lever_now == pytest.approx(1.79, abs=0.01) and shortest < 0.8
     assert straight == pytest.approx(1.0) and away == pytest.approx(1.0)
     assert toward < 0.8
+
+
+def test_the_turn_ramp_allowed_keeps_the_turns_share_of_the_force_under_the_bound():
+    """I g alpha / lever = F: 4 kg m^2, g 0.25 per rad/s^2 and a 0.5 m lever give 2 N per rad/s^2,
+    so a 3 N bound allows 1.5 rad/s^2; the floor and the base's own ramp bound it either side."""
+    load = ObjectLoad(inertia=4.0, damping=0.0, stiffness=0.0, lever_m=1.0)
+    assert turn_accel_limit_radps2(load, 0.25, 0.5, 3.0) == pytest.approx(1.5)
+    assert turn_accel_limit_radps2(load, -0.25, 0.5, 3.0) == pytest.approx(1.5)
+    assert turn_accel_limit_radps2(load, 0.25, 0.5, 0.1) == 0.5           # floor
+    assert turn_accel_limit_radps2(load, 0.25, 0.5, 100.0) == 2.6         # the base's ramp
+    assert turn_accel_limit_radps2(load, 0.0, 0.5, 3.0) == 2.6            # no coupling
