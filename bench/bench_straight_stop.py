@@ -14,6 +14,7 @@ kinematic limit of the grasp the base took the drive stopped, and whether the ma
 
 import argparse
 import math
+from collections import deque
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,10 +62,11 @@ class WorldRobot:
     def __init__(self, world: World, odom_delay_s: float = 0.0, cmd_delay_s: float = 0.0) -> None:
         self.world, self.arm, self.base = world, world.arm, world.base
         self.cmd = (0.0, 0.0)
-        self._odom_delay = max(0, round(odom_delay_s / TICK_S))
-        self._cmd_delay = max(0, round(cmd_delay_s / TICK_S))
-        self._sent: list[tuple[float, float]] = []
-        self._history: list[tuple[Pose2D, float, float]] = []
+        # the last commands sent and base states, each as many ticks long as its delay (+1)
+        self._sent: deque[tuple[float, float]] = deque(
+            maxlen=1 + max(0, round(cmd_delay_s / TICK_S)))
+        self._history: deque[tuple[Pose2D, float, float]] = deque(
+            maxlen=1 + max(0, round(odom_delay_s / TICK_S)))
         self.v = self.w = 0.0
         self.now_s = 0.0
         self.odom = None
@@ -96,9 +98,8 @@ class WorldRobot:
         return Done()
 
     def step(self) -> None:
-        if len(self._sent) > self._cmd_delay:
-            self.cmd = self._sent[-1 - self._cmd_delay]
-            del self._sent[:-1 - self._cmd_delay]
+        if len(self._sent) == self._sent.maxlen:
+            self.cmd = self._sent[0]
         for _ in range(int(TICK_S / self.world.dt_s)):
             step, turn_step = BASE_ACCEL * self.world.dt_s, BASE_TURN_ACCEL * self.world.dt_s
             self.v += max(-step, min(step, self.cmd[0] - self.v))
@@ -106,7 +107,7 @@ class WorldRobot:
             self.base.drive(self.v, self.w)
             self.world.step(1)
         self.now_s += TICK_S
-        self._history = (self._history + [(self.pose(), self.v, self.w)])[-1 - self._odom_delay:]
+        self._history.append((self.pose(), self.v, self.w))
         if self.now_s >= self.next_odom_s:
             pose, v, w = self._history[0]
             self.odom = OdomSample(pose, v, w, self.now_s)

@@ -205,15 +205,10 @@ def test_inside_the_reach_margin_a_heading_that_closes_the_door_a_little_still_l
     choice = corrector.choose(opening, theta3, heading)
     assert choice.recovering and choice.limit == K.LIMIT_CLOSING
     assert choice.room_m > 0.0
-    assert corrector._margin_ahead(*model.inverse(*_swung(model, corrector, opening, theta3,
-                                                          heading, choice.heading_rad),
-                                                  near=(opening, theta3))[:2],
-                                   choice.heading_rad) > model.workspace_margin_m(x, y)
+    # the chosen heading, the base turned onto it, climbs out of the margin
+    k = int(np.argmin(np.abs(heading + corrector._offsets - choice.heading_rad)))
+    openings, theta3s = corrector._swung_states(opening, theta3, heading)
+    assert corrector._margin_ahead(openings[k], theta3s[k], choice.heading_rad) > \
+        model.workspace_margin_m(x, y)
     # where a straight heading still opens the door, no recovery
     assert not corrector.choose(0.0, math.radians(30), math.radians(30)).recovering
-
-
-def _swung(model, corrector, opening, theta3, heading, new_heading):
-    x, y = C._platform_xy(model, opening, theta3, heading)
-    sx, sy = C._swing(heading, new_heading - heading, corrector.mount_m)
-    return x + sx, y + sy, new_heading
