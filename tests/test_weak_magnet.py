@@ -1,10 +1,12 @@
 """Weak magnet on the full simulated stack: breakaway during drive_away.
 
 sim_world (MuJoCo) + arm_driver + base_bridge + door_opener, real processes. With
-`/sim/fault/weak_magnet` on before the start, the magnet's weld tears off the handle plate once
-the door resists; the clutch pins stay retracted (solenoids energised) and /joint_states is NaN
-for the free joints, so only the grasp-contact sensor (Firmata D4 -> /arm/gripper/attached) can
-tell. The trial must abort with the breakaway as its reason, never report success, and end with
+`/sim/fault/weak_magnet` switched on as the drive-away begins, the magnet's weld tears off the
+handle plate once the door resists; the clutch pins stay retracted (solenoids energised) and
+/joint_states is NaN for the free joints, so only the grasp-contact sensor (Firmata D4 ->
+/arm/gripper/attached) can tell. The fault waits for the drive-away because a magnet weak from
+the start (15 N at 10 %) can already tear off under the attach transient, and that abort comes
+in the grasp or disengage phase instead (the grasp sensor's own system test covers it). The trial must abort with the breakaway as its reason, never report success, and end with
 the base stopped and the clutches re-engaged.
 
 Two ways in: `FullStack` (tests/stack.py: the whole trial from the spawn pose, approach
@@ -43,8 +45,17 @@ def _truth(msg) -> dict[str, tuple[float, float]]:
 
 def weak_magnet_on(probe) -> None:
     reply = probe.call('/sim/fault/weak_magnet', SetBool, SetBool.Request(data=True),
-                       timeout_s=30, resend_s=3.0)   # called right after sim_world starts
+                       timeout_s=10, resend_s=3.0)
     assert reply.success, reply.message
+
+
+def weaken_at_drive_away(probe, phases, t_start: float) -> None:
+    """The fault on once door_opener enters drive_away (an earlier abort fails here, with
+    door_opener's phase)."""
+    msg = phases.wait_for(lambda m: m.data in ('drive_away', 'aborted'), 60.0,
+                          'phase drive_away', after=t_start)
+    assert msg.data == 'drive_away', 'aborted before the drive-away'
+    weak_magnet_on(probe)
 
 
 def assert_breakaway_abort_and_safe_end(result, *, t_start, truth, events, attached,
@@ -73,8 +84,9 @@ def test_weak_magnet_full_trial_aborts_with_the_breakaway(procs, probe, tmp_path
     attached = probe.subscribe('/arm/gripper/attached', Bool, qos=latched_qos())
     events = probe.subscribe('/sim/events', String)
     stack = FullStack(procs, probe, tmp_path, door_opener={'object_profile': 'human'}).start()
-    weak_magnet_on(probe)
-    result = stack.run_trial(timeout_s=90)
+    stack.start_trial()
+    weaken_at_drive_away(probe, stack.phases, stack.trial_started)
+    result = stack.wait_result(timeout_s=60)
     assert_breakaway_abort_and_safe_end(result, t_start=stack.trial_started, truth=stack.truth,
                                         events=events, attached=attached, engaged=stack.engaged)
     assert stack.truth_max(stack.object_joint) < stack.target
@@ -115,7 +127,7 @@ def test_weak_magnet_from_the_grasp_pose_aborts_and_the_door_stays_short(procs, 
     events = probe.subscribe('/sim/events', String)
     truth = probe.subscribe('/sim/ground_truth', JointState)
     results = probe.subscribe('/door_opening/result', DiagnosticStatus, latched_qos())
-    weak_magnet_on(probe)
+    phases = probe.subscribe('/door_opening/phase', String, latched_qos())
 
     t_start = time.monotonic()
     replies = []
@@ -125,6 +137,7 @@ def test_weak_magnet_from_the_grasp_pose_aborts_and_the_door_stays_short(procs, 
         return replies[-1].success or 'not ready' not in replies[-1].message
     wait_until(accepted, 60.0, 'door_opener ready to start', poll_s=0.5)
     assert replies[-1].success, replies[-1].message
+    weaken_at_drive_away(probe, phases, t_start)
     result = status_values(results.wait_for(lambda m: True, 60.0, 'trial result',
                                             after=t_start))
     assert_breakaway_abort_and_safe_end(result, t_start=t_start, truth=truth, events=events,
