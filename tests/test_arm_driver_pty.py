@@ -110,6 +110,25 @@ def test_an_unplugged_adapter_is_reopened_when_it_is_back(sim, bus):
     assert len(os.listdir('/proc/self/fd')) <= fds   # the dead port was closed, not leaked
 
 
+def test_discovery_asks_a_late_module_again_within_its_window(sim, bus):
+    """A module that answers only after a while (still booting, or the host busy) is found
+    when the window covers it and reported missing when it does not."""
+    sim['cubes'].set_silent(WRIST_ID, True)
+    assert bus.discover(WIRING.module_ids, timeout_s=0.05) == {
+        BASE_ID: 0x3518, PITCH_ID: 0x3518}
+    # the module comes up 0.3 s into a 3 s window: the device's own timing, not a test wait
+    late = threading.Timer(0.3, sim['cubes'].set_silent, (WRIST_ID, False))
+    late.start()
+    try:
+        t0 = time.monotonic()
+        found = bus.discover(WIRING.module_ids, timeout_s=0.05, window_s=3.0)
+        took_s = time.monotonic() - t0
+    finally:
+        late.cancel()
+    assert found == {module: 0x3518 for module in WIRING.module_ids}
+    assert 0.25 < took_s < 2.5, took_s       # waited for it, and stopped once it answered
+
+
 def test_discovery_start_up_and_homing(sim, bus):
     assert bus.discover([*WIRING.module_ids, 5], timeout_s=0.05) == {
         module: 0x3518 for module in WIRING.module_ids}

@@ -81,6 +81,7 @@ arm_driver:
     state_word_every_n: 10
     silent_after_failures: 3
     bus_silent_timeout_s: 1.0
+    discovery_timeout_s: 1.0
     watchdog_period_s: 0.0
     joint_names: [base_yaw_joint, wrist_yaw_joint, wrist_pitch_joint]
     module_ids: [13, 12, 11]

@@ -87,6 +87,7 @@ class ControllerConfig:
     min_move_vel_radps: float = 0.05
     motion_settle_timeout_s: float = 2.0
     bus_silent_timeout_s: float = 1.0
+    discovery_timeout_s: float = 1.0
     grasp_sensor_pin: int | None = None   # None: no grasp-contact sensor
     grasp_confirm_timeout_s: float = 0.5
 
@@ -170,11 +171,13 @@ class ArmController:
         Raises PowerCubeError if a configured module does not answer (configure fails).
         """
         ids = [j.module_id for j in self.config.joints]
-        found = self.bus.discover(ids)
+        found = self.bus.discover(ids, window_s=self.config.discovery_timeout_s)
         missing = [f'{j.name} (id {j.module_id})' for j in self.config.joints
                    if j.module_id not in found]
         if missing:
-            raise PowerCubeTimeout('modules not answering: ' + ', '.join(missing))
+            raise PowerCubeTimeout(f'modules not answering within '
+                                   f'{self.config.discovery_timeout_s:.2f} s: '
+                                   + ', '.join(missing))
         refusals = []
         for j in self.config.joints:
             version, word = self.bus.read_identity(j.module_id)

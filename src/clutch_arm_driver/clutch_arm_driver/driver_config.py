@@ -39,6 +39,9 @@ PARAM_SPECS: list[ParamSpec] = [
     ParamSpec('bus_silent_timeout_s', 'double', 1.0,
               'every module silent this long: all are declared not responding',
               min=0.05, max=60.0),
+    ParamSpec('discovery_timeout_s', 'double', 1.0,
+              'configure asks a module that does not answer again for this long before it '
+              'fails (a module still booting, a busy host)', min=0.05, max=30.0),
     ParamSpec('watchdog_period_s', 'double', 0.0,
               'module watchdog: > 0 enables it in every module at configure and refreshes it '
               'this often, so the modules stop when the driver dies; 0 = off (a module with '
@@ -163,6 +166,7 @@ def build_config(values: Mapping[str, Any]) -> DriverConfig:
         lock_tolerance_rad=values['lock_tolerance_rad'],
         silent_after_failures=values['silent_after_failures'],
         bus_silent_timeout_s=values['bus_silent_timeout_s'],
+        discovery_timeout_s=values['discovery_timeout_s'],
         state_word_every_n=values['state_word_every_n'],
         poll_rate_hz=values['poll_rate_hz'],
         watchdog_period_s=values['watchdog_period_s'])

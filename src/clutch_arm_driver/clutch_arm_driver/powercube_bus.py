@@ -463,14 +463,22 @@ class PowerCubeBus:
         except PowerCubeError:
             return None
 
-    def discover(self, module_ids: Iterable[int], timeout_s: float = 0.1) -> dict[int, int]:
-        """Version of each configured module that answers."""
-        found = {}
-        for module_id in module_ids:
-            version = self.ping(module_id, timeout_s)
-            if version is not None:
-                found[module_id] = version
-        return found
+    def discover(self, module_ids: Iterable[int], timeout_s: float = 0.1,
+                 window_s: float = 0.0) -> dict[int, int]:
+        """Version of each configured module that answers. Those that do not are asked again
+        until `window_s` has passed since the first ask: a module still booting, or a host busy
+        starting its other processes, misses a ping or two."""
+        ids = list(module_ids)
+        found: dict[int, int] = {}
+        deadline = time.monotonic() + window_s
+        while True:
+            for module_id in ids:
+                if module_id not in found:
+                    version = self.ping(module_id, timeout_s)
+                    if version is not None:
+                        found[module_id] = version
+            if len(found) == len(ids) or time.monotonic() >= deadline:
+                return found
 
     def read_identity(self, module_id: int) -> tuple[int, int]:
         """(firmware version, Config word), by reads only: safe before the module is checked."""

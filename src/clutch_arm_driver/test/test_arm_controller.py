@@ -48,7 +48,7 @@ class FakeBus:
         if m in self.silent:
             raise PowerCubeTimeout(f'module {m}: no reply')
 
-    def discover(self, ids):
+    def discover(self, ids, window_s=0.0):
         return {m: 0x3518 for m in ids if m not in self.silent}
 
     def read_identity(self, m):
