@@ -416,6 +416,9 @@ class ModelReference:
     # same as the opening it leaves, measured on the planned pose's approach to its limit)
     short_of_real_limit: Callable[[float, float, tuple[float, float, float], float],
                                   tuple[float, float] | None] | None = None
+    # the course-corrected drive under the guards door_opener drives it with (braking room,
+    # reach margin, wall and leaf clearance), per pose the base can reach; empty: not computed
+    guarded: dict[PoseKey, bool] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -532,6 +535,8 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             row['reached_success'] = _yes_no(None if simulated is None else simulated >= target)
             row['model_straight'] = _yes_no(model.straight.get(key))
             row['model_corrected'] = _yes_no(model.corrected.get(key))
+            if model.guarded:
+                row['model_guarded'] = _yes_no(model.guarded.get(key))
         row['bag'] = '' if isinstance(entry, NotRun) else entry.path.name
         rows.append(row)
     return rows
@@ -555,6 +560,11 @@ _SWEEP_LEGEND = (
     "- peak_force_n: the simulator's largest magnet force over the trial's grasps (its peak on "
     'release, or the force a breakaway tore it off at)',
     '- not run: door_opener refused the pose; the note says why',
+    "- model_straight, model_corrected, model_guarded: whether the kinematic model reaches the "
+    'success opening driving straight; course-corrected by a base that follows any path (its '
+    'arm mount on the turning point, no margins); and course-corrected as door_opener drives it '
+    '(the mount off the turning point, braking room, reach margin, wall and leaf clearance; '
+    'only where the base can reach the grasp)',
 )
 
 
@@ -620,7 +630,9 @@ def sweep_markdown(object_name: str, entries: Sequence[Trial | NotRun], *,
         lines.append(f'- reached the success opening ({target}): simulated {reached} of '
                      f'{len(rows)}; kinematic model: straight {sum(model.straight.values())} of '
                      f'{len(model.straight)}, course-corrected {sum(model.corrected.values())} '
-                     f'of {len(model.corrected)}')
+                     f'of {len(model.corrected)}'
+                     + (f', course-corrected under its guards {sum(model.guarded.values())} of '
+                        f'the {len(model.guarded)} the base can reach' if model.guarded else ''))
     by_mode: dict[str, list[dict[str, object]]] = {}
     for r in rows:
         by_mode.setdefault('course-corrected' if str(r['course_corrected']).lower() == 'true'

@@ -337,13 +337,19 @@ def sweep_object(door: str, opener: dict[str, object]):
         config_file('robot.yaml', opener.get('robot_file') or None))
 
 
-def model_reference(profile, model, robot) -> analysis.ModelReference:
-    """The kinematic model's verdicts (straight and course-corrected) on the paper's 16 poses
-    and its straight-drive opening; `model` is `profile`'s. Poses are the object's own (a
-    left-hinged door's mirrored, as door_opener takes and reports them)."""
+def model_reference(profile, model, robot, *, guarded: bool = True) -> analysis.ModelReference:
+    """The kinematic model's verdicts (straight, course-corrected, and with `guarded`
+    course-corrected under door_opener's guards where the base can reach the grasp, about a
+    second a pose) on the paper's 16 poses and its straight-drive opening; `model` is
+    `profile`'s. Poses are the object's own (a left-hinged door's mirrored, as door_opener takes
+    and reports them)."""
     from door_opening_behavior import corrected, kinematics
     from door_opening_behavior.approach import Pose2D
-    from door_opening_behavior.door_estimator import straight_end_from_grasp
+    from door_opening_behavior.door_estimator import (
+        guarded_drive,
+        straight_end_from_grasp,
+        unreachable_reason,
+    )
     from door_opening_behavior.hinge import hinge_mirror
 
     mirror = hinge_mirror(profile)
@@ -365,11 +371,18 @@ def model_reference(profile, model, robot) -> analysis.ModelReference:
         pred = model.predict_straight(t3, g)
         joints = model.opening_after(t3, g, max(0.0, pred.travel_m - max(0.0, left)))
         return None if joints is None else (left, pred.max_opening - joints[0])
+    canonical = mirror.robot(robot)
+    success = kinematics.success_threshold(profile)
+    under_guards = {} if not guarded else {
+        key(r.theta3_0_rad, r.gamma_rad):
+            guarded_drive(profile, canonical, r.theta3_0_rad, r.gamma_rad).max_opening
+            >= success - 1e-9
+        for r in rows if not unreachable_reason(model, canonical, r.theta3_0_rad, r.gamma_rad)}
     return analysis.ModelReference(
-        kinematics.success_threshold(profile),
+        success,
         {key(r.theta3_0_rad, r.gamma_rad): bool(r.straight.success) for r in rows},
         {key(r.theta3_0_rad, r.gamma_rad): bool(r.corrected.success) for r in rows},
-        opening_after, short_of_real_limit)
+        opening_after, short_of_real_limit, under_guards)
 
 
 def _finished_trials(folder: Path) -> dict[tuple[analysis.PoseKey, bool], analysis.Trial]:

@@ -210,8 +210,11 @@ def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_
     grid = {(t, g) for t in (0, 30, 60, 90) for g in (0, 30, 60, 90)}
     assert set(ref.straight) == grid and set(ref.corrected) == grid
     assert math.degrees(ref.success_opening) == pytest.approx(75.5, abs=0.3)  # eq. 9
-    # docs/kinematics.md: human door, straight 7, corrected 14
+    # docs/kinematics.md: human door, straight 7, corrected 14; under the guards 7 of the 9
+    # poses the base can reach (not 0/0 and 30/0)
     assert sum(ref.straight.values()) == 7 and sum(ref.corrected.values()) == 14
+    assert len(ref.guarded) == 9 and sum(ref.guarded.values()) == 7
+    assert not ref.guarded[(0, 0)] and not ref.guarded[(30, 0)]
     # the straight-drive opening: closed at the grasp, the predicted largest at the limit
     model = kinematics.model_for('human')
     pred = model.predict_straight(math.radians(30), math.radians(60))
@@ -228,7 +231,8 @@ def test_sweep_model_reference_of_the_left_door_is_keyed_by_its_own_angles():
     refs = {}
     for name in ('human', 'human_left'):
         profile, robot = sweep_object(name, {})
-        refs[name] = model_reference(profile, model_for(profile, robot.arm), robot)
+        refs[name] = model_reference(profile, model_for(profile, robot.arm), robot,
+                                     guarded=False)
     right, left = refs['human'], refs['human_left']
     assert left.straight == {(-t or 0, -g or 0): ok for (t, g), ok in right.straight.items()}
     assert left.corrected == {(-t or 0, -g or 0): ok for (t, g), ok in right.corrected.items()}

@@ -579,7 +579,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
             model, robot, estimator, load=ObjectLoad.of(profile),
             force_limit_n=MAGNET_LOAD_FRACTION * magnet_hold_force_n, speed_mps=drive_speed,
             accel_mps2=accel_mps2, leaf_width_m=profile.leaf_width_m,
-            corrected=_guarded_drive(profile, robot, theta3_0_rad, gamma_rad))
+            corrected=guarded_drive(profile, robot, theta3_0_rad, gamma_rad))
         drive_path = tuple(
             door_in_odom.compose(mirror.pose(Pose2D(*robot.base_pose(x, y, phi))))
             for x, y, phi in corrected.path[:, 1:4])
@@ -617,7 +617,7 @@ def course_guards(model: DoorModel | DrawerModel, robot: RobotProfile,
 
 
 @functools.lru_cache(maxsize=32)
-def _guarded_drive(profile: ObjectProfile, robot: RobotProfile, theta3_0_rad: float,
+def guarded_drive(profile: ObjectProfile, robot: RobotProfile, theta3_0_rad: float,
                    gamma_rad: float) -> CorrectedResult:
     """The guarded model's corrected drive from a grasp (about a second): kept, so that the
     start request's fresh plan around the pose planned at start-up does not starve the node's
@@ -810,7 +810,7 @@ def _grasp_refusal(profile: ObjectProfile, robot: RobotProfile, plan: TrialPlan,
     else:
         why = (f'{drive} is predicted to open {_opening_text(pred.max_opening, unit)}, short of '
                f'the target {_opening_text(plan.success_target, unit)} ({plan.limit_reason})')
-        corrected = _guarded_drive(profile, robot, theta3_0, gamma)
+        corrected = guarded_drive(profile, robot, theta3_0, gamma)
         corrected_success = corrected.max_opening >= plan.success_target - 1e-9
         if course_correction and corrected_success:
             return None

@@ -1,6 +1,5 @@
 """The course-corrected drive: never worse than straight, stays in the workspace, bounded turn."""
 
-import functools
 import math
 
 import numpy as np
@@ -86,10 +85,10 @@ def _guarded(name: str):
     return model, course_guards(model, ROBOT, profile.leaf_width_m)
 
 
-@functools.cache
 def _guarded_drive(name: str, t3: float, g: float):
-    model, guards = _guarded(name)
-    return C.corrected_drive(model, t3, g, math.inf, **guards)
+    from door_opening_behavior.door_estimator import guarded_drive
+
+    return guarded_drive(OBJECTS[name], ROBOT, t3, g)
 
 
 def _reachable(model):
