@@ -439,10 +439,14 @@ def _yes_no(value: bool | None) -> str:
     return '' if value is None else ('yes' if value else 'no')
 
 
-def trial_pose(trial: Trial) -> tuple[float, float] | None:
-    """(theta3_0, gamma) in rad from the trial's result metadata, if it has them."""
+def trial_pose(trial: Trial, *, as_driven: bool = False) -> tuple[float, float] | None:
+    """(theta3_0, gamma) in rad from the trial's result metadata, if it has them: the pose
+    asked for (a sweep's), or with `as_driven` the one door_opener planned and drove from.
+    They differ where it moved a stretched arm's theta3(0) (`asked_theta3_0_rad`)."""
     outcome = trial.metadata.get('outcome', {})
     t3, g = _float(outcome.get('theta3_0_rad')), _float(outcome.get('gamma_rad'))
+    asked = None if as_driven else _float(outcome.get('asked_theta3_0_rad'))
+    t3 = t3 if asked is None else asked
     return None if t3 is None or g is None else (t3, g)
 
 
@@ -487,7 +491,7 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             m = metrics(entry)
             is_drawer = entry.door_joint == 'drawer_slide'
             unit = 'm' if is_drawer else 'deg'
-            pose = trial_pose(entry)
+            pose, driven = trial_pose(entry), trial_pose(entry, as_driven=True)
             predicted = _float(str(m.get(f'predicted_max_opening_{unit}', '')))
             peak, window = drive_peak(entry), drive_window(entry)
             simulated = None if peak is None else (peak[1] if is_drawer
@@ -495,9 +499,9 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             drove = window is not None
             travel = drive_travel_m(entry) if drove else None
             at_travel = None
-            if model is not None and model.opening_after is not None and pose is not None \
+            if model is not None and model.opening_after is not None and driven is not None \
                     and travel is not None:
-                value = model.opening_after(pose[0], pose[1], travel)
+                value = model.opening_after(driven[0], driven[1], travel)
                 at_travel = None if value is None else (value if is_drawer
                                                         else math.degrees(value))
             deviation = None if at_travel is None or simulated is None else simulated - at_travel
@@ -505,15 +509,24 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
             real_short = None
             start = drive_start_base(entry)
             if model is not None and model.short_of_real_limit is not None and \
-                    pose is not None and travel is not None and start is not None:
-                real_short = model.short_of_real_limit(pose[0], pose[1], start, travel)
+                    driven is not None and travel is not None and start is not None:
+                real_short = model.short_of_real_limit(driven[0], driven[1], start, travel)
             outcome = entry.metadata.get('outcome', {})
             course = trial_course_correction(entry)
             during = [e for t, e in entry.events if window is not None
                       and window[0] <= t <= window[1]]
             kinds = {e.split(':', 1)[0].strip() for e in during}
+            moved = pose is not None and driven is not None and pose[0] != driven[0]
+            note = '' if drove and m['outcome'] != 'aborted' else str(
+                outcome.get('reason', '') or outcome.get('message', ''))
+            if moved:
+                note = '; '.join(n for n in (f'driven from theta3_0 '
+                                             f'{math.degrees(driven[0]):.1f} deg (off a '
+                                             'stretched arm)', note) if n)
             row = {
-                'theta3_0_deg': m['theta3_0_deg'], 'gamma_deg': m['gamma_deg'],
+                'theta3_0_deg': (m['theta3_0_deg'] if pose is None
+                                 else _fmt(math.degrees(pose[0]), 1)),
+                'gamma_deg': m['gamma_deg'],
                 'course_corrected': '' if course is None else str(course).lower(),
                 f'predicted_{unit}': _fmt(predicted), 'travel_m': _fmt(travel, 3),
                 f'at_travel_{unit}': _fmt(at_travel), f'simulated_{unit}': _fmt(simulated),
@@ -524,9 +537,7 @@ def sweep_rows(entries: Sequence[Trial | NotRun],
                                                      else math.degrees(real_short[1]))),
                 'events': ''.join(('C' * ('collision' in kinds), 'B' * ('breakaway' in kinds))),
                 'peak_force_n': _fmt(grasp_peak_force_n(entry), 1),
-                'outcome': m['outcome'],
-                'note': '' if drove and m['outcome'] != 'aborted' else str(
-                    outcome.get('reason', '') or outcome.get('message', '')),
+                'outcome': m['outcome'], 'note': note,
             }
         if model is not None:
             target = model.success_opening if is_drawer else math.degrees(model.success_opening)
@@ -547,7 +558,9 @@ _SWEEP_LEGEND = (
     '- simulated: the ground-truth largest opening while driving (drive_away; the released '
     'door swings on afterwards)',
     '- travel_m: the ground-truth distance the base drove up to that largest opening',
-    "- at_travel: the model's opening after that distance",
+    "- at_travel: the model's opening after that distance (from the theta3_0 door_opener "
+    'drove from: it plans a stretched arm, theta3_0 0, a few degrees bent, and the note says '
+    'so; predicted is that pose\'s too)',
     "- deviation = simulated - at_travel: the model's error",
     '- short_of_limit = predicted - at_travel: how far short of the kinematic limit the '
     'behaviour stopped (it brakes to stay inside the arm workspace)',

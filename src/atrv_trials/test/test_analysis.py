@@ -308,3 +308,29 @@ def test_a_robot_placed_at_the_grasp_is_spawned_on_the_handle_and_homed():
     assert sim_at_grasp(0.5, 1.0) == {'sim_world': {
         'start_mode': 'grasp', 'start_theta3_rad': 0.5, 'start_gamma_rad': 1.0,
         'homed_at_start': True}}
+
+
+def test_a_trial_driven_off_a_stretched_arm_keys_to_the_asked_pose(tmp_path):
+    """door_opener plans theta3_0 0 a little bent (asked_theta3_0_rad): the sweep's row stays
+    the asked pose, its model verdicts with it, while the model's opening after the travel is
+    the driven pose's, and the note says which that was."""
+    driven = math.radians(23.2)
+    bag = write_bag(tmp_path / 'bent.mcap', max_rad=math.radians(80.0), theta3_rad=driven,
+                    gamma_rad=math.radians(30.0),
+                    outcome={'outcome': 'success', 'asked_theta3_0_rad': '0.0'})
+    trial = analysis.load_trial(bag)
+    assert analysis.trial_pose(trial) == (0.0, pytest.approx(math.radians(30.0)))
+    assert analysis.trial_pose(trial, as_driven=True)[0] == pytest.approx(driven)
+    asked_at = []
+
+    def opening_after(theta3_0, gamma, travel_m):
+        asked_at.append(theta3_0)
+        return math.radians(70.0)
+    model = analysis.ModelReference(math.radians(75.5), {(0, 30): False}, {(0, 30): True},
+                                    opening_after, guarded={(0, 30): True})
+    row = analysis.sweep_rows([trial], model)[0]
+    assert (row['theta3_0_deg'], row['gamma_deg']) == ('0.0', '30.0')
+    assert (row['model_straight'], row['model_corrected'], row['model_guarded']) == \
+        ('no', 'yes', 'yes')
+    assert asked_at == [pytest.approx(driven)]
+    assert 'driven from theta3_0 23.2 deg' in row['note']

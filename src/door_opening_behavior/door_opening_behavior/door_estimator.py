@@ -489,7 +489,8 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
                min_standoff_m: float = 0.5, course_correction: bool = False,
                at_grasp: bool = False, magnet_standoff_m: float = 0.0,
-               magnet_hold_force_n: float = MAGNET_HOLD_FORCE_N) -> TrialPlan:
+               magnet_hold_force_n: float = MAGNET_HOLD_FORCE_N,
+               min_reach_slack_m: float = 0.0) -> TrialPlan:
     """The sequencer's plan. `None` for theta3_0/gamma means "planner picks"; for
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
@@ -498,7 +499,10 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     already holds the handle there (`plan_from_grasp`), so nothing about getting there is
     planned or checked (no pre-grasp pose, no re-aiming of the arm, no reachability).
     `magnet_standoff_m`: the arm's grasp angles (`arm_targets`) hold the magnet that far in
-    front of the plate (the grasp's guarded search closes the gap).
+    front of the plate (the grasp's guarded search closes the gap). `min_reach_slack_m`: a
+    start pose whose arm holds the handle closer than this to its full reach is planned at the
+    nearest theta3(0) that leaves it (`reach_slack_theta3`); `asked_theta3_0_rad` keeps the
+    asked one.
 
     `door_in_odom`, theta3_0, gamma and everything in the plan are in the object's own frame
     (hinge.py): for a left hinge the planning and the estimate run on the mirror image, and the
@@ -516,6 +520,15 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         theta3_0_rad, gamma_rad, drive_speed = (choice.theta3_0_rad, choice.gamma_rad,
                                                 choice.speed_mps)
         planned_by = f'planner ({choice.how}, predicted {choice.predicted_time_s:.2f} s)'
+    asked_theta3 = None
+    if not at_grasp and min_reach_slack_m > 0.0:
+        bent = reach_slack_theta3(model, robot, theta3_0_rad, gamma_rad, min_reach_slack_m)
+        if bent != theta3_0_rad:
+            planned_by += (f'; theta3_0 {math.degrees(mirror.angle(theta3_0_rad)):.1f} deg '
+                           f'asked, planned at {math.degrees(mirror.angle(bent)):.1f} deg: the '
+                           f'arm would hold the handle within {min_reach_slack_m * 1e3:.0f} mm '
+                           'of its full reach, where the approach cannot stop reliably')
+            asked_theta3, theta3_0_rad = mirror.angle(theta3_0_rad), bent
     unreachable = None if at_grasp else unreachable_reason(model, robot, theta3_0_rad, gamma_rad)
     if unreachable:
         raise ValueError(f'start pose theta3_0 {math.degrees(mirror.angle(theta3_0_rad)):.1f} '
@@ -597,10 +610,41 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         predicted_max_opening=pred.max_opening,
         predicted_success=bool(pred.max_opening >= target - 1e-12),
         planned_by=planned_by, limit_reason=f'{pred.limit} after {pred.travel_m:.3f} m',
+        asked_theta3_0_rad=asked_theta3,
         arm_targets_at=None if at_grasp else arm_targets_at,
         pre_grasp_pose=None if at_grasp else pre_grasp, drive_speed_mps=drive_speed,
         approach_clear=None if at_grasp else approach_clear,
         course=course, drive_path=drive_path, backoff_room=backoff_room)
+
+
+def reach_slack_m(robot: RobotProfile, theta3_rad: float) -> float:
+    """How far inside its full reach the arm holds the magnet at wrist angle theta3 (0 at
+    theta3 = 0, the arm stretched)."""
+    a, h = robot.arm.arm_m, robot.arm.hand_m
+    return a + h - math.sqrt(max(0.0, a * a + h * h + 2.0 * a * h * math.cos(theta3_rad)))
+
+
+def reach_slack_theta3(model: DoorModel | DrawerModel, robot: RobotProfile, theta3_0_rad: float,
+                       gamma_rad: float, min_slack_m: float) -> float:
+    """theta3(0) itself if the arm holds the handle at least `min_slack_m` inside its reach;
+    otherwise the nearest wrist angle that does, on theta3(0)'s side (from a stretched 0, on
+    the side whose straight drive is predicted to open further), where the base can reach it.
+
+    Near a stretched arm the reach hardly changes with theta3 (by a h theta3^2 / 2 (a + h)): an
+    approach that stops a few millimetres further out than planned leaves the plate beyond the
+    arm and the magnet's pull-in, and no search of the arm's reaches it.
+    """
+    if reach_slack_m(robot, theta3_0_rad) >= min_slack_m - 1e-12:
+        return theta3_0_rad
+    a, h = robot.arm.arm_m, robot.arm.hand_m
+    reach = a + h - min_slack_m
+    bend = math.acos(max(-1.0, min(1.0, (reach * reach - a * a - h * h) / (2.0 * a * h))))
+    sides = (1.0, -1.0) if theta3_0_rad == 0.0 else (math.copysign(1.0, theta3_0_rad),)
+    options = [side * bend for side in sides
+               if unreachable_reason(model, robot, side * bend, gamma_rad) is None]
+    if not options:
+        return theta3_0_rad
+    return max(options, key=lambda t: model.predict_straight(t, gamma_rad).max_opening)
 
 
 def course_guards(model: DoorModel | DrawerModel, robot: RobotProfile,

@@ -200,7 +200,8 @@ class DoorOpenerNode(Node):
                       min_standoff_m=p['approach_standoff_m'],
                       magnet_standoff_m=self.config.grasp_search.standoff_m,
                       course_correction=p['course_correction'],
-                      magnet_hold_force_n=p['magnet_hold_force_n'])
+                      magnet_hold_force_n=p['magnet_hold_force_n'],
+                      min_reach_slack_m=p['min_reach_slack_m'])
         picked = getattr(self, '_picked', None)
         if picked is not None:
             theta3, gamma, speed, planned_by = picked

@@ -56,6 +56,10 @@ PARAMS = [
               '(longer where the robot could not turn clear of the wall)', min=0.0, max=3.0),
     ParamSpec('max_hand_tilt_rad', D, 0.26, 'position_arm re-aims the magnet at the handle from '
               'the reached base pose; more hand tilt than this aborts', min=0.0, max=1.0),
+    ParamSpec('min_reach_slack_m', D, 0.008, 'a start pose whose arm would hold the handle '
+              'closer than this to its full reach (theta3_0 near 0) is planned at the nearest '
+              'theta3_0 that leaves it: the approach stops millimetres off, and the magnet '
+              'pulls in over 5 mm; 0 = as asked', min=0.0, max=0.05),
     ParamSpec('wrist_pitch_rad', D, 0.0, 'the fixed second PW 70 axis', min=-1.6, max=1.6),
     ParamSpec('grasp_search_along_m', D, 0.02, 'no contact after the grasp settle time: the '
               'guarded search sweeps the magnet this far into the door (and backs off this far '

@@ -142,6 +142,8 @@ class TrialPlan:
     predicted_max_opening: float | None = None
     predicted_success: bool | None = None
     planned_by: str = 'parameters'
+    # the theta3(0) asked for, where the plan moved it off a stretched arm (None: not moved)
+    asked_theta3_0_rad: float | None = None
     limit_reason: str = ''                # why the straight drive ends (for the result)
     # Arm angles that put the magnet on the handle from where the base really stopped (base_link
     # in odom), or None when it cannot from there; None = use arm_targets as they are. A second
@@ -306,6 +308,8 @@ class TrialResult:
                        else str(p.predicted_success).lower(),
                        f'predicted_max_opening_{unit}': '' if p.predicted_max_opening is None
                        else f'{p.predicted_max_opening:.4f}'})
+            if p.asked_theta3_0_rad is not None:
+                kv['asked_theta3_0_rad'] = repr(float(p.asked_theta3_0_rad))
         return kv
 
 

@@ -16,6 +16,7 @@ from door_opening_behavior.door_estimator import (
     drive_time_s,
     grasp_arm_angles,
     plan_trial,
+    reach_slack_m,
     straight_end_from_grasp,
     unreachable_reason,
 )
@@ -245,3 +246,30 @@ def test_the_planned_drive_leaves_room_to_back_off_where_it_ends(name, theta3_de
         est = plan.estimate(Pose2D(float(s), 0.0, 0.0))
         opening = est.opening if est is not None else opening
     assert plan.backoff_room(end, opening, 0.15) == pytest.approx(0.15)
+
+
+def test_a_stretched_arm_is_planned_bent_so_an_approach_a_few_mm_long_still_reaches():
+    """theta3_0 0 holds the plate at the arm's full reach: an approach that stops 6 mm further
+    out (the cage's 0/30 on the full stack) leaves it beyond the magnet's 5 mm pull-in. Planned
+    8 mm inside the reach instead (23 deg of wrist, on the side that opens further), the same
+    miss still reaches; a pose already bent is left as asked, and so is 0 with the slack off."""
+    origin, kw = Pose2D(0.0, 0.0, 0.0), dict(speed_mps=1.0, accel_mps2=0.5)
+    for name, sign in (('cage', 1.0), ('human', 1.0), ('human_left', -1.0)):
+        asked = plan_trial(OBJECTS[name], ROBOT, origin, 0.0, sign * math.radians(30), **kw)
+        bent = plan_trial(OBJECTS[name], ROBOT, origin, 0.0, sign * math.radians(30),
+                          min_reach_slack_m=0.008, **kw)
+        assert asked.asked_theta3_0_rad is None and asked.theta3_0_rad == 0.0
+        assert bent.asked_theta3_0_rad == 0.0 and 'asked, planned at' in bent.planned_by
+        assert reach_slack_m(ROBOT, bent.theta3_0_rad) == pytest.approx(0.008)
+        assert math.copysign(1.0, bent.theta3_0_rad) == sign      # the side that opens further
+        assert bent.predicted_max_opening > asked.predicted_max_opening
+        if name == 'cage':
+            model = model_for(OBJECTS[name], ROBOT.arm)
+            for plan, reaches in ((asked, False), (bent, True)):
+                g = plan.grasp_pose              # the door at the odom origin: its own frame
+                miss = Pose2D(g.x_m, g.y_m + 0.006, g.yaw_rad)   # 6 mm further from the wall
+                near = (plan.theta3_0_rad, plan.gamma_rad - plan.theta3_0_rad)
+                assert (grasp_arm_angles(model, ROBOT, miss, near, 0.26) is not None) is reaches
+    kept = plan_trial(OBJECTS['human'], ROBOT, origin, math.radians(30), math.radians(30),
+                      min_reach_slack_m=0.008, **kw)
+    assert kept.theta3_0_rad == math.radians(30) and kept.asked_theta3_0_rad is None
