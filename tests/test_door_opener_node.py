@@ -151,3 +151,29 @@ def test_bad_parameters_fail_with_the_parameter_named(procs, tmp_path, override,
     wait_until(lambda: not proc.alive(), 20.0, 'door_opener to refuse its parameters')
     assert proc.popen.returncode != 0
     assert name in proc.log()
+
+
+def test_a_stretched_arm_pose_is_driven_bent_and_the_result_keeps_the_asked_one(procs, probe,
+                                                                                 tmp_path):
+    """theta3_0 0 is planned min_reach_slack_m inside the arm's reach (door_estimator); the
+    node's plan made at start-up and the one made on the start request agree, and the result
+    names both angles, so a sweep can file the trial under the pose it asked for."""
+    from door_opener_standins import DOOR
+
+    from atrv_common.profiles import load_objects
+    from door_opening_behavior.door_estimator import plan_trial
+    from door_opening_behavior.kinematics import load_robot
+    from rosharness import CONFIG
+
+    gamma = math.radians(30.0)
+    plan = plan_trial(load_objects(CONFIG / 'doors.yaml')['human'],
+                      load_robot(CONFIG / 'robot.yaml'), DOOR, 0.0, gamma, speed_mps=1.0,
+                      accel_mps2=1.0, min_reach_slack_m=0.008)
+    assert plan.asked_theta3_0_rad == 0.0 and plan.theta3_0_rad > math.radians(20.0)
+    _, _, results, _ = bring_up(procs, probe, tmp_path, plan.grasp_pose, theta3_0='0.0',
+                                gamma=repr(gamma), min_reach_slack_m=0.008)
+    start(probe)
+    kv = status_values(results.wait_for(lambda m: True, 40.0, 'result'))
+    assert float(kv['asked_theta3_0_rad']) == 0.0, kv
+    assert float(kv['theta3_0_rad']) == pytest.approx(plan.theta3_0_rad), kv
+    assert 'asked, planned at 23.2 deg' in kv['planned_by'], kv

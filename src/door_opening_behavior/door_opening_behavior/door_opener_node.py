@@ -140,7 +140,7 @@ class DoorOpenerNode(Node):
         # builds a fresh plan around it, fast enough not to starve the odometry callback.
         first = self._make_plan()
         self._picked = (first.theta3_0_rad, first.gamma_rad, first.drive_speed_mps,
-                        first.planned_by)
+                        first.planned_by, first.asked_theta3_0_rad)
 
         self._lock = threading.Lock()
         self._odom = None
@@ -204,10 +204,10 @@ class DoorOpenerNode(Node):
                       min_reach_slack_m=p['min_reach_slack_m'])
         picked = getattr(self, '_picked', None)
         if picked is not None:
-            theta3, gamma, speed, planned_by = picked
+            theta3, gamma, speed, planned_by, asked = picked
             plan = plan_trial(self._profile, self._robot_profile, self._door, theta3, gamma,
                               speed_mps=speed or p['drive_speed_mps'], **kwargs)
-            return dataclasses.replace(plan, planned_by=planned_by)
+            return dataclasses.replace(plan, planned_by=planned_by, asked_theta3_0_rad=asked)
         return plan_trial(self._profile, self._robot_profile, self._door, self._theta3,
                           self._gamma, speed_mps=p['drive_speed_mps'], **kwargs)
 
