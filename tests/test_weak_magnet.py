@@ -6,9 +6,10 @@ handle plate once the door resists; the clutch pins stay retracted (solenoids en
 /joint_states is NaN for the free joints, so only the grasp-contact sensor (Firmata D4 ->
 /arm/gripper/attached) can tell. The fault waits for the drive-away because a magnet weak from
 the start (15 N at 10 %) can already tear off under the attach transient, and that abort comes
-in the grasp or disengage phase instead (the grasp sensor's own system test covers it). The
-trial must abort with the breakaway as its reason, never report success, and end with the base
-stopped and the clutches re-engaged.
+in the grasp or disengage phase instead (test_sequencer.py's
+test_grasp_lost_while_disengaging_aborts_before_driving covers that path). The trial must
+abort with the breakaway as its reason, never report success, and end with the base stopped
+and the clutches re-engaged.
 
 Two ways in: `FullStack` (tests/stack.py: the whole trial from the spawn pose, approach
 included), and a stack spawned at the paper's grasp pose (magnet already on the plate; the
