@@ -353,6 +353,7 @@ def model_reference(profile, model, robot, *, guarded: bool = True) -> analysis.
     from door_opening_behavior.hinge import hinge_mirror
 
     mirror = hinge_mirror(profile)
+    canonical = mirror.robot(robot)
     rows = corrected.compare_paper_poses(model)
 
     def key(theta3_0: float, gamma: float) -> analysis.PoseKey:
@@ -365,13 +366,12 @@ def model_reference(profile, model, robot, *, guarded: bool = True) -> analysis.
     def short_of_real_limit(theta3_0: float, gamma: float, base: tuple[float, float, float],
                             travel_m: float) -> tuple[float, float] | None:
         t3, g = mirror.angle(theta3_0), mirror.angle(gamma)
-        end = straight_end_from_grasp(model, mirror.robot(robot), t3, g,
+        end = straight_end_from_grasp(model, canonical, t3, g,
                                       mirror.pose(Pose2D(*base)), math.pi)
         left = end - travel_m
         pred = model.predict_straight(t3, g)
         joints = model.opening_after(t3, g, max(0.0, pred.travel_m - max(0.0, left)))
         return None if joints is None else (left, pred.max_opening - joints[0])
-    canonical = mirror.robot(robot)
     success = kinematics.success_threshold(profile)
     under_guards = {} if not guarded else {
         key(r.theta3_0_rad, r.gamma_rad):
