@@ -36,3 +36,36 @@ def test_the_teleop_hold_door_opener_waits_out_is_the_bridges(name):
     cfg = yaml.safe_load((CONFIG / name).read_text())
     opener = validate(PARAMS, cfg['door_opener']['ros__parameters'])
     assert opener['teleop_hold_s'] == cfg['base_bridge']['ros__parameters']['teleop_hold_s']
+
+
+def _sim_section() -> dict:
+    return yaml.safe_load((CONFIG / 'sim.yaml').read_text())['door_opener']['ros__parameters']
+
+
+def test_a_command_line_bool_or_number_is_taken_as_text_by_a_string_parameter():
+    """`-p course_correction:=true` and `-p theta3_0:=0.5` reach the node typed as a bool and a
+    double; the string parameters take them as written, and a word outside the choices is
+    named."""
+    checked = validate(PARAMS, {'course_correction': True, 'theta3_0': 0.5, 'gamma': 1})
+    assert (checked['course_correction'], checked['theta3_0'], checked['gamma']) == \
+        ('true', '0.5', '1')
+    with pytest.raises(ParameterError, match="course_correction.*'maybe' is not one of"):
+        validate(PARAMS, {'course_correction': 'maybe'})
+
+
+@pytest.mark.parametrize('value,profile_on,expected', [
+    ('auto', True, True), ('auto', False, False), ('false', True, False),
+    ('true', False, True)])
+def test_course_correction_auto_is_the_profiles_choice_and_a_word_overrides_it(
+        value, profile_on, expected):
+    from door_opening_behavior.door_opener_node import build_config
+
+    p = validate(PARAMS, {**_sim_section(), 'course_correction': value})
+    assert build_config(p, profile_on).course_correction is expected
+
+
+def test_the_simulator_takes_each_profiles_choice_and_the_robot_drives_straight():
+    hardware = yaml.safe_load((CONFIG / 'hardware.yaml').read_text())
+    assert validate(PARAMS, _sim_section())['course_correction'] == 'auto'
+    assert validate(PARAMS, hardware['door_opener']['ros__parameters'])[
+        'course_correction'] == 'false'

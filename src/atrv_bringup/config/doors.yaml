@@ -34,6 +34,11 @@
 #   success_clearance_m       eq. 9 projected opening (default 0.66 m)
 #   success_angle_rad         fixed success angle (cabinet: 90 deg, it is narrower than a robot)
 #   success_travel_fraction   drawer: fraction of travel_m (0.75 -> 43.4 cm of 57.8 cm)
+#   course_correction         door_opener's drive-away when its course_correction is auto:
+#                             true re-plans the heading from the door estimate (the base
+#                             curves, so the floor beside the door's swing must be free);
+#                             false drives straight. On where the corrected full-stack
+#                             sweeps met their targets; a drawer must be false
 /**:
   ros__parameters:
     object_names: [cabinet, human, human_left, cage, drawer]
@@ -55,6 +60,7 @@
       success_clearance_m: 0.66
       success_angle_rad: 1.5708       # 90 deg
       success_travel_fraction: 0.75
+      course_correction: false        # not swept course-corrected
     human:
       kind: door
       radius_m: 0.88
@@ -73,6 +79,7 @@
       success_clearance_m: 0.66
       success_angle_rad: 1.5708
       success_travel_fraction: 0.75
+      course_correction: true         # docs/sweep-human-corrected.md
     human_left:                       # the human door hinged on the other side
       kind: door
       radius_m: 0.88
@@ -91,6 +98,7 @@
       success_clearance_m: 0.66
       success_angle_rad: 1.5708
       success_travel_fraction: 0.75
+      course_correction: true         # the human door mirrored (hinge.py)
     cage:
       kind: door
       radius_m: 1.79
@@ -109,6 +117,7 @@
       success_clearance_m: 0.66
       success_angle_rad: 1.5708
       success_travel_fraction: 0.75
+      course_correction: false        # see docs/sweep-cage-corrected.md
     drawer:
       kind: drawer
       travel_m: 0.578
@@ -126,3 +135,4 @@
       success_clearance_m: 0.66
       success_angle_rad: 1.5708
       success_travel_fraction: 0.75   # 43.4 cm
+      course_correction: false        # a straight slide: nothing to correct

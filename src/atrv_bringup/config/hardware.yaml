@@ -114,7 +114,9 @@ door_opener:
     success_target: auto
     drive_speed_mps: 0.5
     drive_accel_mps2: 0.7
-    course_correction: false
+    # false until the corrected drive has been tried on this robot: it is measured in the
+    # simulator only. auto takes the object profile's choice (doors.yaml), true forces it on
+    course_correction: 'false'
     # after the release the base drives on this far along its heading, gently, while the pins
     # re-engage: the magnet face 15 cm off the plate and the free arm clear of the handle as
     # its springs swing it back (shortened where the wall or the object would come closer

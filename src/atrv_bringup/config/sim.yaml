@@ -226,7 +226,9 @@ door_opener:
     success_target: auto      # rad (m for a drawer), or auto (eq. 9 / 90 deg / 75 %)
     drive_speed_mps: 1.0
     drive_accel_mps2: 1.0
-    course_correction: false
+    # auto: the object profile's choice (doors.yaml; on for the human doors, off for the
+    # others); true / false force it
+    course_correction: auto
     # after the release the base drives on this far along its heading, gently, while the pins
     # re-engage: the magnet face 15 cm off the plate and the free arm clear of the handle as
     # its springs swing it back (shortened where the wall or the object would come closer

@@ -45,6 +45,10 @@ class ParamSpec:
     max: float | None = None
     choices: Sequence[Any] = field(default_factory=tuple)
     read_only: bool = True
+    # a string parameter whose words include numbers or true/false (`theta3_0`: auto or rad):
+    # ROS types a command-line value by its look (`:=0.5` a double, `:=true` a bool), and
+    # this takes it as the text written; elsewhere (a device path) a number stays an error
+    typed_as_text: bool = False
 
     def __post_init__(self) -> None:
         if self.type not in _TYPES:
@@ -81,6 +85,10 @@ def _coerce(spec: ParamSpec, value: Any) -> Any:
     elif kind == 'string':
         if isinstance(value, str):
             return value
+        if spec.typed_as_text and isinstance(value, bool):
+            return 'true' if value else 'false'
+        if spec.typed_as_text and isinstance(value, (int, float)):
+            return repr(value)
     else:
         if isinstance(value, (list, tuple)):
             inner = kind.removesuffix('_array')

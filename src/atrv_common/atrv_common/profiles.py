@@ -51,6 +51,7 @@ class ObjectProfile:
     front_width_m: float | None = None
     front_height_m: float | None = None
     front_thickness_m: float | None = None
+    course_correction: bool = False
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ _KIND_NUMBERS = {
              ('front_height_m', _POSITIVE, '> 0'), ('front_thickness_m', _POSITIVE, '> 0')),
 }
 _WORDS = (('hinge_side', HINGE_SIDES), ('opens_toward', OPENS_TOWARD))
+_FLAGS = ('course_correction',)
 
 _ROBOT_NUMBERS = {
     'arm': (('arm_length_m', _POSITIVE, '> 0'), ('hand_length_m', _POSITIVE, '> 0'),
@@ -156,7 +158,8 @@ def profile_from_mapping(name: str, values: Mapping[str, Any]) -> ObjectProfile:
     if kind not in _KIND_NUMBERS:
         raise ValueError(f'{name}.kind must be door or drawer, got {kind!r}')
     numbers = _COMMON_NUMBERS + _KIND_NUMBERS[kind]
-    known = {'kind', 'success_criterion'} | {k for k, _ in _WORDS} | {k for k, _, _ in numbers}
+    known = ({'kind', 'success_criterion', *_FLAGS} | {k for k, _ in _WORDS}
+             | {k for k, _, _ in numbers})
     unknown = sorted(set(values) - known)
     if unknown:
         raise ValueError(f'{name}.{unknown[0]} is not a field of a {kind} profile')
@@ -172,9 +175,17 @@ def profile_from_mapping(name: str, values: Mapping[str, Any]) -> ObjectProfile:
                 raise ValueError(f'{name}.{key} must be one of {", ".join(choices)} for a '
                                  f'{kind}, got {values[key]!r}')
             out[key] = values[key]
+    for key in _FLAGS:
+        if key in values:
+            if not isinstance(values[key], bool):
+                raise ValueError(f'{name}.{key} must be true or false, got {values[key]!r}')
+            out[key] = values[key]
     missing = [k for k in known if k not in out]
     if missing:
         raise ValueError(f'{name}.{sorted(missing)[0]} is required')
+    if kind == DRAWER and out['course_correction']:
+        raise ValueError(f'{name}.course_correction must be false for a drawer: its slide '
+                         f'is straight, there is no course to correct')
     if kind == DOOR:
         if out['leaf_width_m'] < out['radius_m']:
             raise ValueError(f'{name}.leaf_width_m must be >= radius_m')

@@ -72,6 +72,8 @@ def _human(**changes):
     ({'radius_m': 0.5}, 'x.success_criterion'),            # eq. 9 cannot give 0.66 m
     ({'stop_angle_rad': 4.0}, 'x.stop_angle_rad'),
     ({'mass_kg': True}, 'x.mass_kg'),
+    ({'course_correction': 'yes'}, 'x.course_correction'),
+    ({'course_correction': 1}, 'x.course_correction'),
 ])
 def test_a_bad_field_is_named(tmp_path, changes, field):
     with pytest.raises(ValueError, match=field.replace('.', r'\.')):
@@ -83,6 +85,19 @@ def test_a_missing_field_is_named(tmp_path):
     del values['handle_height_m']
     with pytest.raises(ValueError, match=r'x\.handle_height_m is required'):
         load_objects(_doors(tmp_path, **values))
+
+
+def test_course_correction_is_each_objects_own_and_never_on_for_a_drawer(tmp_path):
+    objects = load_objects()
+    assert objects['human'].course_correction and objects['human_left'].course_correction
+    assert not objects['drawer'].course_correction
+    values = yaml.safe_load(config_file('doors.yaml').read_text())['/**']['ros__parameters']
+    with pytest.raises(ValueError, match=r'x\.course_correction must be false for a drawer'):
+        load_objects(_doors(tmp_path, **{**values['drawer'], 'course_correction': True}))
+    without = _human()
+    del without['course_correction']
+    with pytest.raises(ValueError, match=r'x\.course_correction is required'):
+        load_objects(_doors(tmp_path, **without))
 
 
 def test_not_a_params_file_and_an_unknown_name(tmp_path):

@@ -451,12 +451,14 @@ def trial_pose(trial: Trial, *, as_driven: bool = False) -> tuple[float, float] 
 
 
 def trial_course_correction(trial: Trial) -> bool | None:
-    """Whether the trial ran with course correction (result, else door_opener's recorded
-    parameters); None when the bag does not say."""
-    value = trial.metadata.get('outcome', {}).get(
-        'course_correction', trial.metadata.get('parameters:/door_opener', {}).get(
-            'course_correction'))
-    return None if value in (None, '') else str(value).lower() == 'true'
+    """Whether the trial ran with course correction (the result's drive strategy, else
+    door_opener's recorded parameter, as bags before the strategy was in the result have it);
+    None when the bag does not say."""
+    strategy = trial.metadata.get('outcome', {}).get('drive_strategy')
+    if strategy:
+        return strategy == 'course_correction'
+    value = trial.metadata.get('parameters:/door_opener', {}).get('course_correction')
+    return None if value in (None, '', 'auto') else str(value).lower() == 'true'
 
 
 _PEAK_FORCE = re.compile(r'^(?:grasp:\s*released \(peak|breakaway:)\s*([0-9.]+) N')

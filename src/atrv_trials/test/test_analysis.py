@@ -334,3 +334,18 @@ def test_a_trial_driven_off_a_stretched_arm_keys_to_the_asked_pose(tmp_path):
         ('no', 'yes', 'yes')
     assert asked_at == [pytest.approx(driven)]
     assert 'driven from theta3_0 23.2 deg' in row['note']
+
+
+@pytest.mark.parametrize('strategy,parameter,expected', [
+    ('course_correction', 'auto', True), ('straight', 'auto', False),
+    ('', 'true', True), ('', 'false', False), ('', 'auto', None)])
+def test_whether_a_trial_was_course_corrected_is_the_results_drive_strategy(
+        tmp_path, strategy, parameter, expected):
+    """door_opener's course_correction auto says nothing by itself (the profile chooses), so
+    the result's drive strategy decides; bags from before it was recorded have the boolean."""
+    path = tmp_path / 'a.mcap'
+    write_bag(path, max_rad=math.radians(80.0), outcome={
+        'outcome': 'success', **({'drive_strategy': strategy} if strategy else {})})
+    trial = analysis.load_trial(path)
+    trial.metadata['parameters:/door_opener'] = {'course_correction': parameter}
+    assert analysis.trial_course_correction(trial) is expected

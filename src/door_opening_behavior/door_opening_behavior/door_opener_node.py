@@ -37,7 +37,7 @@ from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
 from door_opening_behavior.grasp_search import SearchConfig
 from door_opening_behavior.input_watch import ATTACHED, JOINT_STATES, InputWatch, WatchConfig
 from door_opening_behavior.kinematics import load_robot
-from door_opening_behavior.opener_params import PARAMS
+from door_opening_behavior.opener_params import PARAMS, course_correction_for
 from door_opening_behavior.scene import door_in_odom_of, scene_markers
 from door_opening_behavior.sequencer import Observation, Sequencer, SequencerConfig, TrialPlan
 
@@ -58,8 +58,9 @@ def _auto_or_float(name: str, text: str) -> float | None:
     return value
 
 
-def build_config(p: dict[str, Any]) -> SequencerConfig:
-    """Node parameters -> SequencerConfig (pure, so a params file can be checked in a test)."""
+def build_config(p: dict[str, Any], profile_course_correction: bool = False) -> SequencerConfig:
+    """Node parameters -> SequencerConfig (pure, so a params file can be checked in a test);
+    `course_correction` auto takes `profile_course_correction`, the object profile's choice."""
     approach = ApproachConfig(
         max_speed_mps=p['approach_speed_mps'], max_accel_mps2=p['approach_accel_mps2'],
         max_turn_rate_radps=p['approach_turn_rate_radps'],
@@ -67,7 +68,7 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
         position_tolerance_m=p['approach_position_tolerance_m'],
         heading_tolerance_rad=p['approach_heading_tolerance_rad'],
         standoff_m=p['approach_standoff_m'])
-    keys = ('drive_speed_mps', 'drive_accel_mps2', 'course_correction', 'arm_move_duration_s',
+    keys = ('drive_speed_mps', 'drive_accel_mps2', 'arm_move_duration_s',
             'joint_tolerance_rad', 'approach_timeout_s', 'position_arm_timeout_s',
             'grasp_timeout_s', 'disengage_timeout_s', 'drive_away_timeout_s',
             'release_timeout_s', 'reengage_timeout_s', 'abort_cleanup_timeout_s',
@@ -84,7 +85,9 @@ def build_config(p: dict[str, Any]) -> SequencerConfig:
             reposition_speed_mps=p['grasp_search_reposition_speed_mps'])
     except ValueError as exc:
         raise ParameterError('grasp_search_along_m', str(exc)) from exc
-    return SequencerConfig(approach=approach, grasp_search=search, **{k: p[k] for k in keys})
+    course = course_correction_for(p['course_correction'], profile_course_correction)
+    return SequencerConfig(approach=approach, grasp_search=search, course_correction=course,
+                           **{k: p[k] for k in keys})
 
 
 SCENE_RATE_HZ = 10.0
@@ -134,7 +137,7 @@ class DoorOpenerNode(Node):
         self._robot_profile = load_robot(
             config_file_parameter('robot_file', p['robot_file'], 'robot.yaml'))
         self._door = Pose2D(p['door_x_m'], p['door_y_m'], p['door_yaw_rad'])
-        self.config = build_config(p)
+        self.config = build_config(p, self._profile.course_correction)
         # Plan once now so a bad combination fails at start-up, not at the first trial; the
         # planner's pick is kept (the parameters are read-only): a start request then only
         # builds a fresh plan around it, fast enough not to starve the odometry callback.
@@ -190,7 +193,9 @@ class DoorOpenerNode(Node):
         self.create_timer(1.0 / SCENE_RATE_HZ, self._publish_scene)
 
         self.get_logger().info(f'door_opener ready: {self._profile.name}, door at '
-                               f'{self._door}, theta3_0={p["theta3_0"]}, gamma={p["gamma"]}')
+                               f'{self._door}, theta3_0={p["theta3_0"]}, gamma={p["gamma"]}, '
+                               f'drive-away {self.sequencer.strategy_name} (course_correction '
+                               f'{p["course_correction"]})')
 
     def _make_plan(self) -> TrialPlan:
         p = self.params
@@ -199,7 +204,7 @@ class DoorOpenerNode(Node):
                       max_hand_tilt_rad=p['max_hand_tilt_rad'],
                       min_standoff_m=p['approach_standoff_m'],
                       magnet_standoff_m=self.config.grasp_search.standoff_m,
-                      course_correction=p['course_correction'],
+                      course_correction=self.config.course_correction,
                       magnet_hold_force_n=p['magnet_hold_force_n'],
                       min_reach_slack_m=p['min_reach_slack_m'])
         picked = getattr(self, '_picked', None)
@@ -293,7 +298,7 @@ class DoorOpenerNode(Node):
                     self._profile, self._robot_profile, obs.odom.pose, obs.joints or {},
                     speed_mps=p['drive_speed_mps'], accel_mps2=p['drive_accel_mps2'],
                     success_target=self._target, wrist_pitch_rad=p['wrist_pitch_rad'],
-                    course_correction=p['course_correction'],
+                    course_correction=self.config.course_correction,
                     magnet_hold_force_n=p['magnet_hold_force_n'])
             except (ValueError, ArithmeticError) as exc:
                 refusal = f'no plan from the grasp: {exc}'

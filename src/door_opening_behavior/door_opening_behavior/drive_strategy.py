@@ -198,10 +198,16 @@ register_drive_strategy('straight', StraightLine)
 register_drive_strategy('course_correction', CourseCorrection)
 
 
-def drive_strategy_for(config: SequencerConfig) -> type[DriveStrategy]:
-    """The strategy `config` names (`drive_strategy`, else picked by `course_correction`)."""
-    name = config.drive_strategy or ('course_correction' if config.course_correction
+def drive_strategy_name(config: SequencerConfig) -> str:
+    """The name of the strategy `config` asks for (`drive_strategy`, else picked by
+    `course_correction`)."""
+    return config.drive_strategy or ('course_correction' if config.course_correction
                                      else 'straight')
+
+
+def drive_strategy_for(config: SequencerConfig) -> type[DriveStrategy]:
+    """The strategy `config` names (`drive_strategy_name`)."""
+    name = drive_strategy_name(config)
     try:
         return DRIVE_STRATEGIES[name]
     except KeyError:

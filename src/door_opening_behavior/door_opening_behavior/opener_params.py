@@ -14,6 +14,7 @@ OBJECT_PROFILE = 'object_profile'
 THETA3_0 = 'theta3_0'
 GAMMA = 'gamma'
 COURSE_CORRECTION = 'course_correction'
+AUTO = 'auto'
 DOOR_POSE = ('door_x_m', 'door_y_m', 'door_yaw_rad')
 
 D = 'double'
@@ -29,16 +30,19 @@ PARAMS = [
               'robot (so toward the handle for a right hinge, away from it for a left one)',
               min=-math.pi, max=math.pi),
     ParamSpec('theta3_0', 'string', 'auto', "initial theta3 in rad in the door's own frame "
-              "(negated for a left hinge), or 'auto' (planner)"),
+              "(negated for a left hinge), or 'auto' (planner)", typed_as_text=True),
     ParamSpec('gamma', 'string', 'auto', "path angle gamma in rad in the door's own frame "
-              "(negated for a left hinge), or 'auto' (planner)"),
+              "(negated for a left hinge), or 'auto' (planner)", typed_as_text=True),
     ParamSpec('success_target', 'string', 'auto',
-              "opening that counts as success (rad; m for a drawer), or 'auto' (profile)"),
+              "opening that counts as success (rad; m for a drawer), or 'auto' (profile)",
+              typed_as_text=True),
     ParamSpec('drive_speed_mps', D, 1.0, 'drive-away speed', min=0.01, max=1.0),
     ParamSpec('drive_accel_mps2', D, 1.0, 'drive-away acceleration', min=0.01, max=1.0),
-    ParamSpec('course_correction', 'bool', False,
-              'experimental: re-plan the drive-away heading from the door estimate '
-              '(corrected.py; docs/kinematics.md)'),
+    ParamSpec('course_correction', 'string', AUTO,
+              'true: re-plan the drive-away heading from the door estimate on every tick, so '
+              'the base curves (corrected.py; docs/kinematics.md); false: drive straight; '
+              "auto: the object profile's course_correction (doors.yaml)",
+              choices=(AUTO, 'true', 'false'), typed_as_text=True),
     ParamSpec('magnet_hold_force_n', D, 150.0, "the magnet's pull-off force (sim_world's "
               'breakaway_force_n): course correction keeps the handle\'s predicted load under '
               'a fraction of it (load.py)', min=1.0, max=10000.0),
@@ -130,3 +134,9 @@ PARAMS = [
               min=0.001, max=0.1),
     ParamSpec('tick_hz', D, 50.0, 'sequencer rate', min=5.0, max=500.0),
 ]
+
+
+def course_correction_for(value: str, profile_default: bool) -> bool:
+    """door_opener's `course_correction` ('auto', 'true', 'false') resolved against the object
+    profile's own `course_correction`."""
+    return profile_default if value == AUTO else value == 'true'

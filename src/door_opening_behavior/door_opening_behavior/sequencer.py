@@ -51,7 +51,7 @@ from collections.abc import Iterable
 
 from door_opening_behavior.abort_cleanup import tick_abort
 from door_opening_behavior.approach import wrap_angle
-from door_opening_behavior.drive_strategy import drive_strategy_for
+from door_opening_behavior.drive_strategy import drive_strategy_for, drive_strategy_name
 from door_opening_behavior.phases import PHASES, PhaseHandler, phase_table
 from door_opening_behavior.trial_state import AbortStage, AbortState, TrialState
 from door_opening_behavior.trial_types import (
@@ -91,6 +91,7 @@ class Sequencer:
                  phases: Iterable[PhaseHandler] | None = None) -> None:
         self.config = config or SequencerConfig()
         self._strategy_class = drive_strategy_for(self.config)
+        self.strategy_name = drive_strategy_name(self.config)
         self._phases = PHASES if phases is None else phase_table(phases)
         self._robot: RobotInterface | None = None
         self._trial: TrialState | None = None
@@ -356,4 +357,5 @@ class Sequencer:
             drive_away_s=drive_s, trial_s=obs.now_s - trial.start_s,
             aborted_in=trial.abort.aborted_in.value if trial.abort else None,
             started_from=trial.started_from.value,
-            unresolved=tuple(trial.unresolved), notes=tuple(trial.notes), plan=plan)
+            unresolved=tuple(trial.unresolved), notes=tuple(trial.notes), plan=plan,
+            drive_strategy=self.strategy_name)

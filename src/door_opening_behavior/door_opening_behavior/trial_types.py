@@ -274,6 +274,7 @@ class TrialResult:
     unresolved: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     plan: TrialPlan | None = None
+    drive_strategy: str = ''           # the drive-away's DriveStrategy by its registered name
 
     @property
     def success(self) -> bool:
@@ -293,6 +294,7 @@ class TrialResult:
             'trial_s': f'{self.trial_s:.3f}',
             'aborted_in': self.aborted_in or '',
             'started_from': self.started_from,
+            'drive_strategy': self.drive_strategy,
             'unresolved': '; '.join(self.unresolved),
             'notes': '; '.join(self.notes),
         }

@@ -76,6 +76,7 @@ def test_happy_path_runs_every_phase_in_order_and_succeeds():
         ('gripper', True), ('clutch', False), ('gripper', False), ('clutch', True)]
     kv = result.key_values()
     assert kv['outcome'] == 'success' and float(kv['time_to_success_s']) > 0
+    assert kv['drive_strategy'] == 'straight'
 
 
 def test_drive_respects_speed_and_acceleration_limits():
@@ -460,6 +461,7 @@ def test_course_correction_turns_to_the_re_planned_heading_within_the_turn_limit
     _, result = run(seq, robot, each_tick=lambda r, out: turns.append(r.cmd[1])
                     if out.phase == Phase.DRIVE_AWAY else None)
     assert result.outcome == 'success', result
+    assert result.key_values()['drive_strategy'] == 'course_correction'
     assert max(turns) > 0.0, 'turns toward the wanted heading (CCW)'
     cfg = SequencerConfig()
     assert max(abs(w) for w in turns) <= cfg.course_max_turn_rate_radps + 1e-9
