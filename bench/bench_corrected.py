@@ -114,9 +114,9 @@ def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, odom_delay_s
                           f'{math.degrees(world.opening()):5.1f} deg  magnet '
                           f'{bot.arm.grasp_force_n():5.1f} N  model {now:5.1f} N  top '
                           f'{seq.trial.strategy.top_speed_mps():.3f} m/s')
-                touched |= {a for a, _ in world.collisions}
+                touched |= {f"{a}:{b}" for a, b in world.collisions}
                 continue
-            touched |= {a for a, _ in world.collisions}
+            touched |= {f"{a}:{b}" for a, b in world.collisions}
         if out.result is not None:
             result = out.result
             break

@@ -156,17 +156,17 @@ def run_pose(profile, geometry, robot, theta3, gamma, speed, accel, target=2.2, 
 
 
 def reachable_poses(model, robot, selection: list[str] | None):
-    """The paper's 16 (theta3(0), gamma) poses, or those named in `selection` ('60/0'), that
-    the base can take; a line for each one it cannot."""
-    for t3 in PAPER_ANGLES_RAD:
-        for g in PAPER_ANGLES_RAD:
-            if selection and f'{math.degrees(t3):.0f}/{math.degrees(g):.0f}' not in selection:
-                continue
-            why = unreachable_reason(model, robot, t3, g)
-            if why:
-                print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} not run: {why}')
-                continue
-            yield t3, g
+    """The paper's 16 (theta3(0), gamma) poses, or those named in `selection` in degrees
+    ('60/0', '31/79': any pose, not only the paper's), that the base can take; a line for each
+    one it cannot."""
+    poses = ([tuple(math.radians(float(a)) for a in item.split('/')) for item in selection]
+             if selection else [(t3, g) for t3 in PAPER_ANGLES_RAD for g in PAPER_ANGLES_RAD])
+    for t3, g in poses:
+        why = unreachable_reason(model, robot, t3, g)
+        if why:
+            print(f'{math.degrees(t3):4.0f} {math.degrees(g):4.0f} not run: {why}')
+            continue
+        yield t3, g
 
 
 def main() -> None:

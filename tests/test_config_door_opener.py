@@ -54,10 +54,12 @@ def test_a_command_line_bool_or_number_is_taken_as_text_by_a_string_parameter():
 
 
 @pytest.mark.parametrize('value,profile_on,expected', [
-    ('auto', True, True), ('auto', False, False), ('false', True, False),
+    ('auto', True, None), ('auto', False, False), ('false', True, False),
     ('true', False, True)])
-def test_course_correction_auto_is_the_profiles_choice_and_a_word_overrides_it(
+def test_course_correction_auto_is_per_pose_where_the_profile_allows_it(
         value, profile_on, expected):
+    """None: the planner course-corrects the poses where that helps (test_sequencer_estimator);
+    a profile that does not allow it drives straight, and a word overrides both."""
     from door_opening_behavior.door_opener_node import build_config
 
     p = validate(PARAMS, {**_sim_section(), 'course_correction': value})

@@ -84,6 +84,10 @@ def register(subparsers) -> None:
                            help='run the grid a second time with course correction on')
             p.add_argument('--corrected-only', action='store_true',
                            help='run only the course-corrected grid (no straight one)')
+            p.add_argument('--auto-course', action='store_true',
+                           help="run the grid as door_opener's default drives it "
+                                '(course_correction auto: each pose corrected where that '
+                                'helps, if the profile allows it)')
             p.add_argument('--table', type=Path, default=None,
                            help='also write the markdown table here (e.g. docs/sweep-human.md)')
             p.add_argument('--no-plots', action='store_true',
@@ -316,7 +320,9 @@ def sweep_command(args) -> str:
         words += ['--params-file', str(args.params_file)]
     for item in args.param:
         words += ['-p', item]
-    if args.corrected_only:
+    if getattr(args, 'auto_course', False):
+        words.append('--auto-course')
+    elif args.corrected_only:
         words.append('--corrected-only')
     elif args.course_corrected:
         words.append('--course-corrected')
@@ -448,14 +454,14 @@ def cmd_sweep(args) -> int:
     # the paper's poses in the object's own frame (mirrored for a left hinge)
     angles = [mirror.angle(a) for a in PAPER_ANGLES_RAD]
     entries: list[analysis.Trial | analysis.NotRun] = []
-    courses = ((True,) if args.corrected_only
+    courses = (('auto',) if args.auto_course else (True,) if args.corrected_only
                else (False, True) if args.course_corrected else (False,))
     progress = Progress(len(courses) * len(angles) ** 2)
     for course in courses:
         for theta3 in angles:
             for gamma in angles:
-                label = (f'{"cc" if course else "straight"}-t{math.degrees(theta3):.0f}-'
-                         f'g{math.degrees(gamma):.0f}')
+                label = (f'{"auto" if course == "auto" else "cc" if course else "straight"}'
+                         f'-t{math.degrees(theta3):.0f}-g{math.degrees(gamma):.0f}')
                 _print_progress(progress, label)
                 overrides = {k: dict(v) for k, v in base.items()}
                 overrides.setdefault('door_opener', {}).update({
@@ -470,18 +476,22 @@ def cmd_sweep(args) -> int:
                 if unreachable:
                     print(f'[{label}] not run: cannot be reached: {unreachable}', flush=True)
                     entries.append(analysis.NotRun(theta3, gamma,
-                                                   f'cannot be reached: {unreachable}', course))
+                                                   f'cannot be reached: {unreachable}',
+                                                   course is True))
                     continue
                 if finished is not None:
-                    trial = finished.get((analysis.pose_key(theta3, gamma), course))
+                    key = analysis.pose_key(theta3, gamma)
+                    trial = (finished.get((key, course)) if course != 'auto'
+                             else finished.get((key, True)) or finished.get((key, False)))
                     entries.append(trial if trial is not None else analysis.NotRun(
-                        theta3, gamma, f'no bag for this pose in {args.tabulate}', course))
+                        theta3, gamma, f'no bag for this pose in {args.tabulate}',
+                        course is True))
                     continue
                 try:
                     run = _run_pose(args, out, overrides, label)
                 except TrialRefused as exc:
                     print(f'[{label}] not run: {exc.reason}', flush=True)
-                    entries.append(analysis.NotRun(theta3, gamma, exc.refusal, course))
+                    entries.append(analysis.NotRun(theta3, gamma, exc.refusal, course is True))
                     continue
                 except StackError as exc:
                     return _stack_failed(exc)

@@ -291,6 +291,8 @@ def test_sweep_command_names_a_corrected_only_sweep():
 
     args = build_parser().parse_args(['sweep', '--door', 'human', '--corrected-only'])
     assert sweep_command(args) == 'door_trials sweep --door human --corrected-only'
+    args = build_parser().parse_args(['sweep', '--door', 'human', '--auto-course'])
+    assert sweep_command(args) == 'door_trials sweep --door human --auto-course'
 
 
 def test_sweep_command_names_a_sweep_from_the_grasp():

@@ -487,7 +487,7 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
                theta3_0_rad: float | None, gamma_rad: float | None, *,
                speed_mps: float, accel_mps2: float, success_target: float | None = None,
                wrist_pitch_rad: float = 0.0, max_hand_tilt_rad: float = 0.26,
-               min_standoff_m: float = 0.5, course_correction: bool = False,
+               min_standoff_m: float = 0.5, course_correction: bool | None = False,
                at_grasp: bool = False, magnet_standoff_m: float = 0.0,
                magnet_hold_force_n: float = MAGNET_HOLD_FORCE_N,
                min_reach_slack_m: float = 0.0) -> TrialPlan:
@@ -495,7 +495,8 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     success_target, "the profile's criterion" (eq. 9 / 90 deg / 75 % travel).
     `course_correction` adds the course model (its corrected path is planned here, ~0.1 s,
     not on the drive-away's first tick), its speed bounded so the handle's predicted load stays
-    under `MAGNET_LOAD_FRACTION` of `magnet_hold_force_n` (load.py). `at_grasp`: the robot
+    under `MAGNET_LOAD_FRACTION` of `magnet_hold_force_n` (load.py); None adds it only where
+    `course_correction_helps` (the plan's `course` then says which). `at_grasp`: the robot
     already holds the handle there (`plan_from_grasp`), so nothing about getting there is
     planned or checked (no pre-grasp pose, no re-aiming of the arm, no reachability).
     `magnet_standoff_m`: the arm's grasp angles (`arm_targets`) hold the magnet that far in
@@ -541,6 +542,10 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
     standoff = pre_grasp_standoff_m(robot, estimator.grasp_base, min_m=min_standoff_m)
     pre_grasp = grasp_pose.compose(Pose2D(standoff, 0.0, 0.0))
     end_m = pred.travel_m
+    if course_correction is None:
+        course_correction, why = course_correction_helps(
+            profile, model, robot, theta3_0_rad, gamma_rad, target, drive_speed, accel_mps2)
+        planned_by += f'; {why}'
 
     def travel_ok(travel_m: float) -> bool:
         return travel_m <= end_m
@@ -615,6 +620,38 @@ def plan_trial(profile: ObjectProfile, robot: RobotProfile, door_in_odom: Pose2D
         pre_grasp_pose=None if at_grasp else pre_grasp, drive_speed_mps=drive_speed,
         approach_clear=None if at_grasp else approach_clear,
         course=course, drive_path=drive_path, backoff_room=backoff_room)
+
+
+def straight_in_time(model: DoorModel | DrawerModel, theta3_0_rad: float, gamma_rad: float,
+                     target: float, speed_mps: float, accel_mps2: float) -> bool:
+    """Whether the straight drive is predicted to reach `target` and to get there under the
+    sequencer's braking rule (`drive_time_s`) at `speed_mps`, not only kinematically.
+    Right-hinged frame."""
+    model = copy.copy(model)
+    model.success_rad = target
+    pred = model.predict_straight(theta3_0_rad, gamma_rad)
+    return bool(pred.success) and bool(np.isfinite(
+        drive_time_s(pred.success_travel_m, pred.travel_m, speed_mps, accel_mps2)[0]))
+
+
+def course_correction_helps(profile: ObjectProfile, model: DoorModel | DrawerModel,
+                            robot: RobotProfile, theta3_0_rad: float, gamma_rad: float,
+                            target: float, speed_mps: float, accel_mps2: float
+                            ) -> tuple[bool, str]:
+    """(whether to course-correct, why): only where the straight drive is not predicted to
+    reach `target` in time and the guarded corrected drive (`guarded_drive`, what door_opener
+    drives) is predicted to open further than it. The greedy corrector is no better than the
+    straight line everywhere: from a pose the straight drive opens wide it may turn toward the
+    larger prediction into the leaf's sweep and be boxed in there. Right-hinged frame."""
+    if straight_in_time(model, theta3_0_rad, gamma_rad, target, speed_mps, accel_mps2):
+        return False, 'driven straight: that is predicted to reach the target'
+    straight = model.predict_straight(theta3_0_rad, gamma_rad).max_opening
+    corrected = guarded_drive(profile, robot, theta3_0_rad, gamma_rad).max_opening
+    unit = 'm' if model.kind == 'drawer' else 'rad'
+    versus = f'{_opening_text(corrected, unit)} against {_opening_text(straight, unit)} straight'
+    if corrected > straight + 1e-9:
+        return True, f'course-corrected: predicted to open {versus}'
+    return False, f'driven straight: the course-corrected drive is predicted to open {versus}'
 
 
 def reach_slack_m(robot: RobotProfile, theta3_rad: float) -> float:
@@ -784,12 +821,13 @@ class GraspStart:
 def plan_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: Pose2D,
                     joints: Mapping[str, float], *, speed_mps: float, accel_mps2: float,
                     success_target: float | None = None, wrist_pitch_rad: float = 0.0,
-                    course_correction: bool = False,
+                    course_correction: bool | None = False,
                     magnet_hold_force_n: float = MAGNET_HOLD_FORCE_N) -> GraspStart:
     """The trial from where the operator left the robot holding the shut handle: base_link at
     `base_in_odom` (its odometry now), the arm at `joints` (/joint_states now). theta3(0) is
     the measured wrist angle and gamma the base's heading relative to the inferred door; the
-    drive runs along the base's current heading (or course-corrected from it). ValueError when
+    drive runs along the base's current heading (or course-corrected from it; None: where
+    `course_correction_helps`, as `plan_trial`). ValueError when
     the joints are unknown (a clutch open, or not homed)."""
     theta4 = joints.get(THETA4_JOINT, math.nan)
     theta3 = joints.get(THETA3_JOINT, math.nan)
@@ -812,7 +850,8 @@ def plan_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: P
         planned_by=(f'operator grasp (theta3(0) measured; gamma from the door inferred at x '
                     f'{door.x_m:.3f} m, y {door.y_m:.3f} m, yaw '
                     f'{math.degrees(door.yaw_rad):.1f} deg in odom)'))
-    refusal = _grasp_refusal(profile, robot, plan, course_correction, speed_mps, accel_mps2)
+    refusal = _grasp_refusal(profile, robot, plan, plan.course is not None, speed_mps,
+                             accel_mps2)
     return GraspStart(door, plan, refusal)
 
 
@@ -833,8 +872,7 @@ def _grasp_refusal(profile: ObjectProfile, robot: RobotProfile, plan: TrialPlan,
     pred = model.predict_straight(theta3_0, gamma)
 
     def in_time(speed: float) -> bool:
-        return bool(np.isfinite(drive_time_s(pred.success_travel_m, pred.travel_m, speed,
-                                             accel_mps2)[0]))
+        return straight_in_time(model, theta3_0, gamma, plan.success_target, speed, accel_mps2)
 
     unit = plan.opening_unit
     drive = (f'the straight drive from this grasp (theta3(0) '

@@ -34,6 +34,7 @@ from atrv_common.ros_params import declare_params
 from door_opening_behavior import conversions
 from door_opening_behavior.approach import ApproachConfig, Pose2D
 from door_opening_behavior.door_estimator import plan_from_grasp, plan_trial
+from door_opening_behavior.drive_strategy import drive_strategy_name
 from door_opening_behavior.grasp_search import SearchConfig
 from door_opening_behavior.input_watch import ATTACHED, JOINT_STATES, InputWatch, WatchConfig
 from door_opening_behavior.kinematics import load_robot
@@ -60,7 +61,8 @@ def _auto_or_float(name: str, text: str) -> float | None:
 
 def build_config(p: dict[str, Any], profile_course_correction: bool = False) -> SequencerConfig:
     """Node parameters -> SequencerConfig (pure, so a params file can be checked in a test);
-    `course_correction` auto takes `profile_course_correction`, the object profile's choice."""
+    `course_correction` auto is per pose where `profile_course_correction` (the object
+    profile's) allows it, else off (`course_correction_for`)."""
     approach = ApproachConfig(
         max_speed_mps=p['approach_speed_mps'], max_accel_mps2=p['approach_accel_mps2'],
         max_turn_rate_radps=p['approach_turn_rate_radps'],
@@ -194,8 +196,8 @@ class DoorOpenerNode(Node):
 
         self.get_logger().info(f'door_opener ready: {self._profile.name}, door at '
                                f'{self._door}, theta3_0={p["theta3_0"]}, gamma={p["gamma"]}, '
-                               f'drive-away {self.sequencer.strategy_name} (course_correction '
-                               f'{p["course_correction"]})')
+                               f'course_correction {p["course_correction"]}: drive-away '
+                               f'{drive_strategy_name(self.config, first)}')
 
     def _make_plan(self) -> TrialPlan:
         p = self.params

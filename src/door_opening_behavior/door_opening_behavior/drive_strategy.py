@@ -198,16 +198,22 @@ register_drive_strategy('straight', StraightLine)
 register_drive_strategy('course_correction', CourseCorrection)
 
 
-def drive_strategy_name(config: SequencerConfig) -> str:
-    """The name of the strategy `config` asks for (`drive_strategy`, else picked by
-    `course_correction`)."""
-    return config.drive_strategy or ('course_correction' if config.course_correction
-                                     else 'straight')
+def drive_strategy_name(config: SequencerConfig, plan: TrialPlan | None = None) -> str:
+    """The name of the strategy a trial of `plan` drives with: `config.drive_strategy`, else
+    picked by `course_correction` (True, False; None: course correction where the planner gave
+    the plan a course model)."""
+    if config.drive_strategy:
+        return config.drive_strategy
+    course = config.course_correction
+    if course is None:
+        course = plan is not None and plan.course is not None
+    return 'course_correction' if course else 'straight'
 
 
-def drive_strategy_for(config: SequencerConfig) -> type[DriveStrategy]:
-    """The strategy `config` names (`drive_strategy_name`)."""
-    name = drive_strategy_name(config)
+def drive_strategy_for(config: SequencerConfig, plan: TrialPlan | None = None
+                       ) -> type[DriveStrategy]:
+    """The strategy `drive_strategy_name` names."""
+    name = drive_strategy_name(config, plan)
     try:
         return DRIVE_STRATEGIES[name]
     except KeyError:

@@ -435,6 +435,10 @@ class DrawerModel:
     def success_rad(self) -> float:  # uniform name used by generic code: the threshold
         return self.success_m
 
+    @success_rad.setter
+    def success_rad(self, value: float) -> None:
+        self.success_m = float(value)
+
     def forward(self, opening_m: float, theta3: float,
                 theta4: float) -> tuple[float, float, float]:
         a = self.arm.arm_m

@@ -41,7 +41,9 @@ PARAMS = [
     ParamSpec('course_correction', 'string', AUTO,
               'true: re-plan the drive-away heading from the door estimate on every tick, so '
               'the base curves (corrected.py; docs/kinematics.md); false: drive straight; '
-              "auto: the object profile's course_correction (doors.yaml)",
+              "auto: course-correct a start pose whose straight drive is predicted to fall "
+              "short and whose corrected one to open further, where the object profile's "
+              "course_correction allows it (doors.yaml)",
               choices=(AUTO, 'true', 'false'), typed_as_text=True),
     ParamSpec('magnet_hold_force_n', D, 150.0, "the magnet's pull-off force (sim_world's "
               'breakaway_force_n): course correction keeps the handle\'s predicted load under '
@@ -136,7 +138,11 @@ PARAMS = [
 ]
 
 
-def course_correction_for(value: str, profile_default: bool) -> bool:
-    """door_opener's `course_correction` ('auto', 'true', 'false') resolved against the object
-    profile's own `course_correction`."""
-    return profile_default if value == AUTO else value == 'true'
+def course_correction_for(value: str, profile_allows: bool) -> bool | None:
+    """door_opener's `course_correction` ('auto', 'true', 'false') as SequencerConfig and the
+    planner take it: True, False, or None (the planner course-corrects a pose where that
+    helps, `door_estimator.course_correction_helps`), which auto is where the object profile's
+    own `course_correction` allows it."""
+    if value == AUTO:
+        return None if profile_allows else False
+    return value == 'true'

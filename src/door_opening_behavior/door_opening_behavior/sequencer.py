@@ -90,8 +90,7 @@ class Sequencer:
     def __init__(self, config: SequencerConfig | None = None,
                  phases: Iterable[PhaseHandler] | None = None) -> None:
         self.config = config or SequencerConfig()
-        self._strategy_class = drive_strategy_for(self.config)
-        self.strategy_name = drive_strategy_name(self.config)
+        drive_strategy_for(self.config)         # an unknown name fails here, not at a start
         self._phases = PHASES if phases is None else phase_table(phases)
         self._robot: RobotInterface | None = None
         self._trial: TrialState | None = None
@@ -160,10 +159,11 @@ class Sequencer:
         return self._begin(plan, obs, Phase.GRASP)
 
     def _begin(self, plan: TrialPlan, obs: Observation, first: Phase) -> tuple[bool, str]:
-        refusal = self.refusal(obs) or self._strategy_class.refuses(plan)
+        strategy = drive_strategy_for(self.config, plan)
+        refusal = self.refusal(obs) or strategy.refuses(plan)
         if refusal:
             return False, refusal
-        trial = TrialState(plan=plan, strategy=self._strategy_class(plan, self.config),
+        trial = TrialState(plan=plan, strategy=strategy(plan, self.config),
                            start_s=obs.now_s, started_from=first)
         problem = (self._phases[first].precondition(trial, self.config, obs)
                    if first is Phase.APPROACH else self._grasp_start_problem(trial, obs))
@@ -358,4 +358,4 @@ class Sequencer:
             aborted_in=trial.abort.aborted_in.value if trial.abort else None,
             started_from=trial.started_from.value,
             unresolved=tuple(trial.unresolved), notes=tuple(trial.notes), plan=plan,
-            drive_strategy=self.strategy_name)
+            drive_strategy=drive_strategy_name(self.config, plan))

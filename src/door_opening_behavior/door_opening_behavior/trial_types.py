@@ -182,7 +182,9 @@ class TrialPlan:
 class SequencerConfig:
     drive_speed_mps: float = 1.0
     drive_accel_mps2: float = 1.0
-    course_correction: bool = False
+    # True: course correction (refused for a plan without a course model); False: the
+    # straight line; None: course correction where the planner gave the plan a course model
+    course_correction: bool | None = False
     # The drive_away's DriveStrategy by its registered name (drive_strategy.DRIVE_STRATEGIES);
     # '': course correction when `course_correction` is on, else the straight line.
     drive_strategy: str = ''

@@ -273,3 +273,41 @@ def test_a_stretched_arm_is_planned_bent_so_an_approach_a_few_mm_long_still_reac
     kept = plan_trial(OBJECTS['human'], ROBOT, origin, math.radians(30), math.radians(30),
                       min_reach_slack_m=0.008, **kw)
     assert kept.theta3_0_rad == math.radians(30) and kept.asked_theta3_0_rad is None
+
+
+@pytest.mark.parametrize('theta3_deg, gamma_deg, speed, corrected, why', [
+    (31, 79, 1.0, False, 'that is predicted to reach the target'),   # the demo's pose
+    (30, 60, 0.3, False, 'that is predicted to reach the target'),
+    (30, 60, 1.0, True, 'predicted to open 130.5 deg against 103.2 deg straight'),  # too late
+    (30, 30, 0.3, True, 'predicted to open 130.1 deg against 70.5 deg straight'),
+    (0, 0, 0.3, False, 'course-corrected drive is predicted to open 34.1 deg against 38.2')])
+def test_auto_course_corrects_only_a_pose_whose_straight_drive_falls_short_and_it_beats(
+        theta3_deg, gamma_deg, speed, corrected, why):
+    """course_correction None (door_opener's auto): from the demo's pose, which the straight
+    drive opens to 130 deg, the full stack's corrected drive turned toward the larger prediction,
+    into the leaf's sweep, and broke the magnet away 0.47 m in (its guarded model there: 40.5
+    deg). So a pose is corrected only where the straight drive is not predicted to reach the
+    target in time, and the guarded model opens further; the sequencer drives what the plan
+    says."""
+    plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0), math.radians(theta3_deg),
+                      math.radians(gamma_deg), speed_mps=speed, accel_mps2=1.0,
+                      course_correction=None)
+    assert (plan.course is not None) is corrected
+    assert why in plan.planned_by
+    seq = Sequencer(SequencerConfig(drive_speed_mps=speed, course_correction=None))
+    robot = FakeRobot()
+    seq.setup(robot)
+    ok, msg = seq.start(plan, robot.observe())
+    assert ok, msg
+    assert type(seq.trial.strategy).__name__ == ('CourseCorrection' if corrected
+                                                 else 'StraightLine')
+
+
+def test_forced_course_correction_still_refuses_a_plan_without_a_course_model():
+    plan = plan_trial(OBJECTS['human'], ROBOT, Pose2D(1.0, -1.5, 0.0), math.radians(31),
+                      math.radians(79), speed_mps=1.0, accel_mps2=1.0, course_correction=None)
+    seq = Sequencer(SequencerConfig(course_correction=True))
+    robot = FakeRobot()
+    seq.setup(robot)
+    ok, msg = seq.start(plan, robot.observe())
+    assert not ok and 'no course model' in msg
