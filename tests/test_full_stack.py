@@ -272,8 +272,10 @@ def test_object_opens_with_the_planners_choice(procs, probe, tmp_path, name):
 
 def test_start_pose_predicted_to_fail_reports_failure_and_ends_safe(procs, probe, tmp_path):
     # theta3(0) 30 deg, gamma 0: the arm stretches after ~0.6 m with the door near 50 deg.
+    # The straight drive's failure (auto would correct this pose, which falls short as well).
     stack = FullStack(procs, probe, tmp_path, door_opener={
-        'object_profile': 'human', 'theta3_0': math.radians(30.0), 'gamma': 0.0}).start()
+        'object_profile': 'human', 'theta3_0': math.radians(30.0), 'gamma': 0.0,
+        'course_correction': False}).start()
     result = stack.run_trial(TRIAL_TIMEOUT_S)
     assert result['outcome'] == 'failure', result
     assert result['predicted_success'] == 'false', result
@@ -436,9 +438,10 @@ def test_course_correction_opens_the_human_door_where_the_straight_drive_stops_s
     # 0.3 m/s: three runs peaked at 59-65 N on the magnet; at 0.5 m/s one of two broke away
     # (151.5 N of 150) as the curve pulled the arm towards its reach.
     # Not about the approach: the simulated robot starts on the handle, the trial at the grasp
-    # (whose course-corrected plan takes door_opener about a second).
+    # (whose course-corrected plan takes door_opener about a second). course_correction is
+    # sim.yaml's auto: door_opener corrects this pose because the straight drive falls short.
     stack = FullStack(procs, probe, tmp_path, door_opener={
-        'object_profile': 'human', 'course_correction': True, 'drive_speed_mps': 0.3},
+        'object_profile': 'human', 'drive_speed_mps': 0.3},
         extra=placed_at_grasp(math.radians(30.0), math.radians(30.0))).start()
     ok, message = stack.call_start(FROM_GRASP, FROM_GRASP_NOT_READY)
     assert ok, message
@@ -446,4 +449,6 @@ def test_course_correction_opens_the_human_door_where_the_straight_drive_stops_s
     peak = stack.truth_max('door_hinge')
     print(f'course-corrected 30/30: {result}; ground truth peak {math.degrees(peak):.1f} deg')
     assert result['outcome'] == 'success', result
+    assert result['drive_strategy'] == 'course_correction', result
+    assert 'course-corrected: predicted to open' in result['planned_by'], result
     assert peak >= stack.target, f'ground truth peak {math.degrees(peak):.1f} deg'

@@ -650,9 +650,11 @@ def sweep_markdown(object_name: str, entries: Sequence[Trial | NotRun], *,
                         f'the {len(model.guarded)} the base can reach' if model.guarded else ''))
     by_mode: dict[str, list[dict[str, object]]] = {}
     for r in rows:
+        if r['outcome'] == 'not run':
+            continue
         by_mode.setdefault('course-corrected' if str(r['course_corrected']).lower() == 'true'
                            else 'straight', []).append(r)
     for mode, group in by_mode.items():
         ok = sum(1 for r in group if r['outcome'] == 'success')
-        lines.append(f'- behaviour outcome, {mode}: {ok} of {len(group)} trials succeeded')
+        lines.append(f'- behaviour outcome, {mode}: {ok} of {len(group)} trials run succeeded')
     return '\n'.join(lines) + '\n'

@@ -156,7 +156,7 @@ def test_sweep_table_compares_the_model_at_the_driven_travel(tmp_path):
     assert 'deviation, 1 driven trials with contact (C): max |deviation| 5.00 deg' in text
     assert '1 trial(s) with a breakaway (B) left out of the deviation' in text
     assert 'short of the kinematic limit: 5.00 to 12.00 deg' in text
-    assert 'behaviour outcome, straight: 2 of 3 trials succeeded' in text
+    assert 'behaviour outcome, straight: 2 of 3 trials run succeeded' in text
     # without the model there is nothing to compare against: no deviation, no made-up figure
     assert all(r['deviation_deg'] == '' for r in analysis.sweep_rows(trials))
 
@@ -198,7 +198,7 @@ def test_sweep_table_sets_the_model_verdicts_beside_the_simulated_opening(tmp_pa
     assert ('reached the success opening (75.5 deg): simulated 1 of 3; kinematic model: '
             'straight 2 of 3, course-corrected 3 of 3') in text
     assert 'not run: 1 of 3 poses' in text
-    assert 'behaviour outcome, straight: 0 of 3 trials succeeded' in text
+    assert 'behaviour outcome, straight: 0 of 2 trials run succeeded' in text
 
 
 def test_sweep_model_reference_covers_the_paper_grid_and_matches_the_documented_counts():

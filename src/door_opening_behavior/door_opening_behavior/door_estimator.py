@@ -849,7 +849,8 @@ def plan_from_grasp(profile: ObjectProfile, robot: RobotProfile, base_in_odom: P
         plan, arm_targets={THETA4_JOINT: theta4, THETA3_JOINT: theta3, PITCH_JOINT: pitch},
         planned_by=(f'operator grasp (theta3(0) measured; gamma from the door inferred at x '
                     f'{door.x_m:.3f} m, y {door.y_m:.3f} m, yaw '
-                    f'{math.degrees(door.yaw_rad):.1f} deg in odom)'))
+                    f'{math.degrees(door.yaw_rad):.1f} deg in odom)'
+                    + plan.planned_by.removeprefix('parameters')))
     refusal = _grasp_refusal(profile, robot, plan, plan.course is not None, speed_mps,
                              accel_mps2)
     return GraspStart(door, plan, refusal)

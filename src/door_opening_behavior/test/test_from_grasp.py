@@ -141,6 +141,19 @@ def test_course_correction_takes_a_grasp_the_straight_drive_cannot():
     corrected = plan_from_grasp(OBJECTS['human'], ROBOT, plan.grasp_pose, plan.arm_targets,
                                 course_correction=True, **kwargs)
     assert corrected.refusal is None and corrected.plan.course is not None
+    auto = plan_from_grasp(OBJECTS['human'], ROBOT, plan.grasp_pose, plan.arm_targets,
+                           course_correction=None, **kwargs)
+    assert auto.refusal is None and auto.plan.course is not None
+    assert auto.plan.planned_by.startswith('operator grasp')
+    assert 'course-corrected: predicted to open' in auto.plan.planned_by
+
+
+def test_auto_drives_a_grasp_straight_where_the_straight_drive_succeeds():
+    plan = _grasp('human', DOORS[0], 30, 60)
+    auto = plan_from_grasp(OBJECTS['human'], ROBOT, plan.grasp_pose, plan.arm_targets,
+                           speed_mps=0.5, accel_mps2=0.7, course_correction=None)
+    assert auto.refusal is None and auto.plan.course is None
+    assert 'driven straight: that is predicted to reach the target' in auto.plan.planned_by
 
 
 def test_course_correction_that_falls_short_too_is_refused():
