@@ -99,11 +99,14 @@ def test_predicted_failure_reports_failure_and_ends_engaged(procs, probe, tmp_pa
     theta3, gamma = math.pi / 2, 0.0
     pose, plan = at_grasp(theta3, gamma)
     assert not plan.predicted_success
-    drivers, _, results, _ = bring_up(procs, probe, tmp_path, pose,
-                                      theta3_0=str(theta3), gamma=str(gamma))
+    # the straight drive's failure: auto would course-correct this pose (its guarded model
+    # opens it), so it is pinned off
+    drivers, _, results, _ = bring_up(procs, probe, tmp_path, pose, theta3_0=str(theta3),
+                                      gamma=str(gamma), course_correction='false')
     start(probe)
     kv = status_values(results.wait_for(lambda m: True, 40.0, 'result'))
     assert kv['outcome'] == 'failure' and 'kinematic limit' in kv['reason'], kv
+    assert kv['drive_strategy'] == 'straight', kv
     assert kv['predicted_success'] == 'false' and kv['time_to_success_s'] == ''
     assert drivers.last_cmd() == (0.0, 0.0) and drivers.clutch_engaged
 
