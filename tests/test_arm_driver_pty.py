@@ -405,3 +405,36 @@ def test_a_controller_on_an_unready_board_refuses_start_up_and_the_solenoids(sim
     finally:
         link.close()
         bus.close()
+
+
+def test_a_move_whose_reply_was_lost_stops_the_arm_and_the_next_command_moves_it(sim, controller):
+    """A loaded machine (or a noisy bus) can lose the replies to one move's set-up: the driver
+    refuses that move and halts the arm (a joint may have started), but the halt is its own,
+    not a fault, so the next command moves. Seen in a sweep: the halted modules answered every
+    later move NOT_READY until the trial timed out in position_arm."""
+    ctl = controller()
+    ctl.start_up()
+    ctl.activate()
+    sim['cubes'].set_replies_lost(BASE_ID, True)
+    with pytest.raises(CommandRefused, match='base_yaw_joint: module 13 rejected the move'):
+        ctl.move({'base_yaw_joint': 0.3})
+    sim['cubes'].set_replies_lost(BASE_ID, False)
+    assert sim['cubes'].stats['replies_lost'] >= 3 and not ctl.fault_reason()
+    ctl.move({'base_yaw_joint': 0.3})
+    wait_until(lambda: abs(sim['plant'].motor['base_yaw_joint'] - 0.3) < 1e-6, 5,
+               'the next command moved the joint')
+
+
+def test_a_move_a_module_refuses_for_its_state_is_not_reset_by_the_driver(sim, controller):
+    """Only the driver's own halt after lost replies is reset: a module that refuses the move
+    itself (ERROR here) keeps its state for the poll to latch as a fault."""
+    ctl = controller()
+    ctl.start_up()
+    ctl.activate()
+    before = sim['plant'].motor['base_yaw_joint']
+    sim['cubes'].set_fault(BASE_ID, StateFlag.ERROR)
+    for _ in range(2):
+        with pytest.raises(CommandRefused, match='module 13 is not ready for motion'):
+            ctl.move({'base_yaw_joint': 0.3})
+    assert sim['cubes'].modules[BASE_ID].state & StateFlag.ERROR
+    assert sim['plant'].motor['base_yaw_joint'] == pytest.approx(before, abs=1e-6)

@@ -34,11 +34,12 @@
 #   success_clearance_m       eq. 9 projected opening (default 0.66 m)
 #   success_angle_rad         fixed success angle (cabinet: 90 deg, it is narrower than a robot)
 #   success_travel_fraction   drawer: fraction of travel_m (0.75 -> 43.4 cm of 57.8 cm)
-#   course_correction         door_opener's drive-away when its course_correction is auto:
-#                             true re-plans the heading from the door estimate (the base
+#   course_correction         true: door_opener's course_correction auto may course-correct
+#                             this object's drive-away, on a start pose whose straight drive
+#                             falls short and whose corrected one opens further (the base then
 #                             curves, so the floor beside the door's swing must be free);
-#                             false drives straight. On where the corrected full-stack
-#                             sweeps met their targets; a drawer must be false
+#                             false: auto drives it straight. True where the corrected
+#                             full-stack sweeps met their targets; a drawer must be false
 /**:
   ros__parameters:
     object_names: [cabinet, human, human_left, cage, drawer]
@@ -117,7 +118,7 @@
       success_clearance_m: 0.66
       success_angle_rad: 1.5708
       success_travel_fraction: 0.75
-      course_correction: false        # see docs/sweep-cage-corrected.md
+      course_correction: false        # breaks away at 1 m/s^2 with delays (README)
     drawer:
       kind: drawer
       travel_m: 0.578

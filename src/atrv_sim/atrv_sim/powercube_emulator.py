@@ -4,8 +4,9 @@ Each module keeps its parameters and state word, answers GET/PUT with the ACKs o
 docs/hardware-protocols.md, and runs its own trapezoidal ramp (MaxVel/MaxAcc or
 the TargetVel/TargetAcc profile) on the emulator's thread, commanding the motor side of the
 plant. The encoder is motor-side: the module reports its own motor angle, not the joint. Faults:
-a module can be made silent (no ACKs at all, as if unplugged) or faulty (state bits forced on,
-motion refused until RESET).
+a module can be made silent (no ACKs at all, as if unplugged), its replies lost (`set_replies_lost`:
+it carries out what it is sent but its ACKs never arrive, as when a loaded adapter or an error
+frame drops them) or faulty (state bits forced on, motion refused until RESET).
 
 Each module presents its own firmware `version` and Config word (`config_word`, parameter
 0x39, writable): firmware before 0x2518 does not answer PosStateDio (0x62), before 0x4601 not
@@ -91,6 +92,7 @@ class _Module:
     mode: str = 'idle'  # idle, ramp, vel, homing
     cmd_vel: float = 0.0
     silent: bool = False
+    replies_lost: bool = False
     forced_bits: int = 0
     params: dict = field(default_factory=dict)
     held_motion: tuple[int, bytes] | None = None     # SYNC_MOTION: waits for START_MOVE
@@ -115,7 +117,7 @@ class PowerCubeEmulator:
             plant.drive_motor(mc.joint, m.pos)
         self.stats = {'requests': 0, 'acks': 0, 'ignored_frames': 0, 'broadcasts': 0,
                       'watchdogs': 0, 'garbage_injected': 0, 'watchdog_expiries': 0,
-                      'acks_disabled': 0}
+                      'replies_lost': 0, 'acks_disabled': 0}
         self._workers = Workers()
         self._stop = self._workers.stop_event
         adapter.add_listener(self._on_frame)
@@ -131,6 +133,10 @@ class PowerCubeEmulator:
     def set_silent(self, module_id: int, silent: bool) -> None:
         with self._lock:
             self.modules[module_id].silent = silent
+
+    def set_replies_lost(self, module_id: int, lost: bool) -> None:
+        with self._lock:
+            self.modules[module_id].replies_lost = lost
 
     def set_fault(self, module_id: int, state_bits: int) -> None:
         """Force state bits (e.g. ERROR | POWERFAULT); motion stops; RESET clears them."""
@@ -176,6 +182,9 @@ class PowerCubeEmulator:
             reply = self._handle(m, kind, data)
             if reply is not None and kind == 'put' and m.params[0x39] & DISABLE_ACK:
                 self.stats['acks_disabled'] += 1
+                reply = None
+            if reply is not None and m.replies_lost:
+                self.stats['replies_lost'] += 1
                 reply = None
         if reply is not None:
             self.stats['acks'] += 1

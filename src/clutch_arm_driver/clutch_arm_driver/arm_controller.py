@@ -531,17 +531,27 @@ class ArmController:
             try:
                 self.bus.ramp_move(module_id, target, vel, acc)
             except PowerCubeError as exc:
-                self._halt_all()
-                self._refuse(f'{name}: module {module_id} rejected the move: {exc}')
+                self._stop_failed_move(exc)
+                self._refuse(f'{name}: module {module_id} rejected the move: {exc}; arm halted')
             self.health[name].target_rad = target
         if any(self.health[name].check is not None and self.health[name].check.sync_motion
                for name, *_ in plan):
             try:
                 self.bus.start_move()
             except PowerCubeError as exc:
-                self._halt_all()
-                self._refuse(f'START_MOVE broadcast failed: {exc}')
+                self._stop_failed_move(exc)
+                self._refuse(f'START_MOVE broadcast failed: {exc}; arm halted')
         self.stats.commands_accepted += 1
+
+    def _stop_failed_move(self, exc: PowerCubeError) -> None:
+        """A move that failed half-way stops the arm: a joint may have started. Where only
+        replies were lost (a timeout) the halt is the driver's own and is reset, or HALTED would
+        refuse every later command; a module that stopped answering is the poll's fault to
+        latch. A module that refused (its state) stays halted for the poll to judge."""
+        if isinstance(exc, PowerCubeTimeout):
+            self._halt_and_reset()
+        else:
+            self._halt_all()
 
     def home(self, only_unhomed: bool = False) -> tuple[bool, str]:
         """Home the modules (those not HOME_OK if `only_unhomed`) and wait for HOME_OK."""
