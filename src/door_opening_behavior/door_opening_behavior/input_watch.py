@@ -17,6 +17,8 @@ What counts as what (the names are the `InputHealth` fields):
   controller's latched fault.
 - `recorder`: the trial_recorder's status at ERROR or not heard for `recorder_timeout_s`
   ('recorder stopped').
+- `arm_refusals`, `arm_last_refusal`: how many commands the arm driver has refused and why the
+  last one was (its controller status), so that a wait for the arm can name the refusal.
 - `held_by`: teleop (or the rFLEX joystick) holds the base, from the moment it is the active
   source until `teleop_hold_s` after it stopped being it (the bridge keeps autonomy out that
   long after the last teleop command).
@@ -70,6 +72,8 @@ class InputHealth:
     recorder: str | None = None
     held_by: str | None = None          # 'teleop' / 'joystick' while its hold lasts
     hold_left_s: float = 0.0
+    arm_refusals: int = 0               # commands the arm driver refused (its controller)
+    arm_last_refusal: str = ''
 
     @property
     def trial_fault(self) -> str | None:
@@ -127,10 +131,17 @@ class InputWatch:
         if now_s < self._hold_until_s:
             held_by = self._source if self._source in HOLDERS else HOLDERS[0]
             hold_left = self._hold_until_s - now_s
+        ctl = self._status.get(CONTROLLER_STATUS)
+        values = {} if ctl is None else ctl.values
+        try:
+            refusals = int(values.get('commands_refused', 0))
+        except ValueError:
+            refusals = 0
         return InputHealth(base_link=self._base_link(now_s),
                            arm_driver_gone=self._arm_gone(now_s),
                            arm_fault=self._arm_fault(), recorder=self._recorder(now_s),
-                           held_by=held_by, hold_left_s=hold_left)
+                           held_by=held_by, hold_left_s=hold_left, arm_refusals=refusals,
+                           arm_last_refusal=str(values.get('last_refusal', '')))
 
     def _silent_s(self, key: str, now_s: float, timeout_s: float) -> float | None:
         """How long `key` has not been heard, if longer than `timeout_s` (and it ever was)."""

@@ -117,6 +117,16 @@ def _grasp_targets(trial: TrialState) -> Mapping[str, float]:
     return trial.arm.targets or trial.plan.arm_targets
 
 
+def _refused_since_out(trial: TrialState, obs: Observation) -> str:
+    """The arm driver's refusals since the arm was sent out, for a wait that timed out: the
+    command goes out on a topic, so its refusal is heard only in the driver's status."""
+    refused = obs.health.arm_refusals - trial.arm.refusals_at_out
+    if refused <= 0:
+        return ''
+    return (f'; arm_driver refused {refused} command(s) since, the last: '
+            f'{obs.health.arm_last_refusal}')
+
+
 def _arm_error(trial: TrialState, config: SequencerConfig, obs: Observation) -> str | None:
     """None when every commanded joint is at its grasp angle, else what is off."""
     joints = obs.joints or {}
@@ -215,6 +225,7 @@ class Approach(PhaseHandler):
         ctx.robot.move_arm(dict(plan.arm_targets), cfg.arm_move_duration_s)
         trial.arm.moving = trial.arm.out = True
         trial.arm.out_s = trial.arm.sent_s = obs.now_s
+        trial.arm.refusals_at_out = obs.health.arm_refusals
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial, approach = ctx.trial, ctx.trial.approach
@@ -264,7 +275,7 @@ class Approach(PhaseHandler):
             if obs.now_s - trial.arm.out_s > cfg.position_arm_timeout_s:
                 ctx.abort_trial(f'position_arm timed out after {cfg.position_arm_timeout_s:.1f} '
                                 f's of the approach waiting for the arm out at the grasp angles '
-                                f'({err})', obs)
+                                f'({err}){_refused_since_out(trial, obs)}', obs)
             return
         trial.arm.moving = not at_rest
         trial.waiting_for = 'the base to come to rest at the grasp pose'
@@ -287,6 +298,7 @@ class Approach(PhaseHandler):
             ctx.robot.move_arm(dict(trial.plan.arm_targets), cfg.arm_move_duration_s)
             arm.moving = arm.out = True
             arm.out_s = obs.now_s
+            arm.refusals_at_out = obs.health.arm_refusals
             return
         err = _arm_error(trial, cfg, obs)
         if err is not None:
@@ -294,7 +306,7 @@ class Approach(PhaseHandler):
             if obs.now_s - arm.out_s > cfg.position_arm_timeout_s:
                 ctx.abort_trial(f'position_arm timed out after {cfg.position_arm_timeout_s:.1f} s '
                                 'at the pre-grasp pose waiting for the arm out at the grasp '
-                                f'angles ({err})', obs)
+                                f'angles ({err}){_refused_since_out(trial, obs)}', obs)
             return
         arm.moving = False
         trial.approach.proceed()

@@ -48,6 +48,7 @@ class ArmState:
     targets: dict[str, float] | None = None   # the grasp angles commanded (None: the plan's)
     out: bool = False               # brought out to the grasp angles at the pre-grasp pose
     out_s: float = 0.0
+    refusals_at_out: int = 0        # the arm driver's refused commands when it was sent out
     sent_s: float = 0.0             # the last move was sent
     rest_ref: dict[str, float | None] | None = None   # joints when they last moved
     rest_since_s: float = 0.0

@@ -156,3 +156,16 @@ def test_a_link_lost_source_is_a_lost_base_link_while_it_lasts():
     assert watch.health(0.2).base_link == 'lost base link: base_bridge reports the rFLEX link lost'
     watch.source('autonomy', 0.3)
     assert watch.health(0.4).base_link is None
+
+
+def test_the_arm_drivers_refusals_are_read_from_its_controller_status():
+    watch = fed(0.0)
+    assert (watch.health(0.1).arm_refusals, watch.health(0.1).arm_last_refusal) == (0, '')
+    watch.status(CONTROLLER_STATUS, OK, 'active', {
+        'commands_refused': '2', 'last_refusal': 'base_yaw_joint: module 13 rejected the move'},
+        0.2)
+    health = watch.health(0.3)
+    assert health.arm_refusals == 2 and 'module 13 rejected' in health.arm_last_refusal
+    assert health.trial_fault is None                  # a refusal alone ends no trial
+    watch.status(CONTROLLER_STATUS, OK, 'active', {'commands_refused': 'many'}, 0.4)
+    assert watch.health(0.5).arm_refusals == 0         # unreadable: not made up

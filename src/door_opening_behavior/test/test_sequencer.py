@@ -13,6 +13,7 @@ import pytest
 from door_opener_fakes import TARGETS, FakeRobot, run
 
 from door_opening_behavior.approach import Pose2D, SmoothApproach
+from door_opening_behavior.input_watch import InputHealth
 from door_opening_behavior.phases import BACKOFF_TOLERANCE_M
 from door_opening_behavior.sequencer import (
     CourseStep,
@@ -362,7 +363,25 @@ def test_position_arm_timeout():
     seq, _ = started(robot=robot, position_arm_timeout_s=1.0)
     _, result = run(seq, robot)
     assert 'position_arm timed out' in result.reason and 'base_yaw_joint' in result.reason
+    assert 'refused' not in result.reason
     assert robot.halted == 1
+
+
+def test_position_arm_timeout_names_the_arm_drivers_refusal():
+    """The arm command goes out on a topic: a refusal is heard only in the driver's status,
+    and the timeout names it (a wedged arm once cost a 15 s wait with no cause given)."""
+    robot = FakeRobot(joint_rate_radps=0.0)
+    robot.health = InputHealth(arm_refusals=1, arm_last_refusal='an older one')
+    seq, _ = started(robot=robot, position_arm_timeout_s=1.0)
+
+    def refuse_once_sent(r, out):
+        if r.arm_cmd_log:
+            r.health = InputHealth(arm_refusals=4, arm_last_refusal='base_yaw_joint: module 13 '
+                                   'rejected the move: module 13 is not ready for motion')
+    _, result = run(seq, robot, each_tick=refuse_once_sent)
+    assert 'position_arm timed out' in result.reason
+    assert 'arm_driver refused 3 command(s) since, the last: base_yaw_joint: module 13' \
+        in result.reason
 
 
 def test_grasp_failure_aborts_and_reports():
