@@ -266,8 +266,10 @@ def _fmt(value: float | None, digits: int = 2) -> str:
 
 
 def _columns(rows: Sequence[dict[str, object]]) -> list[str]:
+    """Every row's keys, in the order of the fullest row: a sweep that begins with poses not
+    run (a few keys) keeps the measured trials' column order."""
     cols: list[str] = []
-    for row in rows:
+    for row in sorted(rows, key=len, reverse=True):
         cols += [k for k in row if k not in cols]
     return cols
 

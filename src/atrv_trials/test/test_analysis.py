@@ -351,3 +351,12 @@ def test_whether_a_trial_was_course_corrected_is_the_results_drive_strategy(
     trial = analysis.load_trial(path)
     trial.metadata['parameters:/door_opener'] = {'course_correction': parameter}
     assert analysis.trial_course_correction(trial) is expected
+
+
+def test_a_sweep_that_begins_with_poses_not_run_keeps_the_trials_column_order(tmp_path):
+    trial = analysis.load_trial(write_bag(tmp_path / 'a.mcap', max_rad=math.radians(80.0),
+                                          outcome={'outcome': 'success'}))
+    refused = analysis.NotRun(0.0, 0.0, 'refused', True)
+    first = analysis.markdown_table(analysis.sweep_rows([trial]))
+    mixed = analysis.markdown_table(analysis.sweep_rows([refused, trial]))
+    assert mixed.splitlines()[0] == first.splitlines()[0]
