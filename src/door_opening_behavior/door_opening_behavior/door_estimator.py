@@ -49,6 +49,7 @@ from door_opening_behavior.kinematics import (
     LIMIT_ARM_STRETCHED,
     DoorModel,
     DrawerModel,
+    Prediction,
     RobotProfile,
     model_for,
 )
@@ -629,7 +630,12 @@ def straight_in_time(model: DoorModel | DrawerModel, theta3_0_rad: float, gamma_
     Right-hinged frame."""
     model = copy.copy(model)
     model.success_rad = target
-    pred = model.predict_straight(theta3_0_rad, gamma_rad)
+    return _reaches_in_time(model.predict_straight(theta3_0_rad, gamma_rad), speed_mps,
+                            accel_mps2)
+
+
+def _reaches_in_time(pred: Prediction, speed_mps: float, accel_mps2: float) -> bool:
+    """`straight_in_time` for a prediction already made against the trial's target."""
     return bool(pred.success) and bool(np.isfinite(
         drive_time_s(pred.success_travel_m, pred.travel_m, speed_mps, accel_mps2)[0]))
 
@@ -873,7 +879,7 @@ def _grasp_refusal(profile: ObjectProfile, robot: RobotProfile, plan: TrialPlan,
     pred = model.predict_straight(theta3_0, gamma)
 
     def in_time(speed: float) -> bool:
-        return straight_in_time(model, theta3_0, gamma, plan.success_target, speed, accel_mps2)
+        return _reaches_in_time(pred, speed, accel_mps2)   # `model` has the trial's target
 
     unit = plan.opening_unit
     drive = (f'the straight drive from this grasp (theta3(0) '

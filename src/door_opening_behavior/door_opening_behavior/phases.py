@@ -117,6 +117,16 @@ def _grasp_targets(trial: TrialState) -> Mapping[str, float]:
     return trial.arm.targets or trial.plan.arm_targets
 
 
+def _send_arm_out(ctx: PhaseContext, obs: Observation) -> None:
+    """Command the arm out to the plan's grasp angles, and note when and after how many of
+    the arm driver's refusals (`_refused_since_out`)."""
+    arm = ctx.trial.arm
+    ctx.robot.move_arm(dict(ctx.trial.plan.arm_targets), ctx.config.arm_move_duration_s)
+    arm.moving = arm.out = True
+    arm.out_s = obs.now_s
+    arm.refusals_at_out = obs.health.arm_refusals
+
+
 def _refused_since_out(trial: TrialState, obs: Observation) -> str:
     """The arm driver's refusals since the arm was sent out, for a wait that timed out: the
     command goes out on a topic, so its refusal is heard only in the driver's status."""
@@ -222,10 +232,8 @@ class Approach(PhaseHandler):
             return
         trial.approach = SmoothApproach(plan.grasp_pose, path, cfg.approach,
                                         plan.approach_clear)
-        ctx.robot.move_arm(dict(plan.arm_targets), cfg.arm_move_duration_s)
-        trial.arm.moving = trial.arm.out = True
-        trial.arm.out_s = trial.arm.sent_s = obs.now_s
-        trial.arm.refusals_at_out = obs.health.arm_refusals
+        _send_arm_out(ctx, obs)
+        trial.arm.sent_s = obs.now_s
 
     def tick(self, ctx: PhaseContext, obs: Observation, dt_s: float) -> None:
         trial, approach = ctx.trial, ctx.trial.approach
@@ -295,10 +303,7 @@ class Approach(PhaseHandler):
                 ctx.abort_trial('the arm must not move with a clutch open (/arm/clutch/engaged '
                                 'is not true)', obs)
                 return
-            ctx.robot.move_arm(dict(trial.plan.arm_targets), cfg.arm_move_duration_s)
-            arm.moving = arm.out = True
-            arm.out_s = obs.now_s
-            arm.refusals_at_out = obs.health.arm_refusals
+            _send_arm_out(ctx, obs)
             return
         err = _arm_error(trial, cfg, obs)
         if err is not None:
